@@ -1,0 +1,30 @@
+//! `lilac bench <what>`: benchmarks that print figures. Each benchmark lives beside the code it measures
+//! (the owning `cmd_*` module); this file only dispatches.
+use clap::{Args, Subcommand};
+
+#[derive(Args)]
+pub struct BenchArgs {
+    #[command(subcommand)]
+    what: BenchWhat,
+}
+
+#[derive(Subcommand)]
+enum BenchWhat {
+    /// Unprojection of a depth frame into a point cloud (goal ≤ 5 ms at 640×480).
+    Unproject(crate::cmd_scene::BenchUnprojectArgs),
+    /// Synthetic episode generation speed (goal ≥ 100 episodes/s at 128 px).
+    Synth(crate::cmd_synth::BenchSynthArgs),
+    /// Flow-model inference latency, encode + 8-step decode, p50/p95 (goal ≤ 10 ms).
+    Infer(crate::cmd_train::BenchInferArgs),
+    /// Whole-body IK success rate and time per solve; rigid-fit accuracy.
+    Ik(crate::cmd_trajectory::BenchIkArgs),
+}
+
+pub fn run(a: BenchArgs) -> anyhow::Result<()> {
+    match a.what {
+        BenchWhat::Unproject(b) => crate::cmd_scene::bench_unproject(b),
+        BenchWhat::Synth(b) => crate::cmd_synth::bench_synth(b),
+        BenchWhat::Infer(b) => crate::cmd_train::bench_infer(b),
+        BenchWhat::Ik(b) => crate::cmd_trajectory::bench_ik(b),
+    }
+}

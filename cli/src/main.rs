@@ -1,0 +1,57 @@
+//! `lilac`: the LILAC Studio command line.
+//!
+//! Each subcommand lives in its own module with its own clap `Args`.
+
+mod cmd_bench;
+mod cmd_eval;
+mod cmd_import;
+mod cmd_scene;
+mod cmd_synth;
+mod cmd_train;
+mod cmd_trajectory;
+mod progress;
+
+use clap::{Parser, Subcommand};
+
+/// LILAC Studio command line: scenes, the synthetic Robot Flow benchmark, the flow model and the robot.
+#[derive(Parser)]
+#[command(name = "lilac", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Inspect RGB-D scenes.
+    #[command(subcommand)]
+    Scene(cmd_scene::SceneCommand),
+    /// Generate a synthetic Robot Flow set with exact ground truth.
+    Synth(cmd_synth::SynthArgs),
+    /// Evaluate a baseline or a checkpoint on a split (the paper's Table I metrics).
+    Eval(cmd_eval::EvalArgs),
+    /// Import RLDS TFRecord shards (Fractal, BridgeData V2) as Robot Flow episodes without tracks.
+    ImportRlds(cmd_import::ImportArgs),
+    /// Train the LILAC flow model.
+    Train(cmd_train::TrainArgs),
+    /// Train the action de-tokenizer's refinement decoder.
+    TrainDetok(cmd_trajectory::TrainDetokArgs),
+    /// Turn an episode's flow into an end-effector trajectory and an HSR joint trajectory.
+    Trajectory(cmd_trajectory::TrajectoryArgs),
+    /// Run the benchmarks and print figures.
+    Bench(cmd_bench::BenchArgs),
+}
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Scene(c) => cmd_scene::run(c),
+        Command::Synth(a) => cmd_synth::run(a),
+        Command::Eval(a) => cmd_eval::run(a),
+        Command::ImportRlds(a) => cmd_import::run(a),
+        Command::Train(a) => cmd_train::run(a),
+        Command::TrainDetok(a) => cmd_trajectory::run_train_detok(a),
+        Command::Trajectory(a) => cmd_trajectory::run(a),
+        Command::Bench(a) => cmd_bench::run(a),
+    }
+}

@@ -1,0 +1,270 @@
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::camera::{IntrinsicsError, PinholeCamera};
+use crate::scene::{self, DepthMap, Scene, SceneError};
+use crate::visual_prompt::{Arrow, PromptError};
+
+use super::FORMAT_VERSION;
+
+/// The arrow as recorded in `episode.json`: start, end and who drew it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PromptRecord {
+    pub start: [f64; 2],
+    pub end: [f64; 2],
+    #[serde(default)]
+    pub source: String,
+}
+
+impl PromptRecord {
+    pub fn arrow(&self) -> Arrow {
+        Arrow::new(self.start, self.end)
+    }
+}
+
+/// One end-effector pose in the camera frame: position in metres, rotation as `[x, y, z, w]`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EePose {
+    pub position: [f64; 3],
+    pub rotation: [f64; 4],
+}
+
+fn default_depth_scale() -> Option<f64> {
+    Some(0.001)
+}
+
+/// `episode.json`, field for field. Unknown fields are ignored so sets written elsewhere load.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Episode {
+    pub format: String,
+    pub version: u32,
+    pub id: String,
+    #[serde(default)]
+    pub source: String,
+    #[serde(default)]
+    pub instruction: String,
+    pub image: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<String>,
+    #[serde(default = "default_depth_scale", skip_serializing_if = "Option::is_none")]
+    pub depth_scale: Option<f64>,
+    pub camera: PinholeCamera,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub world_from_camera: Option<[[f64; 4]; 4]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_bbox: Option<[f64; 4]>,
+    /// H steps × N points × `[x, y]`; empty for episodes without tracks (e.g. imported from RLDS).
+    #[serde(default)]
+    pub tracks: Vec<Vec<[f64; 2]>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub visibility: Option<Vec<Vec<bool>>>,
+    #[serde(default)]
+    pub visual_prompt: Option<PromptRecord>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub visual_prompt_error: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ee_trajectory: Option<Vec<EePose>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tags: Option<BTreeMap<String, String>>,
+}
+
+/// Everything that can be wrong with an episode, each naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum EpisodeError {
+    #[error("{path}: cannot read: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: not valid episode JSON: {source}")]
+    Json { path: PathBuf, source: serde_json::Error },
+    #[error("{path}: format is {found:?}, expected \"robot-flow-episode\"")]
+    WrongFormat { path: PathBuf, found: String },
+    #[error("{path}: version {found} is not supported (this build reads version {FORMAT_VERSION})")]
+    WrongVersion { path: PathBuf, found: u32 },
+    #[error("{path}: camera: {source}")]
+    Camera { path: PathBuf, source: IntrinsicsError },
+    #[error("{path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+}
+
+impl Episode {
+    /// Parses and validates `episode.json` text; `path` is only used in messages.
+    pub fn from_json_str(text: &str, path: &Path) -> Result<Self, EpisodeError> {
+        let ep: Episode = serde_json::from_str(text)
+            .map_err(|source| EpisodeError::Json { path: path.to_path_buf(), source })?;
+        ep.validate(path)?;
+        Ok(ep)
+    }
+
+    /// Reads and validates `episode.json` (the images are not read).
+    pub fn read(path: &Path) -> Result<Self, EpisodeError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| EpisodeError::Io { path: path.to_path_buf(), source })?;
+        Self::from_json_str(&text, path)
+    }
+
+    /// Horizon H (number of steps in `tracks`); 0 when the episode has no tracks.
+    pub fn horizon(&self) -> usize {
+        self.tracks.len()
+    }
+
+    /// Number of tracked points N; 0 when the episode has no tracks.
+    pub fn num_points(&self) -> usize {
+        self.tracks.first().map_or(0, |s| s.len())
+    }
+
+    /// The MLLM's arrow, if it drew one.
+    pub fn mllm_arrow(&self) -> Option<Arrow> {
+        self.visual_prompt.as_ref().map(PromptRecord::arrow)
+    }
+
+    /// The parsed error label (`None` when absent).
+    pub fn prompt_error(&self) -> Option<PromptError> {
+        self.visual_prompt_error.as_deref().and_then(PromptError::parse)
+    }
+
+    /// Visibility of point `n` at step `t` (absent visibility means visible).
+    pub fn visible(&self, t: usize, n: usize) -> bool {
+        self.visibility
+            .as_ref()
+            .and_then(|v| v.get(t))
+            .and_then(|row| row.get(n))
+            .copied()
+            .unwrap_or(true)
+    }
+
+    /// Checks every structural rule of the spec.
+    pub fn validate(&self, path: &Path) -> Result<(), EpisodeError> {
+        let invalid = |message: String| EpisodeError::Invalid { path: path.to_path_buf(), message };
+        if self.format != "robot-flow-episode" {
+            return Err(EpisodeError::WrongFormat { path: path.to_path_buf(), found: self.format.clone() });
+        }
+        if self.version != FORMAT_VERSION {
+            return Err(EpisodeError::WrongVersion { path: path.to_path_buf(), found: self.version });
+        }
+        self.camera
+            .validate()
+            .map_err(|source| EpisodeError::Camera { path: path.to_path_buf(), source })?;
+        if let Some(s) = self.depth_scale {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(invalid(format!("depth_scale must be positive, got {s}")));
+            }
+        }
+        let (w, h) = (self.camera.width as f64, self.camera.height as f64);
+        if let Some(b) = self.target_bbox {
+            if b.iter().any(|v| !v.is_finite()) || b[0] > b[2] || b[1] > b[3] {
+                return Err(invalid(format!("target_bbox {b:?} is not [x_min, y_min, x_max, y_max]")));
+            }
+            if b[2] < -0.5 || b[3] < -0.5 || b[0] > w - 0.5 || b[1] > h - 0.5 {
+                return Err(invalid(format!("target_bbox {b:?} lies outside the {w}x{h} image")));
+            }
+        }
+        let n = self.num_points();
+        for (t, step) in self.tracks.iter().enumerate() {
+            if step.len() != n {
+                return Err(invalid(format!(
+                    "tracks[{t}] has {} points but tracks[0] has {n}: tracks must be H x N x [x, y]",
+                    step.len()
+                )));
+            }
+            if let Some(p) = step.iter().find(|p| !(p[0].is_finite() && p[1].is_finite())) {
+                return Err(invalid(format!("tracks[{t}] holds a non-finite point {p:?}")));
+            }
+        }
+        if let Some(vis) = &self.visibility {
+            if vis.len() != self.tracks.len() || vis.iter().any(|row| row.len() != n) {
+                return Err(invalid(format!(
+                    "visibility must be {} x {n} like tracks, got {} rows",
+                    self.tracks.len(),
+                    vis.len()
+                )));
+            }
+        }
+        if let Some(vp) = &self.visual_prompt {
+            if !vp.arrow().is_finite() {
+                return Err(invalid("visual_prompt has a non-finite point".into()));
+            }
+        }
+        if let Some(label) = &self.visual_prompt_error {
+            if PromptError::parse(label).is_none() {
+                let known: Vec<_> = PromptError::ALL.iter().map(|e| e.as_str()).collect();
+                return Err(invalid(format!(
+                    "visual_prompt_error {label:?} is not one of {}",
+                    known.join(", ")
+                )));
+            }
+        }
+        if let Some(traj) = &self.ee_trajectory {
+            if !self.tracks.is_empty() && traj.len() != self.tracks.len() {
+                return Err(invalid(format!(
+                    "ee_trajectory has {} poses but tracks has {} steps",
+                    traj.len(),
+                    self.tracks.len()
+                )));
+            }
+            for (t, pose) in traj.iter().enumerate() {
+                let q = pose.rotation;
+                let norm = (q.iter().map(|v| v * v).sum::<f64>()).sqrt();
+                if !(norm - 1.0).abs().lt(1e-3) || pose.position.iter().any(|v| !v.is_finite()) {
+                    return Err(invalid(format!(
+                        "ee_trajectory[{t}] must have a finite position and a unit quaternion (norm {norm:.4})"
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes `episode.json` into `dir` (pretty, stable field order).
+    pub fn write(&self, dir: &Path) -> Result<(), EpisodeError> {
+        let path = dir.join("episode.json");
+        let text = serde_json::to_string_pretty(self)
+            .map_err(|source| EpisodeError::Json { path: path.clone(), source })?;
+        std::fs::write(&path, text).map_err(|source| EpisodeError::Io { path, source })
+    }
+}
+
+/// An episode with its images read and checked against the camera.
+#[derive(Clone, Debug)]
+pub struct LoadedEpisode {
+    pub episode: Episode,
+    /// Folder holding `episode.json`.
+    pub dir: PathBuf,
+    pub scene: Scene,
+}
+
+impl LoadedEpisode {
+    /// Loads `dir/episode.json` and its images.
+    pub fn load(dir: &Path) -> Result<Self, EpisodeError> {
+        let json = dir.join("episode.json");
+        let episode = Episode::read(&json)?;
+        let rgb = scene::load_rgb(&dir.join(&episode.image))?;
+        let cam = episode.camera;
+        if rgb.width() != cam.width || rgb.height() != cam.height {
+            return Err(EpisodeError::Invalid {
+                path: json,
+                message: format!(
+                    "camera is {}x{} but {} is {}x{}",
+                    cam.width,
+                    cam.height,
+                    episode.image,
+                    rgb.width(),
+                    rgb.height()
+                ),
+            });
+        }
+        let depth = match &episode.depth {
+            Some(name) => {
+                let scale = episode.depth_scale.unwrap_or(0.001);
+                let d: DepthMap = scene::load_depth_png(&dir.join(name), scale)?;
+                scene::check_same_size(&rgb, &d, &dir.join(&episode.image), &dir.join(name))?;
+                Some(d)
+            }
+            None => None,
+        };
+        let scene = Scene { name: episode.id.clone(), rgb, depth, camera: cam };
+        Ok(Self { episode, dir: dir.to_path_buf(), scene })
+    }
+}

@@ -1,0 +1,13 @@
+//! The Robot Flow on-disk format, version 1 (`shared/specs/robot-flow-format.md`).
+//!
+//! [`Episode`] mirrors `episode.json` field for field; [`Dataset`] mirrors `dataset.json`.
+//! Loading validates everything a model or the app relies on and names the file and the problem.
+
+mod dataset;
+mod episode;
+
+pub use dataset::{Dataset, DatasetIndex, Split};
+pub use episode::{EePose, Episode, EpisodeError, LoadedEpisode, PromptRecord};
+
+/// The only format version this build reads and writes.
+pub const FORMAT_VERSION: u32 = 1;

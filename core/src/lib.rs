@@ -1,0 +1,24 @@
+//! LILAC core: everything the app and the CLI share, with no GUI dependency.
+//!
+//! Data flows one way: scene → prompt → flow → 3D → trajectory → robot → view.
+//! The paper's boxes are files:
+//! - [`visual_prompt`]: the MLLM's arrow (and its rendering into `x_vp`),
+//! - [`model::cross_modal_adapter`], [`model::semantic_alignment_decoder`]: the flow generation module,
+//! - [`detok`]: the action de-tokenizer (3D lifting, rigid fit, refinement),
+//! - [`hsr`]: Toyota HSR-B kinematics and whole-body IK,
+//! - [`metrics`]: the Robot Flow evaluation protocol.
+
+pub mod camera;
+pub mod flow;
+pub mod format;
+pub mod geometry;
+pub mod rng;
+pub mod scene;
+pub mod visual_prompt;
+
+pub use camera::PinholeCamera;
+pub use format::{Dataset, Episode, EpisodeError, Split};
+pub use visual_prompt::{Arrow, PromptError};
+
+/// Number of flow steps H used throughout the paper.
+pub const DEFAULT_HORIZON: usize = 8;

@@ -1,0 +1,116 @@
+//! RGB-D scenes: colour, optional metric depth and pinhole intrinsics, from episodes or loose files.
+
+use std::path::{Path, PathBuf};
+
+use crate::camera::PinholeCamera;
+
+pub use image::RgbImage;
+
+/// Metric depth aligned with the colour image; `0.0` marks "no reading".
+#[derive(Clone, Debug, PartialEq)]
+pub struct DepthMap {
+    pub width: u32,
+    pub height: u32,
+    /// Row-major depth along the optical axis, metres; 0 = invalid.
+    pub depth_m: Vec<f32>,
+}
+
+impl DepthMap {
+    /// Depth at integer pixel `(x, y)`, `None` outside the image or where there is no reading.
+    pub fn get(&self, x: i64, y: i64) -> Option<f32> {
+        if x < 0 || y < 0 || x >= self.width as i64 || y >= self.height as i64 {
+            return None;
+        }
+        let d = self.depth_m[(y as usize) * self.width as usize + x as usize];
+        (d.is_finite() && d > 0.0).then_some(d)
+    }
+
+    /// Number of pixels with a valid reading.
+    pub fn valid_count(&self) -> usize {
+        self.depth_m.iter().filter(|d| d.is_finite() && **d > 0.0).count()
+    }
+}
+
+/// A colour image with optional depth and its intrinsics.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub name: String,
+    pub rgb: RgbImage,
+    pub depth: Option<DepthMap>,
+    pub camera: PinholeCamera,
+}
+
+/// Everything that can go wrong reading a scene, naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("{path}: cannot read: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: not a readable image: {message}")]
+    Decode { path: PathBuf, message: String },
+    #[error("{path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+    #[error("colour {rgb} is {rgb_w}x{rgb_h} but depth {depth} is {depth_w}x{depth_h}: they must be aligned")]
+    SizeMismatch { rgb: PathBuf, rgb_w: u32, rgb_h: u32, depth: PathBuf, depth_w: u32, depth_h: u32 },
+    #[error("intrinsics: {0}")]
+    Intrinsics(String),
+}
+
+fn read_bytes(path: &Path) -> Result<Vec<u8>, SceneError> {
+    std::fs::read(path).map_err(|source| SceneError::Io { path: path.to_path_buf(), source })
+}
+
+/// Decodes a colour image (PNG, JPEG, PPM/PNM) from bytes; `path` is only used in messages.
+pub fn decode_rgb(bytes: &[u8], path: &Path) -> Result<RgbImage, SceneError> {
+    let img = image::load_from_memory(bytes)
+        .map_err(|e| SceneError::Decode { path: path.to_path_buf(), message: e.to_string() })?;
+    if img.width() == 0 || img.height() == 0 {
+        return Err(SceneError::Invalid { path: path.to_path_buf(), message: "image is empty".into() });
+    }
+    Ok(img.to_rgb8())
+}
+
+/// Reads a colour image file.
+pub fn load_rgb(path: &Path) -> Result<RgbImage, SceneError> {
+    decode_rgb(&read_bytes(path)?, path)
+}
+
+/// Decodes a 16-bit greyscale depth PNG, metres = raw × `scale`, raw 0 = no reading.
+pub fn decode_depth_png(bytes: &[u8], scale: f64, path: &Path) -> Result<DepthMap, SceneError> {
+    let img = image::load_from_memory(bytes)
+        .map_err(|e| SceneError::Decode { path: path.to_path_buf(), message: e.to_string() })?;
+    let luma16 = match img {
+        image::DynamicImage::ImageLuma16(l) => l,
+        other => {
+            return Err(SceneError::Invalid {
+                path: path.to_path_buf(),
+                message: format!(
+                    "depth must be a 16-bit greyscale PNG, got {:?} (8-bit depth cannot hold millimetres)",
+                    other.color()
+                ),
+            })
+        }
+    };
+    let (width, height) = luma16.dimensions();
+    let depth_m = luma16.as_raw().iter().map(|&raw| (raw as f64 * scale) as f32).collect();
+    Ok(DepthMap { width, height, depth_m })
+}
+
+/// Reads a 16-bit depth PNG.
+pub fn load_depth_png(path: &Path, scale: f64) -> Result<DepthMap, SceneError> {
+    decode_depth_png(&read_bytes(path)?, scale, path)
+}
+
+/// Errors unless colour and depth have the same size.
+pub fn check_same_size(rgb: &RgbImage, depth: &DepthMap, rgb_path: &Path, depth_path: &Path) -> Result<(), SceneError> {
+    if rgb.width() != depth.width || rgb.height() != depth.height {
+        return Err(SceneError::SizeMismatch {
+            rgb: rgb_path.to_path_buf(),
+            rgb_w: rgb.width(),
+            rgb_h: rgb.height(),
+            depth: depth_path.to_path_buf(),
+            depth_w: depth.width,
+            depth_h: depth.height,
+        });
+    }
+    Ok(())
+}
