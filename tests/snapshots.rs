@@ -1,1 +1,94 @@
+//! Headless snapshot tests through egui_kittest's wgpu renderer (lavapipe on CI).
+//! Update the PNGs under `tests/snapshots` with `UPDATE_SNAPSHOTS=1 scripts/test.sh`.
 
+use std::sync::Arc;
+
+use egui_kittest::{Harness, SnapshotOptions};
+use lilac_core::geometry::PointCloud;
+use lilac_core::visual_prompt::Arrow;
+use lilac_studio::editor::ArrowEditor;
+use lilac_studio::image_view::{image_view_ui, ImageOverlay, ImageViewState, TrackOverlay};
+use lilac_studio::render::{OrbitCamera, ViewScene};
+
+fn options() -> SnapshotOptions {
+    SnapshotOptions::new()
+        .output_path(concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/snapshots"))
+        .threshold(2.0)
+        .max_failed_pixels(400)
+}
+
+/// A 96×64 test card: a gradient with a dark "object" square.
+fn test_card() -> egui::ColorImage {
+    let (w, h) = (96usize, 64usize);
+    let mut px = Vec::with_capacity(w * h * 3);
+    for y in 0..h {
+        for x in 0..w {
+            let obj = (20..36).contains(&x) && (24..40).contains(&y);
+            let (r, g, b) = if obj { (40, 40, 200) } else { ((x * 2) as u8 + 60, (y * 3) as u8 + 50, 90) };
+            px.extend_from_slice(&[r, g, b]);
+        }
+    }
+    egui::ColorImage::from_rgb([w, h], &px)
+}
+
+#[test]
+fn image_view_with_arrow_and_tracks() {
+    let tracks: Vec<Vec<[f64; 2]>> =
+        (0..8).map(|t| (0..4).map(|n| [22.0 + 4.0 * n as f64 + 6.0 * t as f64, 30.0 - 1.5 * t as f64]).collect()).collect();
+    let mut editor = ArrowEditor::new(Some(Arrow::new([28.0, 32.0], [70.0, 20.0])), None);
+    editor.nudge(lilac_studio::editor::Handle::End, [6.0, 4.0]);
+    let mut state = ImageViewState::default();
+    let mut texture = None;
+    let mut harness = Harness::builder().with_size(egui::vec2(480.0, 320.0)).wgpu().build_ui(|ui| {
+        let tex = texture.get_or_insert_with(|| ui.ctx().load_texture("card", test_card(), egui::TextureOptions::NEAREST)).clone();
+        let overlay = ImageOverlay {
+            target_bbox: Some([20.0, 24.0, 35.0, 39.0]),
+            tracks: vec![TrackOverlay { tracks: &tracks, color: egui::Color32::from_rgb(60, 160, 255), dashed: false }],
+            step: 3,
+        };
+        image_view_ui(ui, &tex, [96, 64], &mut state, &mut editor, &overlay);
+    });
+    harness.run();
+    harness.snapshot_options("image_view_arrow", &options());
+}
+
+/// A tilted, coloured plane of points 1–2 m in front of the camera.
+fn plane_cloud(w: usize, h: usize) -> PointCloud {
+    let mut c = PointCloud::default();
+    for y in 0..h {
+        for x in 0..w {
+            let u = x as f32 / w as f32 - 0.5;
+            let v = y as f32 / h as f32 - 0.5;
+            c.positions_in_camera.push([u * 1.2, v * 0.9, 1.5 + v * 0.6]);
+            c.colors.push([(x * 255 / w) as u8, (y * 255 / h) as u8, 160]);
+        }
+    }
+    c
+}
+
+#[test]
+fn view3d_point_cloud() {
+    let cloud = Arc::new(plane_cloud(160, 120));
+    let camera_model = lilac_core::PinholeCamera::centred(160, 120, 140.0);
+    let mut camera = OrbitCamera::default();
+    let mut harness = Harness::builder().with_size(egui::vec2(400.0, 300.0)).wgpu().build_ui(|ui| {
+        let mut scene = ViewScene { point_cloud: Some((1, cloud.clone())), ..Default::default() };
+        scene.lines.extend(lilac_studio::view3d::frustum_lines(&camera_model, 0.3));
+        scene.lines.extend(lilac_studio::view3d::axes_lines(0.1));
+        lilac_studio::view3d::view3d_ui(ui, &mut camera, scene);
+    });
+    harness.run();
+    harness.snapshot_options("view3d_point_cloud", &options());
+}
+
+#[test]
+fn whole_window_on_bundled_scene() {
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(1280.0, 760.0))
+        .wgpu()
+        .build_eframe(|cc| lilac_studio::StudioApp::new(cc, None));
+    harness.run();
+    assert!(harness.state().errors.is_empty(), "errors: {:?}", harness.state().errors);
+    assert!(harness.state().current.is_some(), "the bundled default scene did not open");
+    harness.snapshot_options("whole_window", &options());
+}

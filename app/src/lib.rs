@@ -1,1 +1,15 @@
+//! LILAC Studio: the egui/eframe app over `lilac_core`.
 
+pub mod app;
+pub mod bench;
+pub mod catalog;
+pub mod cli;
+pub mod editor;
+pub mod flow_worker;
+pub mod image_view;
+pub mod render;
+pub mod scene3d;
+pub mod sessions;
+pub mod view3d;
+
+pub use app::StudioApp;

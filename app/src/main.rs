@@ -1,1 +1,59 @@
-fn main() {}
+//! `lilac-studio`: the LILAC Studio app, native and web entry points.
+
+#![cfg_attr(not(debug_assertions), windows_subsystem = "windows")]
+
+#[cfg(not(target_arch = "wasm32"))]
+fn main() -> anyhow::Result<()> {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
+    let args = lilac_studio::cli::StudioArgs::from_env()?;
+    if let Some(points) = args.bench_view_points {
+        let report = lilac_studio::bench::run_view_bench(points, args.bench_frames)?;
+        println!("{report}");
+        return Ok(());
+    }
+    let options = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_title("LILAC Studio")
+            .with_inner_size([1400.0, 860.0])
+            .with_min_inner_size([800.0, 500.0]),
+        renderer: eframe::Renderer::Wgpu,
+        ..Default::default()
+    };
+    let open_path = args.path.clone();
+    eframe::run_native(
+        "LILAC Studio",
+        options,
+        Box::new(move |cc| Ok(Box::new(lilac_studio::StudioApp::new(cc, open_path)))),
+    )
+    .map_err(|e| anyhow::anyhow!("cannot start the window: {e}"))
+}
+
+#[cfg(target_arch = "wasm32")]
+fn main() {
+    use wasm_bindgen::JsCast as _;
+    eframe::WebLogger::init(log::LevelFilter::Warn).ok();
+    let web_options = eframe::WebOptions::default();
+    wasm_bindgen_futures::spawn_local(async {
+        let Some(document) = web_sys::window().and_then(|w| w.document()) else {
+            log::error!("no document");
+            return;
+        };
+        let Some(canvas) = document
+            .get_element_by_id("lilac_canvas")
+            .and_then(|e| e.dyn_into::<web_sys::HtmlCanvasElement>().ok())
+        else {
+            log::error!("no <canvas id=\"lilac_canvas\">");
+            return;
+        };
+        let result = eframe::WebRunner::new()
+            .start(
+                canvas,
+                web_options,
+                Box::new(|cc| Ok(Box::new(lilac_studio::StudioApp::new(cc, None)))),
+            )
+            .await;
+        if let Err(e) = result {
+            log::error!("failed to start LILAC Studio: {e:?}");
+        }
+    });
+}

@@ -1,9 +1,130 @@
-//! `lilac eval` (work in progress).
+//! `lilac eval`: the paper's Table I metrics (ADE, AUC, P@5/10/20) for a baseline or a checkpoint.
+
+use std::path::{Path, PathBuf};
+
 use clap::Args;
+use lilac_core::baselines::{ArrowBaseline, ZeroBaseline};
+use lilac_core::eval::{self, EvalConfig, EvalReport, PromptMode};
+use lilac_core::flow::FlowPredictor;
+use lilac_core::metrics::FlowMetrics;
+use lilac_core::{Dataset, Split};
 
 #[derive(Args)]
-pub struct EvalArgs {}
+pub struct EvalArgs {
+    /// Robot Flow set (folder holding dataset.json).
+    #[arg(long)]
+    data: PathBuf,
+    /// Split to evaluate: train, val or test.
+    #[arg(long, default_value = "test")]
+    split: Split,
+    /// `baseline:zero`, `baseline:arrow`, or the path of a model checkpoint.
+    #[arg(long)]
+    model: String,
+    /// Arrow given to the model: mllm (the episode's), oracle (from the ground truth) or none.
+    #[arg(long, default_value = "mllm")]
+    prompt: PromptMode,
+    /// Motion threshold δ in pixels: only points that moved more than δ since the previous step count.
+    #[arg(long, default_value_t = 1.0)]
+    delta: f64,
+    /// Print one JSON object instead of the table.
+    #[arg(long)]
+    json: bool,
+}
 
-pub fn run(_a: EvalArgs) -> anyhow::Result<()> {
-    anyhow::bail!("not implemented yet")
+/// Loads a trained flow model from a checkpoint. The flow model lives in `lilac_core::model`;
+/// until it provides a loader this reports that checkpoints cannot be evaluated yet.
+fn load_checkpoint_predictor(path: &Path) -> anyhow::Result<Box<dyn FlowPredictor>> {
+    if !path.exists() {
+        anyhow::bail!("{}: no such checkpoint (use baseline:zero, baseline:arrow or a checkpoint file)", path.display());
+    }
+    let model = lilac_core::model::LilacModel::load(path)?;
+    Ok(Box::new(model))
+}
+
+fn predictor(model: &str) -> anyhow::Result<Box<dyn FlowPredictor>> {
+    match model {
+        "baseline:zero" => Ok(Box::new(ZeroBaseline)),
+        "baseline:arrow" => Ok(Box::new(ArrowBaseline)),
+        other if other.starts_with("baseline:") => {
+            anyhow::bail!("unknown baseline {other:?} (expected baseline:zero or baseline:arrow)")
+        }
+        path => load_checkpoint_predictor(Path::new(path)),
+    }
+}
+
+fn pct(v: f64) -> String {
+    if v.is_finite() { format!("{:.1}", 100.0 * v) } else { "-".into() }
+}
+
+fn num(v: f64, digits: usize) -> String {
+    if v.is_finite() { format!("{v:.digits$}") } else { "-".into() }
+}
+
+fn row(name: &str, m: &FlowMetrics) -> String {
+    format!(
+        "{:<14} {:>8} {:>9} {:>8} {:>7} {:>8} {:>9} {:>9}",
+        name,
+        m.episodes,
+        m.points,
+        num(m.ade_px, 2),
+        num(m.auc, 3),
+        pct(m.p_at_5),
+        pct(m.p_at_10),
+        pct(m.p_at_20)
+    )
+}
+
+/// The report as a table in the layout of the paper's Table I, with per-task rows.
+pub fn format_table(r: &EvalReport, data: &Path) -> String {
+    let mut s = String::new();
+    s.push_str(&format!(
+        "model {} on {} split {} ({} episodes, {} evaluated points), prompt {}, δ = {} px, pixel errors at {} px\n",
+        r.model,
+        data.display(),
+        r.split.as_str(),
+        r.episodes,
+        r.points,
+        r.prompt.as_str(),
+        r.delta_px,
+        r.resolutions.join(", ")
+    ));
+    if r.skipped_without_tracks > 0 {
+        s.push_str(&format!("({} episodes without tracks skipped)\n", r.skipped_without_tracks));
+    }
+    s.push_str(&format!(
+        "{:<14} {:>8} {:>9} {:>8} {:>7} {:>8} {:>9} {:>9}\n",
+        "task", "episodes", "points", "ADE↓", "AUC↑", "P@5↑[%]", "P@10↑[%]", "P@20↑[%]"
+    ));
+    s.push_str(&row("all", &r.overall));
+    s.push('\n');
+    for (tag, m) in &r.per_tag {
+        s.push_str(&row(tag, m));
+        s.push('\n');
+    }
+    s
+}
+
+pub fn run(a: EvalArgs) -> anyhow::Result<()> {
+    if !(a.delta.is_finite() && a.delta >= 0.0) {
+        anyhow::bail!("--delta must be a non-negative number of pixels, got {}", a.delta);
+    }
+    let model = predictor(&a.model)?;
+    let dataset = Dataset::open(&a.data)?;
+    let cfg = EvalConfig { split: a.split, prompt: a.prompt, delta_px: a.delta, ..EvalConfig::default() };
+    let total = dataset.ids(a.split).len() as u64;
+    let bar = crate::progress::bar(total, "eval");
+    let mut on_progress = |done: usize, _total: usize| bar.set_position(done as u64);
+    let report = eval::evaluate(&dataset, model.as_ref(), &cfg, Some(&mut on_progress))?;
+    bar.finish_and_clear();
+    if a.json {
+        let mut v = serde_json::to_value(&report)?;
+        if let Some(obj) = v.as_object_mut() {
+            obj.remove("sums");
+            obj.insert("data".into(), serde_json::Value::String(a.data.display().to_string()));
+        }
+        println!("{}", serde_json::to_string(&v)?);
+    } else {
+        print!("{}", format_table(&report, &a.data));
+    }
+    Ok(())
 }

@@ -1,18 +1,197 @@
-//! `lilac train` (work in progress).
+//! `lilac train`: trains the LILAC flow model; `lilac bench infer`: its inference latency.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
 use clap::Args;
+use lilac_core::camera::PinholeCamera;
+use lilac_core::flow::{FlowPredictor, FlowQuery};
+use lilac_core::model::train::{self, TrainConfig, TrainEvent};
+use lilac_core::model::{LilacConfig, LilacModel};
+use lilac_core::scene::RgbImage;
+use lilac_core::teacher::{default_teacher_dir, MiniLmTeacher};
+use lilac_core::visual_prompt::Arrow;
 
 #[derive(Args)]
-pub struct TrainArgs {}
+pub struct TrainArgs {
+    /// Robot Flow set with tracks (train split for training, val split for validation).
+    #[arg(long)]
+    data: PathBuf,
+    /// Checkpoint to write (safetensors; the best epoch by validation ADE). Resumable state goes to
+    /// `<stem>.train/` beside it; running the same command again continues from the last epoch.
+    #[arg(long)]
+    out: PathBuf,
+    /// Model preset: small (default) or tiny.
+    #[arg(long, default_value = "small")]
+    config: String,
+    /// Epochs in total (a resumed run trains up to this many).
+    #[arg(long, default_value_t = 12)]
+    epochs: usize,
+    /// Ablation: no visual prompt (the vp channels repeat the plain image).
+    #[arg(long)]
+    no_vp: bool,
+    /// Ablation: no semantic alignment loss L_sem.
+    #[arg(long)]
+    no_sem: bool,
+    /// Seed of initialisation, shuffling and augmentation.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Batch size.
+    #[arg(long, default_value_t = 32)]
+    batch_size: usize,
+    /// Peak learning rate (AdamW, warm-up then cosine decay).
+    #[arg(long, default_value_t = 1e-3)]
+    lr: f64,
+    /// Use at most this many training episodes.
+    #[arg(long)]
+    max_train: Option<usize>,
+    /// Validate on at most this many val episodes per epoch.
+    #[arg(long, default_value_t = 300)]
+    val_max: usize,
+    /// Folder with the MiniLM teacher (default: $LILAC_MINILM_DIR or ~/.cache/lilac/minilm).
+    #[arg(long)]
+    teacher: Option<PathBuf>,
+}
 
-pub fn run(_a: TrainArgs) -> anyhow::Result<()> {
-    anyhow::bail!("not implemented yet")
+pub fn run(a: TrainArgs) -> anyhow::Result<()> {
+    let mut model_cfg = LilacConfig::by_name(&a.config)
+        .with_context(|| format!("unknown --config {:?} (expected small or tiny)", a.config))?;
+    model_cfg.use_vp = !a.no_vp;
+    let mut cfg = TrainConfig::new(model_cfg);
+    cfg.epochs = a.epochs;
+    cfg.use_sem = !a.no_sem;
+    cfg.seed = a.seed;
+    cfg.batch_size = a.batch_size;
+    cfg.lr = a.lr;
+    cfg.max_train_episodes = a.max_train;
+    cfg.val_max_episodes = a.val_max;
+    if let Some(parent) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;
+    }
+
+    let teacher_dir = a.teacher.clone().unwrap_or_else(default_teacher_dir);
+    let mut teacher: Option<MiniLmTeacher> = None;
+    let mut embed = |sentences: &[String]| -> Result<Vec<Vec<f32>>, String> {
+        if teacher.is_none() {
+            eprintln!("computing MiniLM embeddings of {} instructions (cached afterwards)", sentences.len());
+            teacher = Some(MiniLmTeacher::load(&teacher_dir).map_err(|e| e.to_string())?);
+        }
+        let t = teacher.as_ref().ok_or("teacher not loaded")?;
+        t.embed_all(sentences).map_err(|e| e.to_string())
+    };
+
+    let bar = crate::progress::bar(1, "train");
+    let started = Instant::now();
+    let mut on_event = |e: TrainEvent<'_>| match e {
+        TrainEvent::Started { train_episodes, val_episodes, steps_per_epoch, start_epoch, epochs } => {
+            bar.println(format!(
+                "training on {train_episodes} episodes (val {val_episodes}), {steps_per_epoch} steps/epoch, epochs {start_epoch}..{epochs}"
+            ));
+            bar.set_length((steps_per_epoch * epochs.saturating_sub(start_epoch)) as u64);
+            bar.set_position(0);
+        }
+        TrainEvent::Step { epoch, losses, samples_per_s, .. } => {
+            bar.inc(1);
+            bar.set_message(format!("ep {epoch} loss {:.3} flow {:.3} {samples_per_s:.0}/s", losses.total, losses.flow));
+        }
+        TrainEvent::Epoch(r) => bar.println(format!(
+            "epoch {:>2}: loss {:.4} (flow {:.4}, sem {:.4}, distill {:.4}) | val ADE argmax {:.3} px, expected {:.3} px | {:.1} samples/s | {:.0} s",
+            r.epoch, r.train.total, r.train.flow, r.train.sem, r.train.distill, r.val_ade_argmax, r.val_ade_expected,
+            r.samples_per_s, r.elapsed_s
+        )),
+    };
+    let report = train::train(&a.data, &a.out, &cfg, &mut embed, &mut on_event)?;
+    bar.finish_and_clear();
+    println!(
+        "done: {} epochs, best val ADE {} px at epoch {} ({:?} decoding), {:.0} s training in total ({:.0} s this run); checkpoint {}",
+        report.epochs_done,
+        report.best_val_ade.map_or("-".into(), |v| format!("{v:.3}")),
+        report.best_epoch.map_or("-".into(), |v| v.to_string()),
+        report.best_decode,
+        report.elapsed_s,
+        started.elapsed().as_secs_f64(),
+        a.out.display()
+    );
+    Ok(())
 }
 
 /// Arguments of `lilac bench infer`.
 #[derive(clap::Args)]
-pub struct BenchInferArgs {}
+pub struct BenchInferArgs {
+    /// Checkpoint to time (default: a freshly initialised `small` model, same cost).
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// Timed queries.
+    #[arg(long, default_value_t = 100)]
+    iters: usize,
+    /// Query points N.
+    #[arg(long, default_value_t = 32)]
+    points: usize,
+    /// Query image side, pixels (resized to the model input).
+    #[arg(long, default_value_t = 128)]
+    size: u32,
+}
 
-/// `lilac bench infer` (work in progress).
-pub fn bench_infer(_a: BenchInferArgs) -> anyhow::Result<()> {
-    anyhow::bail!("not implemented yet")
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
+/// `lilac bench infer`: p50/p95 of one full query (resize, arrow, encode, 8-step decode).
+pub fn bench_infer(a: BenchInferArgs) -> anyhow::Result<()> {
+    let model = match &a.checkpoint {
+        Some(p) => LilacModel::load(p)?,
+        None => LilacModel::fresh(LilacConfig::small())?,
+    };
+    let s = a.size.max(8);
+    let pixels: Vec<u8> =
+        (0..s * s).flat_map(|i| [((i % s) * 255 / s) as u8, ((i / s) * 255 / s) as u8, 90]).collect();
+    let rgb = RgbImage::from_raw(s, s, pixels).context("bench image")?;
+    let cam = PinholeCamera::centred(s, s, s as f64);
+    let c = s as f64 / 2.0;
+    let points: Vec<[f64; 2]> =
+        (0..a.points.max(1)).map(|i| [c + (i % 6) as f64 - 3.0, c + (i / 6) as f64 - 3.0]).collect();
+    let horizon = model.config().decoder.horizon;
+    let query = FlowQuery {
+        rgb: &rgb,
+        camera: &cam,
+        instruction: "move the red block near the blue cup",
+        arrow: Some(Arrow::new([c, c], [c + s as f64 / 4.0, c])),
+        query_points: &points,
+        horizon,
+    };
+    for _ in 0..5 {
+        model.predict(&query)?;
+    }
+    let mut ms = Vec::with_capacity(a.iters);
+    for _ in 0..a.iters.max(1) {
+        let t0 = Instant::now();
+        model.predict(&query)?;
+        ms.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    ms.sort_by(f64::total_cmp);
+    let cfg = model.config();
+    println!(
+        "bench infer: model {} (d {}, {} enc + {} dec layers, {} visual + {} text tokens), N = {}, H = {horizon}, {} iters, input {s}x{s}",
+        cfg.name,
+        cfg.image.d_model,
+        cfg.adapter.layers,
+        cfg.decoder.layers,
+        cfg.image.num_tokens(),
+        cfg.text.max_tokens,
+        points.len(),
+        ms.len()
+    );
+    println!(
+        "  encode + {}-step decode: p50 {:.2} ms, p95 {:.2} ms, mean {:.2} ms (goal <= 10 ms; paper's LILAC 376.6 ms)",
+        horizon - 1,
+        percentile(&ms, 0.5),
+        percentile(&ms, 0.95),
+        ms.iter().sum::<f64>() / ms.len() as f64
+    );
+    Ok(())
 }

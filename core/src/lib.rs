@@ -8,12 +8,23 @@
 //! - [`hsr`]: Toyota HSR-B kinematics and whole-body IK,
 //! - [`metrics`]: the Robot Flow evaluation protocol.
 
+pub mod baselines;
 pub mod camera;
+pub mod detok;
+pub mod eval;
 pub mod flow;
 pub mod format;
 pub mod geometry;
+pub mod hsr;
+pub mod metrics;
+pub mod model;
+pub mod rlds;
 pub mod rng;
 pub mod scene;
+pub mod session;
+pub mod synth;
+#[cfg(feature = "teacher")]
+pub mod teacher;
 pub mod visual_prompt;
 
 pub use camera::PinholeCamera;

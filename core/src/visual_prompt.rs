@@ -89,3 +89,109 @@ pub fn oracle_arrow(tracks: &[Vec<[f64; 2]>]) -> Option<Arrow> {
     };
     Some(Arrow::new(mean(first), mean(last)))
 }
+
+/// The colour of a rendered visual prompt (pure red, as in the paper's figures).
+pub const ARROW_RGB: [u8; 3] = [255, 0, 0];
+
+/// Renders `arrow` onto a copy of `rgb`: a red, anti-aliased shaft with a filled triangular head, the
+/// shaft `max(1, min(W, H) / 64)` px thick and the head scaled with it. This is the paper's `x_vp`.
+/// A non-finite arrow leaves the image unchanged; a zero-length one draws a dot.
+pub fn render_arrow(rgb: &crate::scene::RgbImage, arrow: &Arrow) -> crate::scene::RgbImage {
+    let mut out = rgb.clone();
+    if !arrow.is_finite() || rgb.width() == 0 || rgb.height() == 0 {
+        return out;
+    }
+    let (w, h) = (rgb.width() as f64, rgb.height() as f64);
+    let thickness_px = (w.min(h) / 64.0).max(1.0);
+    let half = thickness_px / 2.0;
+    let [sx, sy] = arrow.start;
+    let [ex, ey] = arrow.end;
+    let len = arrow.length_px();
+    let (dx, dy) = if len > 1e-9 { ((ex - sx) / len, (ey - sy) / len) } else { (1.0, 0.0) };
+    let (px, py) = (-dy, dx);
+    // Head: at most 40 % of the arrow, at least 3 shaft widths.
+    let head_len = (4.0 * thickness_px).max(4.0).min(0.4 * len);
+    let head_half_w = 0.6 * head_len.max(2.0 * thickness_px);
+    let (bx, by) = (ex - head_len * dx, ey - head_len * dy);
+    let tri = [[ex, ey], [bx + head_half_w * px, by + head_half_w * py], [bx - head_half_w * px, by - head_half_w * py]];
+    // Signed distance to the triangle's edges (negative inside), counter-clockwise or not.
+    let orient = {
+        let [a, b, c] = tri;
+        ((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])).signum()
+    };
+    let tri_sd = |x: f64, y: f64| {
+        let mut sd = f64::NEG_INFINITY;
+        for i in 0..3 {
+            let a = tri[i];
+            let b = tri[(i + 1) % 3];
+            let (ux, uy) = (b[0] - a[0], b[1] - a[1]);
+            let l = (ux * ux + uy * uy).sqrt().max(1e-9);
+            // Outward normal distance.
+            let d = -orient * (ux * (y - a[1]) - uy * (x - a[0])) / l;
+            sd = sd.max(d);
+        }
+        sd
+    };
+    // Shaft from the start to the head's base.
+    let shaft_end = if len > head_len { [bx, by] } else { [sx, sy] };
+    let seg_dist = |x: f64, y: f64| {
+        let (vx, vy) = (shaft_end[0] - sx, shaft_end[1] - sy);
+        let l2 = vx * vx + vy * vy;
+        let t = if l2 > 1e-12 { (((x - sx) * vx + (y - sy) * vy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+        let (cx, cy) = (sx + t * vx - x, sy + t * vy - y);
+        (cx * cx + cy * cy).sqrt()
+    };
+    let margin = head_half_w + thickness_px + 2.0;
+    let x0 = (sx.min(ex) - margin).floor().max(0.0) as u32;
+    let y0 = (sy.min(ey) - margin).floor().max(0.0) as u32;
+    let x1 = (sx.max(ex) + margin).ceil().min(w - 1.0).max(0.0) as u32;
+    let y1 = (sy.max(ey) + margin).ceil().min(h - 1.0).max(0.0) as u32;
+    if x0 > x1 || y0 > y1 {
+        return out;
+    }
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            let (fx, fy) = (x as f64, y as f64);
+            let shaft = (half + 0.5 - seg_dist(fx, fy)).clamp(0.0, 1.0);
+            let head = if len > 1e-9 { (0.5 - tri_sd(fx, fy)).clamp(0.0, 1.0) } else { 0.0 };
+            let cover = shaft.max(head);
+            if cover > 0.0 {
+                let p = out.get_pixel_mut(x, y);
+                for c in 0..3 {
+                    let v = p.0[c] as f64 * (1.0 - cover) + ARROW_RGB[c] as f64 * cover;
+                    p.0[c] = v.round().clamp(0.0, 255.0) as u8;
+                }
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod render_tests {
+    use super::*;
+    use crate::scene::RgbImage;
+
+    #[test]
+    fn arrow_is_red_along_the_shaft_and_at_the_head_only() {
+        let img = RgbImage::from_pixel(128, 128, image::Rgb([200, 200, 200]));
+        let out = render_arrow(&img, &Arrow::new([20.0, 64.0], [100.0, 64.0]));
+        assert_eq!(out.get_pixel(40, 64).0, [255, 0, 0]);
+        assert_eq!(out.get_pixel(99, 64).0, [255, 0, 0]);
+        // The head is wider than the shaft.
+        assert!(out.get_pixel(96, 66).0[1] < 100, "head not wider than shaft");
+        assert!(out.get_pixel(40, 68).0 == [200, 200, 200], "shaft too thick");
+        // Far away and behind the start: untouched.
+        assert_eq!(out.get_pixel(10, 10).0, [200, 200, 200]);
+        assert_eq!(out.get_pixel(10, 64).0, [200, 200, 200]);
+        assert_eq!(out.get_pixel(110, 64).0, [200, 200, 200]);
+    }
+
+    #[test]
+    fn non_finite_arrow_leaves_image_unchanged_and_outside_arrows_do_not_panic() {
+        let img = RgbImage::from_pixel(32, 24, image::Rgb([1, 2, 3]));
+        assert_eq!(render_arrow(&img, &Arrow::new([f64::NAN, 0.0], [1.0, 1.0])), img);
+        let _ = render_arrow(&img, &Arrow::new([-500.0, -500.0], [-400.0, -450.0]));
+        let _ = render_arrow(&img, &Arrow::new([5.0, 5.0], [5.0, 5.0]));
+    }
+}

@@ -64,6 +64,10 @@ pub struct Episode {
     pub visual_prompt: Option<PromptRecord>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub visual_prompt_error: Option<String>,
+    /// Extension: the box of the target object the MLLM answered together with its arrow
+    /// (`[x_min, y_min, x_max, y_max]` pixels); present even when it drew no arrow.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mllm_bbox: Option<[f64; 4]>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ee_trajectory: Option<Vec<EePose>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -196,6 +200,11 @@ impl Episode {
                 )));
             }
         }
+        if let Some(b) = self.mllm_bbox {
+            if b.iter().any(|v| !v.is_finite()) || b[0] > b[2] || b[1] > b[3] {
+                return Err(invalid(format!("mllm_bbox {b:?} is not [x_min, y_min, x_max, y_max]")));
+            }
+        }
         if let Some(traj) = &self.ee_trajectory {
             if !self.tracks.is_empty() && traj.len() != self.tracks.len() {
                 return Err(invalid(format!(
@@ -207,7 +216,7 @@ impl Episode {
             for (t, pose) in traj.iter().enumerate() {
                 let q = pose.rotation;
                 let norm = (q.iter().map(|v| v * v).sum::<f64>()).sqrt();
-                if !(norm - 1.0).abs().lt(1e-3) || pose.position.iter().any(|v| !v.is_finite()) {
+                if (norm - 1.0).abs() >= 1e-3 || pose.position.iter().any(|v| !v.is_finite()) {
                     return Err(invalid(format!(
                         "ee_trajectory[{t}] must have a finite position and a unit quaternion (norm {norm:.4})"
                     )));
@@ -236,11 +245,28 @@ pub struct LoadedEpisode {
 }
 
 impl LoadedEpisode {
-    /// Loads `dir/episode.json` and its images.
+    /// Loads `dir/episode.json` and its images from disk.
     pub fn load(dir: &Path) -> Result<Self, EpisodeError> {
         let json = dir.join("episode.json");
-        let episode = Episode::read(&json)?;
-        let rgb = scene::load_rgb(&dir.join(&episode.image))?;
+        let text = std::fs::read_to_string(&json)
+            .map_err(|source| EpisodeError::Io { path: json.clone(), source })?;
+        Self::from_parts(dir, &text, |name| {
+            let path = dir.join(name);
+            std::fs::read(&path).map_err(|source| SceneError::Io { path, source })
+        })
+    }
+
+    /// Loads an episode from its JSON text and a function that reads the files it names (relative to
+    /// the episode folder). Used for bundled assets and the web build, where there is no filesystem.
+    pub fn from_parts(
+        dir: &Path,
+        episode_json: &str,
+        read_file: impl Fn(&str) -> Result<Vec<u8>, SceneError>,
+    ) -> Result<Self, EpisodeError> {
+        let json = dir.join("episode.json");
+        let episode = Episode::from_json_str(episode_json, &json)?;
+        let rgb_path = dir.join(&episode.image);
+        let rgb = scene::decode_rgb(&read_file(&episode.image)?, &rgb_path)?;
         let cam = episode.camera;
         if rgb.width() != cam.width || rgb.height() != cam.height {
             return Err(EpisodeError::Invalid {
@@ -258,8 +284,9 @@ impl LoadedEpisode {
         let depth = match &episode.depth {
             Some(name) => {
                 let scale = episode.depth_scale.unwrap_or(0.001);
-                let d: DepthMap = scene::load_depth_png(&dir.join(name), scale)?;
-                scene::check_same_size(&rgb, &d, &dir.join(&episode.image), &dir.join(name))?;
+                let depth_path = dir.join(name);
+                let d: DepthMap = scene::decode_depth_png(&read_file(name)?, scale, &depth_path)?;
+                scene::check_same_size(&rgb, &d, &rgb_path, &depth_path)?;
                 Some(d)
             }
             None => None,

@@ -4,7 +4,18 @@ use std::path::{Path, PathBuf};
 
 use crate::camera::PinholeCamera;
 
+mod depth_encoding;
+mod intrinsics;
+mod loose;
+
+pub use depth_encoding::{
+    decode_nyu_disparity, decode_png16_depth, decode_png16_raw, decode_sun_depth, nyu_disparity_to_m,
+    parse_pgm_header, sun_raw_to_mm, DepthEncoding, PgmHeader, DEFAULT_DEPTH_SCALE, NYU_INVALID_DISPARITY,
+    NYU_MAX_DEPTH_M, TUM_DEPTH_SCALE,
+};
 pub use image::RgbImage;
+pub use intrinsics::Intrinsics;
+pub use loose::{decode_loose, default_camera, load_loose, DEFAULT_HFOV_DEG};
 
 /// Metric depth aligned with the colour image; `0.0` marks "no reading".
 #[derive(Clone, Debug, PartialEq)]
@@ -29,6 +40,38 @@ impl DepthMap {
     pub fn valid_count(&self) -> usize {
         self.depth_m.iter().filter(|d| d.is_finite() && **d > 0.0).count()
     }
+
+    /// Count, min, median and max of the valid readings; `None` when there are none.
+    pub fn stats(&self) -> Option<DepthStats> {
+        let mut valid: Vec<f32> = self.depth_m.iter().copied().filter(|d| d.is_finite() && *d > 0.0).collect();
+        if valid.is_empty() {
+            return None;
+        }
+        valid.sort_unstable_by(f32::total_cmp);
+        let n = valid.len();
+        let median_m = if n % 2 == 1 {
+            valid[n / 2] as f64
+        } else {
+            (valid[n / 2 - 1] as f64 + valid[n / 2] as f64) / 2.0
+        };
+        Some(DepthStats {
+            valid_count: n,
+            pixel_count: self.depth_m.len(),
+            min_m: valid[0] as f64,
+            median_m,
+            max_m: valid[n - 1] as f64,
+        })
+    }
+}
+
+/// Summary of a depth map's valid readings (the median of an even count is the mean of the middle two).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DepthStats {
+    pub valid_count: usize,
+    pub pixel_count: usize,
+    pub min_m: f64,
+    pub median_m: f64,
+    pub max_m: f64,
 }
 
 /// A colour image with optional depth and its intrinsics.
@@ -53,18 +96,33 @@ pub enum SceneError {
     SizeMismatch { rgb: PathBuf, rgb_w: u32, rgb_h: u32, depth: PathBuf, depth_w: u32, depth_h: u32 },
     #[error("intrinsics: {0}")]
     Intrinsics(String),
+    /// A bad option that names no file (e.g. a non-positive depth scale or an unknown depth format).
+    #[error("{message}")]
+    BadArgument { message: String },
 }
 
-fn read_bytes(path: &Path) -> Result<Vec<u8>, SceneError> {
+pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>, SceneError> {
     std::fs::read(path).map_err(|source| SceneError::Io { path: path.to_path_buf(), source })
 }
 
 /// Decodes a colour image (PNG, JPEG, PPM/PNM) from bytes; `path` is only used in messages.
+/// A 16-bit greyscale image is refused: it is almost certainly a depth map given as colour.
 pub fn decode_rgb(bytes: &[u8], path: &Path) -> Result<RgbImage, SceneError> {
+    if bytes.is_empty() {
+        return Err(SceneError::Invalid { path: path.to_path_buf(), message: "file is empty, expected a colour image".into() });
+    }
     let img = image::load_from_memory(bytes)
         .map_err(|e| SceneError::Decode { path: path.to_path_buf(), message: e.to_string() })?;
     if img.width() == 0 || img.height() == 0 {
-        return Err(SceneError::Invalid { path: path.to_path_buf(), message: "image is empty".into() });
+        return Err(SceneError::Invalid { path: path.to_path_buf(), message: "image is empty (0 pixels)".into() });
+    }
+    if matches!(img, image::DynamicImage::ImageLuma16(_) | image::DynamicImage::ImageLumaA16(_)) {
+        return Err(SceneError::Invalid {
+            path: path.to_path_buf(),
+            message: "this is a 16-bit greyscale image, which looks like a depth map, not a colour image \
+                      (were colour and depth swapped?)"
+                .into(),
+        });
     }
     Ok(img.to_rgb8())
 }
@@ -74,25 +132,10 @@ pub fn load_rgb(path: &Path) -> Result<RgbImage, SceneError> {
     decode_rgb(&read_bytes(path)?, path)
 }
 
-/// Decodes a 16-bit greyscale depth PNG, metres = raw × `scale`, raw 0 = no reading.
+/// Decodes a 16-bit greyscale depth PNG, metres = raw × `scale`, raw 0 = no reading
+/// (same as [`DepthEncoding::Png16`]).
 pub fn decode_depth_png(bytes: &[u8], scale: f64, path: &Path) -> Result<DepthMap, SceneError> {
-    let img = image::load_from_memory(bytes)
-        .map_err(|e| SceneError::Decode { path: path.to_path_buf(), message: e.to_string() })?;
-    let luma16 = match img {
-        image::DynamicImage::ImageLuma16(l) => l,
-        other => {
-            return Err(SceneError::Invalid {
-                path: path.to_path_buf(),
-                message: format!(
-                    "depth must be a 16-bit greyscale PNG, got {:?} (8-bit depth cannot hold millimetres)",
-                    other.color()
-                ),
-            })
-        }
-    };
-    let (width, height) = luma16.dimensions();
-    let depth_m = luma16.as_raw().iter().map(|&raw| (raw as f64 * scale) as f32).collect();
-    Ok(DepthMap { width, height, depth_m })
+    decode_png16_depth(bytes, scale, path)
 }
 
 /// Reads a 16-bit depth PNG.

@@ -1,0 +1,561 @@
+//! The LILAC Studio app: state, panels and the one-way data flow
+//! scene → prompt → flow → 3D → trajectory → robot → view. The UI stays thin over `lilac_core`.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use egui::Color32;
+use lilac_core::format::LoadedEpisode;
+use lilac_core::geometry::{unproject, PointCloud};
+use lilac_core::visual_prompt::PromptError;
+use serde::{Deserialize, Serialize};
+
+use crate::catalog::Catalog;
+use crate::editor::ArrowEditor;
+use crate::sessions::{session_kind, Change, SessionStore};
+use crate::image_view::{image_view_ui, ImageOverlay, ImageViewState, TrackOverlay};
+
+/// State persisted between runs (eframe storage: a file natively, local storage on the web).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PersistedState {
+    /// Last opened set or episode folder (`None` = bundled scenes).
+    pub last_path: Option<PathBuf>,
+    pub image_view: ImageViewState,
+    pub camera: crate::render::OrbitCamera,
+    pub show_ground_truth: bool,
+    pub show_point_cloud: bool,
+    /// Steps per second while playing.
+    pub play_rate_hz: f32,
+}
+
+impl Default for PersistedState {
+    fn default() -> Self {
+        Self {
+            last_path: None,
+            image_view: ImageViewState::default(),
+            camera: crate::render::OrbitCamera::default(),
+            show_ground_truth: true,
+            show_point_cloud: true,
+            play_rate_hz: 3.0,
+        }
+    }
+}
+
+/// The episode on screen with everything derived from it.
+pub struct CurrentEpisode {
+    pub index: usize,
+    pub loaded: LoadedEpisode,
+    pub cloud: Arc<PointCloud>,
+    /// Changes whenever `cloud` does, so the GPU buffer is uploaded once per cloud.
+    pub cloud_id: u64,
+    pub texture: Option<egui::TextureHandle>,
+    pub editor: ArrowEditor,
+    pub instruction: String,
+    pub notes: String,
+    pub label: Option<PromptError>,
+}
+
+/// Step slider and playback.
+#[derive(Clone, Debug, Default)]
+pub struct Playback {
+    pub step: usize,
+    pub playing: bool,
+    pub accumulated_s: f64,
+}
+
+/// The app.
+pub struct StudioApp {
+    pub state: PersistedState,
+    pub catalog: Option<Catalog>,
+    pub current: Option<CurrentEpisode>,
+    pub playback: Playback,
+    /// Errors shown in the banner until dismissed (the UI never panics on bad data).
+    pub errors: Vec<String>,
+    pub open_dialog: Option<String>,
+    pub sessions: SessionStore,
+    next_cloud_id: u64,
+    status: String,
+    save_as_dialog: Option<String>,
+}
+
+impl StudioApp {
+    /// Creates the app; opens `path` if given, else the last path, else the bundled default scenes.
+    pub fn new(cc: &eframe::CreationContext<'_>, path: Option<PathBuf>) -> Self {
+        let state: PersistedState = cc
+            .storage
+            .and_then(|s| eframe::get_value(s, eframe::APP_KEY))
+            .unwrap_or_default();
+        if let Some(rs) = cc.wgpu_render_state.as_ref() {
+            crate::render::install(rs);
+        }
+        #[cfg(not(target_arch = "wasm32"))]
+        let sessions = SessionStore::open_default();
+        #[cfg(target_arch = "wasm32")]
+        let sessions = SessionStore::from_web_storage(
+            cc.storage.and_then(|s| s.get_string(crate::sessions::WEB_STORAGE_KEY)),
+        );
+        let mut app = Self::with_state(state, sessions);
+        match path {
+            Some(p) => app.open_path(p),
+            None => app.open_bundled(),
+        }
+        app
+    }
+
+    /// An app with no window integration (tests); call `open_*` next.
+    pub fn with_state(state: PersistedState, sessions: SessionStore) -> Self {
+        Self {
+            sessions,
+            save_as_dialog: None,
+            state,
+            catalog: None,
+            current: None,
+            playback: Playback::default(),
+            errors: Vec::new(),
+            open_dialog: None,
+            next_cloud_id: 1,
+            status: String::new(),
+        }
+    }
+
+    /// Opens the bundled default scenes.
+    pub fn open_bundled(&mut self) {
+        match Catalog::bundled() {
+            Ok(c) => {
+                self.state.last_path = None;
+                self.set_catalog(c);
+            }
+            Err(e) => self.errors.push(format!("{e:#}")),
+        }
+    }
+
+    /// Opens a set or an episode folder; errors go to the banner.
+    pub fn open_path(&mut self, path: PathBuf) {
+        match Catalog::open(&path) {
+            Ok(c) => {
+                self.state.last_path = Some(path);
+                self.set_catalog(c);
+            }
+            Err(e) => self.errors.push(format!("cannot open {}: {e:#}", path.display())),
+        }
+    }
+
+    fn set_catalog(&mut self, catalog: Catalog) {
+        self.current = None;
+        let empty = catalog.entries.is_empty();
+        self.catalog = Some(catalog);
+        if empty {
+            self.errors.push("this set has no episodes".into());
+        } else {
+            self.select(0);
+        }
+    }
+
+    /// Loads entry `i` of the catalog.
+    pub fn select(&mut self, i: usize) {
+        let Some(catalog) = &self.catalog else { return };
+        match catalog.load(i) {
+            Ok(loaded) => {
+                let cloud = match &loaded.scene.depth {
+                    Some(d) => unproject(d, &loaded.scene.rgb, &loaded.scene.camera),
+                    None => PointCloud::default(),
+                };
+                let mllm = loaded.episode.mllm_arrow();
+                let key = catalog.key();
+                let saved = self.sessions.session().episode(&key, &loaded.episode.id);
+                let (edited, instruction, notes, label) = match saved {
+                    Some(s) => (s.edited_arrow, s.edited_instruction.clone(), s.notes.clone(), s.error_label),
+                    None => (mllm, loaded.episode.instruction.clone(), String::new(), loaded.episode.prompt_error()),
+                };
+                self.next_cloud_id += 1;
+                self.current = Some(CurrentEpisode {
+                    index: i,
+                    cloud: Arc::new(cloud),
+                    cloud_id: self.next_cloud_id,
+                    texture: None,
+                    editor: ArrowEditor::restored(mllm, edited),
+                    instruction,
+                    notes,
+                    label,
+                    loaded,
+                });
+                self.playback = Playback::default();
+                self.state.camera = crate::render::OrbitCamera::default();
+            }
+            Err(e) => {
+                let id = catalog.entries.get(i).map_or("?", |e| e.id.as_str()).to_string();
+                self.errors.push(format!("cannot load episode {id}: {e:#}"));
+            }
+        }
+    }
+
+    /// Horizon of the current episode (at least 1).
+    pub fn horizon(&self) -> usize {
+        self.current.as_ref().map_or(lilac_core::DEFAULT_HORIZON, |c| {
+            let h = c.loaded.episode.horizon();
+            if h == 0 {
+                lilac_core::DEFAULT_HORIZON
+            } else {
+                h
+            }
+        })
+    }
+
+    fn menu_ui(&mut self, ui: &mut egui::Ui) {
+        egui::MenuBar::new().ui(ui, |ui| {
+            ui.menu_button("File", |ui| {
+                if ui.button("Open…").clicked() {
+                    self.open_dialog = Some(
+                        self.state.last_path.as_ref().map(|p| p.display().to_string()).unwrap_or_default(),
+                    );
+                    ui.close();
+                }
+                #[cfg(not(target_arch = "wasm32"))]
+                if ui.button("Save session as…").clicked() {
+                    self.save_as_dialog = Some(self.sessions.location());
+                    ui.close();
+                }
+                if ui.button("Open bundled default scenes").clicked() {
+                    self.open_bundled();
+                    ui.close();
+                }
+                #[cfg(not(target_arch = "wasm32"))]
+                if ui.button("Quit").clicked() {
+                    ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+                }
+            });
+            ui.menu_button("View", |ui| {
+                ui.checkbox(&mut self.state.show_ground_truth, "Ground-truth tracks");
+                ui.checkbox(&mut self.state.show_point_cloud, "Point cloud");
+                if ui.button("Reset image zoom").clicked() {
+                    self.state.image_view.zoom = 1.0;
+                    self.state.image_view.pan = [0.0, 0.0];
+                }
+                if ui.button("Reset 3D camera").clicked() {
+                    self.state.camera = crate::render::OrbitCamera::default();
+                }
+            });
+            ui.separator();
+            if let Some(c) = &self.catalog {
+                ui.label(egui::RichText::new(c.label()).weak());
+            }
+        });
+    }
+
+    fn open_dialog_ui(&mut self, ctx: &egui::Context) {
+        let Some(text) = &mut self.open_dialog else { return };
+        let mut open = true;
+        let mut chosen = None;
+        egui::Window::new("Open a set or an episode")
+            .collapsible(false)
+            .open(&mut open)
+            .show(ctx, |ui| {
+                ui.label("Folder with dataset.json (a set) or episode.json (one episode):");
+                let r = ui.add(egui::TextEdit::singleline(text).desired_width(420.0).hint_text("/path/to/set"));
+                let enter = r.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+                if ui.button("Open").clicked() || enter {
+                    chosen = Some(PathBuf::from(text.trim()));
+                }
+            });
+        if let Some(p) = chosen {
+            self.open_dialog = None;
+            self.open_path(p);
+        } else if !open {
+            self.open_dialog = None;
+        }
+    }
+
+    fn save_as_dialog_ui(&mut self, ctx: &egui::Context) {
+        let Some(text) = &mut self.save_as_dialog else { return };
+        let mut open = true;
+        let mut chosen = None;
+        egui::Window::new("Save session as").collapsible(false).open(&mut open).show(ctx, |ui| {
+            ui.label("Session file (JSON); an unreadable file there is never overwritten:");
+            ui.add(egui::TextEdit::singleline(text).desired_width(420.0));
+            if ui.button("Save").clicked() {
+                chosen = Some(PathBuf::from(text.trim()));
+            }
+        });
+        if let Some(_p) = chosen {
+            self.save_as_dialog = None;
+            #[cfg(not(target_arch = "wasm32"))]
+            self.sessions.save_as(&_p);
+        } else if !open {
+            self.save_as_dialog = None;
+        }
+    }
+
+    fn errors_ui(&mut self, ui: &mut egui::Ui) {
+        let mut dismiss = None;
+        for (i, e) in self.errors.iter().enumerate() {
+            ui.horizontal(|ui| {
+                ui.colored_label(Color32::from_rgb(255, 110, 110), format!("Error: {e}"));
+                if ui.small_button("Dismiss").clicked() {
+                    dismiss = Some(i);
+                }
+            });
+        }
+        if let Some(i) = dismiss {
+            self.errors.remove(i);
+        }
+    }
+
+    fn episode_list_ui(&mut self, ui: &mut egui::Ui) {
+        let Some(catalog) = &self.catalog else {
+            ui.label("Nothing open. File → Open…");
+            return;
+        };
+        let current = self.current.as_ref().map(|c| c.index);
+        let mut chosen = None;
+        ui.horizontal(|ui| {
+            if ui.button("< Prev").clicked() {
+                chosen = current.map(|i| i.saturating_sub(1));
+            }
+            if ui.button("Next >").clicked() {
+                chosen = current.map(|i| (i + 1).min(catalog.entries.len().saturating_sub(1)));
+            }
+        });
+        ui.label(format!("{} episodes", catalog.entries.len()));
+        egui::ScrollArea::vertical().show_rows(ui, 18.0, catalog.entries.len(), |ui, range| {
+            for i in range {
+                let e = &catalog.entries[i];
+                let text = if e.split.is_empty() { e.id.clone() } else { format!("{}  ({})", e.id, e.split) };
+                if ui.selectable_label(current == Some(i), text).clicked() {
+                    chosen = Some(i);
+                }
+            }
+        });
+        if let Some(i) = chosen {
+            if Some(i) != current {
+                self.select(i);
+            }
+        }
+    }
+
+    /// Records changes in the session and autosaves.
+    pub fn record(&mut self, changes: Vec<Change>) {
+        if changes.is_empty() {
+            return;
+        }
+        let (Some(cur), Some(catalog)) = (&self.current, &self.catalog) else { return };
+        let key = catalog.key();
+        let entry = self.sessions.session_mut().episode_or_insert(
+            &key,
+            &cur.loaded.episode.id,
+            cur.editor.mllm,
+            &cur.loaded.episode.instruction,
+        );
+        for c in changes {
+            match c {
+                Change::Arrow(e) => entry.edit_arrow(session_kind(e.kind), e.after),
+                Change::Undo(e) => entry.edit_arrow(session_kind(e.kind), e.before),
+                Change::Instruction(t) => entry.edit_instruction(&t),
+                Change::Notes(t) => entry.set_notes(&t),
+                Change::Label(l) => entry.set_error_label(l),
+            }
+        }
+        self.sessions.save();
+    }
+
+    fn inspector_ui(&mut self, ui: &mut egui::Ui) -> Vec<Change> {
+        let mut changes = Vec::new();
+        let Some(cur) = &mut self.current else { return changes };
+        let ep = &cur.loaded.episode;
+        ui.heading(&ep.id);
+        ui.label(format!(
+            "{}×{} px · {} · {} tracked points",
+            ep.camera.width,
+            ep.camera.height,
+            if cur.loaded.scene.depth.is_some() { "depth" } else { "no depth" },
+            ep.num_points()
+        ));
+        ui.separator();
+        ui.label("Instruction");
+        let r = ui.add(egui::TextEdit::multiline(&mut cur.instruction).desired_rows(2).desired_width(f32::INFINITY));
+        if r.lost_focus() {
+            changes.push(Change::Instruction(cur.instruction.clone()));
+        }
+        ui.separator();
+        ui.label("Visual prompt (arrow)");
+        let ed = &mut cur.editor;
+        match &ed.edited {
+            Some(a) => ui.monospace(format!(
+                "start ({:.1}, {:.1})  end ({:.1}, {:.1})  {:.1} px",
+                a.start[0], a.start[1], a.end[0], a.end[1], a.length_px()
+            )),
+            None => ui.label("none"),
+        };
+        ui.label(match (&ed.mllm, ed.is_modified()) {
+            (None, _) => "The MLLM drew no arrow.",
+            (Some(_), false) => "As drawn by the MLLM.",
+            (Some(_), true) => "Edited (MLLM arrow shown in orange).",
+        });
+        ui.horizontal_wrapped(|ui| {
+            if ui.add_enabled(ed.is_modified(), egui::Button::new("Reset to MLLM")).clicked() {
+                changes.extend(ed.reset().map(Change::Arrow));
+            }
+            if ui.add_enabled(ed.can_undo(), egui::Button::new("Undo")).clicked() {
+                changes.extend(ed.undo().map(Change::Undo));
+            }
+            if ui.add_enabled(ed.can_redo(), egui::Button::new("Redo")).clicked() {
+                changes.extend(ed.redo().map(Change::Arrow));
+            }
+            ui.toggle_value(&mut self.state.image_view.draw_mode, "Draw new");
+            if ui.add_enabled(ed.edited.is_some(), egui::Button::new("Remove")).clicked() {
+                changes.extend(ed.delete().map(Change::Arrow));
+            }
+        });
+        ui.small("Drag the handles; arrow keys nudge the selected handle (Shift: 10 px, Tab: switch); Ctrl+Z / Ctrl+Shift+Z.");
+        ui.separator();
+        ui.label("Prompt error label");
+        let label_before = cur.label;
+        egui::ComboBox::from_id_salt("error_label")
+            .selected_text(cur.label.map_or("unlabelled", |l| l.as_str()))
+            .show_ui(ui, |ui| {
+                ui.selectable_value(&mut cur.label, None, "unlabelled");
+                for l in PromptError::ALL {
+                    ui.selectable_value(&mut cur.label, Some(l), l.as_str());
+                }
+            });
+        if cur.label != label_before {
+            changes.push(Change::Label(cur.label));
+        }
+        if let Some(truth) = ep.visual_prompt_error.as_deref() {
+            ui.small(format!("Recorded in the episode: {truth}"));
+        }
+        ui.label("Notes");
+        if ui.add(egui::TextEdit::multiline(&mut cur.notes).desired_rows(3).desired_width(f32::INFINITY)).changed() {
+            changes.push(Change::Notes(cur.notes.clone()));
+        }
+        ui.separator();
+        ui.small(format!("Session: {} ({} saves)", self.sessions.location(), self.sessions.saves));
+        if let Some(e) = &self.sessions.last_error {
+            ui.colored_label(Color32::from_rgb(255, 110, 110), e);
+        }
+        if !self.status.is_empty() {
+            ui.small(&self.status);
+        }
+        changes
+    }
+
+    fn step_bar_ui(&mut self, ui: &mut egui::Ui) {
+        let h = self.horizon();
+        ui.horizontal(|ui| {
+            let label = if self.playback.playing { "Pause" } else { "Play" };
+            if ui.button(label).clicked() {
+                self.playback.playing = !self.playback.playing;
+            }
+            let mut step = self.playback.step.min(h - 1);
+            ui.add(egui::Slider::new(&mut step, 0..=h - 1).text("step"));
+            if step != self.playback.step {
+                self.playback.step = step;
+                self.playback.playing = false;
+            }
+            ui.add(egui::Slider::new(&mut self.state.play_rate_hz, 0.5..=12.0).text("steps/s"));
+        });
+        if self.playback.playing {
+            let dt = ui.input(|i| i.stable_dt as f64);
+            self.playback.accumulated_s += dt;
+            let period = 1.0 / self.state.play_rate_hz.max(0.1) as f64;
+            while self.playback.accumulated_s >= period {
+                self.playback.accumulated_s -= period;
+                self.playback.step = (self.playback.step + 1) % h;
+            }
+            ui.ctx().request_repaint();
+        }
+    }
+
+    fn shortcuts(&mut self, ctx: &egui::Context) -> Vec<Change> {
+        let mut changes = Vec::new();
+        let Some(cur) = &mut self.current else { return changes };
+        let typing = ctx.egui_wants_keyboard_input();
+        if typing {
+            return changes;
+        }
+        let (undo, redo) = ctx.input_mut(|i| {
+            let redo = i.consume_shortcut(&egui::KeyboardShortcut::new(
+                egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
+                egui::Key::Z,
+            )) || i.consume_shortcut(&egui::KeyboardShortcut::new(egui::Modifiers::COMMAND, egui::Key::Y));
+            let undo = i.consume_shortcut(&egui::KeyboardShortcut::new(egui::Modifiers::COMMAND, egui::Key::Z));
+            (undo, redo)
+        });
+        if undo {
+            changes.extend(cur.editor.undo().map(Change::Undo));
+        }
+        if redo {
+            changes.extend(cur.editor.redo().map(Change::Arrow));
+        }
+        changes
+    }
+
+    fn central_ui(&mut self, ui: &mut egui::Ui) -> Vec<Change> {
+        let mut changes = Vec::new();
+        let Some(cur) = &mut self.current else {
+            ui.centered_and_justified(|ui| ui.label("Open a set or an episode: File → Open…"));
+            return changes;
+        };
+        let rgb = &cur.loaded.scene.rgb;
+        let size = [rgb.width(), rgb.height()];
+        let texture = cur.texture.get_or_insert_with(|| {
+            let img = egui::ColorImage::from_rgb([size[0] as usize, size[1] as usize], rgb.as_raw());
+            ui.ctx().load_texture(format!("episode-{}", cur.loaded.episode.id), img, egui::TextureOptions::NEAREST)
+        });
+        let texture = texture.clone();
+        let gt = cur.loaded.episode.tracks.clone();
+        let mut tracks = Vec::new();
+        if self.state.show_ground_truth && !gt.is_empty() {
+            tracks.push(TrackOverlay { tracks: &gt, color: Color32::from_rgb(60, 160, 255), dashed: true });
+        }
+        let overlay = ImageOverlay {
+            target_bbox: cur.loaded.episode.target_bbox,
+            tracks,
+            step: self.playback.step,
+        };
+        let avail = ui.available_size();
+        let wide = avail.x >= avail.y * 0.9;
+        let layout = if wide { egui::Layout::left_to_right(egui::Align::Min) } else { egui::Layout::top_down(egui::Align::Min) };
+        let half = if wide { egui::vec2(avail.x / 2.0 - 4.0, avail.y) } else { egui::vec2(avail.x, avail.y / 2.0 - 4.0) };
+        ui.with_layout(layout, |ui| {
+            ui.allocate_ui(half, |ui| {
+                let out = image_view_ui(ui, &texture, size, &mut self.state.image_view, &mut cur.editor, &overlay);
+                changes.extend(out.edit.map(Change::Arrow));
+                if let Some(px) = out.hover_px {
+                    self.status = format!("pixel ({:.1}, {:.1})", px[0], px[1]);
+                }
+            });
+            ui.allocate_ui(half, |ui| {
+                let scene = crate::scene3d::build_view_scene(cur, self.playback.step, &self.state);
+                crate::view3d::view3d_ui(ui, &mut self.state.camera, scene);
+            });
+        });
+        changes
+    }
+}
+
+impl eframe::App for StudioApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let ctx = ui.ctx().clone();
+        let mut changes = self.shortcuts(&ctx);
+        egui::Panel::top("menu").show(ui, |ui| self.menu_ui(ui));
+        if !self.errors.is_empty() {
+            egui::Panel::top("errors").show(ui, |ui| self.errors_ui(ui));
+        }
+        egui::Panel::bottom("steps").show(ui, |ui| self.step_bar_ui(ui));
+        egui::Panel::left("episodes").default_size(210.0).show(ui, |ui| self.episode_list_ui(ui));
+        egui::Panel::right("inspector").default_size(300.0).show(ui, |ui| {
+            changes.extend(egui::ScrollArea::vertical().show(ui, |ui| self.inspector_ui(ui)).inner);
+        });
+        changes.extend(egui::CentralPanel::default().show(ui, |ui| self.central_ui(ui)).inner);
+        self.record(changes);
+        self.open_dialog_ui(&ctx);
+        self.save_as_dialog_ui(&ctx);
+    }
+
+    fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        eframe::set_value(storage, eframe::APP_KEY, &self.state);
+        #[cfg(target_arch = "wasm32")]
+        storage.set_string(crate::sessions::WEB_STORAGE_KEY, self.sessions.to_json_string());
+    }
+}

@@ -1,0 +1,133 @@
+//! Where episodes come from: the bundled default set, a set folder or a single episode folder.
+
+use std::path::{Path, PathBuf};
+
+use lilac_core::format::{Dataset, DatasetIndex, LoadedEpisode};
+use lilac_core::scene::SceneError;
+
+mod bundled {
+    include!(concat!(env!("OUT_DIR"), "/default_assets.rs"));
+}
+
+/// The bundled default flow checkpoint, if this build has one.
+pub fn bundled_flow_model() -> Option<&'static [u8]> {
+    bundled::DEFAULT_FLOW_MODEL
+}
+
+/// Where the episodes of a [`Catalog`] are read from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CatalogSource {
+    /// `assets/default-set`, embedded in the binary.
+    Bundled,
+    /// A Robot Flow set on disk (folder with `dataset.json`).
+    Set(PathBuf),
+    /// A single episode folder (with `episode.json`).
+    Episode(PathBuf),
+}
+
+/// One entry of the list to step through.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CatalogEntry {
+    pub id: String,
+    /// Split name (`train`, `val`, `test`) or empty.
+    pub split: String,
+}
+
+/// A list of episodes that can be loaded one at a time.
+#[derive(Clone, Debug)]
+pub struct Catalog {
+    pub source: CatalogSource,
+    pub entries: Vec<CatalogEntry>,
+}
+
+fn entries_of(index: &DatasetIndex) -> Vec<CatalogEntry> {
+    let mut out = Vec::new();
+    let mut push = |split: &str, ids: &Vec<String>| {
+        out.extend(ids.iter().map(|id| CatalogEntry { id: id.clone(), split: split.to_string() }));
+    };
+    for s in ["train", "val", "test"] {
+        if let Some(ids) = index.splits.get(s) {
+            push(s, ids);
+        }
+    }
+    for (s, ids) in &index.splits {
+        if !["train", "val", "test"].contains(&s.as_str()) {
+            push(s, ids);
+        }
+    }
+    out
+}
+
+fn bundled_file(rel: &str) -> Option<&'static [u8]> {
+    bundled::DEFAULT_SET.iter().find(|(p, _)| *p == rel).map(|(_, b)| *b)
+}
+
+impl Catalog {
+    /// The bundled default scenes.
+    pub fn bundled() -> anyhow::Result<Self> {
+        let bytes = bundled_file("dataset.json")
+            .ok_or_else(|| anyhow::anyhow!("this build has no bundled scenes (assets/default-set is missing)"))?;
+        let index: DatasetIndex = serde_json::from_slice(bytes)
+            .map_err(|e| anyhow::anyhow!("bundled assets/default-set/dataset.json: {e}"))?;
+        Ok(Self { source: CatalogSource::Bundled, entries: entries_of(&index) })
+    }
+
+    /// Opens a set folder (with `dataset.json`) or a single episode folder (with `episode.json`).
+    pub fn open(path: &Path) -> anyhow::Result<Self> {
+        if path.join("dataset.json").is_file() {
+            let ds = Dataset::open(path)?;
+            Ok(Self { source: CatalogSource::Set(path.to_path_buf()), entries: entries_of(&ds.index) })
+        } else if path.join("episode.json").is_file() {
+            let ep = lilac_core::format::Episode::read(&path.join("episode.json"))?;
+            Ok(Self {
+                source: CatalogSource::Episode(path.to_path_buf()),
+                entries: vec![CatalogEntry { id: ep.id, split: String::new() }],
+            })
+        } else if path.is_dir() {
+            anyhow::bail!("{}: neither a Robot Flow set (dataset.json) nor an episode (episode.json)", path.display())
+        } else {
+            anyhow::bail!("{}: no such folder", path.display())
+        }
+    }
+
+    /// A short description for the title bar.
+    pub fn label(&self) -> String {
+        match &self.source {
+            CatalogSource::Bundled => "bundled default scenes".into(),
+            CatalogSource::Set(p) | CatalogSource::Episode(p) => p.display().to_string(),
+        }
+    }
+
+    /// Stable key of the source, used to file sessions.
+    pub fn key(&self) -> String {
+        match &self.source {
+            CatalogSource::Bundled => "bundled:default-set".into(),
+            CatalogSource::Set(p) | CatalogSource::Episode(p) => {
+                p.canonicalize().unwrap_or_else(|_| p.clone()).display().to_string()
+            }
+        }
+    }
+
+    /// Loads entry `i` with its images.
+    pub fn load(&self, i: usize) -> anyhow::Result<LoadedEpisode> {
+        let entry = self.entries.get(i).ok_or_else(|| anyhow::anyhow!("no episode {i} in this list"))?;
+        Ok(match &self.source {
+            CatalogSource::Bundled => {
+                let dir = PathBuf::from("assets/default-set/episodes").join(&entry.id);
+                let prefix = format!("episodes/{}/", entry.id);
+                let json = bundled_file(&format!("{prefix}episode.json"))
+                    .ok_or_else(|| anyhow::anyhow!("bundled episode {} has no episode.json", entry.id))?;
+                let json = std::str::from_utf8(json)
+                    .map_err(|e| anyhow::anyhow!("bundled episode {}: episode.json is not UTF-8: {e}", entry.id))?;
+                LoadedEpisode::from_parts(&dir, json, |name| {
+                    bundled_file(&format!("{prefix}{name}")).map(<[u8]>::to_vec).ok_or_else(|| SceneError::Io {
+                        path: dir.join(name),
+                        source: std::io::Error::new(std::io::ErrorKind::NotFound, "not bundled"),
+                    })
+                })?
+            }
+            CatalogSource::Set(root) => LoadedEpisode::load(&root.join("episodes").join(&entry.id))?,
+            CatalogSource::Episode(dir) => LoadedEpisode::load(dir)?,
+        })
+    }
+}

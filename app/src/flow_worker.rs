@@ -1,0 +1,227 @@
+//! Runs flow prediction off the UI thread: a worker thread natively, small synchronous steps on the
+//! web (where `std::thread` is unavailable). Newest job per slot wins, so dragging a handle never
+//! queues up stale work.
+
+use std::sync::Arc;
+
+use lilac_core::camera::PinholeCamera;
+use lilac_core::flow::{FlowPredictor, FlowQuery, Tracks};
+use lilac_core::scene::RgbImage;
+use lilac_core::visual_prompt::Arrow;
+
+/// Which comparison a prediction belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum FlowSlot {
+    /// No visual prompt.
+    NoArrow,
+    /// The MLLM's arrow as loaded.
+    Mllm,
+    /// The user's edited arrow.
+    Edited,
+}
+
+impl FlowSlot {
+    pub const ALL: [FlowSlot; 3] = [FlowSlot::NoArrow, FlowSlot::Mllm, FlowSlot::Edited];
+
+    pub fn label(self) -> &'static str {
+        match self {
+            FlowSlot::NoArrow => "no arrow",
+            FlowSlot::Mllm => "MLLM arrow",
+            FlowSlot::Edited => "edited arrow",
+        }
+    }
+}
+
+/// A prediction request.
+#[derive(Clone, Debug)]
+pub struct FlowJob {
+    /// Increases with every request, so results can be matched to the newest one.
+    pub generation: u64,
+    pub slot: FlowSlot,
+    pub episode_id: String,
+    pub rgb: Arc<RgbImage>,
+    pub camera: PinholeCamera,
+    pub instruction: String,
+    pub arrow: Option<Arrow>,
+    pub query_points: Vec<[f64; 2]>,
+    pub horizon: usize,
+}
+
+/// A finished prediction.
+#[derive(Clone, Debug)]
+pub struct FlowResult {
+    pub generation: u64,
+    pub slot: FlowSlot,
+    pub episode_id: String,
+    pub arrow: Option<Arrow>,
+    pub tracks: Result<Tracks, String>,
+    pub duration_ms: f64,
+}
+
+fn run_job(predictor: &dyn FlowPredictor, job: FlowJob) -> FlowResult {
+    let start = web_time::Instant::now();
+    let query = FlowQuery {
+        rgb: &job.rgb,
+        camera: &job.camera,
+        instruction: &job.instruction,
+        arrow: job.arrow,
+        query_points: &job.query_points,
+        horizon: job.horizon,
+    };
+    let tracks = predictor.predict(&query).map_err(|e| e.to_string());
+    FlowResult {
+        generation: job.generation,
+        slot: job.slot,
+        episode_id: job.episode_id,
+        arrow: job.arrow,
+        tracks,
+        duration_ms: start.elapsed().as_secs_f64() * 1e3,
+    }
+}
+
+/// Keeps only the newest job per slot.
+fn newest_per_slot(jobs: Vec<FlowJob>) -> Vec<FlowJob> {
+    let mut out: Vec<FlowJob> = Vec::new();
+    for job in jobs {
+        match out.iter_mut().find(|j| j.slot == job.slot) {
+            Some(existing) if existing.generation < job.generation => *existing = job,
+            Some(_) => {}
+            None => out.push(job),
+        }
+    }
+    out.sort_by_key(|j| j.slot);
+    out
+}
+
+/// A predictor that can be moved to the worker thread.
+pub type BoxedPredictor = Box<dyn FlowPredictor + Send>;
+
+/// The flow worker.
+pub struct FlowWorker {
+    name: String,
+    #[cfg(not(target_arch = "wasm32"))]
+    tx: std::sync::mpsc::Sender<FlowJob>,
+    #[cfg(not(target_arch = "wasm32"))]
+    rx: std::sync::mpsc::Receiver<FlowResult>,
+    #[cfg(target_arch = "wasm32")]
+    predictor: BoxedPredictor,
+    #[cfg(target_arch = "wasm32")]
+    pending: Vec<FlowJob>,
+    /// Newest generation submitted and received per slot; busy while they differ.
+    submitted: std::collections::BTreeMap<FlowSlot, u64>,
+    received: std::collections::BTreeMap<FlowSlot, u64>,
+}
+
+impl FlowWorker {
+    /// Starts a worker around `predictor`; `repaint` wakes the UI when a result is ready.
+    pub fn new(predictor: BoxedPredictor, repaint: impl Fn() + Send + 'static) -> Self {
+        let name = predictor.name();
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            let (tx, job_rx) = std::sync::mpsc::channel::<FlowJob>();
+            let (result_tx, rx) = std::sync::mpsc::channel::<FlowResult>();
+            let spawned = std::thread::Builder::new().name("flow-worker".into()).spawn(move || {
+                while let Ok(first) = job_rx.recv() {
+                    let mut jobs = vec![first];
+                    jobs.extend(job_rx.try_iter());
+                    for job in newest_per_slot(jobs) {
+                        if result_tx.send(run_job(predictor.as_ref(), job)).is_err() {
+                            return;
+                        }
+                        repaint();
+                    }
+                }
+            });
+            if let Err(e) = spawned {
+                log::error!("cannot start the flow worker thread: {e}");
+            }
+            Self { name, tx, rx, submitted: Default::default(), received: Default::default() }
+        }
+        #[cfg(target_arch = "wasm32")]
+        {
+            let _ = repaint;
+            Self { name, predictor, pending: Vec::new(), submitted: Default::default(), received: Default::default() }
+        }
+    }
+
+    /// The predictor's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Queues a job.
+    pub fn submit(&mut self, job: FlowJob) {
+        self.submitted.insert(job.slot, job.generation);
+        #[cfg(not(target_arch = "wasm32"))]
+        if self.tx.send(job).is_err() {
+            log::error!("the flow worker has stopped");
+        }
+        #[cfg(target_arch = "wasm32")]
+        self.pending.push(job);
+    }
+
+    /// True while jobs are queued or running.
+    pub fn busy(&self) -> bool {
+        self.submitted.iter().any(|(slot, g)| self.received.get(slot).is_none_or(|r| r < g))
+    }
+
+    fn mark_received(&mut self, results: &[FlowResult]) {
+        for r in results {
+            let e = self.received.entry(r.slot).or_insert(0);
+            *e = (*e).max(r.generation);
+        }
+    }
+
+    /// Collects finished results (on the web: runs at most one pending job per slot now).
+    pub fn poll(&mut self) -> Vec<FlowResult> {
+        #[cfg(not(target_arch = "wasm32"))]
+        let results: Vec<FlowResult> = self.rx.try_iter().collect();
+        #[cfg(target_arch = "wasm32")]
+        let results: Vec<FlowResult> = {
+            let jobs = newest_per_slot(std::mem::take(&mut self.pending));
+            jobs.into_iter().map(|j| run_job(self.predictor.as_ref(), j)).collect()
+        };
+        self.mark_received(&results);
+        results
+    }
+
+    /// Blocks until a result arrives or `timeout` passes (tests and the CLI only).
+    #[cfg(not(target_arch = "wasm32"))]
+    pub fn wait(&mut self, timeout: std::time::Duration) -> Option<FlowResult> {
+        let r = self.rx.recv_timeout(timeout).ok();
+        if let Some(r) = &r {
+            self.mark_received(std::slice::from_ref(r));
+        }
+        r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn newest_job_per_slot_wins() {
+        let rgb = Arc::new(RgbImage::new(4, 4));
+        let job = |generation, slot| FlowJob {
+            generation,
+            slot,
+            episode_id: "e".into(),
+            rgb: rgb.clone(),
+            camera: PinholeCamera::centred(4, 4, 4.0),
+            instruction: String::new(),
+            arrow: None,
+            query_points: vec![[1.0, 1.0]],
+            horizon: 8,
+        };
+        let kept = newest_per_slot(vec![
+            job(1, FlowSlot::Edited),
+            job(3, FlowSlot::Edited),
+            job(2, FlowSlot::Mllm),
+            job(2, FlowSlot::Edited),
+        ]);
+        assert_eq!(kept.len(), 2);
+        assert_eq!((kept[0].slot, kept[0].generation), (FlowSlot::Mllm, 2));
+        assert_eq!((kept[1].slot, kept[1].generation), (FlowSlot::Edited, 3));
+    }
+}

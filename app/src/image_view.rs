@@ -1,0 +1,297 @@
+//! The image view: the episode's RGB image with zoom and pan, the target box, the MLLM's arrow,
+//! the editable arrow with draggable handles (keyboard nudges too) and flow overlays.
+
+use egui::{Color32, Pos2, Rect, Sense, Stroke, Vec2};
+use lilac_core::visual_prompt::Arrow;
+use serde::{Deserialize, Serialize};
+
+use crate::editor::{ArrowEditor, Edit, EditKind, Handle};
+
+/// Zoom, pan and handle selection of the image view (persisted with the app state).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ImageViewState {
+    /// Extra zoom on top of fit-to-view (1 = fit).
+    pub zoom: f32,
+    /// Pan in screen points.
+    pub pan: [f32; 2],
+    /// Handle moved by the arrow keys.
+    pub selected: Option<Handle>,
+    /// When on, a drag anywhere draws a new arrow.
+    pub draw_mode: bool,
+    #[serde(skip)]
+    drag: Option<DragKind>,
+}
+
+impl Default for ImageViewState {
+    fn default() -> Self {
+        Self { zoom: 1.0, pan: [0.0, 0.0], selected: Some(Handle::End), draw_mode: false, drag: None }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum DragKind {
+    Handle(Handle),
+    New { start: [f64; 2] },
+}
+
+/// Flow drawn over the image: `tracks[t][n]`, coloured by step.
+pub struct TrackOverlay<'a> {
+    pub tracks: &'a [Vec<[f64; 2]>],
+    /// Base hue of this overlay (ground truth, prediction, ...).
+    pub color: Color32,
+    /// Dashed style for ground truth.
+    pub dashed: bool,
+}
+
+/// Everything the image view draws besides the image.
+pub struct ImageOverlay<'a> {
+    pub target_bbox: Option<[f64; 4]>,
+    pub tracks: Vec<TrackOverlay<'a>>,
+    /// The current step of the step slider.
+    pub step: usize,
+}
+
+/// What happened in the image view this frame.
+#[derive(Clone, Debug, Default)]
+pub struct ImageViewOutput {
+    /// A finished, undoable edit.
+    pub edit: Option<Edit>,
+    /// A handle is being dragged (for live regeneration).
+    pub dragging: bool,
+    /// Pixel under the cursor.
+    pub hover_px: Option<[f64; 2]>,
+}
+
+/// Maps image pixels (centre of top-left pixel at 0,0) to screen points and back.
+#[derive(Clone, Copy, Debug)]
+pub struct PixelMapping {
+    origin: Pos2,
+    scale: f32,
+}
+
+impl PixelMapping {
+    pub fn to_screen(&self, px: [f64; 2]) -> Pos2 {
+        self.origin + Vec2::new((px[0] as f32 + 0.5) * self.scale, (px[1] as f32 + 0.5) * self.scale)
+    }
+
+    pub fn to_pixel(&self, p: Pos2) -> [f64; 2] {
+        let d = (p - self.origin) / self.scale;
+        [d.x as f64 - 0.5, d.y as f64 - 0.5]
+    }
+}
+
+/// Colour for step `t` of `h`: from the base colour (early) to white-ish yellow (late).
+pub fn step_color(base: Color32, t: usize, h: usize) -> Color32 {
+    let f = if h <= 1 { 1.0 } else { t as f32 / (h - 1) as f32 };
+    let late = Color32::from_rgb(255, 240, 80);
+    base.lerp_to_gamma(late, f)
+}
+
+fn draw_arrow(painter: &egui::Painter, m: &PixelMapping, a: &Arrow, color: Color32, width: f32) {
+    let s = m.to_screen(a.start);
+    let e = m.to_screen(a.end);
+    painter.line_segment([s, e], Stroke::new(width, color));
+    let dir = e - s;
+    let len = dir.length();
+    if len > 1.0 {
+        let d = dir / len;
+        let n = Vec2::new(-d.y, d.x);
+        let head = (len * 0.25).clamp(6.0, 18.0);
+        let a1 = e - d * head + n * head * 0.5;
+        let a2 = e - d * head - n * head * 0.5;
+        painter.add(egui::Shape::convex_polygon(vec![e, a1, a2], color, Stroke::NONE));
+    }
+}
+
+fn draw_dashed(painter: &egui::Painter, a: Pos2, b: Pos2, stroke: Stroke) {
+    painter.extend(egui::Shape::dashed_line(&[a, b], stroke, 4.0, 3.0));
+}
+
+/// Shows the image view. `texture` is the episode's image; `image_size` its size in pixels.
+pub fn image_view_ui(
+    ui: &mut egui::Ui,
+    texture: &egui::TextureHandle,
+    image_size: [u32; 2],
+    state: &mut ImageViewState,
+    editor: &mut ArrowEditor,
+    overlay: &ImageOverlay<'_>,
+) -> ImageViewOutput {
+    let mut out = ImageViewOutput::default();
+    let (rect, response) = ui.allocate_exact_size(ui.available_size(), Sense::click_and_drag());
+    let painter = ui.painter_at(rect);
+    painter.rect_filled(rect, 0.0, Color32::from_gray(24));
+
+    let (w, h) = (image_size[0].max(1) as f32, image_size[1].max(1) as f32);
+    let fit = (rect.width() / w).min(rect.height() / h);
+
+    // Zoom about the cursor with the scroll wheel; pan with the secondary or middle button.
+    if response.hovered() {
+        let scroll = ui.input(|i| i.smooth_scroll_delta.y + i.zoom_delta().ln() * 200.0);
+        if scroll.abs() > 0.0 {
+            let old = state.zoom;
+            state.zoom = (state.zoom * (scroll * 0.002).exp()).clamp(0.2, 40.0);
+            if let Some(p) = response.hover_pos() {
+                let centre = rect.center() + Vec2::from(state.pan);
+                let k = state.zoom / old;
+                let new_centre = p + (centre - p) * k;
+                let pan = new_centre - rect.center();
+                state.pan = [pan.x, pan.y];
+            }
+        }
+    }
+    if response.dragged_by(egui::PointerButton::Secondary) || response.dragged_by(egui::PointerButton::Middle) {
+        let d = response.drag_delta();
+        state.pan = [state.pan[0] + d.x, state.pan[1] + d.y];
+    }
+    if response.double_clicked() {
+        state.zoom = 1.0;
+        state.pan = [0.0, 0.0];
+    }
+
+    let scale = fit * state.zoom;
+    let size = Vec2::new(w * scale, h * scale);
+    let centre = rect.center() + Vec2::from(state.pan);
+    let image_rect = Rect::from_center_size(centre, size);
+    let m = PixelMapping { origin: image_rect.min, scale };
+    painter.image(texture.id(), image_rect, Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)), Color32::WHITE);
+
+    // Target box.
+    if let Some(b) = overlay.target_bbox {
+        let r = Rect::from_min_max(m.to_screen([b[0], b[1]]), m.to_screen([b[2], b[3]]));
+        painter.rect_stroke(r, 0.0, Stroke::new(1.5, Color32::from_rgb(255, 210, 0)), egui::StrokeKind::Middle);
+    }
+
+    // Tracks, coloured by step; the current step's points are larger.
+    for ov in &overlay.tracks {
+        let horizon = ov.tracks.len();
+        let n = ov.tracks.first().map_or(0, |s| s.len());
+        for p in 0..n {
+            for t in 1..horizon {
+                let a = m.to_screen(ov.tracks[t - 1][p]);
+                let b = m.to_screen(ov.tracks[t][p]);
+                let stroke = Stroke::new(1.5, step_color(ov.color, t, horizon));
+                if ov.dashed {
+                    draw_dashed(&painter, a, b, stroke);
+                } else {
+                    painter.line_segment([a, b], stroke);
+                }
+            }
+            if let Some(step) = ov.tracks.get(overlay.step.min(horizon.saturating_sub(1))) {
+                painter.circle_filled(m.to_screen(step[p]), 2.5, step_color(ov.color, overlay.step, horizon));
+            }
+        }
+    }
+
+    // The MLLM's arrow as loaded (thin, orange) and the edited arrow (thick, red, with handles).
+    if let Some(a) = &editor.mllm {
+        if editor.is_modified() {
+            draw_arrow(&painter, &m, a, Color32::from_rgba_unmultiplied(255, 150, 0, 200), 2.0);
+        }
+    }
+    let handle_radius = 7.0;
+    let pointer = response.interact_pointer_pos().or(response.hover_pos());
+    out.hover_px = response.hover_pos().map(|p| m.to_pixel(p));
+
+    // Start or continue a drag.
+    if response.drag_started_by(egui::PointerButton::Primary) {
+        if let Some(p) = pointer {
+            let hit = editor.edited.and_then(|a| {
+                let ds = m.to_screen(a.start).distance(p);
+                let de = m.to_screen(a.end).distance(p);
+                if de <= handle_radius * 1.8 && de <= ds {
+                    Some(Handle::End)
+                } else if ds <= handle_radius * 1.8 {
+                    Some(Handle::Start)
+                } else {
+                    None
+                }
+            });
+            state.drag = match hit {
+                Some(h) if !state.draw_mode => {
+                    state.selected = Some(h);
+                    Some(DragKind::Handle(h))
+                }
+                _ if state.draw_mode || editor.edited.is_none() => Some(DragKind::New { start: m.to_pixel(p) }),
+                _ => None,
+            };
+        }
+    }
+    if response.dragged_by(egui::PointerButton::Primary) {
+        if let (Some(drag), Some(p)) = (state.drag, pointer) {
+            let px = m.to_pixel(p);
+            match drag {
+                DragKind::Handle(h) => editor.drag_handle(h, px),
+                DragKind::New { start } => editor.drag_new(start, px),
+            }
+            out.dragging = true;
+        }
+    }
+    if response.drag_stopped() {
+        if let Some(drag) = state.drag.take() {
+            out.edit = editor.end_drag(match drag {
+                DragKind::Handle(Handle::Start) => EditKind::MoveStart,
+                DragKind::Handle(Handle::End) => EditKind::MoveEnd,
+                DragKind::New { .. } => EditKind::Draw,
+            });
+            if matches!(drag, DragKind::New { .. }) {
+                state.draw_mode = false;
+                state.selected = Some(Handle::End);
+            }
+        }
+    }
+
+    if let Some(a) = &editor.edited {
+        draw_arrow(&painter, &m, a, Color32::from_rgb(235, 30, 30), 3.5);
+        for (h, pos, col) in [
+            (Handle::Start, a.start, Color32::from_rgb(40, 200, 90)),
+            (Handle::End, a.end, Color32::from_rgb(235, 30, 30)),
+        ] {
+            let c = m.to_screen(pos);
+            let selected = state.selected == Some(h);
+            painter.circle(c, handle_radius, col.gamma_multiply(0.6), Stroke::new(if selected { 2.5 } else { 1.0 }, Color32::WHITE));
+        }
+    } else {
+        painter.text(
+            rect.left_top() + Vec2::new(8.0, 8.0),
+            egui::Align2::LEFT_TOP,
+            "No arrow: drag on the image to draw one",
+            egui::FontId::proportional(14.0),
+            Color32::from_rgb(255, 200, 120),
+        );
+    }
+
+    // Keyboard nudges of the selected handle (1 px, 10 px with Shift) while the view is hovered.
+    if response.hovered() || response.has_focus() {
+        let (dx, dy, shift, tab) = ui.input(|i| {
+            let mut d = (0.0, 0.0);
+            if i.key_pressed(egui::Key::ArrowLeft) {
+                d.0 -= 1.0;
+            }
+            if i.key_pressed(egui::Key::ArrowRight) {
+                d.0 += 1.0;
+            }
+            if i.key_pressed(egui::Key::ArrowUp) {
+                d.1 -= 1.0;
+            }
+            if i.key_pressed(egui::Key::ArrowDown) {
+                d.1 += 1.0;
+            }
+            (d.0, d.1, i.modifiers.shift, i.key_pressed(egui::Key::Tab))
+        });
+        if tab {
+            state.selected = Some(match state.selected {
+                Some(Handle::Start) => Handle::End,
+                _ => Handle::Start,
+            });
+        }
+        if dx != 0.0 || dy != 0.0 {
+            let k = if shift { 10.0 } else { 1.0 };
+            if let Some(h) = state.selected {
+                if let Some(e) = editor.nudge(h, [dx * k, dy * k]) {
+                    out.edit = Some(e);
+                }
+            }
+        }
+    }
+    out
+}

@@ -1,0 +1,410 @@
+//! The 3D view renderer (modeled on rerun's `re_renderer`).
+//!
+//! Each frame the app fills a [`ViewScene`]; [`ViewRenderer::render_view`] draws it with depth
+//! testing into an offscreen [`target::ViewTarget`] (inside the egui paint callback's `prepare`),
+//! and [`ViewRenderer::paint_view`] composites that target into egui's render pass.
+//! One file per GPU primitive; everything runs on WebGL2 (instancing from vertex buffers,
+//! no storage buffers, no compute).
+
+pub mod camera;
+pub mod composite;
+pub mod lines;
+pub mod mesh;
+pub mod point_cloud;
+pub mod target;
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use lilac_core::geometry::PointCloud;
+
+pub use camera::OrbitCamera;
+pub use composite::OutputConfig;
+use target::ViewTarget;
+
+/// A polyline drawn with a constant screen-space width.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LineStrip {
+    /// World (OpenCV camera frame) points, metres.
+    pub points: Vec<[f32; 3]>,
+    /// sRGB colour (alpha ignored: lines are opaque).
+    pub color: [u8; 4],
+    /// Width in UI points (logical pixels).
+    pub width_px: f32,
+}
+
+/// Unit shapes available to [`MeshInstance`] (see [`mesh`] for their extents).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum MeshShape {
+    /// `[-0.5, 0.5]^3`.
+    Box,
+    /// Radius 0.5, `z ∈ [-0.5, 0.5]`.
+    Cylinder,
+}
+
+/// One placed, scaled and coloured unit shape.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MeshInstance {
+    pub shape: MeshShape,
+    /// Column-major (as nalgebra's `Matrix4::into()`), may include scale.
+    pub world_from_model: [[f32; 4]; 4],
+    /// sRGB colour (alpha ignored).
+    pub color: [u8; 4],
+}
+
+impl MeshInstance {
+    /// A unit shape scaled by `size_m` and placed by the column-major `world_from_local` pose.
+    pub fn scaled(shape: MeshShape, world_from_local: [[f32; 4]; 4], size_m: [f32; 3], color: [u8; 4]) -> Self {
+        let mut world_from_model = world_from_local;
+        for (column, scale) in world_from_model.iter_mut().zip(size_m) {
+            for value in column.iter_mut().take(3) {
+                *value *= scale;
+            }
+        }
+        Self { shape, world_from_model, color }
+    }
+}
+
+/// Everything one 3D view shows this frame.
+#[derive(Clone, Debug)]
+pub struct ViewScene {
+    /// A point cloud and its version id: the GPU copy is re-uploaded only when the id changes.
+    pub point_cloud: Option<(u64, Arc<PointCloud>)>,
+    pub lines: Vec<LineStrip>,
+    pub meshes: Vec<MeshInstance>,
+    /// sRGB background colour.
+    pub background: [u8; 4],
+    /// Points are never drawn smaller than this radius (physical pixels).
+    pub point_min_radius_px: f32,
+}
+
+impl Default for ViewScene {
+    fn default() -> Self {
+        Self {
+            point_cloud: None,
+            lines: Vec::new(),
+            meshes: Vec::new(),
+            background: [24, 24, 28, 255],
+            point_min_radius_px: 0.75,
+        }
+    }
+}
+
+/// Per-frame uniforms shared by all 3D pipelines (keep in sync with the `FrameUniforms` in the shaders).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct FrameUniforms {
+    pub clip_from_world: [[f32; 4]; 4],
+    pub camera_right_world: [f32; 4],
+    pub camera_down_world: [f32; 4],
+    /// Unit vector towards the light (a head light above-left of the eye).
+    pub light_dir_world: [f32; 4],
+    pub viewport_size_px: [f32; 2],
+    pub focal_length_px: f32,
+    pub near_plane_m: f32,
+    pub pixels_per_point: f32,
+    pub point_min_radius_px: f32,
+    pub _padding: [f32; 2],
+}
+
+impl FrameUniforms {
+    /// Uniforms for `camera` looking into a `size_px` viewport.
+    pub fn new(camera: &OrbitCamera, size_px: [u32; 2], pixels_per_point: f32, point_min_radius_px: f32) -> Self {
+        let [w, h] = [size_px[0].max(1) as f32, size_px[1].max(1) as f32];
+        let [right, down, forward] = camera.basis();
+        let light = (-forward - 0.6 * down - 0.3 * right).normalize();
+        Self {
+            clip_from_world: camera.clip_from_world(w / h).into(),
+            camera_right_world: [right.x, right.y, right.z, 0.0],
+            camera_down_world: [down.x, down.y, down.z, 0.0],
+            light_dir_world: [light.x, light.y, light.z, 0.0],
+            viewport_size_px: [w, h],
+            focal_length_px: camera.focal_length_px(h),
+            near_plane_m: OrbitCamera::NEAR_PLANE_M,
+            pixels_per_point: if pixels_per_point.is_finite() && pixels_per_point > 0.0 { pixels_per_point } else { 1.0 },
+            point_min_radius_px: point_min_radius_px.max(0.0),
+            _padding: [0.0; 2],
+        }
+    }
+}
+
+/// Reverse-Z depth test shared by the 3D pipelines.
+pub(crate) fn depth_stencil_state() -> wgpu::DepthStencilState {
+    wgpu::DepthStencilState {
+        format: target::VIEW_DEPTH_FORMAT,
+        depth_write_enabled: Some(true),
+        depth_compare: Some(wgpu::CompareFunction::GreaterEqual),
+        stencil: wgpu::StencilState::default(),
+        bias: wgpu::DepthBiasState::default(),
+    }
+}
+
+/// Converts an sRGB u8 colour to a linear wgpu clear colour.
+fn linear_clear_color(srgb: [u8; 4]) -> wgpu::Color {
+    let to_linear = |c: u8| {
+        let c = c as f64 / 255.0;
+        if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) }
+    };
+    wgpu::Color { r: to_linear(srgb[0]), g: to_linear(srgb[1]), b: to_linear(srgb[2]), a: 1.0 }
+}
+
+/// Point clouds kept on the GPU at once (least recently used are dropped).
+const MAX_CACHED_POINT_CLOUDS: usize = 4;
+/// Views (offscreen targets) kept at once.
+const MAX_VIEWS: usize = 8;
+
+struct CachedPointCloud {
+    gpu: point_cloud::GpuPointCloud,
+    last_used: u64,
+}
+
+/// GPU state of one 3D view (one widget).
+struct ViewState {
+    target: ViewTarget,
+    composite_bind_group: wgpu::BindGroup,
+    frame_uniforms: wgpu::Buffer,
+    frame_bind_group: wgpu::BindGroup,
+    line_instances: lines::GrowableVertexBuffer,
+    mesh_instances: lines::GrowableVertexBuffer,
+    last_used: u64,
+}
+
+/// Pipelines, cached point clouds and per-view targets. Create once (see [`install`]).
+pub struct ViewRenderer {
+    frame_layout: wgpu::BindGroupLayout,
+    point_cloud_renderer: point_cloud::PointCloudRenderer,
+    line_renderer: lines::LineRenderer,
+    mesh_renderer: mesh::MeshRenderer,
+    composite_renderer: composite::CompositeRenderer,
+    point_clouds: HashMap<u64, CachedPointCloud>,
+    views: HashMap<u64, ViewState>,
+    render_count: u64,
+    point_cloud_uploads: u64,
+}
+
+impl ViewRenderer {
+    /// Creates all pipelines; `output` describes the pass [`Self::paint_view`] draws into.
+    pub fn new(device: &wgpu::Device, output: OutputConfig) -> Self {
+        let frame_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("view_frame"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<FrameUniforms>() as u64),
+                },
+                count: None,
+            }],
+        });
+        Self {
+            point_cloud_renderer: point_cloud::PointCloudRenderer::new(device, &frame_layout),
+            line_renderer: lines::LineRenderer::new(device, &frame_layout),
+            mesh_renderer: mesh::MeshRenderer::new(device, &frame_layout),
+            composite_renderer: composite::CompositeRenderer::new(device, output),
+            frame_layout,
+            point_clouds: HashMap::new(),
+            views: HashMap::new(),
+            render_count: 0,
+            point_cloud_uploads: 0,
+        }
+    }
+
+    /// How many point clouds were uploaded so far (each cloud id once while it stays cached).
+    pub fn point_cloud_uploads(&self) -> u64 {
+        self.point_cloud_uploads
+    }
+
+    /// The offscreen target of view `view_id`, once rendered.
+    pub fn view_target(&self, view_id: u64) -> Option<&ViewTarget> {
+        self.views.get(&view_id).map(|v| &v.target)
+    }
+
+    /// Renders `scene` seen by `camera` into the offscreen target of `view_id` (re-created when
+    /// `size_px` changes), recording into `encoder`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn render_view(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        encoder: &mut wgpu::CommandEncoder,
+        view_id: u64,
+        size_px: [u32; 2],
+        pixels_per_point: f32,
+        camera: &OrbitCamera,
+        scene: &ViewScene,
+    ) {
+        self.render_count += 1;
+        let now = self.render_count;
+
+        // Point cloud: upload once per id.
+        if let Some((cloud_id, cloud)) = &scene.point_cloud {
+            if let Some(cached) = self.point_clouds.get_mut(cloud_id) {
+                cached.last_used = now;
+            } else {
+                if self.point_clouds.len() >= MAX_CACHED_POINT_CLOUDS {
+                    evict_oldest(&mut self.point_clouds, |c| c.last_used);
+                }
+                let instances = point_cloud::build_point_instances(cloud, point_cloud::DEFAULT_RADIUS_PER_DEPTH);
+                let gpu = point_cloud::GpuPointCloud::upload(device, &instances);
+                self.point_clouds.insert(*cloud_id, CachedPointCloud { gpu, last_used: now });
+                self.point_cloud_uploads += 1;
+            }
+        }
+
+        // View state: target sized to the viewport.
+        if !self.views.contains_key(&view_id) && self.views.len() >= MAX_VIEWS {
+            evict_oldest(&mut self.views, |v| v.last_used);
+        }
+        let needs_new_target = self.views.get(&view_id).is_none_or(|v| !v.target.matches(size_px));
+        if needs_new_target {
+            let target = ViewTarget::new(device, size_px);
+            let composite_bind_group = self.composite_renderer.bind_group(device, &target.color_view);
+            match self.views.get_mut(&view_id) {
+                Some(view) => {
+                    view.target = target;
+                    view.composite_bind_group = composite_bind_group;
+                }
+                None => {
+                    let frame_uniforms = device.create_buffer(&wgpu::BufferDescriptor {
+                        label: Some("view_frame_uniforms"),
+                        size: std::mem::size_of::<FrameUniforms>() as u64,
+                        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                        mapped_at_creation: false,
+                    });
+                    let frame_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                        label: Some("view_frame"),
+                        layout: &self.frame_layout,
+                        entries: &[wgpu::BindGroupEntry { binding: 0, resource: frame_uniforms.as_entire_binding() }],
+                    });
+                    self.views.insert(
+                        view_id,
+                        ViewState {
+                            target,
+                            composite_bind_group,
+                            frame_uniforms,
+                            frame_bind_group,
+                            line_instances: lines::GrowableVertexBuffer::new("line_instances"),
+                            mesh_instances: lines::GrowableVertexBuffer::new("mesh_instances"),
+                            last_used: now,
+                        },
+                    );
+                }
+            }
+        }
+        let Some(view) = self.views.get_mut(&view_id) else {
+            return;
+        };
+        view.last_used = now;
+
+        // The target may be smaller than requested (clamped); points and lines keep their
+        // on-screen size by scaling pixels-per-point with it.
+        let target_scale = view.target.size_px[1] as f32 / size_px[1].max(1) as f32;
+        let uniforms =
+            FrameUniforms::new(camera, view.target.size_px, pixels_per_point * target_scale, scene.point_min_radius_px * target_scale);
+        queue.write_buffer(&view.frame_uniforms, 0, bytemuck::bytes_of(&uniforms));
+
+        let segments = lines::build_line_segments(&scene.lines);
+        let line_buffer = view.line_instances.write(device, queue, bytemuck::cast_slice(&segments)).cloned();
+        let (mesh_instances, box_count) = mesh::build_mesh_instances(&scene.meshes);
+        let mesh_buffer = view.mesh_instances.write(device, queue, bytemuck::cast_slice(&mesh_instances)).cloned();
+
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("view3d"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &view.target.color_view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(linear_clear_color(scene.background)), store: wgpu::StoreOp::Store },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &view.target.depth_view,
+                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(0.0), store: wgpu::StoreOp::Discard }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_bind_group(0, &view.frame_bind_group, &[]);
+        if let Some(buffer) = &mesh_buffer {
+            self.mesh_renderer.draw(&mut pass, buffer, box_count, mesh_instances.len() as u32);
+        }
+        if let Some(cached) = scene.point_cloud.as_ref().and_then(|(id, _)| self.point_clouds.get(id)) {
+            self.point_cloud_renderer.draw(&mut pass, &cached.gpu);
+        }
+        if let Some(buffer) = &line_buffer {
+            self.line_renderer.draw(&mut pass, buffer, segments.len() as u32);
+        }
+    }
+
+    /// Composites the last render of `view_id` over the pass's current viewport.
+    pub fn paint_view(&self, view_id: u64, pass: &mut wgpu::RenderPass<'_>) {
+        if let Some(view) = self.views.get(&view_id) {
+            self.composite_renderer.draw(pass, &view.composite_bind_group);
+        }
+    }
+}
+
+fn evict_oldest<V>(map: &mut HashMap<u64, V>, last_used: impl Fn(&V) -> u64) {
+    if let Some(oldest) = map.iter().min_by_key(|(_, v)| last_used(v)).map(|(k, _)| *k) {
+        map.remove(&oldest);
+    }
+}
+
+/// Creates the [`ViewRenderer`] for egui's default render pass (no MSAA, no depth buffer) and
+/// stores it in egui-wgpu's callback resources. Call once, e.g. from the eframe creation context.
+pub fn install(render_state: &egui_wgpu::RenderState) {
+    install_with_output(render_state, OutputConfig::new(render_state.target_format));
+}
+
+/// Like [`install`], for an eframe set up with `multisampling` or a `depth_buffer`: pass the
+/// same values (e.g. `depth_stencil_format: egui_wgpu::depth_format_from_bits(depth, stencil)`).
+pub fn install_with_output(render_state: &egui_wgpu::RenderState, output: OutputConfig) {
+    let renderer = ViewRenderer::new(&render_state.device, output);
+    render_state.renderer.write().callback_resources.insert(renderer);
+}
+
+/// The egui paint callback of one 3D view: renders in `prepare`, composites in `paint`.
+pub struct ViewCallback {
+    pub view_id: u64,
+    /// The callback rectangle in UI points (used for the target size).
+    pub rect: egui::Rect,
+    pub camera: OrbitCamera,
+    pub scene: ViewScene,
+}
+
+impl egui_wgpu::CallbackTrait for ViewCallback {
+    fn prepare(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        screen_descriptor: &egui_wgpu::ScreenDescriptor,
+        egui_encoder: &mut wgpu::CommandEncoder,
+        callback_resources: &mut egui_wgpu::CallbackResources,
+    ) -> Vec<wgpu::CommandBuffer> {
+        let Some(renderer) = callback_resources.get_mut::<ViewRenderer>() else {
+            log::warn!("3D view: no ViewRenderer installed (call lilac_studio::render::install)");
+            return Vec::new();
+        };
+        let ppp = screen_descriptor.pixels_per_point;
+        let size_px = [(self.rect.width() * ppp).round().max(1.0) as u32, (self.rect.height() * ppp).round().max(1.0) as u32];
+        renderer.render_view(device, queue, egui_encoder, self.view_id, size_px, ppp, &self.camera, &self.scene);
+        Vec::new()
+    }
+
+    fn paint(
+        &self,
+        _info: egui::PaintCallbackInfo,
+        render_pass: &mut wgpu::RenderPass<'static>,
+        callback_resources: &egui_wgpu::CallbackResources,
+    ) {
+        if let Some(renderer) = callback_resources.get::<ViewRenderer>() {
+            renderer.paint_view(self.view_id, render_pass);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

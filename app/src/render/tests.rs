@@ -1,0 +1,176 @@
+//! Headless GPU tests: render a known scene offscreen, read the pixels back and check what
+//! appears where. Needs any wgpu adapter (lavapipe in CI: `mesa-vulkan-drivers`).
+
+use std::sync::Arc;
+
+use lilac_core::geometry::PointCloud;
+
+use super::*;
+use crate::bench::HeadlessGpu;
+
+const SIZE_PX: [u32; 2] = [160, 120];
+const BACKGROUND: [u8; 4] = [10, 20, 30, 255];
+
+fn identity_scaled(translation: [f32; 3], size: f32) -> [[f32; 4]; 4] {
+    [[size, 0.0, 0.0, 0.0], [0.0, size, 0.0, 0.0], [0.0, 0.0, size, 0.0], [translation[0], translation[1], translation[2], 1.0]]
+}
+
+/// A red square patch of points at z = 1 m around the optical axis.
+fn red_patch() -> Arc<PointCloud> {
+    let mut cloud = PointCloud::default();
+    for i in 0..41 {
+        for j in 0..41 {
+            cloud.positions_in_camera.push([-0.1 + 0.005 * i as f32, -0.1 + 0.005 * j as f32, 1.0]);
+            cloud.colors.push([255, 0, 0]);
+        }
+    }
+    Arc::new(cloud)
+}
+
+fn test_camera() -> OrbitCamera {
+    OrbitCamera { target: [0.0, 0.0, 1.0], distance: 1.5, yaw: 0.0, pitch: 0.0, fov_y: 50f32.to_radians() }
+}
+
+fn test_scene() -> ViewScene {
+    ViewScene {
+        point_cloud: Some((7, red_patch())),
+        lines: vec![LineStrip { points: vec![[-0.3, -0.25, 1.0], [0.3, -0.25, 1.0]], color: [255, 255, 0, 255], width_px: 3.0 }],
+        meshes: vec![
+            // Green box right of the patch.
+            MeshInstance { shape: MeshShape::Box, world_from_model: identity_scaled([0.3, 0.0, 1.0], 0.1), color: [0, 255, 0, 255] },
+            // Blue cylinder in front of the patch's lower-left quarter (depth test).
+            MeshInstance {
+                shape: MeshShape::Cylinder,
+                world_from_model: identity_scaled([-0.05, 0.05, 0.8], 0.04),
+                color: [0, 0, 255, 255],
+            },
+        ],
+        background: BACKGROUND,
+        point_min_radius_px: 0.75,
+    }
+}
+
+fn pixel_of(camera: &OrbitCamera, point: [f32; 3]) -> (usize, usize) {
+    let ndc = camera.project_to_ndc(point, SIZE_PX[0] as f32 / SIZE_PX[1] as f32).expect("point in front");
+    let x = (ndc[0] + 1.0) * 0.5 * SIZE_PX[0] as f32;
+    let y = (1.0 - ndc[1]) * 0.5 * SIZE_PX[1] as f32;
+    (x as usize, y as usize)
+}
+
+fn rgba_at(pixels: &[u8], (x, y): (usize, usize)) -> [u8; 4] {
+    let i = (y * SIZE_PX[0] as usize + x) * 4;
+    [pixels[i], pixels[i + 1], pixels[i + 2], pixels[i + 3]]
+}
+
+fn render(gpu: &HeadlessGpu, renderer: &mut ViewRenderer, scene: &ViewScene) -> Vec<u8> {
+    let mut encoder = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
+    renderer.render_view(&gpu.device, &gpu.queue, &mut encoder, 1, SIZE_PX, 1.0, &test_camera(), scene);
+    gpu.queue.submit([encoder.finish()]);
+    renderer.view_target(1).unwrap().read_color_rgba8(&gpu.device, &gpu.queue).unwrap()
+}
+
+fn dominant_channel(c: [u8; 4]) -> usize {
+    (0..3).max_by_key(|&k| c[k]).unwrap()
+}
+
+#[test]
+fn renders_points_meshes_and_lines_with_depth() {
+    let gpu = HeadlessGpu::new().expect("a wgpu adapter (install mesa-vulkan-drivers)");
+    let mut renderer = ViewRenderer::new(&gpu.device, OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm));
+    let scene = test_scene();
+    let pixels = render(&gpu, &mut renderer, &scene);
+    let camera = test_camera();
+
+    // Background in the corners (sRGB round trip within 1).
+    for corner in [(0, 0), (SIZE_PX[0] as usize - 1, SIZE_PX[1] as usize - 1)] {
+        let c = rgba_at(&pixels, corner);
+        for k in 0..3 {
+            assert!(c[k].abs_diff(BACKGROUND[k]) <= 1, "corner {corner:?}: {c:?}");
+        }
+    }
+    // The point cloud's red where the patch is (upper right quarter: no cylinder there).
+    let red = rgba_at(&pixels, pixel_of(&camera, [0.05, -0.05, 1.0]));
+    assert!(red[0] > 240 && red[1] < 15 && red[2] < 15, "patch: {red:?}");
+    // The box is shaded green.
+    let green = rgba_at(&pixels, pixel_of(&camera, [0.3, 0.0, 0.95]));
+    assert!(dominant_channel(green) == 1 && green[1] > 60 && green[0] < 10, "box: {green:?}");
+    // The cylinder in front hides the patch behind it.
+    let blue = rgba_at(&pixels, pixel_of(&camera, [-0.05, 0.05, 0.78]));
+    assert!(dominant_channel(blue) == 2 && blue[0] < 10, "cylinder over the patch: {blue:?}");
+    // The yellow line.
+    let yellow = rgba_at(&pixels, pixel_of(&camera, [0.0, -0.25, 1.0]));
+    assert!(yellow[0] > 240 && yellow[1] > 240 && yellow[2] < 15, "line: {yellow:?}");
+    // Between the patch and the box: background.
+    let gap = rgba_at(&pixels, pixel_of(&camera, [0.18, 0.0, 1.0]));
+    assert!(gap[0].abs_diff(BACKGROUND[0]) <= 1 && gap[2].abs_diff(BACKGROUND[2]) <= 1, "gap: {gap:?}");
+}
+
+#[test]
+fn point_cloud_uploads_once_per_id_and_target_follows_size() {
+    let gpu = HeadlessGpu::new().expect("a wgpu adapter (install mesa-vulkan-drivers)");
+    let mut renderer = ViewRenderer::new(&gpu.device, OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm));
+    let mut scene = test_scene();
+    for _ in 0..3 {
+        render(&gpu, &mut renderer, &scene);
+    }
+    assert_eq!(renderer.point_cloud_uploads(), 1);
+    scene.point_cloud = Some((8, red_patch()));
+    render(&gpu, &mut renderer, &scene);
+    assert_eq!(renderer.point_cloud_uploads(), 2);
+
+    let mut encoder = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
+    renderer.render_view(&gpu.device, &gpu.queue, &mut encoder, 1, [5000, 2500], 2.0, &test_camera(), &scene);
+    gpu.queue.submit([encoder.finish()]);
+    assert_eq!(renderer.view_target(1).unwrap().size_px, [2048, 1024]);
+}
+
+#[test]
+fn composite_draws_the_view_into_an_egui_like_pass() {
+    let gpu = HeadlessGpu::new().expect("a wgpu adapter (install mesa-vulkan-drivers)");
+    let output_format = wgpu::TextureFormat::Rgba8Unorm;
+    let mut renderer = ViewRenderer::new(&gpu.device, OutputConfig::new(output_format));
+    let scene = test_scene();
+    render(&gpu, &mut renderer, &scene);
+
+    // An "egui" framebuffer twice as wide; the view occupies its right half.
+    let size = [SIZE_PX[0] * 2, SIZE_PX[1]];
+    let output = gpu.device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("fake_egui_target"),
+        size: wgpu::Extent3d { width: size[0], height: size[1], depth_or_array_layers: 1 },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: output_format,
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        view_formats: &[],
+    });
+    let output_view = output.create_view(&Default::default());
+    let mut encoder = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
+    {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("fake_egui_pass"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &output_view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::WHITE), store: wgpu::StoreOp::Store },
+            })],
+            ..Default::default()
+        });
+        pass.set_viewport(SIZE_PX[0] as f32, 0.0, SIZE_PX[0] as f32, SIZE_PX[1] as f32, 0.0, 1.0);
+        renderer.paint_view(1, &mut pass);
+    }
+    gpu.queue.submit([encoder.finish()]);
+    let pixels = target::read_texture_rgba8(&gpu.device, &gpu.queue, &output, size).unwrap();
+    let at = |x: usize, y: usize| {
+        let i = (y * size[0] as usize + x) * 4;
+        [pixels[i], pixels[i + 1], pixels[i + 2]]
+    };
+    // Left half untouched (white); right half shows the view: background corner, red patch.
+    assert_eq!(at(5, 5), [255, 255, 255]);
+    let corner = at(SIZE_PX[0] as usize + 2, 2);
+    assert!(corner.iter().zip(BACKGROUND).all(|(a, b)| a.abs_diff(b) <= 2), "composited background: {corner:?}");
+    let (px, py) = pixel_of(&test_camera(), [0.05, -0.05, 1.0]);
+    let red = at(SIZE_PX[0] as usize + px, py);
+    assert!(red[0] > 240 && red[1] < 15 && red[2] < 15, "composited patch: {red:?}");
+}

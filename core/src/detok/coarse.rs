@@ -1,0 +1,234 @@
+//! The coarse end-effector trajectory: a grasp pose on the object, carried by the fitted rigid motion.
+//!
+//! The grasp matches the synthetic benchmark's definition (`synth::tasks`): a top-down grasp at the
+//! top centre of the object, the palm's +z (approach) pointing down. "Up" comes from the caller (the
+//! episode's `world_from_camera`, or the robot's head kinematics). The top centre is estimated as the
+//! highest lifted point's height and the horizontal centroid of the points near that height; the
+//! closing direction (+x) is the main horizontal axis of those points.
+
+use nalgebra::{Isometry3, Matrix2, Point3, Translation3, Vector3};
+
+use crate::camera::PinholeCamera;
+use crate::format::EePose;
+use crate::hsr::pose_from_isometry;
+use crate::scene::DepthMap;
+
+use super::lift::{lift_step0, LiftConfig, LiftedPoints};
+use super::rigid::{fit_tracks, RigidConfig, RigidFit};
+use super::DetokError;
+
+/// Settings of the whole first stage.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DetokConfig {
+    pub lift: LiftConfig,
+    pub rigid: RigidConfig,
+    /// Points within this height of the top count as the object's top.
+    pub top_band_m: f64,
+}
+
+impl Default for DetokConfig {
+    fn default() -> Self {
+        Self { lift: LiftConfig::default(), rigid: RigidConfig::default(), top_band_m: 0.012 }
+    }
+}
+
+/// Stage-1 output.
+#[derive(Clone, Debug)]
+pub struct CoarseTrajectory {
+    /// `camera_from_grasp` at step 0.
+    pub camera_from_grasp: Isometry3<f64>,
+    /// Per step, the object's camera-frame motion `X_t = motion_t X_0` and fit statistics.
+    pub fits: Vec<RigidFit>,
+    /// Per step, `motion_t · camera_from_grasp` as camera-frame poses.
+    pub poses: Vec<EePose>,
+    pub lifted: LiftedPoints,
+}
+
+impl CoarseTrajectory {
+    /// The same motion carrying another step-0 pose (e.g. a ground-truth grasp).
+    pub fn carry(&self, camera_from_grasp: &Isometry3<f64>) -> Vec<EePose> {
+        self.fits.iter().map(|f| pose_from_isometry(&(f.motion * camera_from_grasp))).collect()
+    }
+}
+
+/// The top-down grasp on the lifted points, `camera_from_grasp`.
+pub fn top_down_grasp(lifted: &LiftedPoints, up_in_camera: &Vector3<f64>, top_band_m: f64) -> Result<Isometry3<f64>, DetokError> {
+    let up = up_in_camera
+        .try_normalize(1e-9)
+        .ok_or_else(|| DetokError::Shape("the up direction is zero".into()))?;
+    let pts: Vec<Vector3<f64>> = lifted.points_in_camera.iter().flatten().map(|p| Vector3::new(p[0], p[1], p[2])).collect();
+    if pts.is_empty() {
+        return Err(DetokError::NoValidDepth { points: lifted.points_in_camera.len() });
+    }
+    let top_h = pts.iter().map(|p| p.dot(&up)).fold(f64::NEG_INFINITY, f64::max);
+    let top: Vec<&Vector3<f64>> = pts.iter().filter(|p| p.dot(&up) >= top_h - top_band_m).collect();
+    let mean: Vector3<f64> = top.iter().copied().sum::<Vector3<f64>>() / top.len() as f64;
+    // In-plane basis (e1 ≈ camera x projected, e2 = up × e1).
+    let cam_x = Vector3::x();
+    let e1 = (cam_x - up * up.dot(&cam_x)).try_normalize(1e-9).unwrap_or_else(|| up.cross(&Vector3::z()).normalize());
+    let e2 = up.cross(&e1);
+    // Horizontal centre = middle of the top's extent along e1 and e2 (robust percentiles), which,
+    // unlike the mean, is not pulled toward the camera by the denser near side or the front face.
+    let mid = |axis: &Vector3<f64>| -> f64 {
+        let mut v: Vec<f64> = top.iter().map(|p| p.dot(axis)).collect();
+        v.sort_by(|a, b| a.total_cmp(b));
+        let k = ((v.len() as f64) * 0.02).floor() as usize;
+        0.5 * (v[k] + v[v.len() - 1 - k])
+    };
+    let centre = e1 * mid(&e1) + e2 * mid(&e2) + up * top_h;
+    let mut cov = Matrix2::zeros();
+    for p in &top {
+        let d = *p - mean;
+        let v = nalgebra::Vector2::new(d.dot(&e1), d.dot(&e2));
+        cov += v * v.transpose();
+    }
+    let eig = cov.symmetric_eigen();
+    let major = if eig.eigenvalues[0] >= eig.eigenvalues[1] { eig.eigenvectors.column(0) } else { eig.eigenvectors.column(1) };
+    let aniso = (eig.eigenvalues[0] - eig.eigenvalues[1]).abs() / (eig.eigenvalues[0] + eig.eigenvalues[1]).max(1e-12);
+    let mut x_hint = if top.len() >= 3 && aniso > 0.2 { e1 * major[0] + e2 * major[1] } else { e1 };
+    if x_hint.dot(&cam_x) < 0.0 {
+        x_hint = -x_hint;
+    }
+    let rot = crate::hsr::ik::orientation_from_approach(&-up, &x_hint)
+        .ok_or_else(|| DetokError::Shape("cannot build a grasp frame".into()))?;
+    Ok(Isometry3::from_parts(Translation3::from(centre), rot))
+}
+
+/// Stage 1: lift, fit the motion per step, carry the grasp. `tracks[t][n]` in pixels, step 0 first.
+pub fn coarse_trajectory(
+    camera: &PinholeCamera,
+    depth: Option<&DepthMap>,
+    tracks: &[Vec<[f64; 2]>],
+    visibility: Option<&[Vec<bool>]>,
+    up_in_camera: &Vector3<f64>,
+    cfg: &DetokConfig,
+) -> Result<CoarseTrajectory, DetokError> {
+    let first = tracks.first().ok_or(DetokError::NoPoints)?;
+    let vis0 = visibility.and_then(|v| v.first()).map(|v| v.as_slice());
+    let lifted = lift_step0(depth, camera, first, vis0, &cfg.lift)?;
+    let fits = fit_tracks(camera, &lifted.points_in_camera, tracks, visibility, &cfg.rigid)?;
+    let camera_from_grasp = top_down_grasp(&lifted, up_in_camera, cfg.top_band_m)?;
+    let poses = fits.iter().map(|f| pose_from_isometry(&(f.motion * camera_from_grasp))).collect();
+    Ok(CoarseTrajectory { camera_from_grasp, fits, poses, lifted })
+}
+
+/// Up (world +z) in the camera frame from a row-major `world_from_camera`.
+pub fn up_from_world_from_camera(m: &[[f64; 4]; 4]) -> Vector3<f64> {
+    // camera_from_world rotation = Rᵀ; up_cam = Rᵀ z = third row of R.
+    Vector3::new(m[2][0], m[2][1], m[2][2])
+}
+
+/// Translation (m) and rotation (rad) error between two poses.
+pub fn pose_error(a: &EePose, b: &EePose) -> (f64, f64) {
+    let ta = crate::hsr::isometry_from_pose(a);
+    let tb = crate::hsr::isometry_from_pose(b);
+    ((ta.translation.vector - tb.translation.vector).norm(), ta.rotation.angle_to(&tb.rotation))
+}
+
+/// Rotation error (rad) of the motion relative to step 0: `angle(R_a,t R_a,0ᵀ, R_b,t R_b,0ᵀ)`;
+/// independent of the grasp's roll about the approach axis (a convention for symmetric objects).
+pub fn relative_rotation_error(a: &[EePose], b: &[EePose], t: usize) -> Option<f64> {
+    let r = |p: &EePose| crate::hsr::isometry_from_pose(p).rotation;
+    let (a0, at, b0, bt) = (r(a.first()?), r(a.get(t)?), r(b.first()?), r(b.get(t)?));
+    Some((at * a0.inverse()).angle_to(&(bt * b0.inverse())))
+}
+
+/// Projects a camera-frame point to pixels (helper for tests and synthetic checks).
+pub fn project_point(camera: &PinholeCamera, p: &Point3<f64>) -> Option<[f64; 2]> {
+    camera.project([p.x, p.y, p.z])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::UnitQuaternion;
+
+    /// A 6 × 4 × 5 cm box on a table 0.6 m in front of a camera looking down 40°.
+    fn synthetic_box() -> (PinholeCamera, DepthMap, Vec<Vector3<f64>>, Vector3<f64>, Isometry3<f64>) {
+        let cam = PinholeCamera::centred(256, 256, 300.0);
+        let tilt = 40f64.to_radians();
+        // camera_from_world: world z up; camera looks along world +y, pitched down.
+        let world_from_camera = Isometry3::from_parts(
+            Translation3::new(0.0, -0.45, 0.40),
+            UnitQuaternion::from_euler_angles(-std::f64::consts::FRAC_PI_2 - tilt, 0.0, 0.0),
+        );
+        let camera_from_world = world_from_camera.inverse();
+        let (hx, hy, h) = (0.03, 0.02, 0.05);
+        // Ray-cast the box and the table (z = 0) per pixel; track every 3rd box pixel.
+        let o = world_from_camera.translation.vector;
+        let mut depth = DepthMap { width: 256, height: 256, depth_m: vec![0.0; 256 * 256] };
+        let mut pts = Vec::new();
+        for v in 0..256 {
+            for u in 0..256 {
+                let dc = Vector3::new((u as f64 - cam.cx) / cam.fx, (v as f64 - cam.cy) / cam.fy, 1.0);
+                let d = world_from_camera.rotation * dc;
+                let (lo, hi) = ([-hx, -hy, 0.0], [hx, hy, h]);
+                let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+                for k in 0..3 {
+                    let (a, b) = ((lo[k] - o[k]) / d[k], (hi[k] - o[k]) / d[k]);
+                    t0 = t0.max(a.min(b));
+                    t1 = t1.min(a.max(b));
+                }
+                let table = -o.z / d.z;
+                let (t, on_box) = if t0 <= t1 { (t0, true) } else { (table, false) };
+                depth.depth_m[v * 256 + u] = t as f32;
+                if on_box && u % 2 == 0 && v % 2 == 0 {
+                    pts.push(dc * t);
+                }
+            }
+        }
+        let up = camera_from_world.rotation * Vector3::z();
+        let grasp_world = Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, h),
+            crate::hsr::ik::orientation_from_approach(&-Vector3::z(), &Vector3::x()).unwrap(),
+        );
+        (cam, depth, pts, up, camera_from_world * grasp_world)
+    }
+
+    #[test]
+    fn grasp_is_top_centre_top_down_and_carried_by_the_motion() {
+        let (cam, depth, pts, up, truth_grasp) = synthetic_box();
+        let motion = Isometry3::from_parts(Translation3::new(0.03, 0.0, -0.02), UnitQuaternion::from_scaled_axis(up * 0.3));
+        let tracks: Vec<Vec<[f64; 2]>> = (0..4)
+            .map(|t| {
+                let m = Isometry3::identity().lerp_slerp(&motion, t as f64 / 3.0);
+                pts.iter().map(|p| project_point(&cam, &(m * Point3::from(*p))).unwrap()).collect()
+            })
+            .collect();
+        let c = coarse_trajectory(&cam, Some(&depth), &tracks, None, &up, &DetokConfig::default()).unwrap();
+        let dp = (c.camera_from_grasp.translation.vector - truth_grasp.translation.vector).norm();
+        let ci = truth_grasp.inverse() * c.camera_from_grasp;
+        println!("grasp in truth frame {} n {}", ci.translation.vector.transpose(), c.lifted.valid_count());
+        assert!(dp < 0.006, "grasp point off by {dp} m");
+        let approach = c.camera_from_grasp.rotation * Vector3::z();
+        assert!(approach.dot(&-up) > 0.999, "approach {approach}");
+        // Closing direction along the box's long (x) side, up to the gripper's symmetry.
+        let x_est = c.camera_from_grasp.rotation * Vector3::x();
+        let x_true = truth_grasp.rotation * Vector3::x();
+        assert!(x_est.dot(&x_true).abs() > 0.98);
+        let last = crate::hsr::isometry_from_pose(c.poses.last().unwrap());
+        let expect = motion * c.camera_from_grasp;
+        assert!((last.translation.vector - expect.translation.vector).norm() < 2e-3);
+        assert!(last.rotation.angle_to(&expect.rotation) < 0.01);
+        let carried = c.carry(&truth_grasp);
+        let (et, er) = pose_error(carried.last().unwrap(), &crate::hsr::pose_from_isometry(&(motion * truth_grasp)));
+        assert!(et < 2e-3 && er < 0.01, "{et} {er}");
+    }
+
+    #[test]
+    fn bad_input_gives_clear_errors() {
+        let (cam, depth, pts, up, _) = synthetic_box();
+        let tracks: Vec<Vec<[f64; 2]>> =
+            vec![pts.iter().map(|p| project_point(&cam, &Point3::from(*p)).unwrap()).collect(); 3];
+        let e = coarse_trajectory(&cam, None, &tracks, None, &up, &DetokConfig::default()).unwrap_err();
+        assert!(e.to_string().contains("no depth"), "{e}");
+        let empty = DepthMap { width: 256, height: 256, depth_m: vec![0.0; 256 * 256] };
+        let e = coarse_trajectory(&cam, Some(&empty), &tracks, None, &up, &DetokConfig::default()).unwrap_err();
+        assert!(matches!(e, DetokError::NoValidDepth { .. }), "{e}");
+        let two: Vec<Vec<[f64; 2]>> = tracks.iter().map(|s| s[..2].to_vec()).collect();
+        let e = coarse_trajectory(&cam, Some(&depth), &two, None, &up, &DetokConfig::default()).unwrap_err();
+        assert!(matches!(e, DetokError::TooFewPoints { usable: 2, .. }), "{e}");
+        let e = coarse_trajectory(&cam, Some(&depth), &[], None, &up, &DetokConfig::default()).unwrap_err();
+        assert!(matches!(e, DetokError::NoPoints));
+    }
+}

@@ -1,0 +1,44 @@
+//! The action de-tokenizer (paper §III-D): 2D flow + depth + intrinsics → 6-DoF end-effector trajectory.
+//!
+//! Stage 1 ([`coarse`]): lift the step-0 track points with depth ([`lift`]), fit the object's rigid
+//! motion per step from the 2D tracks ([`rigid`]), and carry a grasp pose with it.
+//! Stage 2 ([`refine`]): an autoregressive transformer decoder over coarse-pose and flow tokens,
+//! cross-attending to text and image features, predicts residuals on the coarse poses ([`train`] fits it).
+
+pub mod coarse;
+// pub mod encoders;
+pub mod lift;
+// pub mod refine;
+pub mod rigid;
+// pub mod train;
+
+pub use coarse::{coarse_trajectory, CoarseTrajectory, DetokConfig};
+pub use lift::{LiftConfig, LiftedPoints};
+pub use rigid::{RigidConfig, RigidFit};
+
+/// Why a trajectory could not be produced.
+#[derive(Debug, thiserror::Error)]
+pub enum DetokError {
+    #[error("no depth map: the action de-tokenizer needs depth to lift the flow to 3D")]
+    NoDepth,
+    #[error("no track points given")]
+    NoPoints,
+    #[error("none of the {points} step-0 track points has a valid depth reading (holes, or outside the image)")]
+    NoValidDepth { points: usize },
+    #[error("depth map is {depth_w}x{depth_h} but the camera is {cam_w}x{cam_h}")]
+    DepthSize { depth_w: u32, depth_h: u32, cam_w: u32, cam_h: u32 },
+    #[error("step {step}: only {usable} usable points (visible at this step, with depth at step 0); the rigid fit needs at least {needed}")]
+    TooFewPoints { step: usize, usable: usize, needed: usize },
+    #[error("step {step}: no rigid motion explains the tracks ({usable} usable points, fewer than 3 inliers)")]
+    NoConsensus { step: usize, usable: usize },
+    #[error("bad input: {0}")]
+    Shape(String),
+    #[error("refinement model: {0}")]
+    Model(String),
+}
+
+impl From<candle_core::Error> for DetokError {
+    fn from(e: candle_core::Error) -> Self {
+        DetokError::Model(e.to_string())
+    }
+}

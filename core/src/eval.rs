@@ -1,0 +1,179 @@
+//! Evaluates any [`FlowPredictor`] on a split of a Robot Flow set with the spec's metrics, overall
+//! and per task tag.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use crate::flow::{FlowError, FlowPredictor, FlowQuery};
+use crate::format::{Dataset, EpisodeError, LoadedEpisode, Split};
+use crate::metrics::{FlowMetrics, MetricsError, TaggedMetrics, DEFAULT_DELTA_PX};
+use crate::visual_prompt::{oracle_arrow, Arrow};
+
+/// Which arrow the predictor is given.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PromptMode {
+    /// The episode's recorded `visual_prompt` (the MLLM's; may be null).
+    Mllm,
+    /// The error-free arrow of the ground-truth tracks.
+    Oracle,
+    /// No arrow at all.
+    None,
+}
+
+impl PromptMode {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PromptMode::Mllm => "mllm",
+            PromptMode::Oracle => "oracle",
+            PromptMode::None => "none",
+        }
+    }
+}
+
+impl std::str::FromStr for PromptMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "mllm" => Ok(PromptMode::Mllm),
+            "oracle" => Ok(PromptMode::Oracle),
+            "none" => Ok(PromptMode::None),
+            other => Err(format!("unknown prompt mode {other:?} (expected mllm, oracle or none)")),
+        }
+    }
+}
+
+/// Evaluation settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EvalConfig {
+    pub split: Split,
+    pub prompt: PromptMode,
+    /// Motion threshold δ, pixels.
+    pub delta_px: f64,
+    /// The tag results are sliced by.
+    pub tag: String,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self { split: Split::Test, prompt: PromptMode::Mllm, delta_px: DEFAULT_DELTA_PX, tag: "task".into() }
+    }
+}
+
+/// The result of an evaluation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    pub model: String,
+    pub split: Split,
+    pub prompt: PromptMode,
+    pub delta_px: f64,
+    /// Distinct image sizes of the evaluated episodes, e.g. `["128x128"]` (pixel errors are at these).
+    pub resolutions: Vec<String>,
+    /// Episodes scored.
+    pub episodes: usize,
+    /// Episodes of the split without tracks (e.g. imported from RLDS), not scored.
+    pub skipped_without_tracks: usize,
+    /// |M|: evaluated (episode, n, t) entries.
+    pub points: u64,
+    pub overall: FlowMetrics,
+    pub per_tag: BTreeMap<String, FlowMetrics>,
+    /// Raw sums, so reports of disjoint parts can be merged.
+    pub sums: TaggedMetrics,
+}
+
+/// Why an evaluation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error(transparent)]
+    Episode(#[from] EpisodeError),
+    #[error("episode {id}: prediction failed: {source}")]
+    Flow { id: String, source: FlowError },
+    #[error("episode {id}: cannot score prediction: {source}")]
+    Metrics { id: String, source: MetricsError },
+    #[error("{root}: split {split} is empty")]
+    EmptySplit { root: PathBuf, split: &'static str },
+    #[error("{root}: no episode of split {split} has ground-truth tracks")]
+    NoTracks { root: PathBuf, split: &'static str },
+}
+
+/// The arrow an episode gets under `mode`.
+pub fn arrow_for(loaded: &LoadedEpisode, mode: PromptMode) -> Option<Arrow> {
+    match mode {
+        PromptMode::Mllm => loaded.episode.mllm_arrow(),
+        PromptMode::Oracle => oracle_arrow(&loaded.episode.tracks),
+        PromptMode::None => None,
+    }
+}
+
+/// Scores one loaded episode into `sums`; returns |M| of the episode. Episodes without tracks give 0.
+pub fn evaluate_episode(
+    loaded: &LoadedEpisode,
+    predictor: &dyn FlowPredictor,
+    cfg: &EvalConfig,
+    sums: &mut TaggedMetrics,
+) -> Result<u64, EvalError> {
+    let ep = &loaded.episode;
+    let id = ep.id.clone();
+    let Some(query_points) = ep.tracks.first() else {
+        return Ok(0);
+    };
+    let query = FlowQuery {
+        rgb: &loaded.scene.rgb,
+        camera: &loaded.scene.camera,
+        instruction: &ep.instruction,
+        arrow: arrow_for(loaded, cfg.prompt),
+        query_points,
+        horizon: ep.tracks.len(),
+    };
+    let pred = predictor.predict(&query).map_err(|source| EvalError::Flow { id: id.clone(), source })?;
+    let tag = ep.tags.as_ref().and_then(|t| t.get(&cfg.tag)).map(String::as_str);
+    sums.add_episode(tag, &pred, &ep.tracks, ep.visibility.as_deref(), cfg.delta_px)
+        .map_err(|source| EvalError::Metrics { id, source })
+}
+
+/// Evaluates `predictor` on a split. `progress(done, total)` is called after each episode.
+pub fn evaluate(
+    dataset: &Dataset,
+    predictor: &dyn FlowPredictor,
+    cfg: &EvalConfig,
+    mut progress: Option<&mut dyn FnMut(usize, usize)>,
+) -> Result<EvalReport, EvalError> {
+    let ids = dataset.ids(cfg.split);
+    if ids.is_empty() {
+        return Err(EvalError::EmptySplit { root: dataset.root.clone(), split: cfg.split.as_str() });
+    }
+    let mut sums = TaggedMetrics::default();
+    let mut resolutions = BTreeSet::new();
+    let (mut episodes, mut skipped) = (0, 0);
+    for (i, id) in ids.iter().enumerate() {
+        let loaded = dataset.load_episode(id)?;
+        if loaded.episode.tracks.is_empty() {
+            skipped += 1;
+        } else {
+            evaluate_episode(&loaded, predictor, cfg, &mut sums)?;
+            episodes += 1;
+            resolutions.insert(format!("{}x{}", loaded.scene.camera.width, loaded.scene.camera.height));
+        }
+        if let Some(p) = progress.as_mut() {
+            p(i + 1, ids.len());
+        }
+    }
+    if episodes == 0 {
+        return Err(EvalError::NoTracks { root: dataset.root.clone(), split: cfg.split.as_str() });
+    }
+    Ok(EvalReport {
+        model: predictor.name(),
+        split: cfg.split,
+        prompt: cfg.prompt,
+        delta_px: cfg.delta_px,
+        resolutions: resolutions.into_iter().collect(),
+        episodes,
+        skipped_without_tracks: skipped,
+        points: sums.overall.count,
+        overall: sums.overall.finish(),
+        per_tag: sums.per_tag.iter().map(|(k, v)| (k.clone(), v.finish())).collect(),
+        sums,
+    })
+}

@@ -1,0 +1,87 @@
+//! Toyota HSR-B: forward kinematics of every link, whole-body IK for the hand, time parameterisation
+//! and drawing primitives (`shared/specs/hsr-b.md`).
+
+pub mod ik;
+pub mod kinematics;
+pub mod shapes;
+pub mod timing;
+
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use serde::{Deserialize, Serialize};
+
+pub use ik::{IkConfig, IkSolution};
+pub use kinematics::{HsrConfiguration, HsrFk};
+pub use timing::JointTrajectory;
+
+use crate::format::EePose;
+
+/// An [`EePose`] as an isometry (`frame_from_hand`).
+pub fn isometry_from_pose(p: &EePose) -> Isometry3<f64> {
+    let [x, y, z, w] = p.rotation;
+    Isometry3::from_parts(
+        Translation3::new(p.position[0], p.position[1], p.position[2]),
+        UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+    )
+}
+
+/// An isometry as an [`EePose`] (quaternion `[x, y, z, w]`).
+pub fn pose_from_isometry(t: &Isometry3<f64>) -> EePose {
+    let q = t.rotation.quaternion();
+    EePose { position: [t.translation.x, t.translation.y, t.translation.z], rotation: [q.i, q.j, q.k, q.w] }
+}
+
+/// Per-waypoint outcome of following a hand trajectory.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WaypointReport {
+    pub reachable: bool,
+    pub position_error_m: f64,
+    pub rotation_error_rad: f64,
+    /// Joints at a limit.
+    pub limit_hits: Vec<String>,
+}
+
+/// The robot's answer to a camera-frame hand trajectory.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HsrPlan {
+    /// The hand poses in `odom` (= `base_footprint` at the start).
+    pub odom_from_hand: Vec<EePose>,
+    pub trajectory: JointTrajectory,
+    pub waypoints: Vec<WaypointReport>,
+}
+
+impl HsrPlan {
+    /// Fraction of reachable waypoints.
+    pub fn reachable_fraction(&self) -> f64 {
+        if self.waypoints.is_empty() {
+            return 0.0;
+        }
+        self.waypoints.iter().filter(|w| w.reachable).count() as f64 / self.waypoints.len() as f64
+    }
+}
+
+/// Maps camera-frame hand poses into `odom` through the head camera of `start` and solves whole-body IK
+/// for each, each solve pulled toward the previous solution; then times the result.
+pub fn plan_from_camera_trajectory(camera_poses: &[EePose], start: &HsrConfiguration, ik: &IkConfig) -> HsrPlan {
+    let odom_from_camera = HsrFk::new(start).odom_from_camera();
+    let mut reference = start.whole_body();
+    let mut q_list = Vec::with_capacity(camera_poses.len());
+    let mut odom_poses = Vec::with_capacity(camera_poses.len());
+    let mut waypoints = Vec::with_capacity(camera_poses.len());
+    for p in camera_poses {
+        let goal = odom_from_camera * isometry_from_pose(p);
+        let s = ik::solve(&goal, &reference, ik);
+        if s.reachable() {
+            reference = s.q;
+        }
+        q_list.push(s.q);
+        odom_poses.push(pose_from_isometry(&goal));
+        waypoints.push(WaypointReport {
+            reachable: s.reachable(),
+            position_error_m: s.position_error_m,
+            rotation_error_rad: s.rotation_error_rad,
+            limit_hits: s.limit_hit_names().iter().map(|s| s.to_string()).collect(),
+        });
+    }
+    let trajectory = timing::time_parameterize(&q_list, 0.1);
+    HsrPlan { odom_from_hand: odom_poses, trajectory, waypoints }
+}

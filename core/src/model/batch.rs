@@ -1,0 +1,257 @@
+//! From episodes and queries to model inputs: resizing into the model's input frame, arrow rendering,
+//! patchifying, tokenizing, and the soft class targets of `L_flow`.
+
+use candle_core::{Device, Result, Tensor};
+
+use crate::rng::Rng;
+use crate::scene::RgbImage;
+use crate::visual_prompt::{render_arrow, Arrow};
+
+use super::image_encoder::{self, patchify};
+use super::lilac::LilacConfig;
+use super::loss::two_hot;
+use super::text_encoder::{tokenize, TextBatch, TokenizedText};
+
+/// The map between an image's pixels and the square model input (pixel-centre convention).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InputFrame {
+    /// `input_size / width`.
+    pub scale_x: f64,
+    /// `input_size / height`.
+    pub scale_y: f64,
+}
+
+impl InputFrame {
+    pub fn new(width: u32, height: u32, input_size: usize) -> Self {
+        Self { scale_x: input_size as f64 / width.max(1) as f64, scale_y: input_size as f64 / height.max(1) as f64 }
+    }
+
+    /// Image pixel → input pixel.
+    pub fn input_from_image(&self, p: [f64; 2]) -> [f64; 2] {
+        [(p[0] + 0.5) * self.scale_x - 0.5, (p[1] + 0.5) * self.scale_y - 0.5]
+    }
+
+    /// Input pixel → image pixel.
+    pub fn image_from_input(&self, p: [f64; 2]) -> [f64; 2] {
+        [(p[0] + 0.5) / self.scale_x - 0.5, (p[1] + 0.5) / self.scale_y - 0.5]
+    }
+
+    /// An arrow in image pixels → input pixels.
+    pub fn arrow_to_input(&self, a: &Arrow) -> Arrow {
+        Arrow::new(self.input_from_image(a.start), self.input_from_image(a.end))
+    }
+}
+
+/// `rgb` resized to the square model input (a no-op copy when it already has that size).
+pub fn resize_to_input(rgb: &RgbImage, input_size: usize) -> RgbImage {
+    let s = input_size as u32;
+    if rgb.width() == s && rgb.height() == s {
+        return rgb.clone();
+    }
+    image::imageops::resize(rgb, s, s, image::imageops::FilterType::Triangle)
+}
+
+/// One example in the model's input frame.
+#[derive(Clone, Debug)]
+pub struct Example {
+    /// The image resized to `input_size²`.
+    pub image: RgbImage,
+    pub frame: InputFrame,
+    pub text: TokenizedText,
+    /// Index of the instruction in the teacher-embedding table.
+    pub instruction_index: usize,
+    /// The MLLM's arrow, input pixels.
+    pub mllm_arrow: Option<Arrow>,
+    /// The error-free arrow from the ground truth, input pixels.
+    pub oracle_arrow: Option<Arrow>,
+    /// Ground truth H × N, input pixels (training) — or only step 0 (inference).
+    pub tracks_in: Vec<Vec<[f32; 2]>>,
+    /// H × N visibility (all true at inference).
+    pub visibility: Vec<Vec<bool>>,
+}
+
+impl Example {
+    /// Builds an example from an image, its instruction, arrows and tracks (all in image pixels).
+    pub fn new(
+        cfg: &LilacConfig,
+        rgb: &RgbImage,
+        instruction: &str,
+        instruction_index: usize,
+        mllm_arrow: Option<Arrow>,
+        oracle_arrow: Option<Arrow>,
+        tracks: &[Vec<[f64; 2]>],
+        visibility: Option<&Vec<Vec<bool>>>,
+    ) -> Self {
+        let size = cfg.image.input_size;
+        let frame = InputFrame::new(rgb.width(), rgb.height(), size);
+        let tracks_in: Vec<Vec<[f32; 2]>> = tracks
+            .iter()
+            .map(|step| {
+                step.iter()
+                    .map(|p| {
+                        let q = frame.input_from_image(*p);
+                        [q[0] as f32, q[1] as f32]
+                    })
+                    .collect()
+            })
+            .collect();
+        let visibility = match visibility {
+            Some(v) if v.len() == tracks.len() => v.clone(),
+            _ => tracks.iter().map(|s| vec![true; s.len()]).collect(),
+        };
+        Self {
+            image: resize_to_input(rgb, size),
+            frame,
+            text: tokenize(&cfg.text, instruction),
+            instruction_index,
+            mllm_arrow: mllm_arrow.filter(Arrow::is_finite).map(|a| frame.arrow_to_input(&a)),
+            oracle_arrow: oracle_arrow.filter(Arrow::is_finite).map(|a| frame.arrow_to_input(&a)),
+            tracks_in,
+            visibility,
+        }
+    }
+
+    /// Number of points N.
+    pub fn num_points(&self) -> usize {
+        self.tracks_in.first().map_or(0, Vec::len)
+    }
+}
+
+/// Which arrow an example is shown with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ArrowChoice {
+    None,
+    Mllm,
+    Oracle,
+}
+
+/// The fused patches (P × patch_dim values) of an example shown with `arrow` (input pixels).
+pub fn example_patches(cfg: &image_encoder::Config, image: &RgbImage, arrow: Option<&Arrow>) -> Vec<f32> {
+    match arrow {
+        Some(a) => patchify(cfg, image, &render_arrow(image, a)),
+        None => patchify(cfg, image, image),
+    }
+}
+
+/// Model inputs for a batch of examples.
+#[derive(Clone, Debug)]
+pub struct Batch {
+    /// (b, P, patch_dim)
+    pub patches: Tensor,
+    pub text: TextBatch,
+    /// (b, N) 1 for real points (examples with fewer points are padded).
+    pub point_mask: Tensor,
+    /// Step-0 points, input pixels, b × N (padded with the last real point).
+    pub start_in: Vec<Vec<[f32; 2]>>,
+    /// Teacher-forcing inputs (b, H, N, 2) in `[-1, 1]` (training only).
+    pub points: Option<Tensor>,
+    /// Soft targets (b, H-1, N, bins_x), (b, H-1, N, bins_y) and weights (b, H-1, N) (training only).
+    pub targets: Option<(Tensor, Tensor, Tensor)>,
+    /// Instruction indices, for teacher embeddings.
+    pub instruction_indices: Vec<usize>,
+}
+
+/// Input pixels → `[-1, 1]`.
+pub fn normalize_coord(v: f32, input_size: usize) -> f32 {
+    v / (input_size.max(2) - 1) as f32 * 2.0 - 1.0
+}
+
+/// Builds a batch. With `train`, teacher-forcing inputs (perturbed by `point_noise_px` Gaussian noise
+/// for steps ≥ 1) and soft targets relative to those inputs are built too; every example must then
+/// have `cfg.decoder.horizon` steps.
+pub fn make_batch(
+    cfg: &LilacConfig,
+    examples: &[&Example],
+    arrows: &[ArrowChoice],
+    train: bool,
+    point_noise_px: f32,
+    rng: &mut Rng,
+    device: &Device,
+) -> Result<Batch> {
+    let b = examples.len();
+    let icfg = &cfg.image;
+    let size = icfg.input_size;
+    let mut patches = Vec::with_capacity(b * icfg.num_tokens() * icfg.patch_dim());
+    for (ex, choice) in examples.iter().zip(arrows) {
+        let arrow = match (cfg.use_vp, choice) {
+            (false, _) | (_, ArrowChoice::None) => None,
+            (true, ArrowChoice::Mllm) => ex.mllm_arrow.as_ref(),
+            (true, ArrowChoice::Oracle) => ex.oracle_arrow.as_ref(),
+        };
+        patches.extend(example_patches(icfg, &ex.image, arrow));
+    }
+    let patches = Tensor::from_vec(patches, (b, icfg.num_tokens(), icfg.patch_dim()), device)?;
+    let texts: Vec<&TokenizedText> = examples.iter().map(|e| &e.text).collect();
+    let text = TextBatch::new(&cfg.text, &texts, device)?;
+    let n = examples.iter().map(|e| e.num_points()).max().unwrap_or(0).max(1);
+    let mut mask = vec![0f32; b * n];
+    let mut start_in = Vec::with_capacity(b);
+    for (i, ex) in examples.iter().enumerate() {
+        let first = ex.tracks_in.first().cloned().unwrap_or_default();
+        let pad = first.last().copied().unwrap_or([size as f32 / 2.0; 2]);
+        let mut row = first.clone();
+        row.resize(n, pad);
+        for m in mask.iter_mut().skip(i * n).take(first.len()) {
+            *m = 1.0;
+        }
+        start_in.push(row);
+    }
+    let point_mask = Tensor::from_vec(mask.clone(), (b, n), device)?;
+    let (mut points, mut targets) = (None, None);
+    if train {
+        let h = cfg.decoder.horizon;
+        let (bx, by) = (cfg.decoder.bins_x, cfg.decoder.bins_y);
+        let mut pts = vec![0f32; b * h * n * 2];
+        let mut tx = vec![0f32; b * (h - 1) * n * bx];
+        let mut ty = vec![0f32; b * (h - 1) * n * by];
+        let mut w = vec![0f32; b * (h - 1) * n];
+        for (i, ex) in examples.iter().enumerate() {
+            if ex.tracks_in.len() != h {
+                candle_core::bail!("training example has {} steps, the model expects H = {h}", ex.tracks_in.len());
+            }
+            let real = ex.num_points();
+            // Inputs: ground truth, steps ≥ 1 perturbed.
+            let mut inp = vec![[0f32; 2]; h * n];
+            for t in 0..h {
+                for k in 0..n {
+                    let src = ex.tracks_in[t].get(k.min(real.saturating_sub(1))).copied().unwrap_or([0.0; 2]);
+                    let noise = if t > 0 && point_noise_px > 0.0 {
+                        [rng.normal() as f32 * point_noise_px, rng.normal() as f32 * point_noise_px]
+                    } else {
+                        [0.0, 0.0]
+                    };
+                    inp[t * n + k] = [src[0] + noise[0], src[1] + noise[1]];
+                    let o = ((i * h + t) * n + k) * 2;
+                    pts[o] = normalize_coord(inp[t * n + k][0], size);
+                    pts[o + 1] = normalize_coord(inp[t * n + k][1], size);
+                }
+            }
+            for t in 0..h - 1 {
+                for k in 0..real {
+                    let next = ex.tracks_in[t + 1][k];
+                    let cur = inp[t * n + k];
+                    let row = (i * (h - 1) + t) * n + k;
+                    two_hot(next[0] - cur[0] + (bx / 2) as f32, bx, &mut tx[row * bx..(row + 1) * bx]);
+                    two_hot(next[1] - cur[1] + (by / 2) as f32, by, &mut ty[row * by..(row + 1) * by]);
+                    let visible = ex.visibility.get(t + 1).and_then(|v| v.get(k)).copied().unwrap_or(true);
+                    w[row] = if visible { 1.0 } else { 0.0 };
+                }
+            }
+        }
+        points = Some(Tensor::from_vec(pts, (b, h, n, 2), device)?);
+        targets = Some((
+            Tensor::from_vec(tx, (b, h - 1, n, bx), device)?,
+            Tensor::from_vec(ty, (b, h - 1, n, by), device)?,
+            Tensor::from_vec(w, (b, h - 1, n), device)?,
+        ));
+    }
+    Ok(Batch {
+        patches,
+        text,
+        point_mask,
+        start_in,
+        points,
+        targets,
+        instruction_indices: examples.iter().map(|e| e.instruction_index).collect(),
+    })
+}

@@ -1,0 +1,89 @@
+//! Checkpoints: one safetensors file holding the weights and, as the u8 tensor [`CONFIG_TENSOR`], the
+//! model's [`LilacConfig`] as JSON, so a checkpoint is self-describing and loads from bytes alone (wasm).
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+
+use super::lilac::{LilacConfig, LilacModel};
+
+/// Name of the tensor holding the config JSON.
+pub const CONFIG_TENSOR: &str = "lilac.config_json";
+
+/// Why a checkpoint could not be read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("{path}: cannot read: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {source}")]
+    File { path: PathBuf, source: Box<CheckpointError> },
+    #[error("not a safetensors checkpoint (truncated or another format): {0}")]
+    NotSafetensors(String),
+    #[error("safetensors file has no `{CONFIG_TENSOR}` tensor: not a LILAC checkpoint")]
+    MissingConfig,
+    #[error("the checkpoint's config is invalid: {0}")]
+    BadConfig(String),
+    #[error("the checkpoint's weights do not fit its config: {0}")]
+    Weights(String),
+    #[error("cannot write checkpoint: {0}")]
+    Write(String),
+}
+
+fn config_tensor(cfg: &LilacConfig) -> Result<Tensor, CheckpointError> {
+    let json = serde_json::to_vec(cfg).map_err(|e| CheckpointError::Write(e.to_string()))?;
+    let n = json.len();
+    Tensor::from_vec(json, n, &Device::Cpu).map_err(|e| CheckpointError::Write(e.to_string()))
+}
+
+/// The named tensors of a checkpoint: the weights of `varmap` plus the config.
+pub fn checkpoint_tensors(varmap: &VarMap, cfg: &LilacConfig) -> Result<HashMap<String, Tensor>, CheckpointError> {
+    let data = varmap.data().lock().map_err(|_| CheckpointError::Write("variable map is poisoned".into()))?;
+    let mut map: HashMap<String, Tensor> = data.iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect();
+    drop(data);
+    map.insert(CONFIG_TENSOR.to_string(), config_tensor(cfg)?);
+    Ok(map)
+}
+
+/// Writes `path` (safetensors) and, beside it, `path` with extension `json` (the config, for people).
+pub fn save(varmap: &VarMap, cfg: &LilacConfig, path: &Path) -> Result<(), CheckpointError> {
+    let map = checkpoint_tensors(varmap, cfg)?;
+    let tmp = path.with_extension("safetensors.part");
+    candle_core::safetensors::save(&map, &tmp).map_err(|e| CheckpointError::Write(format!("{}: {e}", tmp.display())))?;
+    std::fs::rename(&tmp, path).map_err(|e| CheckpointError::Write(format!("{}: {e}", path.display())))?;
+    let json = serde_json::to_string_pretty(cfg).map_err(|e| CheckpointError::Write(e.to_string()))?;
+    let side = path.with_extension("json");
+    std::fs::write(&side, json).map_err(|e| CheckpointError::Write(format!("{}: {e}", side.display())))
+}
+
+/// Reads the config stored in checkpoint tensors.
+pub fn config_from_tensors(tensors: &HashMap<String, Tensor>) -> Result<LilacConfig, CheckpointError> {
+    let t = tensors.get(CONFIG_TENSOR).ok_or(CheckpointError::MissingConfig)?;
+    let bytes: Vec<u8> = t
+        .to_dtype(DType::U8)
+        .and_then(|t| t.to_vec1::<u8>())
+        .map_err(|e| CheckpointError::BadConfig(e.to_string()))?;
+    let cfg: LilacConfig = serde_json::from_slice(&bytes).map_err(|e| CheckpointError::BadConfig(e.to_string()))?;
+    cfg.validate().map_err(CheckpointError::BadConfig)?;
+    Ok(cfg)
+}
+
+impl LilacModel {
+    /// Loads a checkpoint from its bytes (no filesystem access, so it runs in wasm).
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, CheckpointError> {
+        let device = Device::Cpu;
+        let mut tensors = candle_core::safetensors::load_buffer(bytes, &device)
+            .map_err(|e| CheckpointError::NotSafetensors(e.to_string()))?;
+        let cfg = config_from_tensors(&tensors)?;
+        tensors.remove(CONFIG_TENSOR);
+        let vb = VarBuilder::from_tensors(tensors, DType::F32, &device);
+        LilacModel::new(cfg, vb).map_err(|e| CheckpointError::Weights(e.to_string()))
+    }
+
+    /// Loads a checkpoint file; errors name the file.
+    pub fn load(path: &Path) -> Result<Self, CheckpointError> {
+        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.to_path_buf(), source })?;
+        Self::from_bytes(&bytes).map_err(|e| CheckpointError::File { path: path.to_path_buf(), source: Box::new(e) })
+    }
+}

@@ -1,0 +1,44 @@
+//! A pre-LayerNorm transformer encoder layer (self-attention + feed-forward), shared by the text
+//! encoder and the cross-modal adapter.
+
+use candle_core::{Result, Tensor};
+use candle_nn::{layer_norm, LayerNorm, Module, VarBuilder};
+use serde::{Deserialize, Serialize};
+
+use super::attention::{self, MultiHeadAttention};
+use super::feed_forward::{self, FeedForward};
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Config {
+    pub d_model: usize,
+    pub heads: usize,
+    pub d_ff: usize,
+}
+
+/// `x + attn(ln(x)); x + ff(ln(x))`.
+#[derive(Clone, Debug)]
+pub struct EncoderLayer {
+    ln_attn: LayerNorm,
+    attn: MultiHeadAttention,
+    ln_ff: LayerNorm,
+    ff: FeedForward,
+}
+
+impl EncoderLayer {
+    pub fn new(cfg: Config, vb: VarBuilder) -> Result<Self> {
+        Ok(Self {
+            ln_attn: layer_norm(cfg.d_model, 1e-5, vb.pp("ln_attn"))?,
+            attn: MultiHeadAttention::new(attention::Config { d_model: cfg.d_model, heads: cfg.heads }, vb.pp("attn"))?,
+            ln_ff: layer_norm(cfg.d_model, 1e-5, vb.pp("ln_ff"))?,
+            ff: FeedForward::new(feed_forward::Config { d_model: cfg.d_model, d_ff: cfg.d_ff }, vb.pp("ff"))?,
+        })
+    }
+
+    /// `xs` (b, n, d), `key_mask` additive, broadcasting to (b, heads, n, n). Returns (b, n, d).
+    pub fn forward(&self, xs: &Tensor, key_mask: Option<&Tensor>) -> Result<Tensor> {
+        let h = self.ln_attn.forward(xs)?;
+        let xs = (xs + self.attn.forward(&h, &h, key_mask)?)?;
+        let h = self.ln_ff.forward(&xs)?;
+        xs + self.ff.forward(&h)?
+    }
+}

@@ -1,0 +1,304 @@
+//! The whole LILAC flow generation module and its [`FlowPredictor`].
+//!
+//! `h_mm = f_cma(x_img, x_inst, x_vp)`, then the semantic alignment decoder generates the flow
+//! autoregressively from the given step-0 points: at step t it reads the point sets of steps 0..t and
+//! classifies every point's displacement to step t+1.
+
+use candle_core::{DType, Device, Module, Result, Tensor, D};
+use candle_nn::VarBuilder;
+use serde::{Deserialize, Serialize};
+
+use crate::flow::{check_query, FlowError, FlowPredictor, FlowQuery, Tracks};
+use crate::rng::Rng;
+
+use super::batch::{make_batch, normalize_coord, ArrowChoice, Batch, Example};
+use super::cross_modal_adapter::{self, CrossModalAdapter};
+use super::image_encoder::{self, ImageEncoder};
+use super::semantic_alignment_decoder::{self, point_features, SemanticAlignmentDecoder};
+use super::text_encoder::{self, TextEncoder};
+
+/// How class distributions become coordinates at inference.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DecodeMode {
+    /// The most likely class.
+    Argmax,
+    /// The expectation of the class under the softmax (sub-pixel).
+    Expected,
+}
+
+/// Everything that defines a LILAC model; stored inside every checkpoint.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LilacConfig {
+    /// Preset name (`small`, `tiny`).
+    pub name: String,
+    pub image: image_encoder::Config,
+    pub text: text_encoder::Config,
+    pub adapter: cross_modal_adapter::Config,
+    pub decoder: semantic_alignment_decoder::Config,
+    /// Whether the visual prompt is drawn into the vp channels (false: the `w/o VP` ablation).
+    pub use_vp: bool,
+    /// Decoding chosen by validation ADE.
+    pub decode: DecodeMode,
+}
+
+impl LilacConfig {
+    /// The default model: 128 px input, patch 16 (64 visual tokens), d = 128, 3 encoder + 3 decoder layers.
+    pub fn small() -> Self {
+        Self::preset("small", 128, 16, 128, 4, 3, 3, 1)
+    }
+
+    /// A tiny model for tests: 32 px input, patch 8, d = 16.
+    pub fn tiny() -> Self {
+        let mut c = Self::preset("tiny", 32, 8, 16, 2, 1, 1, 1);
+        c.text.word_vocab = 64;
+        c.text.trigram_vocab = 64;
+        c.text.max_tokens = 8;
+        c
+    }
+
+    /// A preset by name.
+    pub fn by_name(name: &str) -> Option<Self> {
+        match name {
+            "small" => Some(Self::small()),
+            "tiny" => Some(Self::tiny()),
+            _ => None,
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn preset(
+        name: &str,
+        input_size: usize,
+        patch: usize,
+        d: usize,
+        heads: usize,
+        enc_layers: usize,
+        dec_layers: usize,
+        text_layers: usize,
+    ) -> Self {
+        let teacher_dim = 384;
+        Self {
+            name: name.to_string(),
+            image: image_encoder::Config { input_size, patch, d_model: d },
+            text: text_encoder::Config {
+                word_vocab: 1024,
+                trigram_vocab: 2048,
+                max_tokens: 16,
+                trigrams_per_word: 8,
+                d_model: d,
+                layers: text_layers,
+                heads,
+                d_ff: 2 * d,
+                sentence_dim: teacher_dim,
+            },
+            adapter: cross_modal_adapter::Config { d_model: d, layers: enc_layers, heads, d_ff: 4 * d },
+            decoder: semantic_alignment_decoder::Config {
+                d_model: d,
+                layers: dec_layers,
+                heads,
+                d_ff: 4 * d,
+                horizon: crate::DEFAULT_HORIZON,
+                bins_x: input_size,
+                bins_y: input_size,
+                sentence_dim: teacher_dim,
+            },
+            use_vp: true,
+            decode: DecodeMode::Expected,
+        }
+    }
+
+    /// Checks that the parts agree with each other.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        let d = self.image.d_model;
+        if self.text.d_model != d || self.adapter.d_model != d || self.decoder.d_model != d {
+            return Err("all components must share one d_model".into());
+        }
+        if self.image.patch == 0 || self.image.input_size % self.image.patch != 0 {
+            return Err(format!("input_size {} is not a multiple of patch {}", self.image.input_size, self.image.patch));
+        }
+        if self.decoder.horizon < 2 {
+            return Err(format!("horizon must be at least 2, got {}", self.decoder.horizon));
+        }
+        if self.decoder.bins_x < 2 || self.decoder.bins_y < 2 || self.text.max_tokens == 0 {
+            return Err("bins and max_tokens must be positive".into());
+        }
+        for (what, heads) in [("text", self.text.heads), ("adapter", self.adapter.heads), ("decoder", self.decoder.heads)] {
+            if heads == 0 || d % heads != 0 {
+                return Err(format!("{what}: d_model {d} is not divisible by {heads} heads"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The outputs used by the training losses.
+#[derive(Debug)]
+pub struct TrainOutputs {
+    /// (b, H-1, N, bins_x)
+    pub logits_x: Tensor,
+    /// (b, H-1, N, bins_y)
+    pub logits_y: Tensor,
+    /// CLS projection (b, 384).
+    pub cls_sentence: Tensor,
+    /// The text encoder's sentence vector (b, 384).
+    pub text_sentence: Tensor,
+}
+
+/// The LILAC flow model.
+#[derive(Clone, Debug)]
+pub struct LilacModel {
+    cfg: LilacConfig,
+    image_encoder: ImageEncoder,
+    text_encoder: TextEncoder,
+    adapter: CrossModalAdapter,
+    decoder: SemanticAlignmentDecoder,
+    device: Device,
+}
+
+impl LilacModel {
+    pub fn new(cfg: LilacConfig, vb: VarBuilder) -> Result<Self> {
+        cfg.validate().map_err(candle_core::Error::Msg)?;
+        Ok(Self {
+            image_encoder: ImageEncoder::new(cfg.image, vb.pp("image_encoder"))?,
+            text_encoder: TextEncoder::new(cfg.text, vb.pp("text_encoder"))?,
+            adapter: CrossModalAdapter::new(cfg.adapter, vb.pp("cross_modal_adapter"))?,
+            decoder: SemanticAlignmentDecoder::new(cfg.decoder, vb.pp("semantic_alignment_decoder"))?,
+            device: vb.device().clone(),
+            cfg,
+        })
+    }
+
+    /// A freshly initialised (untrained) model on the CPU, e.g. for benchmarks.
+    pub fn fresh(cfg: LilacConfig) -> Result<Self> {
+        let varmap = candle_nn::VarMap::new();
+        Self::new(cfg, VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu))
+    }
+
+    pub fn config(&self) -> &LilacConfig {
+        &self.cfg
+    }
+
+    /// Sets the decoding used by [`FlowPredictor::predict`].
+    pub fn set_decode(&mut self, mode: DecodeMode) {
+        self.cfg.decode = mode;
+    }
+
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// `h_mm` (b, P+L, d), its 0/1 key mask (b, P+L) and the text encoder's sentence vector (b, 384).
+    pub fn encode(&self, batch: &Batch) -> Result<(Tensor, Tensor, Tensor)> {
+        let visual = self.image_encoder.forward(&batch.patches)?; // (b, P, d)
+        let (text, sentence) = self.text_encoder.forward(&batch.text)?; // (b, L, d), (b, 384)
+        let (h_mm, mask) = self.adapter.forward(&visual, &text, &batch.text.mask)?;
+        Ok((h_mm, mask, sentence))
+    }
+
+    /// Teacher-forced forward over a training batch (needs `batch.points`).
+    pub fn forward_train(&self, batch: &Batch) -> Result<TrainOutputs> {
+        let points = batch.points.as_ref().ok_or_else(|| candle_core::Error::Msg("batch has no points".into()))?;
+        let (_, h, _, _) = points.dims4()?;
+        let (h_mm, mem_mask, text_sentence) = self.encode(batch)?;
+        let feats = point_features(points, &batch.point_mask)?; // (b, H, N, 6)
+        let out = self.decoder.forward(&feats, &batch.point_mask, &h_mm, &mem_mask, true)?; // (b, H+1, d)
+        let steps = out.narrow(1, 0, h - 1)?; // (b, H-1, d)
+        let logits = self.decoder.point_logits(&steps, &feats.narrow(1, 0, h - 1)?)?; // (b, H-1, N, K)
+        let (logits_x, logits_y) = self.decoder.split_logits(&logits)?;
+        let cls = out.narrow(1, h, 1)?.squeeze(1)?; // (b, d)
+        Ok(TrainOutputs { logits_x, logits_y, cls_sentence: self.decoder.sentence(&cls)?, text_sentence })
+    }
+
+    /// Autoregressive inference for a batch: `steps` steps (including step 0) per example, input pixels,
+    /// b × steps × N (padded points included).
+    pub fn predict_batch(&self, batch: &Batch, steps: usize, mode: DecodeMode) -> Result<Vec<Vec<Vec<[f32; 2]>>>> {
+        let h = self.cfg.decoder.horizon;
+        if steps < 1 || steps > h {
+            candle_core::bail!("this model predicts up to H = {h} steps, asked for {steps}");
+        }
+        let size = self.cfg.image.input_size;
+        let (bx, by) = (self.cfg.decoder.bins_x, self.cfg.decoder.bins_y);
+        let b = batch.start_in.len();
+        let n = batch.start_in.first().map_or(0, Vec::len);
+        let (h_mm, mem_mask, _) = self.encode(batch)?;
+        let mut tracks: Vec<Vec<Vec<[f32; 2]>>> = batch.start_in.iter().map(|s| vec![s.clone()]).collect();
+        let to_tensor = |rows: &[&Vec<[f32; 2]>]| {
+            let flat: Vec<f32> = rows
+                .iter()
+                .flat_map(|r| r.iter().flat_map(|p| [normalize_coord(p[0], size), normalize_coord(p[1], size)]))
+                .collect();
+            Tensor::from_vec(flat, (b, 1, n, 2), &self.device)
+        };
+        let start = to_tensor(&batch.start_in.iter().collect::<Vec<_>>())?; // (b, 1, N, 2)
+        let mut cache = self.decoder.start_incremental(&h_mm, &mem_mask)?;
+        for t in 0..steps.saturating_sub(1) {
+            let current = to_tensor(&tracks.iter().map(|ex| &ex[t]).collect::<Vec<_>>())?; // (b, 1, N, 2)
+            let pair = Tensor::cat(&[&start, &current], 1)?; // (b, 2, N, 2): features need step 0
+            let feats = point_features(&pair, &batch.point_mask)?.narrow(1, 1, 1)?; // (b, 1, N, 6)
+            let out = self.decoder.step(&feats, &batch.point_mask, &mut cache)?; // (b, 1, d)
+            let logits = self.decoder.point_logits(&out, &feats)?; // (b, 1, N, K)
+            let (lx, ly) = self.decoder.split_logits(&logits)?;
+            let dx = decode_classes(&lx.squeeze(1)?, mode)?; // b × N
+            let dy = decode_classes(&ly.squeeze(1)?, mode)?;
+            for (i, ex) in tracks.iter_mut().enumerate() {
+                let next = ex[t]
+                    .iter()
+                    .enumerate()
+                    .map(|(k, p)| [p[0] + dx[i][k] - (bx / 2) as f32, p[1] + dy[i][k] - (by / 2) as f32])
+                    .collect();
+                ex.push(next);
+            }
+        }
+        Ok(tracks)
+    }
+}
+
+/// Class coordinates from logits (b, N, K): b × N.
+fn decode_classes(logits: &Tensor, mode: DecodeMode) -> Result<Vec<Vec<f32>>> {
+    let logits = &logits.contiguous()?;
+    match mode {
+        DecodeMode::Argmax => {
+            let idx = logits.argmax(D::Minus1)?.to_dtype(DType::F32)?; // (b, N)
+            idx.to_vec2::<f32>()
+        }
+        DecodeMode::Expected => {
+            let k = logits.dim(D::Minus1)?;
+            let p = candle_nn::ops::softmax_last_dim(logits)?; // (b, N, K)
+            let classes = Tensor::arange(0f32, k as f32, logits.device())?; // (K,)
+            p.broadcast_mul(&classes)?.sum(D::Minus1)?.to_vec2::<f32>() // (b, N)
+        }
+    }
+}
+
+impl FlowPredictor for LilacModel {
+    fn name(&self) -> String {
+        "lilac".to_string()
+    }
+
+    fn predict(&self, query: &FlowQuery<'_>) -> std::result::Result<Tracks, FlowError> {
+        check_query(query)?;
+        let model_err = |e: candle_core::Error| FlowError::Model(e.to_string());
+        let start: Vec<Vec<[f64; 2]>> = vec![query.query_points.to_vec()];
+        let ex = Example::new(&self.cfg, query.rgb, query.instruction, 0, query.arrow, query.arrow, &start, None);
+        let choice = if query.arrow.is_some() { ArrowChoice::Mllm } else { ArrowChoice::None };
+        let mut rng = Rng::new(0);
+        let batch = make_batch(&self.cfg, &[&ex], &[choice], false, 0.0, &mut rng, &self.device).map_err(model_err)?;
+        let pred = self.predict_batch(&batch, query.horizon, self.cfg.decode).map_err(model_err)?;
+        let n = query.query_points.len();
+        let tracks = pred
+            .into_iter()
+            .next()
+            .unwrap_or_default()
+            .into_iter()
+            .enumerate()
+            .map(|(t, step)| {
+                if t == 0 {
+                    return query.query_points.to_vec();
+                }
+                step.into_iter().take(n).map(|p| ex.frame.image_from_input([p[0] as f64, p[1] as f64])).collect()
+            })
+            .collect();
+        Ok(tracks)
+    }
+}

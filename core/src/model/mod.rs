@@ -1,0 +1,27 @@
+//! The LILAC flow generation module in candle, one component per file:
+//! [`image_encoder`] (patch embedding of `x_img` ⊕ `x_vp`), [`text_encoder`] (the in-checkpoint
+//! instruction encoder distilled from MiniLM), [`cross_modal_adapter`] (`f_cma` → `h_mm`),
+//! [`semantic_alignment_decoder`] (autoregressive point-set tokens + the CLS token), [`loss`],
+//! [`lilac`] (the whole model and its [`crate::flow::FlowPredictor`]), [`checkpoint`] and [`train`].
+
+pub mod attention;
+pub mod batch;
+pub mod checkpoint;
+pub mod cross_modal_adapter;
+pub mod encoder_layer;
+pub mod feed_forward;
+pub mod image_encoder;
+pub mod lilac;
+pub mod loss;
+pub mod semantic_alignment_decoder;
+pub mod text_encoder;
+pub mod train;
+
+pub use checkpoint::CheckpointError;
+pub use lilac::{DecodeMode, LilacConfig, LilacModel};
+
+/// Additive attention mask value for "may not attend".
+pub(crate) const MASKED: f32 = -1e9;
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,313 @@
+//! Tests of the flow model: shapes, causal masking, learning, checkpoints and resumable training.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+
+use super::batch::{make_batch, ArrowChoice, Example};
+use super::checkpoint::{self, CheckpointError};
+use super::lilac::{DecodeMode, LilacConfig, LilacModel};
+use super::semantic_alignment_decoder::{point_features, SemanticAlignmentDecoder};
+use super::train::{self, TrainConfig, TrainEvent};
+use crate::camera::PinholeCamera;
+use crate::flow::{FlowPredictor, FlowQuery};
+use crate::format::{DatasetIndex, Episode, PromptRecord};
+use crate::rng::Rng;
+use crate::scene::RgbImage;
+use crate::visual_prompt::{oracle_arrow, Arrow};
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lilac-model-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A 32 px episode: a square at a random place moving left or right by 2 px per step.
+fn tiny_episode(i: usize) -> (RgbImage, Vec<Vec<[f64; 2]>>, String) {
+    let mut rng = Rng::derived(7, i as u64);
+    let right = i % 2 == 0;
+    let (cx, cy) = (rng.range(12.0, 20.0), rng.range(8.0, 24.0));
+    let mut img = RgbImage::from_pixel(32, 32, image::Rgb([40, 40, 40]));
+    for y in 0..32u32 {
+        for x in 0..32u32 {
+            if (x as f64 - cx).abs() < 3.0 && (y as f64 - cy).abs() < 3.0 {
+                img.put_pixel(x, y, image::Rgb([220, 30, 30]));
+            }
+        }
+    }
+    let step = if right { 1.5 } else { -1.5 };
+    let offsets = [[-1.0, -1.0], [1.0, -1.0], [-1.0, 1.0], [1.0, 1.0]];
+    let tracks = (0..8)
+        .map(|t| offsets.iter().map(|o| [cx + o[0] + step * t as f64, cy + o[1]]).collect())
+        .collect();
+    let instruction = if right { "move the red block right" } else { "push the red block to the left" };
+    (img, tracks, instruction.to_string())
+}
+
+fn write_tiny_dataset(root: &Path, n_train: usize, n_val: usize) {
+    let mut splits = BTreeMap::new();
+    let mut ids_train = Vec::new();
+    let mut ids_val = Vec::new();
+    for i in 0..n_train + n_val {
+        let (img, tracks, instruction) = tiny_episode(i);
+        let id = format!("tiny-{i:04}");
+        let dir = root.join("episodes").join(&id);
+        std::fs::create_dir_all(&dir).unwrap();
+        img.save(dir.join("rgb.png")).unwrap();
+        let arrow = oracle_arrow(&tracks).unwrap();
+        // Built from JSON so fields other parts of the project add stay optional here.
+        let ep: Episode = serde_json::from_value(serde_json::json!({
+            "format": "robot-flow-episode",
+            "version": 1,
+            "id": id,
+            "source": "test",
+            "instruction": instruction,
+            "image": "rgb.png",
+            "camera": PinholeCamera::centred(32, 32, 30.0),
+            "tracks": tracks,
+            "visual_prompt": PromptRecord { start: arrow.start, end: arrow.end, source: "test".into() },
+            "visual_prompt_error": "ok",
+        }))
+        .unwrap();
+        ep.write(&dir).unwrap();
+        if i < n_train { ids_train.push(id) } else { ids_val.push(id) }
+    }
+    splits.insert("train".to_string(), ids_train);
+    splits.insert("val".to_string(), ids_val);
+    let index = DatasetIndex { format: "robot-flow".into(), version: 1, horizon: 8, splits };
+    crate::format::Dataset::write_index(root, &index).unwrap();
+}
+
+fn tiny_examples(cfg: &LilacConfig, n: usize) -> Vec<Example> {
+    (0..n)
+        .map(|i| {
+            let (img, tracks, instr) = tiny_episode(i);
+            let arrow = oracle_arrow(&tracks);
+            Example::new(cfg, &img, &instr, i % 2, arrow, arrow, &tracks, None)
+        })
+        .collect()
+}
+
+fn tiny_model() -> (VarMap, LilacModel) {
+    let varmap = VarMap::new();
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+    let model = LilacModel::new(LilacConfig::tiny(), vb).unwrap();
+    (varmap, model)
+}
+
+fn fake_teacher(sentences: &[String]) -> Result<Vec<Vec<f32>>, String> {
+    Ok(sentences
+        .iter()
+        .map(|s| {
+            let mut rng = Rng::new(s.len() as u64 * 31 + s.bytes().map(u64::from).sum::<u64>());
+            let v: Vec<f32> = (0..384).map(|_| rng.normal() as f32).collect();
+            let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+            v.into_iter().map(|x| x / n).collect()
+        })
+        .collect())
+}
+
+#[test]
+fn forward_train_shapes() {
+    let (_, model) = tiny_model();
+    let cfg = model.config().clone();
+    let exs = tiny_examples(&cfg, 3);
+    let refs: Vec<&Example> = exs.iter().collect();
+    let mut rng = Rng::new(1);
+    let batch = make_batch(&cfg, &refs, &[ArrowChoice::Oracle; 3], true, 0.5, &mut rng, &Device::Cpu).unwrap();
+    assert_eq!(batch.patches.dims3().unwrap(), (3, 16, 8 * 8 * 6));
+    let out = model.forward_train(&batch).unwrap();
+    assert_eq!(out.logits_x.dims4().unwrap(), (3, 7, 4, 32));
+    assert_eq!(out.logits_y.dims4().unwrap(), (3, 7, 4, 32));
+    assert_eq!(out.cls_sentence.dims2().unwrap(), (3, 384));
+    assert_eq!(out.text_sentence.dims2().unwrap(), (3, 384));
+    let (tx, _, w) = batch.targets.as_ref().unwrap();
+    assert_eq!(tx.dims4().unwrap(), (3, 7, 4, 32));
+    let sums = tx.sum(3).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    assert!(sums.iter().all(|s| (s - 1.0).abs() < 1e-5));
+    assert_eq!(w.sum_all().unwrap().to_scalar::<f32>().unwrap(), 3.0 * 7.0 * 4.0);
+}
+
+#[test]
+fn decoder_is_causal() {
+    let varmap = VarMap::new();
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+    let cfg = LilacConfig::tiny().decoder;
+    let dec = SemanticAlignmentDecoder::new(cfg, vb).unwrap();
+    let dev = Device::Cpu;
+    let points = Tensor::randn(0f32, 0.5, (2, 5, 4, 2), &dev).unwrap();
+    let mask = Tensor::ones((2, 4), DType::F32, &dev).unwrap();
+    let memory = Tensor::randn(0f32, 1.0, (2, 6, cfg.d_model), &dev).unwrap();
+    let mem_mask = Tensor::ones((2, 6), DType::F32, &dev).unwrap();
+    let run = |p: &Tensor| {
+        let f = point_features(p, &mask).unwrap();
+        dec.forward(&f, &mask, &memory, &mem_mask, true).unwrap()
+    };
+    let a = run(&points);
+    // Change only the last step's points (step 0 stays, so displacement features of earlier steps stay).
+    let changed = Tensor::cat(&[&points.narrow(1, 0, 4).unwrap(), &(points.narrow(1, 4, 1).unwrap() + 0.7).unwrap()], 1).unwrap();
+    let b = run(&changed);
+    let diff = (&a - &b).unwrap().abs().unwrap();
+    let early = diff.narrow(1, 0, 4).unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+    let late = diff.narrow(1, 4, 2).unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+    assert!(early < 1e-5, "earlier outputs changed by {early}");
+    assert!(late > 1e-3, "the changed token (and the CLS after it) must change, got {late}");
+}
+
+#[test]
+fn training_reduces_loss_resumes_and_checkpoints_round_trip() {
+    let root = temp_dir("train");
+    let data = root.join("data");
+    write_tiny_dataset(&data, 8, 4);
+    let out = root.join("ckpt").join("tiny.safetensors");
+    std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+    let mut cfg = TrainConfig::new(LilacConfig::tiny());
+    cfg.epochs = 10;
+    cfg.batch_size = 4;
+    cfg.lr = 1e-2;
+    cfg.point_noise_px = 0.0;
+    cfg.warmup_steps = 2;
+    let mut losses = Vec::new();
+    let stop_after = 3usize;
+    // First run: stop after 3 epochs by asking for only 3.
+    let mut first = cfg.clone();
+    first.epochs = stop_after;
+    let rep = train::train(&data, &out, &first, &mut fake_teacher, &mut |e| {
+        if let TrainEvent::Step { losses: l, .. } = e {
+            losses.push(l.flow)
+        }
+    })
+    .unwrap();
+    assert_eq!(rep.epochs_done, 3);
+    // Resume to 10 epochs: continues at epoch 3.
+    let mut started_at = None;
+    let rep = train::train(&data, &out, &cfg, &mut fake_teacher, &mut |e| match e {
+        TrainEvent::Started { start_epoch, .. } => started_at = Some(start_epoch),
+        TrainEvent::Step { losses: l, .. } => losses.push(l.flow),
+        _ => {}
+    })
+    .unwrap();
+    assert_eq!(started_at, Some(stop_after));
+    assert_eq!(rep.epochs_done, 10);
+    assert_eq!(rep.history.len(), 10);
+    assert_eq!(losses.len(), 20);
+    let head: f64 = losses[..2].iter().sum::<f64>() / 2.0;
+    let tail: f64 = losses[18..].iter().sum::<f64>() / 2.0;
+    assert!(tail < 0.7 * head, "flow loss did not fall: {head} -> {tail}");
+    assert!(train::state_dir(&out).join("teacher_cache.json").is_file());
+
+    // The best checkpoint loads, from a path and from bytes, and predicts identically.
+    let a = LilacModel::load(&out).unwrap();
+    let b = LilacModel::from_bytes(&std::fs::read(&out).unwrap()).unwrap();
+    let (img, tracks, instr) = tiny_episode(1);
+    let cam = PinholeCamera::centred(32, 32, 30.0);
+    let q = FlowQuery {
+        rgb: &img,
+        camera: &cam,
+        instruction: &instr,
+        arrow: oracle_arrow(&tracks),
+        query_points: &tracks[0],
+        horizon: 8,
+    };
+    let pa = a.predict(&q).unwrap();
+    let pb = b.predict(&q).unwrap();
+    assert_eq!(pa, pb);
+    assert_eq!(pa.len(), 8);
+    assert_eq!(pa[0], tracks[0]);
+    assert!(pa.iter().flatten().all(|p| p[0].is_finite() && p[1].is_finite()));
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn checkpoint_round_trip_gives_identical_predictions_at_any_image_size() {
+    let root = temp_dir("ckpt");
+    let (varmap, model) = tiny_model();
+    let path = root.join("m.safetensors");
+    checkpoint::save(&varmap, model.config(), &path).unwrap();
+    assert!(path.with_extension("json").is_file());
+    let loaded = LilacModel::from_bytes(&std::fs::read(&path).unwrap()).unwrap();
+    // A 64×48 image: resized to the 32 px input, coordinates mapped back.
+    let img = RgbImage::from_pixel(64, 48, image::Rgb([10, 200, 30]));
+    let cam = PinholeCamera::centred(64, 48, 50.0);
+    let pts = [[10.0, 10.0], [40.0, 30.0], [63.0, 47.0]];
+    for arrow in [None, Some(Arrow::new([10.0, 10.0], [40.0, 20.0]))] {
+        let q = FlowQuery { rgb: &img, camera: &cam, instruction: "move it", arrow, query_points: &pts, horizon: 5 };
+        let a = model.predict(&q).unwrap();
+        let b = loaded.predict(&q).unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a.len(), 5);
+        assert!(a.iter().all(|s| s.len() == 3));
+    }
+    let mut m2 = loaded.clone();
+    m2.set_decode(DecodeMode::Argmax);
+    let q = FlowQuery { rgb: &img, camera: &cam, instruction: "", arrow: None, query_points: &pts, horizon: 8 };
+    assert_eq!(m2.predict(&q).unwrap().len(), 8);
+    let too_long = FlowQuery { horizon: 9, ..q };
+    assert!(m2.predict(&too_long).is_err());
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn wrong_or_truncated_checkpoints_give_clear_errors() {
+    let root = temp_dir("bad");
+    let (varmap, model) = tiny_model();
+    let path = root.join("m.safetensors");
+    checkpoint::save(&varmap, model.config(), &path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+
+    let truncated = LilacModel::from_bytes(&bytes[..bytes.len() / 2]).unwrap_err();
+    assert!(matches!(truncated, CheckpointError::NotSafetensors(_)), "{truncated}");
+    let garbage = LilacModel::from_bytes(b"definitely not a checkpoint").unwrap_err();
+    assert!(matches!(garbage, CheckpointError::NotSafetensors(_)), "{garbage}");
+
+    // A safetensors file that is not a LILAC checkpoint.
+    let other = root.join("other.safetensors");
+    let t = Tensor::zeros((2, 2), DType::F32, &Device::Cpu).unwrap();
+    candle_core::safetensors::save(&std::collections::HashMap::from([("x".to_string(), t)]), &other).unwrap();
+    let e = LilacModel::load(&other).unwrap_err();
+    assert!(e.to_string().contains("other.safetensors") && e.to_string().contains("not a LILAC checkpoint"), "{e}");
+
+    // Weights that do not fit the config (a bigger preset's config with tiny weights).
+    let mut tensors = checkpoint::checkpoint_tensors(&varmap, model.config()).unwrap();
+    let mut cfg = LilacConfig::tiny();
+    cfg.image.d_model = 32;
+    cfg.text.d_model = 32;
+    cfg.adapter.d_model = 32;
+    cfg.decoder.d_model = 32;
+    let json = serde_json::to_vec(&cfg).unwrap();
+    let n = json.len();
+    tensors.insert(checkpoint::CONFIG_TENSOR.into(), Tensor::from_vec(json, n, &Device::Cpu).unwrap());
+    let wrong = root.join("wrong.safetensors");
+    candle_core::safetensors::save(&tensors, &wrong).unwrap();
+    let e = LilacModel::load(&wrong).unwrap_err();
+    assert!(e.to_string().contains("do not fit its config"), "{e}");
+
+    let missing = LilacModel::load(&root.join("nope.safetensors")).unwrap_err();
+    assert!(missing.to_string().contains("nope.safetensors"), "{missing}");
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn incremental_decoding_equals_the_full_decoder() {
+    let varmap = VarMap::new();
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+    let cfg = LilacConfig::tiny().decoder;
+    let dec = SemanticAlignmentDecoder::new(cfg, vb).unwrap();
+    let dev = Device::Cpu;
+    let points = Tensor::randn(0f32, 0.5, (2, 5, 4, 2), &dev).unwrap();
+    let mask = Tensor::new(&[[1f32, 1.0, 1.0, 0.0], [1.0, 1.0, 1.0, 1.0]], &dev).unwrap();
+    let memory = Tensor::randn(0f32, 1.0, (2, 6, cfg.d_model), &dev).unwrap();
+    let mem_mask = Tensor::new(&[[1f32, 1.0, 1.0, 1.0, 0.0, 0.0], [1.0; 6]], &dev).unwrap();
+    let feats = point_features(&points, &mask).unwrap();
+    let full = dec.forward(&feats, &mask, &memory, &mem_mask, false).unwrap(); // (2, 5, d)
+    let mut cache = dec.start_incremental(&memory, &mem_mask).unwrap();
+    for t in 0..5 {
+        let out = dec.step(&feats.narrow(1, t, 1).unwrap(), &mask, &mut cache).unwrap();
+        let diff = (out - full.narrow(1, t, 1).unwrap()).unwrap().abs().unwrap().max_all().unwrap();
+        let diff = diff.to_scalar::<f32>().unwrap();
+        assert!(diff < 1e-4, "step {t}: incremental differs by {diff}");
+    }
+}

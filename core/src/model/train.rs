@@ -1,0 +1,540 @@
+//! Training the LILAC flow model: AdamW with warm-up and cosine decay, seeded shuffling, per-epoch
+//! validation ADE (both decodings, the better one is kept), the best checkpoint written to `out`, and
+//! resumable state (weights, optimizer moments, epoch, history) in `<out stem>.train/` beside it.
+//!
+//! The frozen teacher is passed in as a closure so this module needs no `teacher` feature; its
+//! embeddings of all instructions are computed once and cached in the state folder.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use candle_core::{backprop::GradStore, DType, Device, Tensor, Var};
+use candle_nn::{VarBuilder, VarMap};
+use serde::{Deserialize, Serialize};
+
+use crate::format::{Dataset, Split};
+use crate::metrics::MetricsAccumulator;
+use crate::rng::Rng;
+use crate::visual_prompt::oracle_arrow;
+
+use super::batch::{make_batch, ArrowChoice, Example};
+use super::checkpoint::{self, CheckpointError};
+use super::lilac::{DecodeMode, LilacConfig, LilacModel};
+use super::loss;
+
+/// Hyper-parameters of one training run (stored in the state so a resumed run continues alike).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    pub model: LilacConfig,
+    pub epochs: usize,
+    pub batch_size: usize,
+    pub lr: f64,
+    pub weight_decay: f64,
+    pub warmup_steps: usize,
+    pub seed: u64,
+    /// Train with `L_sem` (false: the `w/o L_sem` ablation).
+    pub use_sem: bool,
+    /// Weight of `L_sem` (mean L1 over the 384 dimensions, so small in magnitude).
+    pub sem_weight: f64,
+    /// Weight of the text encoder's distillation loss.
+    pub distill_weight: f64,
+    /// Probability of showing the oracle arrow instead of the MLLM's during training.
+    pub oracle_arrow_prob: f64,
+    /// Gaussian noise (input px) added to teacher-forcing inputs of steps ≥ 1.
+    pub point_noise_px: f32,
+    /// Validation uses at most this many episodes of the val split.
+    pub val_max_episodes: usize,
+    /// Use at most this many training episodes (all when `None`).
+    pub max_train_episodes: Option<usize>,
+    /// Global gradient-norm clip.
+    pub grad_clip: f64,
+}
+
+impl TrainConfig {
+    /// Defaults for a model config.
+    pub fn new(model: LilacConfig) -> Self {
+        Self {
+            model,
+            epochs: 12,
+            batch_size: 32,
+            lr: 1e-3,
+            weight_decay: 0.01,
+            warmup_steps: 100,
+            seed: 0,
+            use_sem: true,
+            sem_weight: 10.0,
+            distill_weight: 1.0,
+            oracle_arrow_prob: 0.5,
+            point_noise_px: 0.5,
+            val_max_episodes: 300,
+            max_train_episodes: None,
+            grad_clip: 1.0,
+        }
+    }
+}
+
+/// Why training failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(transparent)]
+    Data(#[from] crate::format::EpisodeError),
+    #[error("{0}")]
+    Invalid(String),
+    #[error("teacher: {0}")]
+    Teacher(String),
+    #[error("{path}: {message}")]
+    State { path: PathBuf, message: String },
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error("model: {0}")]
+    Candle(#[from] candle_core::Error),
+}
+
+/// The losses of one step (or an epoch mean).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Losses {
+    pub total: f64,
+    pub flow: f64,
+    pub sem: f64,
+    pub distill: f64,
+}
+
+/// One finished epoch.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpochRecord {
+    pub epoch: usize,
+    pub train: Losses,
+    /// Validation ADE (px at the episodes' resolution, δ = 1 px) with argmax and expected-value decoding.
+    pub val_ade_argmax: f64,
+    pub val_ade_expected: f64,
+    pub samples_per_s: f64,
+    /// Wall time of the run so far, seconds.
+    pub elapsed_s: f64,
+}
+
+/// What a progress callback is told.
+#[derive(Debug)]
+pub enum TrainEvent<'a> {
+    Started { train_episodes: usize, val_episodes: usize, steps_per_epoch: usize, start_epoch: usize, epochs: usize },
+    Step { epoch: usize, step: usize, steps_per_epoch: usize, losses: Losses, samples_per_s: f64 },
+    Epoch(&'a EpochRecord),
+}
+
+/// The resumable state (`state.json`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TrainState {
+    pub config: TrainConfig,
+    /// Epochs finished.
+    pub epochs_done: usize,
+    pub optimizer_step: usize,
+    pub best_val_ade: Option<f64>,
+    pub best_epoch: Option<usize>,
+    pub best_decode: Option<DecodeMode>,
+    pub history: Vec<EpochRecord>,
+    pub train_episodes: usize,
+    pub val_episodes: usize,
+    pub elapsed_s: f64,
+}
+
+/// The result of a run.
+pub type TrainReport = TrainState;
+
+/// The state folder of a checkpoint path: `<dir>/<stem>.train/`.
+pub fn state_dir(out: &Path) -> PathBuf {
+    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "lilac".into());
+    out.with_file_name(format!("{stem}.train"))
+}
+
+/// AdamW whose moments can be saved and restored.
+struct AdamW {
+    vars: Vec<(String, Var)>,
+    m: Vec<Tensor>,
+    v: Vec<Tensor>,
+    decay: Vec<bool>,
+    step: usize,
+    beta1: f64,
+    beta2: f64,
+    eps: f64,
+    weight_decay: f64,
+}
+
+impl AdamW {
+    fn new(vars: Vec<(String, Var)>, weight_decay: f64) -> candle_core::Result<Self> {
+        let m = vars.iter().map(|(_, v)| v.as_tensor().zeros_like()).collect::<candle_core::Result<Vec<_>>>()?;
+        let v = m.clone();
+        let decay = vars
+            .iter()
+            .map(|(name, var)| {
+                var.as_tensor().rank() >= 2
+                    && !["pos", "cls", "modality", "words", "trigrams"].iter().any(|k| name.ends_with(k) || name.contains(&format!("{k}.")))
+            })
+            .collect();
+        Ok(Self { vars, m, v, decay, step: 0, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay })
+    }
+
+    fn step(&mut self, grads: &GradStore, lr: f64, clip: f64) -> candle_core::Result<()> {
+        let mut sq = 0f64;
+        for (_, var) in &self.vars {
+            if let Some(g) = grads.get(var.as_tensor()) {
+                sq += g.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;
+            }
+        }
+        let norm = sq.sqrt();
+        let scale = if clip > 0.0 && norm > clip { clip / norm } else { 1.0 };
+        self.step += 1;
+        let t = self.step as i32;
+        let (bc1, bc2) = (1.0 - self.beta1.powi(t), 1.0 - self.beta2.powi(t));
+        for (i, (_, var)) in self.vars.iter().enumerate() {
+            let Some(g) = grads.get(var.as_tensor()) else { continue };
+            let g = (g * scale)?;
+            let m = ((&self.m[i] * self.beta1)? + (&g * (1.0 - self.beta1))?)?;
+            let v = ((&self.v[i] * self.beta2)? + (g.sqr()? * (1.0 - self.beta2))?)?;
+            let update = ((&m / bc1)? / ((&v / bc2)?.sqrt()? + self.eps)?)?;
+            let mut theta = var.as_tensor().clone();
+            if self.decay[i] && self.weight_decay > 0.0 {
+                theta = (theta * (1.0 - lr * self.weight_decay))?;
+            }
+            var.set(&(theta - (update * lr)?)?)?;
+            self.m[i] = m;
+            self.v[i] = v;
+        }
+        Ok(())
+    }
+}
+
+/// The model's variables sorted by name (a deterministic order).
+fn sorted_vars(varmap: &VarMap) -> Vec<(String, Var)> {
+    let data = match varmap.data().lock() {
+        Ok(d) => d,
+        Err(p) => p.into_inner(),
+    };
+    let mut vars: Vec<(String, Var)> = data.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+    vars.sort_by(|a, b| a.0.cmp(&b.0));
+    vars
+}
+
+/// Re-draws every non-constant variable from the seeded RNG (uniform with the spread candle's initialiser
+/// gave it), so a run is reproducible from its seed; LayerNorm weights and biases keep their constants.
+fn seeded_init(vars: &[(String, Var)], seed: u64) -> candle_core::Result<()> {
+    for (i, (_, var)) in vars.iter().enumerate() {
+        let t = var.as_tensor();
+        let values = t.flatten_all()?.to_vec1::<f32>()?;
+        let n = values.len().max(1) as f64;
+        let mean = values.iter().map(|v| *v as f64).sum::<f64>() / n;
+        let std = (values.iter().map(|v| (*v as f64 - mean).powi(2)).sum::<f64>() / n).sqrt();
+        if std < 1e-12 {
+            continue;
+        }
+        let a = 3f64.sqrt() * std;
+        let mut rng = Rng::derived(seed, i as u64);
+        let fresh: Vec<f32> = (0..values.len()).map(|_| rng.range(-a, a) as f32).collect();
+        var.set(&Tensor::from_vec(fresh, t.shape(), t.device())?)?;
+    }
+    Ok(())
+}
+
+/// A validation example: the model input plus the ground truth at the episode's resolution.
+struct ValExample {
+    example: Example,
+    tracks: Vec<Vec<[f64; 2]>>,
+    visibility: Vec<Vec<bool>>,
+}
+
+/// Loads the episodes of a split that have tracks of the model's horizon; returns them and how many
+/// were skipped.
+fn load_split(
+    dataset: &Dataset,
+    split: Split,
+    cfg: &LilacConfig,
+    limit: Option<usize>,
+    instructions: &mut Vec<String>,
+    index: &mut HashMap<String, usize>,
+) -> Result<(Vec<ValExample>, usize), TrainError> {
+    let mut out = Vec::new();
+    let mut skipped = 0;
+    for id in dataset.ids(split).iter().take(limit.unwrap_or(usize::MAX)) {
+        let ep = dataset.load_episode(id)?;
+        let e = &ep.episode;
+        if e.horizon() != cfg.decoder.horizon || e.num_points() == 0 {
+            skipped += 1;
+            continue;
+        }
+        let idx = *index.entry(e.instruction.clone()).or_insert_with(|| {
+            instructions.push(e.instruction.clone());
+            instructions.len() - 1
+        });
+        let visibility: Vec<Vec<bool>> =
+            (0..e.horizon()).map(|t| (0..e.num_points()).map(|n| e.visible(t, n)).collect()).collect();
+        let example = Example::new(
+            cfg,
+            &ep.scene.rgb,
+            &e.instruction,
+            idx,
+            e.mllm_arrow(),
+            oracle_arrow(&e.tracks),
+            &e.tracks,
+            Some(&visibility),
+        );
+        out.push(ValExample { example, tracks: e.tracks.clone(), visibility });
+    }
+    Ok((out, skipped))
+}
+
+/// Teacher embeddings for `instructions`, from `cache` where present, else computed and cached.
+fn teacher_embeddings(
+    instructions: &[String],
+    cache_path: &Path,
+    embed: &mut dyn FnMut(&[String]) -> Result<Vec<Vec<f32>>, String>,
+) -> Result<Vec<Vec<f32>>, TrainError> {
+    let mut cache: BTreeMap<String, Vec<f32>> = match std::fs::read_to_string(cache_path) {
+        Ok(text) => serde_json::from_str(&text)
+            .map_err(|e| TrainError::State { path: cache_path.to_path_buf(), message: format!("bad cache: {e}") })?,
+        Err(_) => BTreeMap::new(),
+    };
+    let missing: Vec<String> = instructions.iter().filter(|s| !cache.contains_key(*s)).cloned().collect();
+    if !missing.is_empty() {
+        let got = embed(&missing).map_err(TrainError::Teacher)?;
+        if got.len() != missing.len() {
+            return Err(TrainError::Teacher(format!("asked for {} embeddings, got {}", missing.len(), got.len())));
+        }
+        cache.extend(missing.into_iter().zip(got));
+        let text = serde_json::to_string(&cache).map_err(|e| TrainError::Invalid(e.to_string()))?;
+        std::fs::write(cache_path, text)
+            .map_err(|e| TrainError::State { path: cache_path.to_path_buf(), message: e.to_string() })?;
+    }
+    Ok(instructions.iter().map(|s| cache.get(s).cloned().unwrap_or_default()).collect())
+}
+
+fn lr_at(cfg: &TrainConfig, step: usize, total: usize) -> f64 {
+    if step < cfg.warmup_steps {
+        return cfg.lr * (step + 1) as f64 / cfg.warmup_steps as f64;
+    }
+    let span = total.saturating_sub(cfg.warmup_steps).max(1) as f64;
+    let progress = ((step - cfg.warmup_steps) as f64 / span).min(1.0);
+    let floor = 0.05 * cfg.lr;
+    floor + (cfg.lr - floor) * 0.5 * (1.0 + (std::f64::consts::PI * progress).cos())
+}
+
+/// Validation ADE with both decodings.
+fn validate(model: &LilacModel, val: &[ValExample], batch_size: usize) -> Result<(f64, f64), TrainError> {
+    let cfg = model.config();
+    let mut rng = Rng::new(0);
+    let mut acc = [MetricsAccumulator::new(), MetricsAccumulator::new()];
+    for chunk in val.chunks(batch_size.max(1)) {
+        let exs: Vec<&Example> = chunk.iter().map(|v| &v.example).collect();
+        let arrows = vec![ArrowChoice::Mllm; exs.len()];
+        let batch = make_batch(cfg, &exs, &arrows, false, 0.0, &mut rng, model.device())?;
+        for (m, mode) in [DecodeMode::Argmax, DecodeMode::Expected].into_iter().enumerate() {
+            let pred = model.predict_batch(&batch, cfg.decoder.horizon, mode)?;
+            for (v, p) in chunk.iter().zip(pred) {
+                let n = v.tracks.first().map_or(0, Vec::len);
+                let p: Vec<Vec<[f64; 2]>> = p
+                    .iter()
+                    .map(|s| {
+                        s.iter().take(n).map(|q| v.example.frame.image_from_input([q[0] as f64, q[1] as f64])).collect()
+                    })
+                    .collect();
+                acc[m]
+                    .add_episode(&p, &v.tracks, Some(&v.visibility), 1.0)
+                    .map_err(|e| TrainError::Invalid(format!("validation: {e}")))?;
+            }
+        }
+    }
+    Ok((acc[0].finish().ade_px, acc[1].finish().ade_px))
+}
+
+fn state_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
+    TrainError::State { path: path.to_path_buf(), message: e.to_string() }
+}
+
+/// Trains on `data` (its train split; val split for validation) and writes the best checkpoint to `out`.
+/// A run whose state folder exists continues from the last finished epoch.
+pub fn train(
+    data: &Path,
+    out: &Path,
+    cfg: &TrainConfig,
+    embed: &mut dyn FnMut(&[String]) -> Result<Vec<Vec<f32>>, String>,
+    progress: &mut dyn FnMut(TrainEvent<'_>),
+) -> Result<TrainReport, TrainError> {
+    cfg.model.validate().map_err(TrainError::Invalid)?;
+    if cfg.batch_size == 0 || cfg.epochs == 0 {
+        return Err(TrainError::Invalid("batch size and epochs must be positive".into()));
+    }
+    let device = Device::Cpu;
+    let dataset = Dataset::open(data)?;
+    let dir = state_dir(out);
+    std::fs::create_dir_all(&dir).map_err(|e| state_err(&dir, e))?;
+    let state_json = dir.join("state.json");
+    let state_weights = dir.join("state.safetensors");
+
+    let mut instructions = Vec::new();
+    let mut index = HashMap::new();
+    let (train_set, skipped_train) =
+        load_split(&dataset, Split::Train, &cfg.model, cfg.max_train_episodes, &mut instructions, &mut index)?;
+    let (val_set, _) = load_split(&dataset, Split::Val, &cfg.model, Some(cfg.val_max_episodes), &mut instructions, &mut index)?;
+    if train_set.is_empty() {
+        return Err(TrainError::Invalid(format!(
+            "{}: no training episode with {}-step tracks ({skipped_train} skipped)",
+            data.display(),
+            cfg.model.decoder.horizon
+        )));
+    }
+    let teacher = teacher_embeddings(&instructions, &dir.join("teacher_cache.json"), embed)?;
+    let dim = cfg.model.decoder.sentence_dim;
+    if let Some(bad) = teacher.iter().find(|e| e.len() != dim) {
+        return Err(TrainError::Teacher(format!("teacher embedding has {} values, the model expects {dim}", bad.len())));
+    }
+
+    let varmap = VarMap::new();
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
+    let mut model = LilacModel::new(cfg.model.clone(), vb)?;
+    let vars = sorted_vars(&varmap);
+    seeded_init(&vars, cfg.seed)?;
+    let mut opt = AdamW::new(vars, cfg.weight_decay)?;
+
+    let mut state = TrainState {
+        config: cfg.clone(),
+        epochs_done: 0,
+        optimizer_step: 0,
+        best_val_ade: None,
+        best_epoch: None,
+        best_decode: None,
+        history: Vec::new(),
+        train_episodes: train_set.len(),
+        val_episodes: val_set.len(),
+        elapsed_s: 0.0,
+    };
+    if state_json.is_file() && state_weights.is_file() {
+        let text = std::fs::read_to_string(&state_json).map_err(|e| state_err(&state_json, e))?;
+        let old: TrainState = serde_json::from_str(&text).map_err(|e| state_err(&state_json, e))?;
+        let mut a = old.config.clone();
+        let mut b = cfg.clone();
+        a.epochs = 0;
+        b.epochs = 0;
+        a.model.decode = DecodeMode::Expected;
+        b.model.decode = DecodeMode::Expected;
+        if a != b {
+            return Err(state_err(
+                &state_json,
+                "this state was made with other settings; use another --out or delete the folder to start afresh",
+            ));
+        }
+        let tensors = candle_core::safetensors::load(&state_weights, &device).map_err(|e| state_err(&state_weights, e))?;
+        for (i, (name, var)) in opt.vars.iter().enumerate() {
+            let get = |k: String| tensors.get(&k).cloned().ok_or_else(|| state_err(&state_weights, format!("missing {k}")));
+            var.set(&get(format!("w/{name}"))?)?;
+            opt.m[i] = get(format!("m/{name}"))?;
+            opt.v[i] = get(format!("v/{name}"))?;
+        }
+        opt.step = old.optimizer_step;
+        state = TrainState { config: cfg.clone(), ..old };
+        if let Some(mode) = state.best_decode {
+            model.set_decode(mode);
+        }
+    }
+
+    let steps_per_epoch = train_set.len().div_ceil(cfg.batch_size);
+    let total_steps = steps_per_epoch * cfg.epochs;
+    progress(TrainEvent::Started {
+        train_episodes: train_set.len(),
+        val_episodes: val_set.len(),
+        steps_per_epoch,
+        start_epoch: state.epochs_done,
+        epochs: cfg.epochs,
+    });
+    let run_start = web_time::Instant::now();
+    let elapsed_before = state.elapsed_s;
+
+    for epoch in state.epochs_done..cfg.epochs {
+        let mut order: Vec<usize> = (0..train_set.len()).collect();
+        Rng::derived(cfg.seed, 1000 + epoch as u64).shuffle(&mut order);
+        let mut rng = Rng::derived(cfg.seed ^ 0x5EED, epoch as u64);
+        let mut sums = Losses::default();
+        let epoch_start = web_time::Instant::now();
+        let mut seen = 0usize;
+        for (step, idx) in order.chunks(cfg.batch_size).enumerate() {
+            let exs: Vec<&Example> = idx.iter().map(|&i| &train_set[i].example).collect();
+            let arrows: Vec<ArrowChoice> = exs
+                .iter()
+                .map(|_| if rng.chance(cfg.oracle_arrow_prob) { ArrowChoice::Oracle } else { ArrowChoice::Mllm })
+                .collect();
+            let batch = make_batch(&cfg.model, &exs, &arrows, true, cfg.point_noise_px, &mut rng, &device)?;
+            let outs = model.forward_train(&batch)?;
+            let (tx, ty, w) = batch.targets.as_ref().ok_or_else(|| TrainError::Invalid("no targets".into()))?;
+            let flow = loss::flow_loss(&outs.logits_x, &outs.logits_y, tx, ty, w)?;
+            let t_flat: Vec<f32> = batch.instruction_indices.iter().flat_map(|&i| teacher[i].iter().copied()).collect();
+            let t_emb = Tensor::from_vec(t_flat, (exs.len(), dim), &device)?;
+            let distill = loss::distillation_loss(&outs.text_sentence, &t_emb)?;
+            let mut total = (&flow + (&distill * cfg.distill_weight)?)?;
+            let mut sem_v = 0.0;
+            if cfg.use_sem {
+                let sem = loss::semantic_loss(&outs.cls_sentence, &t_emb)?;
+                sem_v = sem.to_scalar::<f32>()? as f64;
+                total = (total + (sem * cfg.sem_weight)?)?;
+            }
+            let grads = total.backward()?;
+            let lr = lr_at(cfg, opt.step, total_steps);
+            opt.step(&grads, lr, cfg.grad_clip)?;
+            let l = Losses {
+                total: total.to_scalar::<f32>()? as f64,
+                flow: flow.to_scalar::<f32>()? as f64,
+                sem: sem_v,
+                distill: distill.to_scalar::<f32>()? as f64,
+            };
+            sums.total += l.total;
+            sums.flow += l.flow;
+            sums.sem += l.sem;
+            sums.distill += l.distill;
+            seen += exs.len();
+            let sps = seen as f64 / epoch_start.elapsed().as_secs_f64().max(1e-9);
+            progress(TrainEvent::Step { epoch, step, steps_per_epoch, losses: l, samples_per_s: sps });
+        }
+        let samples_per_s = seen as f64 / epoch_start.elapsed().as_secs_f64().max(1e-9);
+        let k = steps_per_epoch.max(1) as f64;
+        let mean = Losses { total: sums.total / k, flow: sums.flow / k, sem: sums.sem / k, distill: sums.distill / k };
+        let (ade_argmax, ade_expected) =
+            if val_set.is_empty() { (f64::NAN, f64::NAN) } else { validate(&model, &val_set, 64)? };
+        let (ade, mode) = if ade_argmax < ade_expected {
+            (ade_argmax, DecodeMode::Argmax)
+        } else {
+            (ade_expected, DecodeMode::Expected)
+        };
+        let improved = val_set.is_empty() || state.best_val_ade.is_none_or(|b| ade < b);
+        if improved {
+            model.set_decode(mode);
+            state.best_val_ade = (!ade.is_nan()).then_some(ade);
+            state.best_epoch = Some(epoch);
+            state.best_decode = Some(mode);
+            checkpoint::save(&varmap, model.config(), out)?;
+        }
+        state.epochs_done = epoch + 1;
+        state.optimizer_step = opt.step;
+        state.elapsed_s = elapsed_before + run_start.elapsed().as_secs_f64();
+        let record = EpochRecord {
+            epoch,
+            train: mean,
+            val_ade_argmax: ade_argmax,
+            val_ade_expected: ade_expected,
+            samples_per_s,
+            elapsed_s: state.elapsed_s,
+        };
+        state.history.push(record.clone());
+        save_state(&opt, &state, &state_weights, &state_json)?;
+        progress(TrainEvent::Epoch(&record));
+    }
+    Ok(state)
+}
+
+fn save_state(opt: &AdamW, state: &TrainState, weights: &Path, json: &Path) -> Result<(), TrainError> {
+    let mut map: HashMap<String, Tensor> = HashMap::new();
+    for (i, (name, var)) in opt.vars.iter().enumerate() {
+        map.insert(format!("w/{name}"), var.as_tensor().clone());
+        map.insert(format!("m/{name}"), opt.m[i].clone());
+        map.insert(format!("v/{name}"), opt.v[i].clone());
+    }
+    let tmp = weights.with_extension("safetensors.part");
+    candle_core::safetensors::save(&map, &tmp).map_err(|e| state_err(&tmp, e))?;
+    std::fs::rename(&tmp, weights).map_err(|e| state_err(weights, e))?;
+    let text = serde_json::to_string_pretty(state).map_err(|e| state_err(json, e))?;
+    std::fs::write(json, text).map_err(|e| state_err(json, e))
+}

@@ -1,0 +1,541 @@
+//! Editing sessions: what a person changed per episode (arrow edits, instruction, notes, error label),
+//! saved as JSON with `"schema_version": 1`.
+//!
+//! Files are written atomically ([`Session::save_atomic`]: `path.tmp`, fsync, rename). A [`SessionFile`]
+//! remembers whether loading its path failed and then refuses to save there, so a file we could not read
+//! is never overwritten. [`Session::to_json_string`] / [`Session::from_json_str`] serve the web build,
+//! which keeps sessions in local storage. The app decides the path (by default under `sessions/`).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::visual_prompt::{Arrow, PromptError};
+
+/// The session schema this build reads and writes.
+pub const SESSION_SCHEMA_VERSION: u32 = 1;
+
+/// Folder (relative to the working directory) where the app keeps sessions by default.
+pub const DEFAULT_SESSION_DIR: &str = "sessions";
+
+/// What an edit did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EditKind {
+    /// A new arrow drawn from scratch.
+    Draw,
+    /// The start point dragged.
+    MoveStart,
+    /// The end point dragged.
+    MoveEnd,
+    /// The whole arrow dragged.
+    Translate,
+    /// The arrow removed (the "no visual prompt" condition).
+    Delete,
+    /// Back to the MLLM's arrow.
+    ResetToMllm,
+    /// The instruction text changed (the arrow is unchanged).
+    Instruction,
+}
+
+/// One entry of an episode's edit history.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Edit {
+    pub kind: EditKind,
+    pub before: Option<Arrow>,
+    pub after: Option<Arrow>,
+    /// For [`EditKind::Instruction`]: the text before and after.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instruction_before: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instruction_after: Option<String>,
+    /// RFC 3339 UTC.
+    pub timestamp: String,
+}
+
+/// A person's work on one episode, keyed by `set_path` + `episode_id`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeSession {
+    /// The Robot Flow set's root as the app opened it.
+    pub set_path: String,
+    pub episode_id: String,
+    /// The arrow recorded in the episode (the MLLM's), `None` when it drew none.
+    pub mllm_arrow: Option<Arrow>,
+    /// The arrow in use after editing, `None` when there is none. Starts equal to `mllm_arrow`.
+    pub edited_arrow: Option<Arrow>,
+    /// The episode's own instruction.
+    pub original_instruction: String,
+    /// The instruction in use after editing. Starts equal to `original_instruction`.
+    pub edited_instruction: String,
+    #[serde(default)]
+    pub history: Vec<Edit>,
+    #[serde(default)]
+    pub notes: String,
+    /// A person's label of the MLLM arrow's error category.
+    #[serde(default)]
+    pub error_label: Option<PromptError>,
+    pub created: String,
+    pub modified: String,
+}
+
+impl EpisodeSession {
+    /// A fresh, unedited entry.
+    pub fn new(set_path: &str, episode_id: &str, mllm_arrow: Option<Arrow>, instruction: &str) -> Self {
+        let now = now_rfc3339();
+        Self {
+            set_path: set_path.to_string(),
+            episode_id: episode_id.to_string(),
+            mllm_arrow,
+            edited_arrow: mllm_arrow,
+            original_instruction: instruction.to_string(),
+            edited_instruction: instruction.to_string(),
+            history: Vec::new(),
+            notes: String::new(),
+            error_label: None,
+            created: now.clone(),
+            modified: now,
+        }
+    }
+
+    /// Whether the arrow or the instruction differs from the episode's.
+    pub fn is_edited(&self) -> bool {
+        self.edited_arrow != self.mllm_arrow || self.edited_instruction != self.original_instruction
+    }
+
+    /// Sets the arrow, recording the edit (no-op if unchanged).
+    pub fn edit_arrow(&mut self, kind: EditKind, after: Option<Arrow>) {
+        if after == self.edited_arrow {
+            return;
+        }
+        let timestamp = now_rfc3339();
+        self.history.push(Edit {
+            kind,
+            before: self.edited_arrow,
+            after,
+            instruction_before: None,
+            instruction_after: None,
+            timestamp: timestamp.clone(),
+        });
+        self.edited_arrow = after;
+        self.modified = timestamp;
+    }
+
+    /// Back to the MLLM's arrow.
+    pub fn reset_arrow(&mut self) {
+        self.edit_arrow(EditKind::ResetToMllm, self.mllm_arrow);
+    }
+
+    /// Sets the instruction, recording the edit (no-op if unchanged).
+    pub fn edit_instruction(&mut self, text: &str) {
+        if text == self.edited_instruction {
+            return;
+        }
+        let timestamp = now_rfc3339();
+        self.history.push(Edit {
+            kind: EditKind::Instruction,
+            before: self.edited_arrow,
+            after: self.edited_arrow,
+            instruction_before: Some(self.edited_instruction.clone()),
+            instruction_after: Some(text.to_string()),
+            timestamp: timestamp.clone(),
+        });
+        self.edited_instruction = text.to_string();
+        self.modified = timestamp;
+    }
+
+    /// Undoes the last edit; returns it, or `None` when the history is empty.
+    pub fn undo(&mut self) -> Option<Edit> {
+        let edit = self.history.pop()?;
+        self.edited_arrow = edit.before;
+        if let Some(before) = &edit.instruction_before {
+            self.edited_instruction = before.clone();
+        }
+        self.modified = now_rfc3339();
+        Some(edit)
+    }
+
+    /// Sets the notes.
+    pub fn set_notes(&mut self, notes: &str) {
+        if notes != self.notes {
+            self.notes = notes.to_string();
+            self.modified = now_rfc3339();
+        }
+    }
+
+    /// Sets (or clears) the error label.
+    pub fn set_error_label(&mut self, label: Option<PromptError>) {
+        if label != self.error_label {
+            self.error_label = label;
+            self.modified = now_rfc3339();
+        }
+    }
+}
+
+/// A session file: all episode entries of one person's work.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Session {
+    pub schema_version: u32,
+    pub created: String,
+    pub modified: String,
+    #[serde(default)]
+    pub episodes: Vec<EpisodeSession>,
+}
+
+impl Default for Session {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Why a session could not be read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    #[error("{path}: cannot read session: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("{path}: cannot write session: {source}")]
+    Write { path: PathBuf, source: std::io::Error },
+    #[error("{path}: not a valid session file: {message}")]
+    Malformed { path: PathBuf, message: String },
+    #[error(
+        "{path}: session schema_version {found} is newer than this build supports ({SESSION_SCHEMA_VERSION}); \
+         update LILAC Studio to open it"
+    )]
+    NewerSchema { path: PathBuf, found: u64 },
+    #[error("{path}: refusing to save: {reason}")]
+    SaveRefused { path: PathBuf, reason: String },
+}
+
+impl Session {
+    /// An empty session stamped now.
+    pub fn new() -> Self {
+        let now = now_rfc3339();
+        Self {
+            schema_version: SESSION_SCHEMA_VERSION,
+            created: now.clone(),
+            modified: now,
+            episodes: Vec::new(),
+        }
+    }
+
+    /// The entry for an episode, if any.
+    pub fn episode(&self, set_path: &str, episode_id: &str) -> Option<&EpisodeSession> {
+        self.episodes
+            .iter()
+            .find(|e| e.set_path == set_path && e.episode_id == episode_id)
+    }
+
+    /// The entry for an episode, if any, mutable.
+    pub fn episode_mut(&mut self, set_path: &str, episode_id: &str) -> Option<&mut EpisodeSession> {
+        self.episodes
+            .iter_mut()
+            .find(|e| e.set_path == set_path && e.episode_id == episode_id)
+    }
+
+    /// The entry for an episode, created unedited from the episode's arrow and instruction if missing.
+    pub fn episode_or_insert(
+        &mut self,
+        set_path: &str,
+        episode_id: &str,
+        mllm_arrow: Option<Arrow>,
+        instruction: &str,
+    ) -> &mut EpisodeSession {
+        let i = match self
+            .episodes
+            .iter()
+            .position(|e| e.set_path == set_path && e.episode_id == episode_id)
+        {
+            Some(i) => i,
+            None => {
+                self.episodes
+                    .push(EpisodeSession::new(set_path, episode_id, mllm_arrow, instruction));
+                self.episodes.len() - 1
+            }
+        };
+        &mut self.episodes[i]
+    }
+
+    /// Sets `modified` to now (and the session's own stamp to the newest entry's).
+    pub fn touch(&mut self) {
+        self.modified = now_rfc3339();
+    }
+
+    /// Pretty JSON.
+    pub fn to_json_string(&self) -> String {
+        // Serialising plain structs of strings, numbers and options cannot fail.
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Parses and checks session JSON; `path` is only used in messages (local storage: any label).
+    pub fn from_json_str(text: &str, path: &Path) -> Result<Self, SessionError> {
+        let malformed = |message: String| SessionError::Malformed {
+            path: path.to_path_buf(),
+            message,
+        };
+        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| malformed(e.to_string()))?;
+        let version = match value.get("schema_version") {
+            None => return Err(malformed("no schema_version field".into())),
+            Some(v) => v
+                .as_u64()
+                .ok_or_else(|| malformed(format!("schema_version must be a positive integer, got {v}")))?,
+        };
+        if version > SESSION_SCHEMA_VERSION as u64 {
+            return Err(SessionError::NewerSchema {
+                path: path.to_path_buf(),
+                found: version,
+            });
+        }
+        if version == 0 {
+            return Err(malformed("schema_version 0 is not a valid version".into()));
+        }
+        let session: Session = serde_json::from_value(value).map_err(|e| malformed(e.to_string()))?;
+        session.check().map_err(malformed)?;
+        Ok(session)
+    }
+
+    fn check(&self) -> Result<(), String> {
+        for (i, e) in self.episodes.iter().enumerate() {
+            if e.episode_id.is_empty() {
+                return Err(format!("episodes[{i}] has an empty episode_id"));
+            }
+            let arrows = [e.mllm_arrow, e.edited_arrow]
+                .into_iter()
+                .chain(e.history.iter().flat_map(|h| [h.before, h.after]))
+                .flatten();
+            if arrows.into_iter().any(|a| !a.is_finite()) {
+                return Err(format!(
+                    "episodes[{i}] ({}) holds an arrow with a non-finite point",
+                    e.episode_id
+                ));
+            }
+            if self.episodes[..i]
+                .iter()
+                .any(|o| o.set_path == e.set_path && o.episode_id == e.episode_id)
+            {
+                return Err(format!(
+                    "episodes[{i}]: episode {:?} of set {:?} appears twice",
+                    e.episode_id, e.set_path
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Reads a session file: unreadable, malformed and newer-schema files are errors.
+    pub fn load(path: &Path) -> Result<Self, SessionError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SessionError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_json_str(&text, path)
+    }
+
+    /// Writes atomically: `<path>.tmp` in the same folder, fsync, rename over `path`. Creates parent folders.
+    pub fn save_atomic(&self, path: &Path) -> Result<(), SessionError> {
+        let write_err = |p: &Path| {
+            let p = p.to_path_buf();
+            move |source| SessionError::Write { path: p, source }
+        };
+        let parent = path.parent().filter(|p| !p.as_os_str().is_empty());
+        if let Some(parent) = parent {
+            std::fs::create_dir_all(parent).map_err(write_err(parent))?;
+        }
+        let file_name = path.file_name().ok_or_else(|| SessionError::Write {
+            path: path.to_path_buf(),
+            source: std::io::Error::new(std::io::ErrorKind::InvalidInput, "session path has no file name"),
+        })?;
+        let mut tmp_name = file_name.to_os_string();
+        tmp_name.push(".tmp");
+        let tmp = path.with_file_name(tmp_name);
+        let result = (|| {
+            let mut file = std::fs::File::create(&tmp).map_err(write_err(&tmp))?;
+            file.write_all(self.to_json_string().as_bytes())
+                .map_err(write_err(&tmp))?;
+            file.write_all(b"\n").map_err(write_err(&tmp))?;
+            file.sync_all().map_err(write_err(&tmp))?;
+            drop(file);
+            std::fs::rename(&tmp, path).map_err(write_err(path))
+        })();
+        if result.is_err() {
+            let _ = std::fs::remove_file(&tmp);
+            return result;
+        }
+        // Make the rename itself durable where the platform allows opening a folder.
+        if let Some(dir) = parent {
+            if let Ok(d) = std::fs::File::open(dir) {
+                let _ = d.sync_all();
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A session bound to its file, guarding against overwriting a file that could not be read.
+#[derive(Debug)]
+pub struct SessionFile {
+    path: PathBuf,
+    session: Session,
+    /// Why saving to `path` is refused (set when an existing file failed to load).
+    load_error: Option<SessionError>,
+    /// Whether `path` existed when opened or has been written by us since.
+    ours: bool,
+}
+
+impl SessionFile {
+    /// Opens `path`: loads it if it exists, starts an empty session if it does not. If the file exists but
+    /// cannot be loaded, the session starts empty and [`SessionFile::save`] to `path` is refused.
+    pub fn open(path: &Path) -> Self {
+        match Session::load(path) {
+            Ok(session) => Self {
+                path: path.to_path_buf(),
+                session,
+                load_error: None,
+                ours: true,
+            },
+            Err(SessionError::Read { source, .. }) if source.kind() == std::io::ErrorKind::NotFound => Self {
+                path: path.to_path_buf(),
+                session: Session::new(),
+                load_error: None,
+                ours: false,
+            },
+            Err(e) => Self {
+                path: path.to_path_buf(),
+                session: Session::new(),
+                load_error: Some(e),
+                ours: false,
+            },
+        }
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+
+    pub fn session_mut(&mut self) -> &mut Session {
+        &mut self.session
+    }
+
+    /// The error that made the file unsaveable, if any.
+    pub fn load_error(&self) -> Option<&SessionError> {
+        self.load_error.as_ref()
+    }
+
+    /// Whether [`SessionFile::save`] would be refused.
+    pub fn is_read_only(&self) -> bool {
+        self.load_error.is_some()
+    }
+
+    /// Saves to the file's path (stamping `modified`), unless loading it failed, or a file appeared there
+    /// since we found none.
+    pub fn save(&mut self) -> Result<(), SessionError> {
+        if let Some(e) = &self.load_error {
+            return Err(SessionError::SaveRefused {
+                path: self.path.clone(),
+                reason: format!("the existing file could not be loaded ({e}); save under another name"),
+            });
+        }
+        if !self.ours && self.path.exists() {
+            return Err(SessionError::SaveRefused {
+                path: self.path.clone(),
+                reason: "a file appeared at this path after the session was opened; save under another name".into(),
+            });
+        }
+        self.session.touch();
+        self.session.save_atomic(&self.path)?;
+        self.ours = true;
+        Ok(())
+    }
+
+    /// Saves to another path and makes it this session's file (always allowed, but it refuses to replace an
+    /// existing file that is not a session this build can read).
+    pub fn save_as(&mut self, path: &Path) -> Result<(), SessionError> {
+        if path.exists() {
+            if let Err(e) = Session::load(path) {
+                return Err(SessionError::SaveRefused {
+                    path: path.to_path_buf(),
+                    reason: format!("an unreadable file is there ({e})"),
+                });
+            }
+        }
+        self.session.touch();
+        self.session.save_atomic(path)?;
+        self.path = path.to_path_buf();
+        self.load_error = None;
+        self.ours = true;
+        Ok(())
+    }
+}
+
+/// Now as RFC 3339 UTC with milliseconds, e.g. `2025-01-31T12:00:00.250Z` (from `web_time::SystemTime`,
+/// so it works on the web too). A clock before 1970 gives the epoch.
+pub fn now_rfc3339() -> String {
+    let since_epoch = web_time::SystemTime::now()
+        .duration_since(web_time::UNIX_EPOCH)
+        .unwrap_or_default();
+    format_rfc3339_utc(since_epoch.as_secs(), since_epoch.subsec_millis())
+}
+
+/// Formats seconds since the Unix epoch (plus milliseconds) as RFC 3339 UTC.
+pub fn format_rfc3339_utc(unix_secs: u64, millis: u32) -> String {
+    let days = (unix_secs / 86_400) as i64;
+    let secs_of_day = unix_secs % 86_400;
+    let (year, month, day) = civil_from_days(days);
+    format!(
+        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{:03}Z",
+        secs_of_day / 3600,
+        (secs_of_day / 60) % 60,
+        secs_of_day % 60,
+        millis.min(999)
+    )
+}
+
+/// Days since 1970-01-01 to a proleptic Gregorian (year, month, day) (H. Hinnant's algorithm).
+fn civil_from_days(days: i64) -> (i64, u32, u32) {
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    (year, month, day)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rfc3339_known_dates() {
+        assert_eq!(format_rfc3339_utc(0, 0), "1970-01-01T00:00:00.000Z");
+        assert_eq!(format_rfc3339_utc(951_782_400, 5), "2000-02-29T00:00:00.005Z");
+        assert_eq!(format_rfc3339_utc(1_700_000_000, 250), "2023-11-14T22:13:20.250Z");
+        assert_eq!(format_rfc3339_utc(4_102_444_799, 999), "2099-12-31T23:59:59.999Z");
+    }
+
+    #[test]
+    fn edits_and_undo() {
+        let mllm = Arrow::new([1.0, 2.0], [3.0, 4.0]);
+        let mut e = EpisodeSession::new("set", "ep", Some(mllm), "push it");
+        assert!(!e.is_edited());
+        e.edit_arrow(EditKind::MoveEnd, Some(Arrow::new([1.0, 2.0], [9.0, 9.0])));
+        e.edit_arrow(EditKind::Delete, None);
+        e.edit_instruction("pull it");
+        assert_eq!(e.history.len(), 3);
+        assert!(e.is_edited());
+        assert_eq!(e.edited_arrow, None);
+        e.undo();
+        assert_eq!(e.edited_instruction, "push it");
+        e.undo();
+        assert_eq!(e.edited_arrow, Some(Arrow::new([1.0, 2.0], [9.0, 9.0])));
+        e.reset_arrow();
+        assert_eq!(e.edited_arrow, Some(mllm));
+        assert_eq!(e.history.last().map(|h| h.kind), Some(EditKind::ResetToMllm));
+    }
+}
