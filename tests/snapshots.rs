@@ -71,7 +71,13 @@ fn view3d_point_cloud() {
     let cloud = Arc::new(plane_cloud(160, 120));
     let camera_model = lilac_core::PinholeCamera::centred(160, 120, 140.0);
     let mut camera = OrbitCamera::default();
-    let mut harness = Harness::builder().with_size(egui::vec2(400.0, 300.0)).wgpu().build_ui(|ui| {
+    let render_state = egui_kittest::wgpu::create_render_state(
+        egui_kittest::wgpu::default_wgpu_setup(),
+        egui_wgpu::RendererOptions::PREDICTABLE,
+    );
+    lilac_studio::render::install(&render_state);
+    let renderer = egui_kittest::wgpu::WgpuTestRenderer::from_render_state(render_state);
+    let mut harness = Harness::builder().with_size(egui::vec2(400.0, 300.0)).renderer(renderer).build_ui(|ui| {
         let mut scene = ViewScene { point_cloud: Some((1, cloud.clone())), ..Default::default() };
         scene.lines.extend(lilac_studio::view3d::frustum_lines(&camera_model, 0.3));
         scene.lines.extend(lilac_studio::view3d::axes_lines(0.1));

@@ -10,7 +10,10 @@ use lilac_core::geometry::{unproject, PointCloud};
 use lilac_core::visual_prompt::PromptError;
 use serde::{Deserialize, Serialize};
 
+use std::collections::BTreeMap;
+
 use crate::catalog::Catalog;
+use crate::flow_worker::{BoxedPredictor, FlowJob, FlowResult, FlowSlot, FlowWorker};
 use crate::editor::ArrowEditor;
 use crate::sessions::{session_kind, Change, SessionStore};
 use crate::image_view::{image_view_ui, ImageOverlay, ImageViewState, TrackOverlay};
@@ -51,9 +54,59 @@ pub struct CurrentEpisode {
     pub cloud_id: u64,
     pub texture: Option<egui::TextureHandle>,
     pub editor: ArrowEditor,
+    /// The image shared with the flow worker.
+    pub rgb: Arc<lilac_core::scene::RgbImage>,
+    /// Step-0 query points given to the flow model.
+    pub query_points: Vec<[f64; 2]>,
     pub instruction: String,
     pub notes: String,
     pub label: Option<PromptError>,
+}
+
+/// Flow predictions for the current episode: no arrow, MLLM arrow, edited arrow.
+pub struct FlowPanel {
+    pub worker: Option<FlowWorker>,
+    pub results: BTreeMap<FlowSlot, FlowResult>,
+    pub generation: u64,
+    /// Regenerate while a handle is dragged.
+    pub live: bool,
+    pub show: BTreeMap<FlowSlot, bool>,
+}
+
+impl Default for FlowPanel {
+    fn default() -> Self {
+        Self {
+            worker: None,
+            results: BTreeMap::new(),
+            generation: 0,
+            live: true,
+            show: FlowSlot::ALL.iter().map(|s| (*s, *s != FlowSlot::NoArrow)).collect(),
+        }
+    }
+}
+
+/// Colour of a flow slot's overlay.
+pub fn slot_color(slot: FlowSlot) -> Color32 {
+    match slot {
+        FlowSlot::NoArrow => Color32::from_rgb(170, 170, 170),
+        FlowSlot::Mllm => Color32::from_rgb(255, 150, 0),
+        FlowSlot::Edited => Color32::from_rgb(230, 40, 200),
+    }
+}
+
+/// The bundled flow model, or the arrow baseline (with the reason) when there is none.
+pub fn default_predictor() -> (BoxedPredictor, Option<String>) {
+    use lilac_core::baselines::ArrowBaseline;
+    match crate::catalog::bundled_flow_model() {
+        Some(bytes) => match lilac_core::model::LilacModel::from_bytes(bytes) {
+            Ok(m) => (Box::new(m), None),
+            Err(e) => (
+                Box::new(ArrowBaseline),
+                Some(format!("the bundled flow model cannot be loaded ({e}); using the arrow baseline")),
+            ),
+        },
+        None => (Box::new(ArrowBaseline), Some("this build has no bundled flow model; using the arrow baseline".into())),
+    }
 }
 
 /// Step slider and playback.
@@ -74,6 +127,7 @@ pub struct StudioApp {
     pub errors: Vec<String>,
     pub open_dialog: Option<String>,
     pub sessions: SessionStore,
+    pub flow: FlowPanel,
     next_cloud_id: u64,
     status: String,
     save_as_dialog: Option<String>,
@@ -96,6 +150,10 @@ impl StudioApp {
             cc.storage.and_then(|s| s.get_string(crate::sessions::WEB_STORAGE_KEY)),
         );
         let mut app = Self::with_state(state, sessions);
+        let (predictor, warning) = default_predictor();
+        app.errors.extend(warning);
+        let ctx = cc.egui_ctx.clone();
+        app.flow.worker = Some(FlowWorker::new(predictor, move || ctx.request_repaint()));
         match path {
             Some(p) => app.open_path(p),
             None => app.open_bundled(),
@@ -107,6 +165,7 @@ impl StudioApp {
     pub fn with_state(state: PersistedState, sessions: SessionStore) -> Self {
         Self {
             sessions,
+            flow: FlowPanel::default(),
             save_as_dialog: None,
             state,
             catalog: None,
@@ -169,7 +228,10 @@ impl StudioApp {
                     None => (mllm, loaded.episode.instruction.clone(), String::new(), loaded.episode.prompt_error()),
                 };
                 self.next_cloud_id += 1;
+                let query_points = lilac_core::flow::default_query_points(&loaded.episode, 32);
                 self.current = Some(CurrentEpisode {
+                    rgb: Arc::new(loaded.scene.rgb.clone()),
+                    query_points,
                     index: i,
                     cloud: Arc::new(cloud),
                     cloud_id: self.next_cloud_id,
@@ -181,7 +243,12 @@ impl StudioApp {
                     loaded,
                 });
                 self.playback = Playback::default();
-                self.state.camera = crate::render::OrbitCamera::default();
+                self.state.camera = match self.current.as_ref().map(|c| c.cloud.clone()) {
+                    Some(cloud) if !cloud.is_empty() => crate::render::OrbitCamera::framing_point_cloud(&cloud),
+                    _ => crate::render::OrbitCamera::default(),
+                };
+                self.flow.results.clear();
+                self.request_flow(&FlowSlot::ALL);
             }
             Err(e) => {
                 let id = catalog.entries.get(i).map_or("?", |e| e.id.as_str()).to_string();
@@ -333,6 +400,111 @@ impl StudioApp {
         }
     }
 
+    /// Asks the worker for new predictions of `slots` for the current episode.
+    pub fn request_flow(&mut self, slots: &[FlowSlot]) {
+        let horizon = self.horizon();
+        let (Some(cur), Some(worker)) = (&self.current, &mut self.flow.worker) else { return };
+        if cur.query_points.is_empty() {
+            return;
+        }
+        for &slot in slots {
+            self.flow.generation += 1;
+            let arrow = match slot {
+                FlowSlot::NoArrow => None,
+                FlowSlot::Mllm => cur.editor.mllm,
+                FlowSlot::Edited => cur.editor.edited,
+            };
+            worker.submit(FlowJob {
+                generation: self.flow.generation,
+                slot,
+                episode_id: cur.loaded.episode.id.clone(),
+                rgb: cur.rgb.clone(),
+                camera: cur.loaded.scene.camera,
+                instruction: cur.instruction.clone(),
+                arrow,
+                query_points: cur.query_points.clone(),
+                horizon,
+            });
+        }
+    }
+
+    /// Collects finished predictions for the current episode.
+    pub fn poll_flow(&mut self) {
+        let Some(worker) = &mut self.flow.worker else { return };
+        let results = worker.poll();
+        let Some(cur) = &self.current else { return };
+        for r in results {
+            if r.episode_id != cur.loaded.episode.id {
+                continue;
+            }
+            if let Err(e) = &r.tracks {
+                self.errors.push(format!("flow ({}): {e}", r.slot.label()));
+            }
+            let newer = self.flow.results.get(&r.slot).is_none_or(|old| old.generation < r.generation);
+            if newer {
+                self.flow.results.insert(r.slot, r);
+            }
+        }
+    }
+
+    /// ADE (px) of a slot's prediction against the ground truth, when both exist.
+    pub fn slot_ade(&self, slot: FlowSlot) -> Option<f64> {
+        let cur = self.current.as_ref()?;
+        let ep = &cur.loaded.episode;
+        if ep.tracks.is_empty() {
+            return None;
+        }
+        let pred = self.flow.results.get(&slot)?.tracks.as_ref().ok()?;
+        let mut acc = lilac_core::metrics::MetricsAccumulator::new();
+        acc.add_episode(pred, &ep.tracks, ep.visibility.as_deref(), 1.0).ok()?;
+        let m = acc.finish();
+        m.ade_px.is_finite().then_some(m.ade_px)
+    }
+
+    fn flow_ui(&mut self, ui: &mut egui::Ui) {
+        ui.label("Flow");
+        let Some(worker) = &self.flow.worker else {
+            ui.label("No flow predictor.");
+            return;
+        };
+        let busy = worker.busy();
+        let name = worker.name().to_string();
+        ui.horizontal(|ui| {
+            if ui.button("Generate").on_hover_text("Regenerate the flow for the current arrows and instruction").clicked() {
+                self.request_flow(&FlowSlot::ALL);
+            }
+            ui.checkbox(&mut self.flow.live, "live while dragging");
+            if busy {
+                ui.spinner();
+            }
+        });
+        ui.small(format!("model: {name}"));
+        if self.current.as_ref().is_some_and(|c| c.query_points.is_empty()) {
+            ui.colored_label(Color32::from_rgb(255, 200, 120), "No query points (no tracks, box or arrow).");
+        }
+        egui::Grid::new("flow_slots").num_columns(3).show(ui, |ui| {
+            for slot in FlowSlot::ALL {
+                let mut on = self.flow.show.get(&slot).copied().unwrap_or(false);
+                let text = egui::RichText::new(slot.label()).color(slot_color(slot));
+                if ui.checkbox(&mut on, text).changed() {
+                    self.flow.show.insert(slot, on);
+                }
+                match self.slot_ade(slot) {
+                    Some(ade) => ui.monospace(format!("ADE {ade:6.2} px")),
+                    None => ui.label(""),
+                };
+                match self.flow.results.get(&slot) {
+                    Some(r) => ui.small(format!("{:.1} ms", r.duration_ms)),
+                    None => ui.label(""),
+                };
+                ui.end_row();
+            }
+        });
+        if self.current.as_ref().is_some_and(|c| !c.loaded.episode.tracks.is_empty()) {
+            ui.small("ADE against the episode's ground-truth tracks (δ = 1 px).");
+        }
+    }
+
     /// Records changes in the session and autosaves.
     pub fn record(&mut self, changes: Vec<Change>) {
         if changes.is_empty() {
@@ -346,6 +518,16 @@ impl StudioApp {
             cur.editor.mllm,
             &cur.loaded.episode.instruction,
         );
+        let mut regenerate = Vec::new();
+        for c in &changes {
+            match c {
+                Change::Arrow(_) | Change::Undo(_) if !regenerate.contains(&FlowSlot::Edited) => {
+                    regenerate.push(FlowSlot::Edited)
+                }
+                Change::Instruction(_) => regenerate = FlowSlot::ALL.to_vec(),
+                _ => {}
+            }
+        }
         for c in changes {
             match c {
                 Change::Arrow(e) => entry.edit_arrow(session_kind(e.kind), e.after),
@@ -356,6 +538,7 @@ impl StudioApp {
             }
         }
         self.sessions.save();
+        self.request_flow(&regenerate);
     }
 
     fn inspector_ui(&mut self, ui: &mut egui::Ui) -> Vec<Change> {
@@ -508,6 +691,17 @@ impl StudioApp {
         if self.state.show_ground_truth && !gt.is_empty() {
             tracks.push(TrackOverlay { tracks: &gt, color: Color32::from_rgb(60, 160, 255), dashed: true });
         }
+        let predicted: Vec<(FlowSlot, Vec<Vec<[f64; 2]>>)> = self
+            .flow
+            .results
+            .iter()
+            .filter(|(slot, _)| self.flow.show.get(slot).copied().unwrap_or(false))
+            .filter_map(|(slot, r)| r.tracks.as_ref().ok().map(|t| (*slot, t.clone())))
+            .collect();
+        for (slot, t) in &predicted {
+            tracks.push(TrackOverlay { tracks: t, color: slot_color(*slot), dashed: false });
+        }
+        let mut live_drag = false;
         let overlay = ImageOverlay {
             target_bbox: cur.loaded.episode.target_bbox,
             tracks,
@@ -521,6 +715,7 @@ impl StudioApp {
             ui.allocate_ui(half, |ui| {
                 let out = image_view_ui(ui, &texture, size, &mut self.state.image_view, &mut cur.editor, &overlay);
                 changes.extend(out.edit.map(Change::Arrow));
+                live_drag = out.dragging;
                 if let Some(px) = out.hover_px {
                     self.status = format!("pixel ({:.1}, {:.1})", px[0], px[1]);
                 }
@@ -530,6 +725,9 @@ impl StudioApp {
                 crate::view3d::view3d_ui(ui, &mut self.state.camera, scene);
             });
         });
+        if live_drag && self.flow.live {
+            self.request_flow(&[FlowSlot::Edited]);
+        }
         changes
     }
 }
@@ -537,6 +735,7 @@ impl StudioApp {
 impl eframe::App for StudioApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
+        self.poll_flow();
         let mut changes = self.shortcuts(&ctx);
         egui::Panel::top("menu").show(ui, |ui| self.menu_ui(ui));
         if !self.errors.is_empty() {
@@ -545,7 +744,16 @@ impl eframe::App for StudioApp {
         egui::Panel::bottom("steps").show(ui, |ui| self.step_bar_ui(ui));
         egui::Panel::left("episodes").default_size(210.0).show(ui, |ui| self.episode_list_ui(ui));
         egui::Panel::right("inspector").default_size(300.0).show(ui, |ui| {
-            changes.extend(egui::ScrollArea::vertical().show(ui, |ui| self.inspector_ui(ui)).inner);
+            changes.extend(
+                egui::ScrollArea::vertical()
+                    .show(ui, |ui| {
+                        let c = self.inspector_ui(ui);
+                        ui.separator();
+                        self.flow_ui(ui);
+                        c
+                    })
+                    .inner,
+            );
         });
         changes.extend(egui::CentralPanel::default().show(ui, |ui| self.central_ui(ui)).inner);
         self.record(changes);

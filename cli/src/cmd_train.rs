@@ -82,10 +82,12 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     };
 
     let bar = crate::progress::bar(1, "train");
+    // Lines go above the bar, or to stderr when the bar is hidden (not a terminal, e.g. under nohup).
+    let say = |bar: &indicatif::ProgressBar, line: String| if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) };
     let started = Instant::now();
     let mut on_event = |e: TrainEvent<'_>| match e {
         TrainEvent::Started { train_episodes, val_episodes, steps_per_epoch, start_epoch, epochs } => {
-            bar.println(format!(
+            say(&bar, format!(
                 "training on {train_episodes} episodes (val {val_episodes}), {steps_per_epoch} steps/epoch, epochs {start_epoch}..{epochs}"
             ));
             bar.set_length((steps_per_epoch * epochs.saturating_sub(start_epoch)) as u64);
@@ -95,7 +97,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             bar.inc(1);
             bar.set_message(format!("ep {epoch} loss {:.3} flow {:.3} {samples_per_s:.0}/s", losses.total, losses.flow));
         }
-        TrainEvent::Epoch(r) => bar.println(format!(
+        TrainEvent::Epoch(r) => say(&bar, format!(
             "epoch {:>2}: loss {:.4} (flow {:.4}, sem {:.4}, distill {:.4}) | val ADE argmax {:.3} px, expected {:.3} px | {:.1} samples/s | {:.0} s",
             r.epoch, r.train.total, r.train.flow, r.train.sem, r.train.distill, r.val_ade_argmax, r.val_ade_expected,
             r.samples_per_s, r.elapsed_s
@@ -174,6 +176,17 @@ pub fn bench_infer(a: BenchInferArgs) -> anyhow::Result<()> {
         ms.push(t0.elapsed().as_secs_f64() * 1e3);
     }
     ms.sort_by(f64::total_cmp);
+    let (mut prep, mut enc, mut total) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..a.iters.clamp(1, 30) {
+        let p = model.profile(&query)?;
+        prep.push(p.prepare_ms);
+        enc.push(p.encode_ms);
+        total.push(p.total_model_ms);
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        percentile(v, 0.5)
+    };
     let cfg = model.config();
     println!(
         "bench infer: model {} (d {}, {} enc + {} dec layers, {} visual + {} text tokens), N = {}, H = {horizon}, {} iters, input {s}x{s}",
@@ -193,5 +206,12 @@ pub fn bench_infer(a: BenchInferArgs) -> anyhow::Result<()> {
         percentile(&ms, 0.95),
         ms.iter().sum::<f64>() / ms.len() as f64
     );
+    println!(
+        "  breakdown (median): prepare {:.2} ms (resize, arrow, patchify, tokenize), encode {:.2} ms, encode + decode {:.2} ms",
+        median(&mut prep),
+        median(&mut enc),
+        median(&mut total)
+    );
+    println!("  threads: RAYON_NUM_THREADS={} (unset = all cores)", std::env::var("RAYON_NUM_THREADS").unwrap_or_default());
     Ok(())
 }

@@ -52,3 +52,35 @@ pub fn check_query(query: &FlowQuery<'_>) -> Result<(), FlowError> {
     }
     Ok(())
 }
+
+/// The query points of an episode: its ground-truth step-0 points when it has tracks, else an
+/// `n`-point grid inside the target box, else a small grid around the arrow's start. Empty when the
+/// episode has none of these.
+pub fn default_query_points(episode: &crate::format::Episode, n: usize) -> Vec<[f64; 2]> {
+    if let Some(first) = episode.tracks.first() {
+        if !first.is_empty() {
+            return first.clone();
+        }
+    }
+    let grid = |b: [f64; 4]| -> Vec<[f64; 2]> {
+        let side = (n as f64).sqrt().ceil().max(1.0) as usize;
+        let mut pts = Vec::with_capacity(side * side);
+        for j in 0..side {
+            for i in 0..side {
+                let fx = (i as f64 + 0.5) / side as f64;
+                let fy = (j as f64 + 0.5) / side as f64;
+                pts.push([b[0] + fx * (b[2] - b[0]), b[1] + fy * (b[3] - b[1])]);
+            }
+        }
+        pts.truncate(n.max(1));
+        pts
+    };
+    if let Some(b) = episode.target_bbox {
+        return grid(b);
+    }
+    if let Some(a) = episode.mllm_arrow() {
+        let r = 0.04 * episode.camera.width.max(episode.camera.height) as f64;
+        return grid([a.start[0] - r, a.start[1] - r, a.start[0] + r, a.start[1] + r]);
+    }
+    Vec::new()
+}

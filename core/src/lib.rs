@@ -30,6 +30,8 @@ pub mod visual_prompt;
 pub use camera::PinholeCamera;
 pub use format::{Dataset, Episode, EpisodeError, Split};
 pub use visual_prompt::{Arrow, PromptError};
+/// Re-exported so the CLI and the app name the same geometry types as core.
+pub use nalgebra;
 
 /// Number of flow steps H used throughout the paper.
 pub const DEFAULT_HORIZON: usize = 8;

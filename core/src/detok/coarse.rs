@@ -118,6 +118,11 @@ pub fn up_from_world_from_camera(m: &[[f64; 4]; 4]) -> Vector3<f64> {
     Vector3::new(m[2][0], m[2][1], m[2][2])
 }
 
+/// Up in the camera frame for an episode that records `world_from_camera` (world z up).
+pub fn episode_up(ep: &crate::format::Episode) -> Option<Vector3<f64>> {
+    ep.world_from_camera.as_ref().map(up_from_world_from_camera)
+}
+
 /// Translation (m) and rotation (rad) error between two poses.
 pub fn pose_error(a: &EePose, b: &EePose) -> (f64, f64) {
     let ta = crate::hsr::isometry_from_pose(a);
@@ -197,8 +202,6 @@ mod tests {
             .collect();
         let c = coarse_trajectory(&cam, Some(&depth), &tracks, None, &up, &DetokConfig::default()).unwrap();
         let dp = (c.camera_from_grasp.translation.vector - truth_grasp.translation.vector).norm();
-        let ci = truth_grasp.inverse() * c.camera_from_grasp;
-        println!("grasp in truth frame {} n {}", ci.translation.vector.transpose(), c.lifted.valid_count());
         assert!(dp < 0.006, "grasp point off by {dp} m");
         let approach = c.camera_from_grasp.rotation * Vector3::z();
         assert!(approach.dot(&-up) > 0.999, "approach {approach}");

@@ -6,11 +6,11 @@
 //! cross-attending to text and image features, predicts residuals on the coarse poses ([`train`] fits it).
 
 pub mod coarse;
-// pub mod encoders;
+pub mod encoders;
 pub mod lift;
-// pub mod refine;
+pub mod refine;
 pub mod rigid;
-// pub mod train;
+pub mod train;
 
 pub use coarse::{coarse_trajectory, CoarseTrajectory, DetokConfig};
 pub use lift::{LiftConfig, LiftedPoints};

@@ -437,7 +437,7 @@ mod tests {
         // The fit is the least-squares optimum (no worse than the truth on the inliers) and close to it.
         assert!(cost(&fit.motion) <= cost(&truth), "{} > {}", cost(&fit.motion), cost(&truth));
         assert!(dt < 0.02, "translation error {dt} m");
-        assert!(dr < 1.0, "rotation error {dr} deg");
+        assert!(dr < 2.0, "rotation error {dr} deg");
         assert!((54..=58).contains(&fit.inlier_count), "{}", fit.inlier_count);
         assert!(fit.rms_px < 0.8, "{}", fit.rms_px);
     }

@@ -271,6 +271,46 @@ fn decode_classes(logits: &Tensor, mode: DecodeMode) -> Result<Vec<Vec<f32>>> {
     }
 }
 
+/// Wall time of the parts of one query, milliseconds.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InferenceProfile {
+    /// Resize, arrow rendering, patchify, tokenize.
+    pub prepare_ms: f64,
+    /// Image and text encoders and the cross-modal adapter.
+    pub encode_ms: f64,
+    /// Encode plus the autoregressive decode of all steps.
+    pub total_model_ms: f64,
+}
+
+impl LilacModel {
+    fn query_batch(&self, query: &FlowQuery<'_>) -> std::result::Result<(Example, Batch), FlowError> {
+        let start: Vec<Vec<[f64; 2]>> = vec![query.query_points.to_vec()];
+        let ex = Example::new(&self.cfg, query.rgb, query.instruction, 0, query.arrow, query.arrow, &start, None);
+        let choice = if query.arrow.is_some() { ArrowChoice::Mllm } else { ArrowChoice::None };
+        let mut rng = Rng::new(0);
+        let batch = make_batch(&self.cfg, &[&ex], &[choice], false, 0.0, &mut rng, &self.device)
+            .map_err(|e| FlowError::Model(e.to_string()))?;
+        Ok((ex, batch))
+    }
+
+    /// Times the parts of one query (for `lilac bench infer`).
+    pub fn profile(&self, query: &FlowQuery<'_>) -> std::result::Result<InferenceProfile, FlowError> {
+        check_query(query)?;
+        let model_err = |e: candle_core::Error| FlowError::Model(e.to_string());
+        let t0 = web_time::Instant::now();
+        let (_, batch) = self.query_batch(query)?;
+        let prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let t1 = web_time::Instant::now();
+        let (h_mm, _, _) = self.encode(&batch).map_err(model_err)?;
+        h_mm.flatten_all().and_then(|t| t.sum_all()).and_then(|t| t.to_scalar::<f32>()).map_err(model_err)?;
+        let encode_ms = t1.elapsed().as_secs_f64() * 1e3;
+        let t2 = web_time::Instant::now();
+        self.predict_batch(&batch, query.horizon, self.cfg.decode).map_err(model_err)?;
+        let total_model_ms = t2.elapsed().as_secs_f64() * 1e3;
+        Ok(InferenceProfile { prepare_ms, encode_ms, total_model_ms })
+    }
+}
+
 impl FlowPredictor for LilacModel {
     fn name(&self) -> String {
         "lilac".to_string()
@@ -279,11 +319,7 @@ impl FlowPredictor for LilacModel {
     fn predict(&self, query: &FlowQuery<'_>) -> std::result::Result<Tracks, FlowError> {
         check_query(query)?;
         let model_err = |e: candle_core::Error| FlowError::Model(e.to_string());
-        let start: Vec<Vec<[f64; 2]>> = vec![query.query_points.to_vec()];
-        let ex = Example::new(&self.cfg, query.rgb, query.instruction, 0, query.arrow, query.arrow, &start, None);
-        let choice = if query.arrow.is_some() { ArrowChoice::Mllm } else { ArrowChoice::None };
-        let mut rng = Rng::new(0);
-        let batch = make_batch(&self.cfg, &[&ex], &[choice], false, 0.0, &mut rng, &self.device).map_err(model_err)?;
+        let (ex, batch) = self.query_batch(query)?;
         let pred = self.predict_batch(&batch, query.horizon, self.cfg.decode).map_err(model_err)?;
         let n = query.query_points.len();
         let tracks = pred

@@ -18,7 +18,7 @@ pub mod text_encoder;
 pub mod train;
 
 pub use checkpoint::CheckpointError;
-pub use lilac::{DecodeMode, LilacConfig, LilacModel};
+pub use lilac::{DecodeMode, InferenceProfile, LilacConfig, LilacModel};
 
 /// Additive attention mask value for "may not attend".
 pub(crate) const MASKED: f32 = -1e9;

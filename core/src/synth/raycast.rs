@@ -366,7 +366,8 @@ pub fn sensor_depth_mm(render: &Render, width: usize, height: usize, noisy: bool
                 let (nx, ny) = (x as i64 + dx, y as i64 + dy);
                 if nx >= 0 && ny >= 0 && (nx as usize) < width && (ny as usize) < height {
                     let zn = render.depth_m[ny as usize * width + nx as usize];
-                    if (zn - z).abs() > 0.03 {
+                    // A depth edge: neighbours more than 3 % apart (mixed pixels, shadowed projector).
+                    if zn <= 0.0 || (zn - z).abs() > 0.03 * z {
                         edge = true;
                     }
                 }

@@ -1,0 +1,388 @@
+//! Stage 2 of the de-tokenizer: an autoregressive transformer decoder that refines the coarse poses.
+//!
+//! Token sequence (length 2H): H flow tokens (per-step statistics of the 2D flow and of the rigid fit)
+//! followed by H pose tokens (the coarse pose of step t plus the residual chosen for step t−1). Flow
+//! tokens see each other; pose token t sees every flow token and pose tokens ≤ t (a prefix-causal
+//! mask). Each layer: masked self-attention, cross-attention to the text and image tokens, feed-forward.
+//! The head on pose token t gives the residual of step t: position (cm) and a rotation vector applied
+//! to the coarse rotation's motion since step 0. Inference is autoregressive: residual t is fed back
+//! into pose token t+1.
+
+use std::collections::HashMap;
+
+use candle_core::{DType, Device, Module, Result, Tensor};
+use candle_nn::{embedding, layer_norm, linear, Embedding, Init, LayerNorm, Linear, VarBuilder};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::camera::PinholeCamera;
+use crate::format::EePose;
+use crate::hsr::{isometry_from_pose, pose_from_isometry};
+use crate::scene::RgbImage;
+
+use super::coarse::CoarseTrajectory;
+use super::encoders::{hash_words, image_patches, text_batch, HashedTextEncoder, ImageConfig, PatchImageEncoder, TextConfig};
+use super::DetokError;
+
+/// Features of one flow token.
+pub const FLOW_FEATURES: usize = 10;
+/// Features of one coarse-pose token.
+pub const POSE_FEATURES: usize = 12;
+/// Residual per step: position (cm, 3) and rotation vector (0.1 rad units, 3).
+pub const RESIDUAL: usize = 6;
+/// Residual units: metres → model units, radians → model units.
+pub const POSITION_SCALE: f64 = 100.0;
+pub const ROTATION_SCALE: f64 = 10.0;
+
+/// Decoder settings (saved next to the weights as JSON).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RefineConfig {
+    pub horizon: usize,
+    pub d_model: usize,
+    pub heads: usize,
+    pub layers: usize,
+    pub d_ff: usize,
+    pub text: TextConfig,
+    pub image: ImageConfig,
+}
+
+impl Default for RefineConfig {
+    fn default() -> Self {
+        let d = 64;
+        Self {
+            horizon: crate::DEFAULT_HORIZON,
+            d_model: d,
+            heads: 4,
+            layers: 2,
+            d_ff: 128,
+            text: TextConfig { buckets: 512, max_words: 16, d_model: d },
+            image: ImageConfig { input_size: 32, patch: 8, d_model: d },
+        }
+    }
+}
+
+/// Multi-head attention of `x` over `kv` with an optional additive mask.
+#[derive(Clone, Debug)]
+pub struct Attention {
+    q: Linear,
+    k: Linear,
+    v: Linear,
+    o: Linear,
+    heads: usize,
+}
+
+impl Attention {
+    pub fn new(d: usize, heads: usize, vb: VarBuilder) -> Result<Self> {
+        Ok(Self { q: linear(d, d, vb.pp("q"))?, k: linear(d, d, vb.pp("k"))?, v: linear(d, d, vb.pp("v"))?, o: linear(d, d, vb.pp("o"))?, heads })
+    }
+
+    /// `x`: (b, n, d), `kv`: (b, m, d), `mask`: (n, m) additive → (b, n, d).
+    pub fn forward(&self, x: &Tensor, kv: &Tensor, mask: Option<&Tensor>) -> Result<Tensor> {
+        let (b, n, d) = x.dims3()?;
+        let m = kv.dim(1)?;
+        let h = self.heads;
+        let dh = d / h;
+        let split = |t: Tensor, len: usize| -> Result<Tensor> { t.reshape((b, len, h, dh))?.transpose(1, 2)?.contiguous() };
+        let q = split(self.q.forward(x)?, n)?; // (b, h, n, dh)
+        let k = split(self.k.forward(kv)?, m)?; // (b, h, m, dh)
+        let v = split(self.v.forward(kv)?, m)?;
+        let mut att = (q.matmul(&k.transpose(2, 3)?.contiguous()?)? / (dh as f64).sqrt())?; // (b, h, n, m)
+        if let Some(mask) = mask {
+            att = att.broadcast_add(mask)?;
+        }
+        let att = candle_nn::ops::softmax_last_dim(&att)?;
+        let y = att.matmul(&v)?.transpose(1, 2)?.reshape((b, n, d))?; // (b, n, d)
+        self.o.forward(&y)
+    }
+}
+
+/// Position-wise feed-forward.
+#[derive(Clone, Debug)]
+pub struct FeedForward {
+    up: Linear,
+    down: Linear,
+}
+
+impl FeedForward {
+    pub fn new(d: usize, d_ff: usize, vb: VarBuilder) -> Result<Self> {
+        Ok(Self { up: linear(d, d_ff, vb.pp("up"))?, down: linear(d_ff, d, vb.pp("down"))? })
+    }
+}
+
+impl Module for FeedForward {
+    fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        self.down.forward(&self.up.forward(x)?.gelu()?)
+    }
+}
+
+/// One pre-norm decoder layer: masked self-attention, cross-attention, feed-forward.
+#[derive(Clone, Debug)]
+pub struct DecoderLayer {
+    norm_self: LayerNorm,
+    self_attn: Attention,
+    norm_cross: LayerNorm,
+    cross_attn: Attention,
+    norm_ff: LayerNorm,
+    ff: FeedForward,
+}
+
+impl DecoderLayer {
+    pub fn new(cfg: &RefineConfig, vb: VarBuilder) -> Result<Self> {
+        let d = cfg.d_model;
+        Ok(Self {
+            norm_self: layer_norm(d, 1e-5, vb.pp("norm_self"))?,
+            self_attn: Attention::new(d, cfg.heads, vb.pp("self_attn"))?,
+            norm_cross: layer_norm(d, 1e-5, vb.pp("norm_cross"))?,
+            cross_attn: Attention::new(d, cfg.heads, vb.pp("cross_attn"))?,
+            norm_ff: layer_norm(d, 1e-5, vb.pp("norm_ff"))?,
+            ff: FeedForward::new(d, cfg.d_ff, vb.pp("ff"))?,
+        })
+    }
+
+    /// `x`: (b, 2H, d), `memory`: (b, M, d) → (b, 2H, d).
+    pub fn forward(&self, x: &Tensor, memory: &Tensor, mask: &Tensor) -> Result<Tensor> {
+        let h = self.norm_self.forward(x)?;
+        let x = (x + self.self_attn.forward(&h, &h, Some(mask))?)?;
+        let h = self.norm_cross.forward(&x)?;
+        let x = (&x + self.cross_attn.forward(&h, memory, None)?)?;
+        let h = self.norm_ff.forward(&x)?;
+        &x + self.ff.forward(&h)?
+    }
+}
+
+/// The refinement decoder with its conditioning encoders.
+#[derive(Clone, Debug)]
+pub struct RefineDecoder {
+    cfg: RefineConfig,
+    text: HashedTextEncoder,
+    image: PatchImageEncoder,
+    flow_in: Linear,
+    pose_in: Linear,
+    residual_in: Linear,
+    steps: Embedding,
+    layers: Vec<DecoderLayer>,
+    norm: LayerNorm,
+    head: Linear,
+    mask: Tensor,
+}
+
+/// The prefix-causal mask (2H × 2H): flow tokens see all flow tokens; pose token t sees all flow
+/// tokens and pose tokens ≤ t.
+pub fn prefix_causal_mask(h: usize, device: &Device) -> Result<Tensor> {
+    let n = 2 * h;
+    let mut m = vec![0f32; n * n];
+    for i in 0..n {
+        for j in 0..n {
+            let allowed = if i < h { j < h } else { j < h || j <= i };
+            if !allowed {
+                m[i * n + j] = -1e9;
+            }
+        }
+    }
+    Tensor::from_vec(m, (n, n), device)
+}
+
+impl RefineDecoder {
+    pub fn new(cfg: RefineConfig, vb: VarBuilder) -> Result<Self> {
+        let d = cfg.d_model;
+        let text = HashedTextEncoder::new(cfg.text, vb.pp("text"))?;
+        let image = PatchImageEncoder::new(cfg.image, vb.pp("image"))?;
+        let flow_in = linear(FLOW_FEATURES, d, vb.pp("flow_in"))?;
+        let pose_in = linear(POSE_FEATURES, d, vb.pp("pose_in"))?;
+        let residual_in = linear(RESIDUAL, d, vb.pp("residual_in"))?;
+        let steps = embedding(2 * cfg.horizon, d, vb.pp("steps"))?;
+        let layers = (0..cfg.layers).map(|i| DecoderLayer::new(&cfg, vb.pp(format!("layers.{i}")))).collect::<Result<Vec<_>>>()?;
+        let norm = layer_norm(d, 1e-5, vb.pp("norm"))?;
+        // Zero-initialised head: an untrained decoder returns the coarse poses unchanged.
+        let hw = vb.pp("head").get_with_hints((RESIDUAL, d), "weight", Init::Const(0.0))?;
+        let hb = vb.pp("head").get_with_hints(RESIDUAL, "bias", Init::Const(0.0))?;
+        let head = Linear::new(hw, Some(hb));
+        let mask = prefix_causal_mask(cfg.horizon, vb.device())?;
+        Ok(Self { cfg, text, image, flow_in, pose_in, residual_in, steps, layers, norm, head, mask })
+    }
+
+    pub fn config(&self) -> &RefineConfig {
+        &self.cfg
+    }
+
+    /// `flow`: (b, H, F), `pose`: (b, H, P), `prev_residual`: (b, H, 6) (residual of step t−1 at t),
+    /// `text_ids`: (b, L) u32, `patches`: (b, Np, patch_dim) → residuals (b, H, 6).
+    pub fn forward(&self, flow: &Tensor, pose: &Tensor, prev_residual: &Tensor, text_ids: &Tensor, patches: &Tensor) -> Result<Tensor> {
+        let h = self.cfg.horizon;
+        let memory = Tensor::cat(&[self.text.forward(text_ids)?, self.image.forward(patches)?], 1)?; // (b, M, d)
+        let steps = self.steps.forward(&Tensor::arange(0u32, 2 * h as u32, flow.device())?)?.unsqueeze(0)?; // (1, 2H, d)
+        let f = self.flow_in.forward(flow)?; // (b, H, d)
+        let p = (self.pose_in.forward(pose)? + self.residual_in.forward(prev_residual)?)?; // (b, H, d)
+        let mut x = Tensor::cat(&[f, p], 1)?.broadcast_add(&steps)?; // (b, 2H, d)
+        for layer in &self.layers {
+            x = layer.forward(&x, &memory, &self.mask)?;
+        }
+        let x = self.norm.forward(&x)?.narrow(1, h, h)?; // (b, H, d)
+        self.head.forward(&x)
+    }
+
+    /// Loads weights (safetensors bytes) and the JSON config; no filesystem access (wasm-safe).
+    pub fn from_bytes(safetensors: &[u8], config_json: &str) -> std::result::Result<Self, DetokError> {
+        let cfg: RefineConfig = serde_json::from_str(config_json)
+            .map_err(|e| DetokError::Model(format!("refinement config is not valid JSON: {e}")))?;
+        let device = Device::Cpu;
+        let tensors: HashMap<String, Tensor> = candle_core::safetensors::load_buffer(safetensors, &device)
+            .map_err(|e| DetokError::Model(format!("refinement weights are not valid safetensors: {e}")))?;
+        let vb = VarBuilder::from_tensors(tensors, DType::F32, &device);
+        RefineDecoder::new(cfg, vb).map_err(|e| DetokError::Model(format!("refinement weights do not match the config: {e}")))
+    }
+
+    /// Autoregressive refinement of one trajectory.
+    pub fn refine(&self, input: &RefineInput, coarse: &[EePose]) -> std::result::Result<Vec<EePose>, DetokError> {
+        let h = self.cfg.horizon;
+        if input.flow.len() != h || input.pose.len() != h || coarse.len() != h {
+            return Err(DetokError::Shape(format!(
+                "the refinement decoder was trained for H = {h}, got {} steps",
+                coarse.len()
+            )));
+        }
+        let dev = Device::Cpu;
+        let flow = Tensor::from_vec(input.flow.iter().flatten().copied().collect::<Vec<f32>>(), (1, h, FLOW_FEATURES), &dev)?;
+        let pose = Tensor::from_vec(input.pose.iter().flatten().copied().collect::<Vec<f32>>(), (1, h, POSE_FEATURES), &dev)?;
+        let text = text_batch(&self.cfg.text, std::slice::from_ref(&input.text_ids), &dev)?;
+        let np = self.cfg.image.num_patches();
+        let patches = Tensor::from_vec(input.patches.clone(), (1, np, self.cfg.image.patch_dim()), &dev)?;
+        let mut residuals = vec![[0f32; RESIDUAL]; h];
+        for t in 1..h {
+            // Residual of step t−1 at pose token t (step 0's residual is 0 by construction).
+            let mut prev = vec![0f32; h * RESIDUAL];
+            for s in 1..=t {
+                prev[s * RESIDUAL..(s + 1) * RESIDUAL].copy_from_slice(&residuals[s - 1]);
+            }
+            let prev = Tensor::from_vec(prev, (1, h, RESIDUAL), &dev)?;
+            let out = self.forward(&flow, &pose, &prev, &text, &patches)?; // (1, H, 6)
+            let row: Vec<f32> = out.narrow(1, t, 1)?.flatten_all()?.to_vec1()?;
+            for (k, v) in row.iter().enumerate().take(RESIDUAL) {
+                residuals[t][k] = *v;
+            }
+        }
+        Ok(apply_residuals(coarse, &residuals))
+    }
+}
+
+/// What the decoder reads for one trajectory.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RefineInput {
+    pub flow: Vec<[f32; FLOW_FEATURES]>,
+    pub pose: Vec<[f32; POSE_FEATURES]>,
+    pub text_ids: Vec<u32>,
+    pub patches: Vec<f32>,
+}
+
+fn rot6(r: &UnitQuaternion<f64>) -> [f64; 6] {
+    let m = r.to_rotation_matrix();
+    let m = m.matrix();
+    [m[(0, 0)], m[(1, 0)], m[(2, 0)], m[(0, 1)], m[(1, 1)], m[(2, 1)]]
+}
+
+/// Builds the decoder input from the coarse stage, the flow, the instruction and the image.
+pub fn refine_input(
+    cfg: &RefineConfig,
+    coarse: &CoarseTrajectory,
+    tracks: &[Vec<[f64; 2]>],
+    visibility: Option<&[Vec<bool>]>,
+    camera: &PinholeCamera,
+    instruction: &str,
+    rgb: &RgbImage,
+) -> RefineInput {
+    let (w, hgt) = (camera.width as f64, camera.height as f64);
+    let scale = w.max(hgt);
+    let first = tracks.first().cloned().unwrap_or_default();
+    let flow = tracks
+        .iter()
+        .enumerate()
+        .map(|(t, step)| {
+            let mut n = 0.0;
+            let (mut sx, mut sy, mut sxx, mut syy, mut px, mut py) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+            for (k, (u, u0)) in step.iter().zip(&first).enumerate() {
+                let vis = visibility.and_then(|v| v.get(t)).and_then(|r| r.get(k)).copied().unwrap_or(true);
+                if !vis {
+                    continue;
+                }
+                let (dx, dy) = ((u[0] - u0[0]) / scale, (u[1] - u0[1]) / scale);
+                n += 1.0;
+                sx += dx;
+                sy += dy;
+                sxx += dx * dx;
+                syy += dy * dy;
+                px += u[0] / w - 0.5;
+                py += u[1] / hgt - 0.5;
+            }
+            let nn: f64 = if n > 0.0 { n } else { 1.0 };
+            let (mx, my) = (sx / nn, sy / nn);
+            let fit = coarse.fits.get(t);
+            let inl = fit.map_or(0.0, |f| f.inlier_count as f64 / f.usable_count.max(1) as f64);
+            let rms = fit.map_or(0.0, |f| f.rms_px / 5.0);
+            [
+                (10.0 * mx) as f32,
+                (10.0 * my) as f32,
+                (10.0 * (sxx / nn - mx * mx).max(0.0).sqrt()) as f32,
+                (10.0 * (syy / nn - my * my).max(0.0).sqrt()) as f32,
+                (px / nn) as f32,
+                (py / nn) as f32,
+                (n / step.len().max(1) as f64) as f32,
+                inl as f32,
+                rms as f32,
+                (t as f64 / (tracks.len().max(2) - 1) as f64) as f32,
+            ]
+        })
+        .collect();
+    let p0 = coarse.poses.first().map(isometry_from_pose).unwrap_or_else(Isometry3::identity);
+    let pose = coarse
+        .poses
+        .iter()
+        .map(|p| {
+            let t = isometry_from_pose(p);
+            let d = (t.translation.vector - p0.translation.vector) * 10.0;
+            let r = rot6(&(t.rotation * p0.rotation.inverse()));
+            let a = t.translation.vector;
+            [
+                a.x as f32, a.y as f32, a.z as f32, d.x as f32, d.y as f32, d.z as f32,
+                r[0] as f32, r[1] as f32, r[2] as f32, r[3] as f32, r[4] as f32, r[5] as f32,
+            ]
+        })
+        .collect();
+    RefineInput {
+        flow,
+        pose,
+        text_ids: hash_words(&cfg.text, instruction),
+        patches: image_patches(&cfg.image, rgb),
+    }
+}
+
+/// Applies model-unit residuals to coarse poses: `p += Δp / 100`, `R = exp(δr / 10) · R`.
+pub fn apply_residuals(coarse: &[EePose], residuals: &[[f32; RESIDUAL]]) -> Vec<EePose> {
+    coarse
+        .iter()
+        .zip(residuals)
+        .map(|(c, r)| {
+            let t = isometry_from_pose(c);
+            let dp = Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64) / POSITION_SCALE;
+            let dr = Vector3::new(r[3] as f64, r[4] as f64, r[5] as f64) / ROTATION_SCALE;
+            let rot = UnitQuaternion::from_scaled_axis(dr) * t.rotation;
+            pose_from_isometry(&Isometry3::from_parts(Translation3::from(t.translation.vector + dp), rot))
+        })
+        .collect()
+}
+
+/// The residuals (model units) that turn `coarse` into `truth`: position in full, rotation as the
+/// difference of the motions since step 0 (the grasp's roll about the approach axis is a convention).
+pub fn target_residuals(coarse: &[EePose], truth: &[EePose]) -> Vec<[f32; RESIDUAL]> {
+    let (Some(c0), Some(g0)) = (coarse.first(), truth.first()) else { return Vec::new() };
+    let (c0, g0) = (isometry_from_pose(c0).rotation, isometry_from_pose(g0).rotation);
+    coarse
+        .iter()
+        .zip(truth)
+        .map(|(c, g)| {
+            let (c, g) = (isometry_from_pose(c), isometry_from_pose(g));
+            let dp = (g.translation.vector - c.translation.vector) * POSITION_SCALE;
+            let dr = ((g.rotation * g0.inverse()) * (c.rotation * c0.inverse()).inverse()).scaled_axis() * ROTATION_SCALE;
+            [dp.x as f32, dp.y as f32, dp.z as f32, dr.x as f32, dr.y as f32, dr.z as f32]
+        })
+        .collect()
+}

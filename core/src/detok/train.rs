@@ -1,0 +1,250 @@
+//! Training and evaluation of the refinement decoder (L1 against the ground-truth `ee_trajectory`).
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
+use nalgebra::Vector3;
+
+use crate::format::{EePose, LoadedEpisode};
+use crate::hsr::isometry_from_pose;
+use crate::rng::Rng;
+
+use super::coarse::{coarse_trajectory, episode_up, pose_error, relative_rotation_error, DetokConfig};
+use super::encoders::text_batch;
+use super::refine::{refine_input, target_residuals, RefineConfig, RefineDecoder, RefineInput, FLOW_FEATURES, POSE_FEATURES, RESIDUAL};
+use super::DetokError;
+
+/// One episode prepared for training or evaluation.
+#[derive(Clone, Debug)]
+pub struct DetokSample {
+    pub id: String,
+    /// The episode's `tags.task`, if any.
+    pub task: String,
+    pub input: RefineInput,
+    pub coarse: Vec<EePose>,
+    /// The coarse motion carrying the ground-truth step-0 grasp (isolates the motion estimate).
+    pub carried_truth: Vec<EePose>,
+    pub truth: Vec<EePose>,
+    pub target: Vec<[f32; RESIDUAL]>,
+}
+
+/// Runs stage 1 on an episode with ground truth and builds its decoder input and target.
+/// `tracks` overrides the episode's tracks (e.g. predicted flow); `fallback_up` is used when the
+/// episode has no `world_from_camera`.
+pub fn prepare_sample(
+    ep: &LoadedEpisode,
+    tracks: Option<&[Vec<[f64; 2]>]>,
+    rcfg: &RefineConfig,
+    dcfg: &DetokConfig,
+    fallback_up: &Vector3<f64>,
+) -> Result<DetokSample, DetokError> {
+    let e = &ep.episode;
+    let truth = e
+        .ee_trajectory
+        .clone()
+        .ok_or_else(|| DetokError::Shape(format!("episode {} has no ee_trajectory", e.id)))?;
+    let tracks = tracks.unwrap_or(&e.tracks);
+    let vis = e.visibility.as_deref();
+    let up = episode_up(e).unwrap_or(*fallback_up);
+    let coarse = coarse_trajectory(&e.camera, ep.scene.depth.as_ref(), tracks, vis, &up, dcfg)?;
+    let input = refine_input(rcfg, &coarse, tracks, vis, &e.camera, &e.instruction, &ep.scene.rgb);
+    let carried_truth = match truth.first() {
+        Some(g0) => coarse.carry(&isometry_from_pose(g0)),
+        None => Vec::new(),
+    };
+    let target = target_residuals(&coarse.poses, &truth);
+    let task = e.tags.as_ref().and_then(|t| t.get("task")).cloned().unwrap_or_default();
+    Ok(DetokSample { id: e.id.clone(), task, input, coarse: coarse.poses, carried_truth, truth, target })
+}
+
+/// Optimiser settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrainConfig {
+    pub steps: usize,
+    pub batch: usize,
+    pub learning_rate: f64,
+    pub seed: u64,
+    /// Std of the noise added to the teacher-forced previous residual (model units).
+    pub residual_noise: f64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self { steps: 3000, batch: 64, learning_rate: 2e-3, seed: 7, residual_noise: 0.1 }
+    }
+}
+
+struct Batch {
+    flow: Tensor,
+    pose: Tensor,
+    prev: Tensor,
+    text: Tensor,
+    patches: Tensor,
+    target: Tensor,
+}
+
+fn make_batch(cfg: &RefineConfig, samples: &[&DetokSample], noise: f64, rng: &mut Rng, dev: &Device) -> candle_core::Result<Batch> {
+    let h = cfg.horizon;
+    let b = samples.len();
+    let mut flow: Vec<f32> = Vec::with_capacity(b * h * FLOW_FEATURES);
+    let mut pose: Vec<f32> = Vec::with_capacity(b * h * POSE_FEATURES);
+    let mut prev: Vec<f32> = Vec::with_capacity(b * h * RESIDUAL);
+    let mut target: Vec<f32> = Vec::with_capacity(b * h * RESIDUAL);
+    let mut patches: Vec<f32> = Vec::with_capacity(b * cfg.image.num_patches() * cfg.image.patch_dim());
+    let mut ids = Vec::with_capacity(b);
+    for s in samples {
+        flow.extend(s.input.flow.iter().flatten());
+        pose.extend(s.input.pose.iter().flatten());
+        for t in 0..h {
+            if t == 0 {
+                prev.extend([0f32; RESIDUAL]);
+            } else {
+                prev.extend(s.target[t - 1].iter().map(|v| v + (noise * rng.normal()) as f32));
+            }
+        }
+        target.extend(s.target.iter().flatten());
+        patches.extend(&s.input.patches);
+        ids.push(s.input.text_ids.clone());
+    }
+    Ok(Batch {
+        flow: Tensor::from_vec(flow, (b, h, FLOW_FEATURES), dev)?,
+        pose: Tensor::from_vec(pose, (b, h, POSE_FEATURES), dev)?,
+        prev: Tensor::from_vec(prev, (b, h, RESIDUAL), dev)?,
+        text: text_batch(&cfg.text, &ids, dev)?,
+        patches: Tensor::from_vec(patches, (b, cfg.image.num_patches(), cfg.image.patch_dim()), dev)?,
+        target: Tensor::from_vec(target, (b, h, RESIDUAL), dev)?,
+    })
+}
+
+/// Progress of one logged step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrainLog {
+    pub step: usize,
+    pub train_l1: f64,
+    /// Teacher-forced L1 on the validation samples (model units: cm and 0.1 rad).
+    pub val_l1: f64,
+}
+
+/// Trains a fresh decoder; `on_log` is called every `log_every` steps. Returns the weights and model.
+pub fn train(
+    rcfg: &RefineConfig,
+    tcfg: &TrainConfig,
+    train_set: &[DetokSample],
+    val_set: &[DetokSample],
+    log_every: usize,
+    mut on_log: impl FnMut(TrainLog),
+) -> Result<(VarMap, RefineDecoder), DetokError> {
+    if train_set.is_empty() {
+        return Err(DetokError::Shape("no training samples".into()));
+    }
+    let h = rcfg.horizon;
+    if let Some(bad) = train_set.iter().chain(val_set).find(|s| s.target.len() != h) {
+        return Err(DetokError::Shape(format!("episode {} has {} steps, the decoder is configured for H = {h}", bad.id, bad.target.len())));
+    }
+    let dev = Device::Cpu;
+    let varmap = VarMap::new();
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
+    let model = RefineDecoder::new(*rcfg, vb)?;
+    let params = ParamsAdamW { lr: tcfg.learning_rate, weight_decay: 1e-4, ..Default::default() };
+    let mut opt = AdamW::new(varmap.all_vars(), params)?;
+    let mut rng = Rng::new(tcfg.seed);
+    let mut running = 0.0;
+    let mut count = 0usize;
+    for step in 1..=tcfg.steps {
+        // Cosine decay of the learning rate.
+        let lr = tcfg.learning_rate * 0.5 * (1.0 + (std::f64::consts::PI * step as f64 / tcfg.steps as f64).cos());
+        opt.set_learning_rate(lr.max(tcfg.learning_rate * 0.02));
+        let picks: Vec<&DetokSample> = (0..tcfg.batch.min(train_set.len()).max(1)).map(|_| &train_set[rng.below(train_set.len())]).collect();
+        let b = make_batch(rcfg, &picks, tcfg.residual_noise, &mut rng, &dev)?;
+        let pred = model.forward(&b.flow, &b.pose, &b.prev, &b.text, &b.patches)?;
+        let loss = (pred - &b.target)?.abs()?.mean_all()?;
+        opt.backward_step(&loss)?;
+        running += loss.to_scalar::<f32>()? as f64;
+        count += 1;
+        if step % log_every.max(1) == 0 || step == tcfg.steps {
+            let val_l1 = if val_set.is_empty() { f64::NAN } else { teacher_forced_l1(&model, rcfg, val_set)? };
+            on_log(TrainLog { step, train_l1: running / count as f64, val_l1 });
+            running = 0.0;
+            count = 0;
+        }
+    }
+    Ok((varmap, model))
+}
+
+/// Mean L1 (model units) with teacher forcing over `samples`.
+pub fn teacher_forced_l1(model: &RefineDecoder, rcfg: &RefineConfig, samples: &[DetokSample]) -> Result<f64, DetokError> {
+    let dev = Device::Cpu;
+    let mut rng = Rng::new(0);
+    let mut total = 0.0;
+    let mut n = 0usize;
+    for chunk in samples.chunks(128) {
+        let refs: Vec<&DetokSample> = chunk.iter().collect();
+        let b = make_batch(rcfg, &refs, 0.0, &mut rng, &dev)?;
+        let pred = model.forward(&b.flow, &b.pose, &b.prev, &b.text, &b.patches)?;
+        total += (pred - &b.target)?.abs()?.mean_all()?.to_scalar::<f32>()? as f64 * chunk.len() as f64;
+        n += chunk.len();
+    }
+    Ok(total / n.max(1) as f64)
+}
+
+/// Writes `weights.safetensors` and its config as `<same stem>.json`.
+pub fn save_checkpoint(varmap: &VarMap, rcfg: &RefineConfig, weights_path: &std::path::Path) -> Result<std::path::PathBuf, DetokError> {
+    varmap
+        .save(weights_path)
+        .map_err(|e| DetokError::Model(format!("{}: cannot write weights: {e}", weights_path.display())))?;
+    let cfg_path = weights_path.with_extension("json");
+    let text = serde_json::to_string_pretty(rcfg).map_err(|e| DetokError::Model(e.to_string()))?;
+    std::fs::write(&cfg_path, text).map_err(|e| DetokError::Model(format!("{}: cannot write config: {e}", cfg_path.display())))?;
+    Ok(cfg_path)
+}
+
+/// Median errors of a set of predicted trajectories against the truth, over steps t ≥ 1.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct ErrorSummary {
+    pub trajectories: usize,
+    pub poses: usize,
+    pub median_translation_mm: f64,
+    pub mean_translation_mm: f64,
+    /// Rotation of the motion since step 0 (independent of the grasp's roll convention).
+    pub median_rotation_deg: f64,
+    /// Absolute rotation error, including the grasp's roll about the approach axis.
+    pub median_absolute_rotation_deg: f64,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Summarises `(prediction, truth)` pairs.
+pub fn summarize<'a>(pairs: impl IntoIterator<Item = (&'a [EePose], &'a [EePose])>) -> ErrorSummary {
+    let (mut tr, mut rr, mut ra) = (Vec::new(), Vec::new(), Vec::new());
+    let mut trajectories = 0;
+    for (pred, truth) in pairs {
+        trajectories += 1;
+        for t in 1..pred.len().min(truth.len()) {
+            let (et, er) = pose_error(&pred[t], &truth[t]);
+            tr.push(et * 1000.0);
+            ra.push(er.to_degrees());
+            if let Some(e) = relative_rotation_error(pred, truth, t) {
+                rr.push(e.to_degrees());
+            }
+        }
+    }
+    let mean = if tr.is_empty() { f64::NAN } else { tr.iter().sum::<f64>() / tr.len() as f64 };
+    ErrorSummary {
+        trajectories,
+        poses: tr.len(),
+        median_translation_mm: median(&mut tr),
+        mean_translation_mm: mean,
+        median_rotation_deg: median(&mut rr),
+        median_absolute_rotation_deg: median(&mut ra),
+    }
+}
