@@ -41,6 +41,9 @@ def embed(model_dir, sentence):
     w = {k: v.astype(np.float64) for k, v in load_file(os.path.join(model_dir, "model.safetensors")).items()
          if v.dtype != np.int64}
     tok = Tokenizer.from_file(os.path.join(model_dir, "tokenizer.json"))
+    # tokenizer.json pads to 128; sentence-transformers pads a batch only to its longest sentence and
+    # masks the padding, which for one sentence is the same as no padding at all.
+    tok.no_padding()
     enc = tok.encode(sentence)
     ids = np.array(enc.ids)
     n = len(ids)

@@ -110,8 +110,8 @@ fn ground_truth_is_consistent_with_depth_box_and_end_effector() {
         for (n, q) in ep.tracks[0].iter().enumerate() {
             let Some(z) = depth.get(q[0].round() as i64, q[1].round() as i64) else { continue };
             let p0 = Point3::from(cam.unproject(*q, z as f64));
-            for t in 1..ep.horizon() {
-                if !vis[t][n] {
+            for (t, vis_t) in vis.iter().enumerate().skip(1) {
+                if !vis_t[n] {
                     continue;
                 }
                 let pt = pose(t) * (grasp0_inv * p0);
@@ -142,6 +142,7 @@ fn simulated_mllm_error_rates_match_the_paper_within_5_points() {
     }
     for (label, per_100) in PAPER_RATES_PER_100 {
         let measured = 100.0 * counts.get(&label).copied().unwrap_or(0) as f64 / n as f64;
+        eprintln!("{:<22} measured {measured:5.1} %  paper {per_100} %", label.as_str());
         assert!((measured - per_100 as f64).abs() <= 5.0, "{}: {measured:.1} % vs paper {per_100} %", label.as_str());
     }
     let failures: u32 = counts.iter().filter(|(l, _)| **l != PromptError::Ok).map(|(_, c)| *c).sum();

@@ -24,6 +24,9 @@ pub struct ViewBenchReport {
     pub mean_ms: f64,
     pub p50_ms: f64,
     pub p95_ms: f64,
+    pub min_ms: f64,
+    /// Process CPU time (all threads, incl. a software rasteriser's) per frame; Linux only.
+    pub cpu_ms_per_frame: Option<f64>,
 }
 
 impl fmt::Display for ViewBenchReport {
@@ -35,7 +38,15 @@ impl fmt::Display for ViewBenchReport {
             self.points, self.frames, self.viewport_px[0], self.viewport_px[1]
         )?;
         writeln!(f, "  first frame (with upload): {:.2} ms", self.first_frame_ms)?;
-        write!(f, "  frame time: mean {:.2} ms, p50 {:.2} ms, p95 {:.2} ms", self.mean_ms, self.p50_ms, self.p95_ms)
+        write!(
+            f,
+            "  frame time: mean {:.2} ms, p50 {:.2} ms, p95 {:.2} ms, min {:.2} ms",
+            self.mean_ms, self.p50_ms, self.p95_ms, self.min_ms
+        )?;
+        if let Some(cpu_ms) = self.cpu_ms_per_frame {
+            write!(f, "\n  process CPU time: {cpu_ms:.1} ms per frame")?;
+        }
+        Ok(())
     }
 }
 
@@ -77,8 +88,12 @@ pub fn run_view_bench(points: usize, frames: usize) -> anyhow::Result<ViewBenchR
     let scene = ViewScene { point_cloud: Some((1, cloud)), lines, ..ViewScene::default() };
 
     let mut frame_ms = Vec::with_capacity(frames);
+    let mut cpu_start_ms = None;
     for frame in 0..frames {
-        let camera = OrbitCamera { yaw: base_camera.yaw + 0.01 * frame as f32, ..base_camera };
+        if frame == 1 {
+            cpu_start_ms = process_cpu_time_ms();
+        }
+        let camera = OrbitCamera { yaw: base_camera.yaw + 0.01 * frame as f32 + std::env::var("H5_YAW").ok().and_then(|v| v.parse::<f32>().ok()).unwrap_or(0.0), ..base_camera };
         let start = web_time::Instant::now();
         let mut encoder = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("bench") });
         renderer.render_view(&gpu.device, &gpu.queue, &mut encoder, 0, BENCH_VIEWPORT_PX, 1.0, &camera, &scene);
@@ -88,6 +103,10 @@ pub fn run_view_bench(points: usize, frames: usize) -> anyhow::Result<ViewBenchR
             .map_err(|err| anyhow::anyhow!("waiting for the GPU failed: {err}"))?;
         frame_ms.push(start.elapsed().as_secs_f64() * 1e3);
     }
+    let cpu_ms_per_frame = match (cpu_start_ms, process_cpu_time_ms()) {
+        (Some(start), Some(end)) if frames > 1 => Some((end - start) / (frames - 1) as f64),
+        _ => None,
+    };
     let first_frame_ms = frame_ms[0];
     let mut steady: Vec<f64> = if frame_ms.len() > 1 { frame_ms[1..].to_vec() } else { frame_ms.clone() };
     steady.sort_by(f64::total_cmp);
@@ -102,7 +121,22 @@ pub fn run_view_bench(points: usize, frames: usize) -> anyhow::Result<ViewBenchR
         mean_ms: steady.iter().sum::<f64>() / steady.len() as f64,
         p50_ms: percentile(0.5),
         p95_ms: percentile(0.95),
+        min_ms: steady[0],
+        cpu_ms_per_frame,
     })
+}
+
+/// User + system CPU time of this process (all threads) from `/proc/self/stat`, in ms
+/// (assumes the usual 100 clock ticks per second); `None` where unavailable.
+#[cfg(not(target_arch = "wasm32"))]
+fn process_cpu_time_ms() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = stat.get(stat.rfind(')')? + 2..)?;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    Some((utime + stime) * 10.0)
 }
 
 /// The web build cannot block on the GPU; the benchmark is native only.

@@ -69,7 +69,6 @@ pub fn run(a: SynthArgs) -> anyhow::Result<()> {
     std::thread::scope(|s| -> anyhow::Result<()> {
         for k in 0..threads {
             let tx = tx.clone();
-            let cfg = cfg;
             let (seed, n) = (a.seed, a.episodes);
             s.spawn(move || {
                 let mut i = k;
@@ -148,6 +147,8 @@ pub fn bench_synth(a: BenchSynthArgs) -> anyhow::Result<()> {
         1e3 * enc_s / n,
         bytes as f64 / n / 1024.0
     );
-    println!("  goal >= 100 episodes/s at 128 px: {}", if n / total >= 100.0 { "met" } else { "NOT met" });
+    if a.size == 128 {
+        println!("  goal >= 100 episodes/s at 128 px: {}", if n / total >= 100.0 { "met" } else { "NOT met" });
+    }
     Ok(())
 }

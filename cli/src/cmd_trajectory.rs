@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use clap::Args;
-use lilac_core::detok::coarse::{coarse_trajectory, episode_up, pose_error, relative_rotation_error, DetokConfig};
+use lilac_core::detok::coarse::{coarse_trajectory, episode_up, pose_error, relative_rotation_error, DetokConfig, GraspKind};
 use lilac_core::detok::refine::{refine_input, RefineConfig, RefineDecoder};
 use lilac_core::detok::rigid::{fit_step, RigidConfig};
 use lilac_core::detok::train::{self, summarize, DetokSample, ErrorSummary, TrainConfig};
@@ -189,7 +189,8 @@ pub fn run(a: TrajectoryArgs) -> anyhow::Result<()> {
     let start = start_config(&a);
     let up = episode_up(e).unwrap_or_else(|| hsr_up_in_camera(&start));
     let dcfg = DetokConfig::default();
-    let coarse = coarse_trajectory(&e.camera, ep.scene.depth.as_ref(), &tracks, vis, &up, &dcfg)
+    let grasp = GraspKind::from_instruction(&e.instruction);
+    let coarse = coarse_trajectory(&e.camera, ep.scene.depth.as_ref(), &tracks, vis, &up, grasp, &dcfg)
         .with_context(|| format!("episode {}", dir.display()))?;
     let refiner = load_refiner(a.checkpoint.as_deref(), a.no_refine)?;
     let poses = match &refiner {
@@ -255,11 +256,12 @@ pub fn run(a: TrajectoryArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "episode {} ({} steps, {} points, {} with depth); stage: {}",
+        "episode {} ({} steps, {} points, {} with depth); grasp {:?}; stage: {}",
         e.id,
         tracks.len(),
         tracks[0].len(),
         coarse.lifted.valid_count(),
+        grasp,
         if refined { "coarse + refined" } else { "coarse" }
     );
     println!("HSR start: head pan {:.3}, tilt {:.3}, arm lift {:.3}; up in camera {:.3?}", a.head_pan, a.head_tilt, a.arm_lift, [up.x, up.y, up.z]);
@@ -434,7 +436,9 @@ pub fn run_train_detok(a: TrainDetokArgs) -> anyhow::Result<()> {
     let bar = crate::progress::bar(a.steps as u64, "train");
     let (varmap, model) = train::train(&rcfg, &tcfg, &train_set, &val_set, 100, |log| {
         bar.set_position(log.step as u64);
-        bar.println(format!("step {:>5}  train L1 {:.4}  val L1 {:.4} (cm / 0.1 rad units)", log.step, log.train_l1, log.val_l1));
+        if log.step % 500 == 0 || log.step == a.steps {
+            bar.suspend(|| println!("step {:>5}  train L1 {:.4}  val L1 {:.4} (cm / 0.1 rad units)", log.step, log.train_l1, log.val_l1));
+        }
     })?;
     bar.finish_and_clear();
     if let Some(dir) = a.out.parent() {

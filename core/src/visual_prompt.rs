@@ -97,12 +97,22 @@ pub const ARROW_RGB: [u8; 3] = [255, 0, 0];
 /// shaft `max(1, min(W, H) / 64)` px thick and the head scaled with it. This is the paper's `x_vp`.
 /// A non-finite arrow leaves the image unchanged; a zero-length one draws a dot.
 pub fn render_arrow(rgb: &crate::scene::RgbImage, arrow: &Arrow) -> crate::scene::RgbImage {
+    let thickness_px = (rgb.width().min(rgb.height()) as f64 / 64.0).max(1.0);
+    render_arrow_with_thickness(rgb, arrow, thickness_px)
+}
+
+/// [`render_arrow`] with an explicit shaft thickness in pixels (the head scales with it).
+pub fn render_arrow_with_thickness(
+    rgb: &crate::scene::RgbImage,
+    arrow: &Arrow,
+    thickness_px: f64,
+) -> crate::scene::RgbImage {
     let mut out = rgb.clone();
-    if !arrow.is_finite() || rgb.width() == 0 || rgb.height() == 0 {
+    if !arrow.is_finite() || rgb.width() == 0 || rgb.height() == 0 || !thickness_px.is_finite() {
         return out;
     }
     let (w, h) = (rgb.width() as f64, rgb.height() as f64);
-    let thickness_px = (w.min(h) / 64.0).max(1.0);
+    let thickness_px = thickness_px.max(1.0);
     let half = thickness_px / 2.0;
     let [sx, sy] = arrow.start;
     let [ex, ey] = arrow.end;

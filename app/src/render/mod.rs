@@ -332,7 +332,7 @@ impl ViewRenderer {
             self.mesh_renderer.draw(&mut pass, buffer, box_count, mesh_instances.len() as u32);
         }
         if let Some(cached) = scene.point_cloud.as_ref().and_then(|(id, _)| self.point_clouds.get(id)) {
-            self.point_cloud_renderer.draw(&mut pass, &cached.gpu);
+            self.point_cloud_renderer.draw(&mut pass, &cached.gpu, std::env::var("H5_PIXELS").is_ok());
         }
         if let Some(buffer) = &line_buffer {
             self.line_renderer.draw(&mut pass, buffer, segments.len() as u32);

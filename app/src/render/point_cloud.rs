@@ -1,7 +1,9 @@
 //! Coloured point clouds drawn as instanced camera-facing discs.
 //!
 //! Instance data lives in a vertex buffer uploaded once per cloud version (WebGL2 has no
-//! storage buffers in vertex shaders); each instance is expanded to a 6-vertex quad.
+//! storage buffers in vertex shaders); each instance is expanded to one 3-vertex triangle
+//! around its disc. Colours are converted to linear on upload (unorm16) so the vertex shader,
+//! the bottleneck on software rasterisers, does no colour maths.
 
 use wgpu::util::DeviceExt as _;
 
@@ -14,29 +16,41 @@ use super::target::VIEW_COLOR_FORMAT;
 /// `fx ≈ 500`, slightly enlarged so neighbouring points close the surface).
 pub const DEFAULT_RADIUS_PER_DEPTH: f32 = 1.4e-3;
 
-/// One point on the GPU: position and radius (metres), sRGB colour.
+/// One point on the GPU: position and radius (metres), linear colour (unorm16).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct PointInstance {
     pub position_radius: [f32; 4],
-    pub color: [u8; 4],
+    pub color_linear: [u16; 4],
 }
 
 impl PointInstance {
-    const ATTRIBUTES: [wgpu::VertexAttribute; 2] = wgpu::vertex_attr_array![0 => Float32x4, 1 => Unorm8x4];
+    const ATTRIBUTES: [wgpu::VertexAttribute; 2] = wgpu::vertex_attr_array![0 => Float32x4, 1 => Unorm16x4];
 
-    fn layout() -> wgpu::VertexBufferLayout<'static> {
+    fn layout(step_mode: wgpu::VertexStepMode) -> wgpu::VertexBufferLayout<'static> {
         wgpu::VertexBufferLayout {
             array_stride: std::mem::size_of::<Self>() as wgpu::BufferAddress,
-            step_mode: wgpu::VertexStepMode::Instance,
+            step_mode,
             attributes: &Self::ATTRIBUTES,
         }
     }
 }
 
+/// sRGB u8 → linear unorm16 lookup table.
+fn linear_u16_from_srgb_table() -> [u16; 256] {
+    let mut table = [0u16; 256];
+    for (i, entry) in table.iter_mut().enumerate() {
+        let c = i as f64 / 255.0;
+        let linear = if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) };
+        *entry = (linear * 65535.0).round() as u16;
+    }
+    table
+}
+
 /// Builds GPU instances for `cloud`: radius `radius_per_depth * |z|` (at least 1 mm); points
 /// with non-finite coordinates are skipped.
 pub fn build_point_instances(cloud: &PointCloud, radius_per_depth: f32) -> Vec<PointInstance> {
+    let lut = linear_u16_from_srgb_table();
     cloud
         .positions_in_camera
         .iter()
@@ -44,7 +58,7 @@ pub fn build_point_instances(cloud: &PointCloud, radius_per_depth: f32) -> Vec<P
         .filter(|(p, _)| p.iter().all(|v| v.is_finite()))
         .map(|(p, c)| PointInstance {
             position_radius: [p[0], p[1], p[2], (p[2].abs() * radius_per_depth).max(1e-3)],
-            color: [c[0], c[1], c[2], 255],
+            color_linear: [lut[c[0] as usize], lut[c[1] as usize], lut[c[2] as usize], u16::MAX],
         })
         .collect()
 }
@@ -71,7 +85,8 @@ impl GpuPointCloud {
 
 /// Pipeline drawing [`GpuPointCloud`]s into a view target.
 pub struct PointCloudRenderer {
-    pipeline: wgpu::RenderPipeline,
+    discs: wgpu::RenderPipeline,
+    pixels: wgpu::RenderPipeline,
 }
 
 impl PointCloudRenderer {
@@ -85,43 +100,65 @@ impl PointCloudRenderer {
             bind_group_layouts: &[Some(frame_layout)],
             immediate_size: 0,
         });
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("point_cloud"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(PointInstance::layout())],
-            },
-            primitive: wgpu::PrimitiveState { topology: wgpu::PrimitiveTopology::TriangleList, ..Default::default() },
-            depth_stencil: Some(depth_stencil_state()),
-            multisample: wgpu::MultisampleState::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(VIEW_COLOR_FORMAT.into())],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        Self { pipeline }
+        let create = |label: &str, vertex: &str, fragment: &str, step_mode, topology| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(label),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &module,
+                    entry_point: Some(vertex),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(PointInstance::layout(step_mode))],
+                },
+                primitive: wgpu::PrimitiveState { topology, ..Default::default() },
+                depth_stencil: Some(depth_stencil_state()),
+                multisample: wgpu::MultisampleState::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some(fragment),
+                    compilation_options: Default::default(),
+                    targets: &[Some(VIEW_COLOR_FORMAT.into())],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let discs = create(
+            "point_cloud_discs",
+            "vs_main",
+            "fs_main",
+            wgpu::VertexStepMode::Instance,
+            wgpu::PrimitiveTopology::TriangleList,
+        );
+        let pixels = create(
+            "point_cloud_pixels",
+            "vs_pixel",
+            "fs_pixel",
+            wgpu::VertexStepMode::Vertex,
+            wgpu::PrimitiveTopology::PointList,
+        );
+        Self { discs, pixels }
     }
 
-    /// Records the draw of `cloud`; the frame bind group must already be set at group 0.
-    pub fn draw(&self, pass: &mut wgpu::RenderPass<'_>, cloud: &GpuPointCloud) {
+    /// Records the draw of `cloud`, as discs or (`as_pixels`) as one-pixel points; the frame
+    /// bind group must already be set at group 0.
+    pub fn draw(&self, pass: &mut wgpu::RenderPass<'_>, cloud: &GpuPointCloud, as_pixels: bool) {
         if cloud.count == 0 {
             return;
         }
-        pass.set_pipeline(&self.pipeline);
         pass.set_vertex_buffer(0, cloud.instances.slice(..));
-        pass.draw(0..6, 0..cloud.count);
+        if as_pixels {
+            pass.set_pipeline(&self.pixels);
+            pass.draw(0..cloud.count, 0..1);
+        } else {
+            pass.set_pipeline(&self.discs);
+            pass.draw(0..3, 0..cloud.count);
+        }
     }
 }
 
 // Keep the GPU layout in sync with point_cloud.wgsl.
-const _: () = assert!(std::mem::size_of::<PointInstance>() == 20);
+const _: () = assert!(std::mem::size_of::<PointInstance>() == 24);
 const _: () = assert!(std::mem::size_of::<FrameUniforms>() % 16 == 0);
 
 #[cfg(test)]
@@ -136,7 +173,9 @@ mod tests {
         };
         let instances = build_point_instances(&cloud, 0.01);
         assert_eq!(instances.len(), 2);
-        assert_eq!(instances[0].color, [10, 20, 30, 255]);
+        // sRGB 20 ≈ linear 0.00699.
+        assert_eq!(instances[0].color_linear[3], u16::MAX);
+        assert!((instances[0].color_linear[1] as f32 / 65535.0 - 0.00699).abs() < 1e-4);
         assert!((instances[0].position_radius[3] - 0.02).abs() < 1e-6);
         assert!((instances[1].position_radius[3] - 0.005).abs() < 1e-6);
     }

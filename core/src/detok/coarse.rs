@@ -32,6 +32,38 @@ impl Default for DetokConfig {
     }
 }
 
+/// Where and how the hand holds the object (the synthetic benchmark's three grasps).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GraspKind {
+    /// From above at the top centre, approach down (pick, place, move near, rotate).
+    TopDown,
+    /// From behind at mid height, approach along the push direction.
+    PushBehind,
+    /// At the handle of a drawer front, approach into the front (open and close).
+    DrawerHandle,
+}
+
+impl GraspKind {
+    /// Chooses the grasp from the instruction's words: drawers by their handle, pushes from behind,
+    /// everything else from above.
+    pub fn from_instruction(text: &str) -> Self {
+        let lower = text.to_lowercase();
+        let words: Vec<&str> = lower.split(|c: char| !c.is_alphanumeric()).filter(|w| !w.is_empty()).collect();
+        let has = |w: &[&str]| words.iter().any(|x| w.contains(x));
+        if has(&["drawer", "drawers"]) {
+            GraspKind::DrawerHandle
+        } else if has(&["push", "pushing", "slide", "nudge", "shove"]) {
+            GraspKind::PushBehind
+        } else {
+            GraspKind::TopDown
+        }
+    }
+}
+
+/// How far the drawer handle stands out of the drawer front (synthetic cabinets), m.
+pub const DRAWER_HANDLE_OFFSET_M: f64 = 0.012;
+
 /// Stage-1 output.
 #[derive(Clone, Debug)]
 pub struct CoarseTrajectory {
@@ -94,6 +126,68 @@ pub fn top_down_grasp(lifted: &LiftedPoints, up_in_camera: &Vector3<f64>, top_ba
     Ok(Isometry3::from_parts(Translation3::from(centre), rot))
 }
 
+/// Robust middle (2nd/98th percentiles) of values.
+fn robust_mid(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    let k = ((v.len() as f64) * 0.02).floor() as usize;
+    0.5 * (v[k] + v[v.len() - 1 - k])
+}
+
+/// Push-from-behind and drawer-handle grasps, `camera_from_grasp`. The horizontal motion direction
+/// comes from the fitted motion of the last step (`motion`).
+pub fn side_grasp(
+    lifted: &LiftedPoints,
+    up_in_camera: &Vector3<f64>,
+    motion: &Isometry3<f64>,
+    kind: GraspKind,
+    top_band_m: f64,
+) -> Result<Isometry3<f64>, DetokError> {
+    let up = up_in_camera
+        .try_normalize(1e-9)
+        .ok_or_else(|| DetokError::Shape("the up direction is zero".into()))?;
+    let pts: Vec<Vector3<f64>> = lifted.points_in_camera.iter().flatten().map(|p| Vector3::new(p[0], p[1], p[2])).collect();
+    if pts.is_empty() {
+        return Err(DetokError::NoValidDepth { points: lifted.points_in_camera.len() });
+    }
+    let n = pts.len() as f64;
+    let mean: Vector3<f64> = pts.iter().sum::<Vector3<f64>>() / n;
+    let flat = |v: Vector3<f64>| v - up * up.dot(&v);
+    // Horizontal motion direction of the points' centre; toward the camera if the object barely moves.
+    let moved = (motion * Point3::from(mean)).coords - mean;
+    let toward_camera = flat(-mean).try_normalize(1e-9).unwrap_or_else(|| up.cross(&Vector3::x()));
+    let dir = flat(moved).try_normalize(1e-4).unwrap_or(toward_camera);
+    let heights: Vec<f64> = pts.iter().map(|p| p.dot(&up)).collect();
+    let top_h = heights.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let bottom_h = heights.iter().copied().fold(f64::INFINITY, f64::min);
+    let side = up.cross(&dir);
+    let (position, approach) = match kind {
+        GraspKind::DrawerHandle => {
+            // The front faces the camera: outward is ± the motion axis, on the camera's side.
+            let outward = if dir.dot(&toward_camera) >= 0.0 { dir } else { -dir };
+            let s_mid = robust_mid(pts.iter().map(|p| p.dot(&side)).collect());
+            let h_mid = robust_mid(heights.clone());
+            let front = pts.iter().map(|p| p.dot(&outward)).fold(f64::NEG_INFINITY, f64::max);
+            let c = side * s_mid + up * h_mid + outward * (front + DRAWER_HANDLE_OFFSET_M);
+            (c, -outward)
+        }
+        _ => {
+            // Centre of the top, then behind the object by its footprint radius, at mid height.
+            let top: Vec<&Vector3<f64>> = pts.iter().filter(|p| p.dot(&up) >= top_h - top_band_m).collect();
+            let c_side = robust_mid(top.iter().map(|p| p.dot(&side)).collect());
+            let c_dir = robust_mid(top.iter().map(|p| p.dot(&dir)).collect());
+            let centre = side * c_side + dir * c_dir;
+            let mut radii: Vec<f64> = pts.iter().map(|p| flat(*p - centre).norm()).collect();
+            radii.sort_by(|a, b| a.total_cmp(b));
+            let footprint = radii[((radii.len() - 1) as f64 * 0.98).round() as usize];
+            let c = centre + up * (0.5 * (top_h + bottom_h)) - dir * footprint;
+            (c, dir)
+        }
+    };
+    let rot = crate::hsr::ik::orientation_from_approach(&approach, &up)
+        .ok_or_else(|| DetokError::Shape("cannot build a grasp frame".into()))?;
+    Ok(Isometry3::from_parts(Translation3::from(position), rot))
+}
+
 /// Stage 1: lift, fit the motion per step, carry the grasp. `tracks[t][n]` in pixels, step 0 first.
 pub fn coarse_trajectory(
     camera: &PinholeCamera,
@@ -101,13 +195,20 @@ pub fn coarse_trajectory(
     tracks: &[Vec<[f64; 2]>],
     visibility: Option<&[Vec<bool>]>,
     up_in_camera: &Vector3<f64>,
+    grasp: GraspKind,
     cfg: &DetokConfig,
 ) -> Result<CoarseTrajectory, DetokError> {
     let first = tracks.first().ok_or(DetokError::NoPoints)?;
     let vis0 = visibility.and_then(|v| v.first()).map(|v| v.as_slice());
     let lifted = lift_step0(depth, camera, first, vis0, &cfg.lift)?;
     let fits = fit_tracks(camera, &lifted.points_in_camera, tracks, visibility, &cfg.rigid)?;
-    let camera_from_grasp = top_down_grasp(&lifted, up_in_camera, cfg.top_band_m)?;
+    let camera_from_grasp = match grasp {
+        GraspKind::TopDown => top_down_grasp(&lifted, up_in_camera, cfg.top_band_m)?,
+        GraspKind::PushBehind | GraspKind::DrawerHandle => {
+            let motion = fits.last().map_or_else(Isometry3::identity, |f| f.motion);
+            side_grasp(&lifted, up_in_camera, &motion, grasp, cfg.top_band_m)?
+        }
+    };
     let poses = fits.iter().map(|f| pose_from_isometry(&(f.motion * camera_from_grasp))).collect();
     Ok(CoarseTrajectory { camera_from_grasp, fits, poses, lifted })
 }
@@ -200,7 +301,7 @@ mod tests {
                 pts.iter().map(|p| project_point(&cam, &(m * Point3::from(*p))).unwrap()).collect()
             })
             .collect();
-        let c = coarse_trajectory(&cam, Some(&depth), &tracks, None, &up, &DetokConfig::default()).unwrap();
+        let c = coarse_trajectory(&cam, Some(&depth), &tracks, None, &up, GraspKind::TopDown, &DetokConfig::default()).unwrap();
         let dp = (c.camera_from_grasp.translation.vector - truth_grasp.translation.vector).norm();
         assert!(dp < 0.006, "grasp point off by {dp} m");
         let approach = c.camera_from_grasp.rotation * Vector3::z();
@@ -223,15 +324,48 @@ mod tests {
         let (cam, depth, pts, up, _) = synthetic_box();
         let tracks: Vec<Vec<[f64; 2]>> =
             vec![pts.iter().map(|p| project_point(&cam, &Point3::from(*p)).unwrap()).collect(); 3];
-        let e = coarse_trajectory(&cam, None, &tracks, None, &up, &DetokConfig::default()).unwrap_err();
+        let e = coarse_trajectory(&cam, None, &tracks, None, &up, GraspKind::TopDown, &DetokConfig::default()).unwrap_err();
         assert!(e.to_string().contains("no depth"), "{e}");
         let empty = DepthMap { width: 256, height: 256, depth_m: vec![0.0; 256 * 256] };
-        let e = coarse_trajectory(&cam, Some(&empty), &tracks, None, &up, &DetokConfig::default()).unwrap_err();
+        let e = coarse_trajectory(&cam, Some(&empty), &tracks, None, &up, GraspKind::TopDown, &DetokConfig::default()).unwrap_err();
         assert!(matches!(e, DetokError::NoValidDepth { .. }), "{e}");
         let two: Vec<Vec<[f64; 2]>> = tracks.iter().map(|s| s[..2].to_vec()).collect();
-        let e = coarse_trajectory(&cam, Some(&depth), &two, None, &up, &DetokConfig::default()).unwrap_err();
+        let e = coarse_trajectory(&cam, Some(&depth), &two, None, &up, GraspKind::TopDown, &DetokConfig::default()).unwrap_err();
         assert!(matches!(e, DetokError::TooFewPoints { usable: 2, .. }), "{e}");
-        let e = coarse_trajectory(&cam, Some(&depth), &[], None, &up, &DetokConfig::default()).unwrap_err();
+        let e = coarse_trajectory(&cam, Some(&depth), &[], None, &up, GraspKind::TopDown, &DetokConfig::default()).unwrap_err();
         assert!(matches!(e, DetokError::NoPoints));
+    }
+}
+
+#[cfg(test)]
+mod grasp_kind_tests {
+    use super::*;
+
+    #[test]
+    fn grasp_kind_follows_the_instruction() {
+        assert_eq!(GraspKind::from_instruction("Could you open the top drawer?"), GraspKind::DrawerHandle);
+        assert_eq!(GraspKind::from_instruction("slide the red block left"), GraspKind::PushBehind);
+        assert_eq!(GraspKind::from_instruction("put the can into the bowl"), GraspKind::TopDown);
+    }
+
+    #[test]
+    fn push_grasp_sits_behind_the_object_facing_the_push() {
+        // A vertical cylinder of points (r 3 cm, h 8 cm) at 0.6 m, camera looking along +z, up = −y.
+        let up = Vector3::new(0.0, -1.0, 0.0);
+        let mut pts = Vec::new();
+        for k in 0..24 {
+            let a = k as f64 / 24.0 * std::f64::consts::TAU;
+            for j in 0..5 {
+                pts.push(Some([0.03 * a.cos(), -0.02 * j as f64, 0.6 + 0.03 * a.sin()]));
+            }
+            pts.push(Some([0.015 * a.cos(), -0.08, 0.6 + 0.015 * a.sin()]));
+        }
+        let lifted = LiftedPoints { points_in_camera: pts };
+        let motion = Isometry3::translation(0.1, 0.0, 0.0); // pushed to +x
+        let g = side_grasp(&lifted, &up, &motion, GraspKind::PushBehind, 0.012).unwrap();
+        let p = g.translation.vector;
+        assert!((p.x + 0.03).abs() < 0.004 && (p.z - 0.6).abs() < 0.004, "{p}");
+        assert!((p.y + 0.04).abs() < 0.004, "mid height {p}");
+        assert!((g.rotation * Vector3::z()).x > 0.999);
     }
 }

@@ -26,9 +26,11 @@ use super::DetokError;
 
 /// Features of one flow token.
 pub const FLOW_FEATURES: usize = 10;
-/// Features of one coarse-pose token.
-pub const POSE_FEATURES: usize = 12;
-/// Residual per step: position (cm, 3) and rotation vector (0.1 rad units, 3).
+/// Features of one coarse-pose token: absolute position, displacement since step 0 and the motion's
+/// rotation (6-D), the step-0 grasp rotation (6-D), and the lifted points' extent in the grasp frame.
+pub const POSE_FEATURES: usize = 24;
+/// Residual per step: position (cm, 3, in the coarse step-0 grasp frame) and rotation vector
+/// (0.1 rad units, 3, camera frame).
 pub const RESIDUAL: usize = 6;
 /// Residual units: metres → model units, radians → model units.
 pub const POSITION_SCALE: f64 = 100.0;
@@ -248,8 +250,8 @@ impl RefineDecoder {
         let np = self.cfg.image.num_patches();
         let patches = Tensor::from_vec(input.patches.clone(), (1, np, self.cfg.image.patch_dim()), &dev)?;
         let mut residuals = vec![[0f32; RESIDUAL]; h];
-        for t in 1..h {
-            // Residual of step t−1 at pose token t (step 0's residual is 0 by construction).
+        for t in 0..h {
+            // Pose token s carries the residual already chosen for step s−1 (none for step 0).
             let mut prev = vec![0f32; h * RESIDUAL];
             for s in 1..=t {
                 prev[s * RESIDUAL..(s + 1) * RESIDUAL].copy_from_slice(&residuals[s - 1]);
@@ -333,6 +335,18 @@ pub fn refine_input(
         })
         .collect();
     let p0 = coarse.poses.first().map(isometry_from_pose).unwrap_or_else(Isometry3::identity);
+    let g0 = rot6(&p0.rotation);
+    // Extent of the lifted points in the step-0 grasp frame (dm).
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for q in coarse.lifted.points_in_camera.iter().flatten() {
+        let v = p0.inverse_transform_point(&nalgebra::Point3::new(q[0], q[1], q[2]));
+        for k in 0..3 {
+            lo[k] = lo[k].min(v[k] * 10.0);
+            hi[k] = hi[k].max(v[k] * 10.0);
+        }
+    }
+    let ext: Vec<f64> = lo.iter().chain(&hi).map(|v| if v.is_finite() { *v } else { 0.0 }).collect();
     let pose = coarse
         .poses
         .iter()
@@ -341,10 +355,12 @@ pub fn refine_input(
             let d = (t.translation.vector - p0.translation.vector) * 10.0;
             let r = rot6(&(t.rotation * p0.rotation.inverse()));
             let a = t.translation.vector;
-            [
-                a.x as f32, a.y as f32, a.z as f32, d.x as f32, d.y as f32, d.z as f32,
-                r[0] as f32, r[1] as f32, r[2] as f32, r[3] as f32, r[4] as f32, r[5] as f32,
-            ]
+            let mut f = [0f32; POSE_FEATURES];
+            let vals = [a.x, a.y, a.z, d.x, d.y, d.z].into_iter().chain(r).chain(g0).chain(ext.iter().copied());
+            for (slot, v) in f.iter_mut().zip(vals) {
+                *slot = v as f32;
+            }
+            f
         })
         .collect();
     RefineInput {
@@ -355,14 +371,16 @@ pub fn refine_input(
     }
 }
 
-/// Applies model-unit residuals to coarse poses: `p += Δp / 100`, `R = exp(δr / 10) · R`.
+/// Applies model-unit residuals to coarse poses: `p += R₀ Δp / 100` (R₀ the step-0 grasp rotation),
+/// `R = exp(δr / 10) · R`.
 pub fn apply_residuals(coarse: &[EePose], residuals: &[[f32; RESIDUAL]]) -> Vec<EePose> {
+    let r0 = coarse.first().map_or_else(UnitQuaternion::identity, |p| isometry_from_pose(p).rotation);
     coarse
         .iter()
         .zip(residuals)
         .map(|(c, r)| {
             let t = isometry_from_pose(c);
-            let dp = Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64) / POSITION_SCALE;
+            let dp = r0 * Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64) / POSITION_SCALE;
             let dr = Vector3::new(r[3] as f64, r[4] as f64, r[5] as f64) / ROTATION_SCALE;
             let rot = UnitQuaternion::from_scaled_axis(dr) * t.rotation;
             pose_from_isometry(&Isometry3::from_parts(Translation3::from(t.translation.vector + dp), rot))
@@ -380,9 +398,84 @@ pub fn target_residuals(coarse: &[EePose], truth: &[EePose]) -> Vec<[f32; RESIDU
         .zip(truth)
         .map(|(c, g)| {
             let (c, g) = (isometry_from_pose(c), isometry_from_pose(g));
-            let dp = (g.translation.vector - c.translation.vector) * POSITION_SCALE;
+            let dp = c0.inverse() * (g.translation.vector - c.translation.vector) * POSITION_SCALE;
             let dr = ((g.rotation * g0.inverse()) * (c.rotation * c0.inverse()).inverse()).scaled_axis() * ROTATION_SCALE;
             [dp.x as f32, dp.y as f32, dp.z as f32, dr.x as f32, dr.y as f32, dr.z as f32]
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_nn::VarMap;
+
+    fn pose(x: f64, yaw: f64) -> EePose {
+        pose_from_isometry(&Isometry3::from_parts(
+            Translation3::new(x, 0.1, 0.6),
+            UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.2, yaw)),
+        ))
+    }
+
+    #[test]
+    fn residuals_round_trip_positions_and_motions() {
+        let coarse: Vec<EePose> = (0..8).map(|t| pose(0.01 * t as f64, 0.05 * t as f64)).collect();
+        let truth: Vec<EePose> = (0..8).map(|t| pose(0.012 * t as f64 + 0.003, 0.06 * t as f64 + 0.4)).collect();
+        let r = target_residuals(&coarse, &truth);
+        let back = apply_residuals(&coarse, &r);
+        for t in 0..8 {
+            let (a, b) = (isometry_from_pose(&back[t]), isometry_from_pose(&truth[t]));
+            assert!((a.translation.vector - b.translation.vector).norm() < 1e-6);
+            let e = crate::detok::coarse::relative_rotation_error(&back, &truth, t).unwrap();
+            assert!(e < 1e-5, "{e}");
+        }
+        // Step 0 keeps the coarse grasp orientation (the roll about the approach is a convention).
+        assert!(r[0][3..].iter().all(|v| v.abs() < 1e-6));
+    }
+
+    #[test]
+    fn prefix_causal_mask_lets_poses_see_flow_and_the_past_only() {
+        let m: Vec<Vec<f32>> = prefix_causal_mask(3, &Device::Cpu).unwrap().to_vec2().unwrap();
+        assert_eq!(m[0][2], 0.0); // flow sees flow
+        assert!(m[0][3] < -1e8); // flow does not see poses
+        assert_eq!(m[4][0], 0.0); // pose 1 sees flow
+        assert_eq!(m[4][3], 0.0); // and pose 0
+        assert!(m[4][5] < -1e8); // not pose 2
+    }
+
+    #[test]
+    fn untrained_decoder_is_the_identity_and_checkpoints_load_from_bytes() {
+        let cfg = RefineConfig { layers: 1, ..Default::default() };
+        let varmap = VarMap::new();
+        let model = RefineDecoder::new(cfg, VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu)).unwrap();
+        let coarse: Vec<EePose> = (0..8).map(|t| pose(0.01 * t as f64, 0.0)).collect();
+        let rgb = RgbImage::from_pixel(40, 30, image::Rgb([120, 30, 200]));
+        let input = RefineInput {
+            flow: vec![[0.1; FLOW_FEATURES]; 8],
+            pose: vec![[0.2; POSE_FEATURES]; 8],
+            text_ids: hash_words(&cfg.text, "pick up the red block"),
+            patches: image_patches(&cfg.image, &rgb),
+        };
+        let out = model.refine(&input, &coarse).unwrap();
+        for (a, b) in out.iter().zip(&coarse) {
+            let (et, er) = crate::detok::coarse::pose_error(a, b);
+            assert!(et < 1e-9 && er < 1e-6);
+        }
+        // Save, load from bytes, same answer; garbage is a clear error.
+        let dir = std::env::temp_dir().join(format!("lilac-detok-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("m.safetensors");
+        let cfg_path = crate::detok::train::save_checkpoint(&varmap, &cfg, &path).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let json = std::fs::read_to_string(&cfg_path).unwrap();
+        let loaded = RefineDecoder::from_bytes(&bytes, &json).unwrap();
+        assert_eq!(loaded.refine(&input, &coarse).unwrap(), out);
+        let e = RefineDecoder::from_bytes(b"not safetensors", &json).unwrap_err();
+        assert!(e.to_string().contains("safetensors"), "{e}");
+        let wrong = serde_json::to_string(&RefineConfig { layers: 3, ..cfg }).unwrap();
+        assert!(RefineDecoder::from_bytes(&bytes, &wrong).is_err());
+        let short = model.refine(&input, &coarse[..5]).unwrap_err();
+        assert!(short.to_string().contains("H = 8"), "{short}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

@@ -8,7 +8,7 @@ use crate::format::{EePose, LoadedEpisode};
 use crate::hsr::isometry_from_pose;
 use crate::rng::Rng;
 
-use super::coarse::{coarse_trajectory, episode_up, pose_error, relative_rotation_error, DetokConfig};
+use super::coarse::{coarse_trajectory, episode_up, pose_error, relative_rotation_error, DetokConfig, GraspKind};
 use super::encoders::text_batch;
 use super::refine::{refine_input, target_residuals, RefineConfig, RefineDecoder, RefineInput, FLOW_FEATURES, POSE_FEATURES, RESIDUAL};
 use super::DetokError;
@@ -45,7 +45,8 @@ pub fn prepare_sample(
     let tracks = tracks.unwrap_or(&e.tracks);
     let vis = e.visibility.as_deref();
     let up = episode_up(e).unwrap_or(*fallback_up);
-    let coarse = coarse_trajectory(&e.camera, ep.scene.depth.as_ref(), tracks, vis, &up, dcfg)?;
+    let grasp = GraspKind::from_instruction(&e.instruction);
+    let coarse = coarse_trajectory(&e.camera, ep.scene.depth.as_ref(), tracks, vis, &up, grasp, dcfg)?;
     let input = refine_input(rcfg, &coarse, tracks, vis, &e.camera, &e.instruction, &ep.scene.rgb);
     let carried_truth = match truth.first() {
         Some(g0) => coarse.carry(&isometry_from_pose(g0)),
@@ -120,7 +121,7 @@ fn make_batch(cfg: &RefineConfig, samples: &[&DetokSample], noise: f64, rng: &mu
 pub struct TrainLog {
     pub step: usize,
     pub train_l1: f64,
-    /// Teacher-forced L1 on the validation samples (model units: cm and 0.1 rad).
+    /// Two-pass L1 on the validation samples (model units: cm and 0.1 rad).
     pub val_l1: f64,
 }
 
@@ -147,6 +148,10 @@ pub fn train(
     let params = ParamsAdamW { lr: tcfg.learning_rate, weight_decay: 1e-4, ..Default::default() };
     let mut opt = AdamW::new(varmap.all_vars(), params)?;
     let mut rng = Rng::new(tcfg.seed);
+    // Step 0: the untrained (identity) decoder, i.e. the coarse poses' own L1.
+    if !val_set.is_empty() {
+        on_log(TrainLog { step: 0, train_l1: f64::NAN, val_l1: two_pass_val_l1(&model, rcfg, val_set)? });
+    }
     let mut running = 0.0;
     let mut count = 0usize;
     for step in 1..=tcfg.steps {
@@ -155,13 +160,12 @@ pub fn train(
         opt.set_learning_rate(lr.max(tcfg.learning_rate * 0.02));
         let picks: Vec<&DetokSample> = (0..tcfg.batch.min(train_set.len()).max(1)).map(|_| &train_set[rng.below(train_set.len())]).collect();
         let b = make_batch(rcfg, &picks, tcfg.residual_noise, &mut rng, &dev)?;
-        let pred = model.forward(&b.flow, &b.pose, &b.prev, &b.text, &b.patches)?;
-        let loss = (pred - &b.target)?.abs()?.mean_all()?;
+        let loss = two_pass_l1(&model, &b, tcfg.residual_noise, &mut rng)?;
         opt.backward_step(&loss)?;
         running += loss.to_scalar::<f32>()? as f64;
         count += 1;
         if step % log_every.max(1) == 0 || step == tcfg.steps {
-            let val_l1 = if val_set.is_empty() { f64::NAN } else { teacher_forced_l1(&model, rcfg, val_set)? };
+            let val_l1 = if val_set.is_empty() { f64::NAN } else { two_pass_val_l1(&model, rcfg, val_set)? };
             on_log(TrainLog { step, train_l1: running / count as f64, val_l1 });
             running = 0.0;
             count = 0;
@@ -170,8 +174,27 @@ pub fn train(
     Ok((varmap, model))
 }
 
-/// Mean L1 (model units) with teacher forcing over `samples`.
-pub fn teacher_forced_l1(model: &RefineDecoder, rcfg: &RefineConfig, samples: &[DetokSample]) -> Result<f64, DetokError> {
+/// The training objective, close to autoregressive inference without H passes: pass 1 sees no previous
+/// residuals; pass 2 sees pass 1's own (detached, jittered) predictions shifted by one step. Teacher
+/// forcing with the true previous residual would let the decoder copy it (residuals change slowly over
+/// t) and fail at inference, where it only has its own.
+fn two_pass_l1(model: &RefineDecoder, b: &Batch, noise: f64, rng: &mut Rng) -> candle_core::Result<Tensor> {
+    let zeros = b.prev.zeros_like()?;
+    let pred1 = model.forward(&b.flow, &b.pose, &zeros, &b.text, &b.patches)?; // (b, H, 6)
+    let (bs, h, r) = pred1.dims3()?;
+    let mut prev = Tensor::cat(&[zeros.narrow(1, 0, 1)?, pred1.detach().narrow(1, 0, h - 1)?], 1)?;
+    if noise > 0.0 {
+        let jitter: Vec<f32> = (0..bs * h * r).map(|_| (noise * rng.normal()) as f32).collect();
+        prev = (prev + Tensor::from_vec(jitter, (bs, h, r), b.prev.device())?)?;
+    }
+    let pred2 = model.forward(&b.flow, &b.pose, &prev, &b.text, &b.patches)?;
+    let l1 = (&pred1 - &b.target)?.abs()?.mean_all()?;
+    let l2 = (&pred2 - &b.target)?.abs()?.mean_all()?;
+    (l1 + l2)? / 2.0
+}
+
+/// Mean L1 (model units) of the two-pass objective over `samples` (no jitter).
+pub fn two_pass_val_l1(model: &RefineDecoder, rcfg: &RefineConfig, samples: &[DetokSample]) -> Result<f64, DetokError> {
     let dev = Device::Cpu;
     let mut rng = Rng::new(0);
     let mut total = 0.0;
@@ -179,8 +202,7 @@ pub fn teacher_forced_l1(model: &RefineDecoder, rcfg: &RefineConfig, samples: &[
     for chunk in samples.chunks(128) {
         let refs: Vec<&DetokSample> = chunk.iter().collect();
         let b = make_batch(rcfg, &refs, 0.0, &mut rng, &dev)?;
-        let pred = model.forward(&b.flow, &b.pose, &b.prev, &b.text, &b.patches)?;
-        total += (pred - &b.target)?.abs()?.mean_all()?.to_scalar::<f32>()? as f64 * chunk.len() as f64;
+        total += two_pass_l1(model, &b, 0.0, &mut rng)?.to_scalar::<f32>()? as f64 * chunk.len() as f64;
         n += chunk.len();
     }
     Ok(total / n.max(1) as f64)

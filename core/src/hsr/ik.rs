@@ -146,7 +146,27 @@ fn cost(q: &[f64; 8], reference: &[f64; 8], w: &[f64; 8]) -> f64 {
 
 /// One local solve from `start`, pulling toward `reference`.
 fn solve_from(goal: &Isometry3<f64>, reference: &[f64; 8], start: &[f64; 8], cfg: &IkConfig) -> IkSolution {
-    let soft = solve_phase(goal, reference, start, cfg, cfg.limit_penalty);
+    solve_pulled(goal, reference, start, cfg, true)
+}
+
+/// A seeded solve: first reach the goal with minimal steps from `start` (no pull toward the
+/// reference, which may lie in another branch), then let the pull optimise from there.
+fn solve_seeded(goal: &Isometry3<f64>, reference: &[f64; 8], start: &[f64; 8], cfg: &IkConfig) -> IkSolution {
+    let free = solve_pulled(goal, reference, start, cfg, false);
+    if !free.reachable() {
+        return free;
+    }
+    let mut pulled = solve_pulled(goal, reference, &free.q, cfg, true);
+    pulled.iterations += free.iterations;
+    if pulled.reachable() && pulled.cost <= free.cost {
+        pulled
+    } else {
+        IkSolution { iterations: pulled.iterations, ..free }
+    }
+}
+
+fn solve_pulled(goal: &Isometry3<f64>, reference: &[f64; 8], start: &[f64; 8], cfg: &IkConfig, pull: bool) -> IkSolution {
+    let soft = solve_phase(goal, reference, start, cfg, cfg.limit_penalty, pull);
     if !soft.converged || !soft.limit_violations.iter().any(|v| *v) {
         return soft;
     }
@@ -157,7 +177,7 @@ fn solve_from(goal: &Isometry3<f64>, reference: &[f64; 8], start: &[f64; 8], cfg
     for i in 0..8 {
         clamped[i] = clamped[i].clamp(lim[i].0, lim[i].1);
     }
-    let mut hard = solve_phase(goal, reference, &clamped, cfg, HARD_PENALTY);
+    let mut hard = solve_phase(goal, reference, &clamped, cfg, HARD_PENALTY, pull);
     hard.iterations += soft.iterations;
     hard.cost = cost(&hard.q, reference, &cfg.weights);
     hard
@@ -166,7 +186,7 @@ fn solve_from(goal: &Isometry3<f64>, reference: &[f64; 8], start: &[f64; 8], cfg
 /// Penalty that effectively fixes a joint at its limit.
 const HARD_PENALTY: f64 = 1e9;
 
-fn solve_phase(goal: &Isometry3<f64>, reference: &[f64; 8], start: &[f64; 8], cfg: &IkConfig, penalty: f64) -> IkSolution {
+fn solve_phase(goal: &Isometry3<f64>, reference: &[f64; 8], start: &[f64; 8], cfg: &IkConfig, penalty: f64, pull: bool) -> IkSolution {
     let lim = whole_body_limits();
     let mut q = *start;
     let mut iterations = 0;
@@ -176,6 +196,9 @@ fn solve_phase(goal: &Isometry3<f64>, reference: &[f64; 8], start: &[f64; 8], cf
         iterations = it + 1;
         let (j, hand) = jacobian(&q);
         err = pose_error(goal, &hand);
+        if it == cfg.max_iterations / 2 && err.fixed_rows::<3>(0).norm() > 0.05 {
+            break; // hopeless from here: leave it to another start
+        }
         let pose_ok = err.fixed_rows::<3>(0).norm() < cfg.position_tolerance_m
             && err.fixed_rows::<3>(3).norm() < cfg.rotation_tolerance_rad;
 
@@ -183,7 +206,13 @@ fn solve_phase(goal: &Isometry3<f64>, reference: &[f64; 8], start: &[f64; 8], cf
         let mut r = SVector::<f64, 8>::zeros();
         let mut m = SVector::<f64, 8>::zeros();
         for i in 0..8 {
-            r[i] = if i == 2 { wrap_angle(reference[i] - q[i]) } else { reference[i] - q[i] };
+            r[i] = if !pull {
+                0.0
+            } else if i == 2 {
+                wrap_angle(reference[i] - q[i])
+            } else {
+                reference[i] - q[i]
+            };
             m[i] = cfg.weights[i] * cfg.weights[i];
         }
         let mut d = SVector::<f64, 8>::zeros();
@@ -305,7 +334,7 @@ pub fn solve(goal: &Isometry3<f64>, reference: &[f64; 8], cfg: &IkConfig) -> IkS
         starts.push(start);
     }
     for start in &starts {
-        let s = solve_from(goal, reference, start, cfg);
+        let s = solve_seeded(goal, reference, start, cfg);
         total += s.iterations;
         let better = match (s.reachable(), best.reachable()) {
             (true, false) => true,
@@ -399,28 +428,5 @@ mod tests {
         assert!(!s.reachable());
         // Either the pose is missed or a joint had to leave its limits.
         assert!(s.position_error_m > 0.5 || s.limit_violations.iter().any(|v| *v), "{s:?}");
-    }
-}
-#[cfg(test)]
-mod debug_tests {
-    use super::*;
-    use crate::rng::Rng;
-    #[test]
-    fn debug_ik_failures() {
-        let mut rng = Rng::new(3);
-        let lim = whole_body_limits();
-        let cfg = IkConfig::default();
-        let (mut nc, mut viol, mut ok) = (0, 0, 0);
-        for _ in 0..200 {
-            let mut rc = |rng: &mut Rng| { let mut q = [0.0; 8]; q[0] = rng.range(-1.0, 1.0); q[1] = rng.range(-1.0, 1.0); q[2] = rng.range(-3.1, 3.1); for i in 3..8 { q[i] = rng.range(lim[i].0, lim[i].1); } q };
-            let target = rc(&mut rng);
-            let goal = forward(&target);
-            let mut reference = rc(&mut rng);
-            reference[0] = target[0] + rng.range(-0.3, 0.3);
-            reference[1] = target[1] + rng.range(-0.3, 0.3);
-            let s = solve(&goal, &reference, &cfg);
-            if s.reachable() { ok += 1 } else if !s.converged { nc += 1; println!("nc pe {} re {} it {} target {:?} ref {:?} got {:?}", s.position_error_m, s.rotation_error_rad, s.iterations, target, reference, s.q) } else { viol += 1; println!("viol {:?} q {:?}", s.limit_violations, s.q) }
-        }
-        println!("ok {ok} nc {nc} viol {viol}");
     }
 }

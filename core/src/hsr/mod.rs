@@ -85,3 +85,30 @@ pub fn plan_from_camera_trajectory(camera_poses: &[EePose], start: &HsrConfigura
     let trajectory = timing::time_parameterize(&q_list, 0.1);
     HsrPlan { odom_from_hand: odom_poses, trajectory, waypoints }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn camera_frame_poses_map_through_the_head_and_are_reached() {
+        let start = HsrConfiguration { head_tilt: -0.6, ..Default::default() };
+        let cam = HsrFk::new(&start).odom_from_camera();
+        // Hand poses from FK of nearby arm configurations, expressed in the head camera frame.
+        let poses: Vec<EePose> = (0..5)
+            .map(|k| {
+                let q = [0.05 * k as f64, 0.0, 0.0, 0.2, -1.5 - 0.1 * k as f64, 0.0, -0.3, 0.2];
+                pose_from_isometry(&(cam.inverse() * ik::forward(&q)))
+            })
+            .collect();
+        let plan = plan_from_camera_trajectory(&poses, &start, &IkConfig::default());
+        assert_eq!(plan.reachable_fraction(), 1.0);
+        assert_eq!(plan.trajectory.points.len(), 5);
+        for (w, p) in plan.trajectory.points.iter().zip(&plan.odom_from_hand) {
+            let reached = ik::forward(&w.positions);
+            let goal = isometry_from_pose(p);
+            assert!((reached.translation.vector - goal.translation.vector).norm() < 2e-4);
+        }
+        assert!(plan.trajectory.points.windows(2).all(|w| w[1].time_s > w[0].time_s));
+    }
+}

@@ -5,8 +5,9 @@ use candle_core::{Device, Result, Tensor};
 
 use crate::rng::Rng;
 use crate::scene::RgbImage;
-use crate::visual_prompt::{render_arrow, Arrow};
+use crate::visual_prompt::{render_arrow_with_thickness, Arrow};
 
+use super::cross_modal_adapter::{prompt_features, PROMPT_FEATURES};
 use super::image_encoder::{self, patchify};
 use super::lilac::LilacConfig;
 use super::loss::two_hot;
@@ -125,10 +126,18 @@ pub enum ArrowChoice {
     Oracle,
 }
 
+/// The shaft thickness of the arrow drawn into the model input: `input_size / 32` (4 px at 128 px),
+/// twice [`crate::visual_prompt::render_arrow`]'s default so the arrow survives 16 px patches clearly.
+pub fn model_arrow_thickness_px(input_size: usize) -> f64 {
+    (input_size as f64 / 32.0).max(1.0)
+}
+
 /// The fused patches (P × patch_dim values) of an example shown with `arrow` (input pixels).
 pub fn example_patches(cfg: &image_encoder::Config, image: &RgbImage, arrow: Option<&Arrow>) -> Vec<f32> {
     match arrow {
-        Some(a) => patchify(cfg, image, &render_arrow(image, a)),
+        Some(a) => {
+            patchify(cfg, image, &render_arrow_with_thickness(image, a, model_arrow_thickness_px(cfg.input_size)))
+        }
         None => patchify(cfg, image, image),
     }
 }
@@ -138,6 +147,8 @@ pub fn example_patches(cfg: &image_encoder::Config, image: &RgbImage, arrow: Opt
 pub struct Batch {
     /// (b, P, patch_dim)
     pub patches: Tensor,
+    /// Arrow features (b, PROMPT_FEATURES), all zero without an arrow.
+    pub prompt: Tensor,
     pub text: TextBatch,
     /// (b, N) 1 for real points (examples with fewer points are padded).
     pub point_mask: Tensor,
@@ -172,6 +183,7 @@ pub fn make_batch(
     let icfg = &cfg.image;
     let size = icfg.input_size;
     let mut patches = Vec::with_capacity(b * icfg.num_tokens() * icfg.patch_dim());
+    let mut prompt = Vec::with_capacity(b * PROMPT_FEATURES);
     for (ex, choice) in examples.iter().zip(arrows) {
         let arrow = match (cfg.use_vp, choice) {
             (false, _) | (_, ArrowChoice::None) => None,
@@ -179,7 +191,9 @@ pub fn make_batch(
             (true, ArrowChoice::Oracle) => ex.oracle_arrow.as_ref(),
         };
         patches.extend(example_patches(icfg, &ex.image, arrow));
+        prompt.extend(prompt_features(arrow, size));
     }
+    let prompt = Tensor::from_vec(prompt, (b, PROMPT_FEATURES), device)?;
     let patches = Tensor::from_vec(patches, (b, icfg.num_tokens(), icfg.patch_dim()), device)?;
     let texts: Vec<&TokenizedText> = examples.iter().map(|e| &e.text).collect();
     let text = TextBatch::new(&cfg.text, &texts, device)?;
@@ -247,6 +261,7 @@ pub fn make_batch(
     }
     Ok(Batch {
         patches,
+        prompt,
         text,
         point_mask,
         start_in,

@@ -63,11 +63,32 @@ pub fn patchify(cfg: &Config, img: &RgbImage, vp: &RgbImage) -> Vec<f32> {
     out
 }
 
-/// Linear patch embedding plus a learned position per patch.
+/// Fixed features of each patch centre (P, [`COORD_FEATURES`]): its coordinates in `[-1, 1]` and
+/// sines and cosines of them, so tokens carry their position linearly (arrow geometry is easy to read).
+pub const COORD_FEATURES: usize = 10;
+
+fn patch_coordinates(cfg: &Config, device: &candle_core::Device) -> Result<Tensor> {
+    let g = cfg.grid();
+    let mut v = Vec::with_capacity(g * g * COORD_FEATURES);
+    for gy in 0..g {
+        for gx in 0..g {
+            let c = |i: usize| ((i as f64 + 0.5) / g as f64 * 2.0 - 1.0) as f32;
+            let (x, y) = (c(gx), c(gy));
+            let pi = std::f32::consts::PI;
+            v.extend([x, y, (pi * x).sin(), (pi * x).cos(), (pi * y).sin(), (pi * y).cos()]);
+            v.extend([(2.0 * pi * x).sin(), (2.0 * pi * x).cos(), (2.0 * pi * y).sin(), (2.0 * pi * y).cos()]);
+        }
+    }
+    Tensor::from_vec(v, (g * g, COORD_FEATURES), device)
+}
+
+/// Linear patch embedding plus a learned position per patch and a projection of its fixed coordinates.
 #[derive(Clone, Debug)]
 pub struct ImageEncoder {
     proj: Linear,
     pos: Tensor,
+    coords: Tensor,
+    coord_proj: Linear,
     ln: LayerNorm,
 }
 
@@ -84,6 +105,8 @@ impl ImageEncoder {
         Ok(Self {
             proj: linear(cfg.patch_dim(), cfg.d_model, vb.pp("proj"))?,
             pos,
+            coords: patch_coordinates(&cfg, vb.device())?,
+            coord_proj: linear(COORD_FEATURES, cfg.d_model, vb.pp("coord_proj"))?,
             ln: layer_norm(cfg.d_model, 1e-5, vb.pp("ln"))?,
         })
     }
@@ -92,7 +115,8 @@ impl ImageEncoder {
 impl Module for ImageEncoder {
     /// `patches` (b, P, patch_dim) -> visual tokens (b, P, d).
     fn forward(&self, patches: &Tensor) -> Result<Tensor> {
-        let x = self.proj.forward(patches)?.broadcast_add(&self.pos)?; // (b, P, d)
+        let pos = (&self.pos + self.coord_proj.forward(&self.coords)?)?; // (P, d)
+        let x = self.proj.forward(patches)?.broadcast_add(&pos)?; // (b, P, d)
         self.ln.forward(&x)
     }
 }

@@ -188,11 +188,11 @@ impl LilacModel {
         &self.device
     }
 
-    /// `h_mm` (b, P+L, d), its 0/1 key mask (b, P+L) and the text encoder's sentence vector (b, 384).
+    /// `h_mm` (b, P+1+L, d), its 0/1 key mask (b, P+1+L) and the text encoder's sentence vector (b, 384).
     pub fn encode(&self, batch: &Batch) -> Result<(Tensor, Tensor, Tensor)> {
         let visual = self.image_encoder.forward(&batch.patches)?; // (b, P, d)
         let (text, sentence) = self.text_encoder.forward(&batch.text)?; // (b, L, d), (b, 384)
-        let (h_mm, mask) = self.adapter.forward(&visual, &text, &batch.text.mask)?;
+        let (h_mm, mask) = self.adapter.forward(&visual, &batch.prompt, &text, &batch.text.mask)?;
         Ok((h_mm, mask, sentence))
     }
 

@@ -288,7 +288,7 @@ pub fn compact_leaf_arrays(pretty: &str) -> String {
         } else if c == '[' {
             // An innermost array: the next bracket-like character is its closing ']'.
             let rest = &pretty[next..];
-            if let Some(end) = rest.find(|ch| matches!(ch, '[' | ']' | '{' | '"')) {
+            if let Some(end) = rest.find(['[', ']', '{', '"']) {
                 if rest.as_bytes()[end] == b']' {
                     let items: Vec<&str> = rest[..end].split(',').map(str::trim).filter(|s| !s.is_empty()).collect();
                     out.push('[');

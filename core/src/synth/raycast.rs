@@ -336,9 +336,9 @@ pub fn render(scene: &SynthScene, prims: &[Prim], rng: &mut Rng) -> Render {
                 cos_view[i] = n.dot(&view).abs() as f32;
             }
             let px = rgb.get_pixel_mut(x as u32, y as u32);
-            for k in 0..3 {
-                let v = linear_to_srgb8(colour[k]) as f64 + rng.range(-noise_amp, noise_amp);
-                px.0[k] = v.round().clamp(0.0, 255.0) as u8;
+            for (out, c) in px.0.iter_mut().zip(colour) {
+                let v = linear_to_srgb8(c) as f64 + rng.range(-noise_amp, noise_amp);
+                *out = v.round().clamp(0.0, 255.0) as u8;
             }
         }
     }

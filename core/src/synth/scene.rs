@@ -191,7 +191,10 @@ pub fn sample_scene(rng: &mut Rng, size_px: u32, needs: &SceneNeeds) -> Option<S
         for _attempt in 0..30 {
             let colour: Colour = *rng.pick(&COLOURS)?;
             let mut obj = make_object(kind, colour, rng);
-            if scene.objects.iter().any(|o| o.name == obj.name) {
+            // One object per kind and colour, and no name that is another's alias, so instructions are unambiguous.
+            if scene.objects.iter().any(|o| {
+                (o.kind == obj.kind && o.colour.name == obj.colour.name) || o.name == obj.name || o.aliases.contains(&obj.name) || obj.aliases.contains(&o.name)
+            }) {
                 continue;
             }
             let x = rng.range(-0.28, 0.28);

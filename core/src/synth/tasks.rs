@@ -150,12 +150,19 @@ fn pick_template<'a>(rng: &mut Rng, templates: &[&'a str]) -> &'a str {
 /// How an object is called in one instruction: its name, an alias, or just the noun when unique.
 fn refer(obj: &SceneObject, scene: &SynthScene, rng: &mut Rng) -> String {
     let u = rng.f64();
-    if u < 0.25 && !obj.aliases.is_empty() {
-        return obj.aliases[rng.below(obj.aliases.len())].clone();
+    // Aliases that no other object could also be called ("apple" for two balls, "red block" for a cube).
+    let others = || scene.objects.iter().filter(|o| !std::ptr::eq(*o, obj));
+    let unambiguous: Vec<&String> = obj
+        .aliases
+        .iter()
+        .filter(|a| others().all(|o| &o.name != *a && !o.aliases.contains(a)))
+        .collect();
+    if u < 0.25 && !unambiguous.is_empty() {
+        return unambiguous[rng.below(unambiguous.len())].clone();
     }
     if u < 0.4 {
         let noun = obj.name.split(' ').next_back().unwrap_or(&obj.name);
-        let unique = scene.objects.iter().filter(|o| o.name.ends_with(noun)).count() == 1;
+        let unique = scene.objects.iter().filter(|o| o.kind == obj.kind || o.name.ends_with(noun)).count() == 1;
         if unique && obj.kind != ObjectKind::Drawer {
             return noun.to_string();
         }
@@ -167,8 +174,10 @@ fn refer(obj: &SceneObject, scene: &SynthScene, rng: &mut Rng) -> String {
 fn realise(template: &str, x: &str, y: &str, rng: &mut Rng) -> String {
     let mut s = template.replace("{x}", x).replace("{y}", y);
     let question = s.ends_with('?');
+    // Templates written as full sentences ("Take the ...", "I need ...") get no "please" in front.
+    let sentence = template.starts_with(|c: char| c.is_ascii_uppercase());
     match rng.below(6) {
-        0 if !question => s = format!("please {s}"),
+        0 if !question && !sentence => s = format!("please {s}"),
         1 if !question => s = format!("{s}, please"),
         _ => {}
     }
