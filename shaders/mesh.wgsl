@@ -10,7 +10,8 @@ struct FrameUniforms {
     near_plane_m: f32,
     pixels_per_point: f32,
     point_min_radius_px: f32,
-    _padding: vec2<f32>,
+    point_radius_scale: f32,
+    _padding: f32,
 };
 
 @group(0) @binding(0) var<uniform> frame: FrameUniforms;

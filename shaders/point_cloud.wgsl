@@ -12,7 +12,8 @@ struct FrameUniforms {
     near_plane_m: f32,
     pixels_per_point: f32,
     point_min_radius_px: f32,
-    _padding: vec2<f32>,
+    point_radius_scale: f32,
+    _padding: f32,
 };
 
 @group(0) @binding(0) var<uniform> frame: FrameUniforms;
@@ -49,7 +50,8 @@ fn vs_main(@builtin(vertex_index) vertex_index: u32, instance: PointInstance) ->
         out.position = vec4<f32>(2.0, 2.0, 2.0, 1.0);
         return out;
     }
-    let radius_px = max(instance.position_radius.w * frame.focal_length_px / center_clip.w, frame.point_min_radius_px);
+    let radius_m = instance.position_radius.w * frame.point_radius_scale;
+    let radius_px = max(radius_m * frame.focal_length_px / center_clip.w, frame.point_min_radius_px);
     let offset_ndc = corner * radius_px * 2.0 / frame.viewport_size_px;
     out.position = vec4<f32>(center_clip.xy + offset_ndc * center_clip.w, center_clip.z, center_clip.w);
     return out;
@@ -74,7 +76,6 @@ struct PixelOut {
 fn vs_pixel(point: PointInstance) -> PixelOut {
     var out: PixelOut;
     out.position = frame.clip_from_world * vec4<f32>(point.position_radius.xyz, 1.0);
-    out.position = vec4<f32>(2.0 + out.position.x * 1e-9, 2.0, 2.0, 1.0);
     out.color_linear = point.color_linear.rgb;
     return out;
 }

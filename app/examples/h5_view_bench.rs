@@ -3,12 +3,7 @@ fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let points = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(307_200);
     let frames = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(30);
-    for _ in 0..2 {
-        for n in [1000, points] {
-            let r = lilac_studio::bench::run_view_bench(n, frames)?;
-            println!("{n}: p50 {:.1} mean {:.1} min {:.1} cpu {:?}", r.p50_ms, r.mean_ms, r.min_ms, r.cpu_ms_per_frame);
-        }
-    }
+    println!("{}", lilac_studio::bench::run_view_bench(points, frames)?);
     if std::env::var("H5_ONLY_BENCH").is_ok() { return Ok(()); }
     // Dump one frame.
     use lilac_studio::render::*;

@@ -28,6 +28,7 @@ pub struct PersistedState {
     pub camera: crate::render::OrbitCamera,
     pub show_ground_truth: bool,
     pub show_point_cloud: bool,
+    pub show_robot: bool,
     /// Steps per second while playing.
     pub play_rate_hz: f32,
 }
@@ -40,6 +41,7 @@ impl Default for PersistedState {
             camera: crate::render::OrbitCamera::default(),
             show_ground_truth: true,
             show_point_cloud: true,
+            show_robot: true,
             play_rate_hz: 3.0,
         }
     }
@@ -54,8 +56,9 @@ pub struct CurrentEpisode {
     pub cloud_id: u64,
     pub texture: Option<egui::TextureHandle>,
     pub editor: ArrowEditor,
-    /// The image shared with the flow worker.
+    /// The image and depth shared with the flow worker.
     pub rgb: Arc<lilac_core::scene::RgbImage>,
+    pub depth: Option<Arc<lilac_core::scene::DepthMap>>,
     /// Step-0 query points given to the flow model.
     pub query_points: Vec<[f64; 2]>,
     pub instruction: String,
@@ -71,6 +74,8 @@ pub struct FlowPanel {
     /// Regenerate while a handle is dragged.
     pub live: bool,
     pub show: BTreeMap<FlowSlot, bool>,
+    /// Whose trajectory the robot follows.
+    pub robot_slot: FlowSlot,
 }
 
 impl Default for FlowPanel {
@@ -81,6 +86,7 @@ impl Default for FlowPanel {
             generation: 0,
             live: true,
             show: FlowSlot::ALL.iter().map(|s| (*s, *s != FlowSlot::NoArrow)).collect(),
+            robot_slot: FlowSlot::Edited,
         }
     }
 }
@@ -231,6 +237,7 @@ impl StudioApp {
                 let query_points = lilac_core::flow::default_query_points(&loaded.episode, 32);
                 self.current = Some(CurrentEpisode {
                     rgb: Arc::new(loaded.scene.rgb.clone()),
+                    depth: loaded.scene.depth.clone().map(Arc::new),
                     query_points,
                     index: i,
                     cloud: Arc::new(cloud),
@@ -244,7 +251,14 @@ impl StudioApp {
                 });
                 self.playback = Playback::default();
                 self.state.camera = match self.current.as_ref().map(|c| c.cloud.clone()) {
-                    Some(cloud) if !cloud.is_empty() => crate::render::OrbitCamera::framing_point_cloud(&cloud),
+                    Some(cloud) if !cloud.is_empty() => {
+                        // From the side and above, so the robot (whose head holds the camera) and the scene both show.
+                        let mut c = crate::render::OrbitCamera::framing_point_cloud(&cloud);
+                        c.yaw = -0.8;
+                        c.pitch = 0.45;
+                        c.distance *= 1.7;
+                        c
+                    }
                     _ => crate::render::OrbitCamera::default(),
                 };
                 self.flow.results.clear();
@@ -295,6 +309,7 @@ impl StudioApp {
             ui.menu_button("View", |ui| {
                 ui.checkbox(&mut self.state.show_ground_truth, "Ground-truth tracks");
                 ui.checkbox(&mut self.state.show_point_cloud, "Point cloud");
+                ui.checkbox(&mut self.state.show_robot, "Robot");
                 if ui.button("Reset image zoom").clicked() {
                     self.state.image_view.zoom = 1.0;
                     self.state.image_view.pan = [0.0, 0.0];
@@ -424,6 +439,8 @@ impl StudioApp {
                 arrow,
                 query_points: cur.query_points.clone(),
                 horizon,
+                depth: cur.depth.clone(),
+                world_from_camera: cur.loaded.episode.world_from_camera,
             });
         }
     }
@@ -502,6 +519,97 @@ impl StudioApp {
         });
         if self.current.as_ref().is_some_and(|c| !c.loaded.episode.tracks.is_empty()) {
             ui.small("ADE against the episode's ground-truth tracks (δ = 1 px).");
+        }
+    }
+
+    fn robot_ui(&mut self, ui: &mut egui::Ui) {
+        ui.label("Trajectory and robot");
+        let Some(cur) = &self.current else { return };
+        if cur.depth.is_none() {
+            ui.label("This episode has no depth: the flow cannot be lifted to 3D.");
+            return;
+        }
+        egui::ComboBox::from_label("robot follows")
+            .selected_text(self.flow.robot_slot.label())
+            .show_ui(ui, |ui| {
+                for slot in FlowSlot::ALL {
+                    ui.selectable_value(&mut self.flow.robot_slot, slot, slot.label());
+                }
+            });
+        let Some(result) = self.flow.results.get(&self.flow.robot_slot) else {
+            ui.label("No flow yet.");
+            return;
+        };
+        match &result.trajectory {
+            None => {
+                ui.label("No trajectory.");
+            }
+            Some(Err(e)) => {
+                ui.colored_label(Color32::from_rgb(255, 110, 110), format!("Trajectory failed: {e}"));
+            }
+            Some(Ok(traj)) => {
+                let plan = &traj.plan;
+                ui.small(format!(
+                    "{} waypoints · {:.0} % reachable · {:.1} s · grasp {:?} · {:.1} ms",
+                    plan.waypoints.len(),
+                    100.0 * plan.reachable_fraction(),
+                    plan.trajectory.duration_s(),
+                    traj.grasp,
+                    result.trajectory_ms
+                ));
+                let unreachable: Vec<String> =
+                    plan.waypoints.iter().enumerate().filter(|(_, w)| !w.reachable).map(|(t, _)| t.to_string()).collect();
+                if !unreachable.is_empty() {
+                    ui.colored_label(
+                        Color32::from_rgb(255, 170, 60),
+                        format!("Unreachable waypoints: steps {}", unreachable.join(", ")),
+                    );
+                }
+                let mut limits: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
+                for (t, w) in plan.waypoints.iter().enumerate() {
+                    for j in &w.limit_hits {
+                        limits.entry(j.as_str()).or_default().push(t);
+                    }
+                }
+                for (joint, steps) in limits {
+                    let steps: Vec<String> = steps.iter().map(|t| t.to_string()).collect();
+                    ui.colored_label(Color32::from_rgb(255, 210, 90), format!("{joint} at its limit in steps {}", steps.join(", ")));
+                }
+                if let Some(gt) = &cur.loaded.episode.ee_trajectory {
+                    let errs: Vec<(f64, f64)> = traj
+                        .ee_poses
+                        .iter()
+                        .zip(gt)
+                        .map(|(a, b)| lilac_core::detok::coarse::pose_error(a, b))
+                        .collect();
+                    if !errs.is_empty() {
+                        let n = errs.len() as f64;
+                        let t_mm = 1000.0 * errs.iter().map(|e| e.0).sum::<f64>() / n;
+                        let r_deg = errs.iter().map(|e| e.1).sum::<f64>() / n;
+                        ui.small(format!("vs ground truth: mean {t_mm:.1} mm, {r_deg:.2}°"));
+                    }
+                }
+                let id = cur.loaded.episode.id.clone();
+                let json = crate::trajectory_export::to_json(&id, traj);
+                let csv = crate::trajectory_export::to_csv(traj);
+                ui.horizontal(|ui| {
+                    if ui.button("Copy JSON").clicked() {
+                        ui.ctx().copy_text(json.clone());
+                    }
+                    #[cfg(not(target_arch = "wasm32"))]
+                    if ui.button("Export JSON + CSV").clicked() {
+                        let dir = std::path::PathBuf::from(lilac_core::session::DEFAULT_SESSION_DIR);
+                        let base = dir.join(format!("{id}-trajectory"));
+                        let result = std::fs::create_dir_all(&dir)
+                            .and_then(|_| std::fs::write(base.with_extension("json"), &json))
+                            .and_then(|_| std::fs::write(base.with_extension("csv"), &csv));
+                        self.status = match result {
+                            Ok(()) => format!("wrote {}.json and .csv", base.display()),
+                            Err(e) => format!("export failed: {e}"),
+                        };
+                    }
+                });
+            }
         }
     }
 
@@ -721,7 +829,7 @@ impl StudioApp {
                 }
             });
             ui.allocate_ui(half, |ui| {
-                let scene = crate::scene3d::build_view_scene(cur, self.playback.step, &self.state);
+                let scene = crate::scene3d::build_view_scene(cur, self.playback.step, &self.state, &self.flow);
                 crate::view3d::view3d_ui(ui, &mut self.state.camera, scene);
             });
         });
@@ -750,6 +858,8 @@ impl eframe::App for StudioApp {
                         let c = self.inspector_ui(ui);
                         ui.separator();
                         self.flow_ui(ui);
+                        ui.separator();
+                        self.robot_ui(ui);
                         c
                     })
                     .inner,

@@ -5,19 +5,18 @@ use std::sync::Arc;
 
 use lilac_core::geometry::PointCloud;
 
-use crate::render::{LineStrip, OrbitCamera, OutputConfig, ViewRenderer, ViewScene};
+use crate::render::{LineStrip, OrbitCamera, OutputConfig, ViewRenderer, ViewScene, SOFTWARE_POINT_BUDGET};
 
 /// Offscreen viewport the benchmark renders into, pixels.
 pub const BENCH_VIEWPORT_PX: [u32; 2] = [960, 720];
 
-/// Frame-time statistics of [`run_view_bench`].
+/// Frame-time statistics of one benchmark configuration.
 #[derive(Clone, Debug, PartialEq)]
-pub struct ViewBenchReport {
-    pub adapter: String,
-    pub backend: String,
-    pub points: usize,
-    pub frames: usize,
-    pub viewport_px: [u32; 2],
+pub struct ViewBenchRun {
+    /// Points drawn per frame (all of them, or the level-of-detail budget).
+    pub points_drawn: u32,
+    /// Whether the renderer chose one-pixel point primitives over discs.
+    pub as_pixels: bool,
     /// The first frame, which includes the point cloud upload.
     pub first_frame_ms: f64,
     /// Statistics over the remaining frames (all frames when only one was rendered).
@@ -29,22 +28,37 @@ pub struct ViewBenchReport {
     pub cpu_ms_per_frame: Option<f64>,
 }
 
+/// Result of [`run_view_bench`]: all points, and (on CPU adapters) the app's default budget.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ViewBenchReport {
+    pub adapter: String,
+    pub backend: String,
+    pub device_type: String,
+    pub points: usize,
+    pub frames: usize,
+    pub viewport_px: [u32; 2],
+    pub runs: Vec<ViewBenchRun>,
+}
+
 impl fmt::Display for ViewBenchReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(f, "3D view benchmark on {} ({})", self.adapter, self.backend)?;
-        writeln!(
-            f,
-            "  {} points, {} frames at {}x{} px",
-            self.points, self.frames, self.viewport_px[0], self.viewport_px[1]
-        )?;
-        writeln!(f, "  first frame (with upload): {:.2} ms", self.first_frame_ms)?;
-        write!(
-            f,
-            "  frame time: mean {:.2} ms, p50 {:.2} ms, p95 {:.2} ms, min {:.2} ms",
-            self.mean_ms, self.p50_ms, self.p95_ms, self.min_ms
-        )?;
-        if let Some(cpu_ms) = self.cpu_ms_per_frame {
-            write!(f, "\n  process CPU time: {cpu_ms:.1} ms per frame")?;
+        writeln!(f, "3D view benchmark on {} ({}, {})", self.adapter, self.backend, self.device_type)?;
+        write!(f, "  {} points, {} frames at {}x{} px", self.points, self.frames, self.viewport_px[0], self.viewport_px[1])?;
+        for run in &self.runs {
+            write!(
+                f,
+                "\n  drawing {} points as {}: first frame (with upload) {:.2} ms; mean {:.2} ms, p50 {:.2} ms, p95 {:.2} ms, min {:.2} ms",
+                run.points_drawn,
+                if run.as_pixels { "pixels" } else { "discs" },
+                run.first_frame_ms,
+                run.mean_ms,
+                run.p50_ms,
+                run.p95_ms,
+                run.min_ms
+            )?;
+            if let Some(cpu_ms) = run.cpu_ms_per_frame {
+                write!(f, "; process CPU {cpu_ms:.1} ms/frame")?;
+            }
         }
         Ok(())
     }
@@ -72,31 +86,57 @@ pub fn synthetic_point_cloud(points: usize) -> PointCloud {
 }
 
 /// Renders `frames` frames of a `points`-point cloud (plus frustum and axes lines) with a slowly
-/// orbiting camera into an offscreen target, waiting for the GPU after every frame.
+/// orbiting camera into an offscreen target, waiting for the GPU after every frame. Runs once
+/// drawing every point and, on CPU adapters, once more with [`SOFTWARE_POINT_BUDGET`] (what the
+/// app draws there).
 #[cfg(not(target_arch = "wasm32"))]
 pub fn run_view_bench(points: usize, frames: usize) -> anyhow::Result<ViewBenchReport> {
     anyhow::ensure!(points > 0, "--bench-view needs at least one point");
     anyhow::ensure!(frames > 0, "--frames must be at least 1");
     let gpu = HeadlessGpu::new()?;
-    let mut renderer = ViewRenderer::new(&gpu.device, OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm));
     let cloud = Arc::new(synthetic_point_cloud(points));
-    let base_camera = OrbitCamera::framing_point_cloud(&cloud);
     let height = points.div_ceil(640).max(1) as u32;
     let intrinsics = lilac_core::camera::PinholeCamera::centred(640, height, 525.0);
     let mut lines: Vec<LineStrip> = crate::view3d::frustum_lines(&intrinsics, crate::view3d::FRUSTUM_DEPTH_M);
     lines.extend(crate::view3d::axes_lines(0.1));
-    let scene = ViewScene { point_cloud: Some((1, cloud)), lines, ..ViewScene::default() };
+    let mut budgets = vec![points];
+    if gpu.adapter_info.device_type == wgpu::DeviceType::Cpu && SOFTWARE_POINT_BUDGET < points {
+        budgets.push(SOFTWARE_POINT_BUDGET);
+    }
+    let mut runs = Vec::new();
+    for budget in budgets {
+        let scene =
+            ViewScene { point_cloud: Some((1, Arc::clone(&cloud))), lines: lines.clone(), point_budget: Some(budget), ..ViewScene::default() };
+        runs.push(bench_run(&gpu, &scene, frames)?);
+    }
+    Ok(ViewBenchReport {
+        adapter: gpu.adapter_info.name.clone(),
+        backend: format!("{:?}", gpu.adapter_info.backend),
+        device_type: format!("{:?}", gpu.adapter_info.device_type),
+        points,
+        frames,
+        viewport_px: BENCH_VIEWPORT_PX,
+        runs,
+    })
+}
 
+#[cfg(not(target_arch = "wasm32"))]
+fn bench_run(gpu: &HeadlessGpu, scene: &ViewScene, frames: usize) -> anyhow::Result<ViewBenchRun> {
+    let mut renderer = ViewRenderer::new(&gpu.device, OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm));
+    let base_camera = match &scene.point_cloud {
+        Some((_, cloud)) => OrbitCamera::framing_point_cloud(cloud),
+        None => OrbitCamera::default(),
+    };
     let mut frame_ms = Vec::with_capacity(frames);
     let mut cpu_start_ms = None;
     for frame in 0..frames {
         if frame == 1 {
             cpu_start_ms = process_cpu_time_ms();
         }
-        let camera = OrbitCamera { yaw: base_camera.yaw + 0.01 * frame as f32 + std::env::var("H5_YAW").ok().and_then(|v| v.parse::<f32>().ok()).unwrap_or(0.0), ..base_camera };
+        let camera = OrbitCamera { yaw: base_camera.yaw + 0.01 * frame as f32, ..base_camera };
         let start = web_time::Instant::now();
         let mut encoder = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("bench") });
-        renderer.render_view(&gpu.device, &gpu.queue, &mut encoder, 0, BENCH_VIEWPORT_PX, 1.0, &camera, &scene);
+        renderer.render_view(&gpu.device, &gpu.queue, &mut encoder, 0, BENCH_VIEWPORT_PX, 1.0, &camera, scene);
         gpu.queue.submit([encoder.finish()]);
         gpu.device
             .poll(wgpu::PollType::wait_indefinitely())
@@ -111,12 +151,10 @@ pub fn run_view_bench(points: usize, frames: usize) -> anyhow::Result<ViewBenchR
     let mut steady: Vec<f64> = if frame_ms.len() > 1 { frame_ms[1..].to_vec() } else { frame_ms.clone() };
     steady.sort_by(f64::total_cmp);
     let percentile = |q: f64| steady[((steady.len() - 1) as f64 * q).round() as usize];
-    Ok(ViewBenchReport {
-        adapter: gpu.adapter_info.name.clone(),
-        backend: format!("{:?}", gpu.adapter_info.backend),
-        points,
-        frames,
-        viewport_px: BENCH_VIEWPORT_PX,
+    let stats = renderer.last_stats();
+    Ok(ViewBenchRun {
+        points_drawn: stats.points_drawn,
+        as_pixels: stats.points_as_pixels,
         first_frame_ms,
         mean_ms: steady.iter().sum::<f64>() / steady.len() as f64,
         p50_ms: percentile(0.5),

@@ -6,7 +6,8 @@ use std::sync::Arc;
 
 use lilac_core::camera::PinholeCamera;
 use lilac_core::flow::{FlowPredictor, FlowQuery, Tracks};
-use lilac_core::scene::RgbImage;
+use lilac_core::pipeline::{default_hsr_start, trajectory_from_flow, TrajectoryInput, TrajectoryOutput};
+use lilac_core::scene::{DepthMap, RgbImage};
 use lilac_core::visual_prompt::Arrow;
 
 /// Which comparison a prediction belongs to.
@@ -45,6 +46,9 @@ pub struct FlowJob {
     pub arrow: Option<Arrow>,
     pub query_points: Vec<[f64; 2]>,
     pub horizon: usize,
+    /// Depth for lifting the flow to 3D and planning the robot (none: flow only).
+    pub depth: Option<Arc<DepthMap>>,
+    pub world_from_camera: Option<[[f64; 4]; 4]>,
 }
 
 /// A finished prediction.
@@ -55,7 +59,12 @@ pub struct FlowResult {
     pub episode_id: String,
     pub arrow: Option<Arrow>,
     pub tracks: Result<Tracks, String>,
+    /// Flow → 3D → end-effector trajectory → HSR plan; `None` without depth.
+    pub trajectory: Option<Result<Arc<TrajectoryOutput>, String>>,
+    /// Flow inference time.
     pub duration_ms: f64,
+    /// Trajectory and IK time.
+    pub trajectory_ms: f64,
 }
 
 fn run_job(predictor: &dyn FlowPredictor, job: FlowJob) -> FlowResult {
@@ -69,13 +78,33 @@ fn run_job(predictor: &dyn FlowPredictor, job: FlowJob) -> FlowResult {
         horizon: job.horizon,
     };
     let tracks = predictor.predict(&query).map_err(|e| e.to_string());
+    let duration_ms = start.elapsed().as_secs_f64() * 1e3;
+    let start = web_time::Instant::now();
+    let trajectory = match (&tracks, &job.depth) {
+        (Ok(t), Some(depth)) => Some(
+            trajectory_from_flow(&TrajectoryInput {
+                camera: &job.camera,
+                depth: Some(depth),
+                tracks: t,
+                visibility: None,
+                instruction: &job.instruction,
+                world_from_camera: job.world_from_camera.as_ref(),
+                start: default_hsr_start(),
+            })
+            .map(Arc::new)
+            .map_err(|e| e.to_string()),
+        ),
+        _ => None,
+    };
     FlowResult {
         generation: job.generation,
         slot: job.slot,
         episode_id: job.episode_id,
         arrow: job.arrow,
         tracks,
-        duration_ms: start.elapsed().as_secs_f64() * 1e3,
+        trajectory,
+        duration_ms,
+        trajectory_ms: start.elapsed().as_secs_f64() * 1e3,
     }
 }
 
@@ -213,6 +242,8 @@ mod tests {
             arrow: None,
             query_points: vec![[1.0, 1.0]],
             horizon: 8,
+            depth: None,
+            world_from_camera: None,
         };
         let kept = newest_per_slot(vec![
             job(1, FlowSlot::Edited),

@@ -19,6 +19,7 @@ pub mod hsr;
 pub mod metrics;
 pub mod model;
 pub mod rlds;
+pub mod pipeline;
 pub mod rng;
 pub mod scene;
 pub mod session;

@@ -76,6 +76,9 @@ pub struct ViewScene {
     pub background: [u8; 4],
     /// Points are never drawn smaller than this radius (physical pixels).
     pub point_min_radius_px: f32,
+    /// At most this many points are drawn (a uniform subsample with larger discs);
+    /// `None`: the renderer's default (all on GPUs, [`SOFTWARE_POINT_BUDGET`] on CPU adapters).
+    pub point_budget: Option<usize>,
 }
 
 impl Default for ViewScene {
@@ -86,6 +89,7 @@ impl Default for ViewScene {
             meshes: Vec::new(),
             background: [24, 24, 28, 255],
             point_min_radius_px: 0.75,
+            point_budget: None,
         }
     }
 }
@@ -104,7 +108,9 @@ pub struct FrameUniforms {
     pub near_plane_m: f32,
     pub pixels_per_point: f32,
     pub point_min_radius_px: f32,
-    pub _padding: [f32; 2],
+    /// Multiplies point radii (level-of-detail compensation).
+    pub point_radius_scale: f32,
+    pub _padding: f32,
 }
 
 impl FrameUniforms {
@@ -123,7 +129,8 @@ impl FrameUniforms {
             near_plane_m: OrbitCamera::NEAR_PLANE_M,
             pixels_per_point: if pixels_per_point.is_finite() && pixels_per_point > 0.0 { pixels_per_point } else { 1.0 },
             point_min_radius_px: point_min_radius_px.max(0.0),
-            _padding: [0.0; 2],
+            point_radius_scale: 1.0,
+            _padding: 0.0,
         }
     }
 }
@@ -146,6 +153,20 @@ fn linear_clear_color(srgb: [u8; 4]) -> wgpu::Color {
         if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) }
     };
     wgpu::Color { r: to_linear(srgb[0]), g: to_linear(srgb[1]), b: to_linear(srgb[2]), a: 1.0 }
+}
+
+/// Default [`ViewScene::point_budget`] on software rasterisers (lavapipe/llvmpipe), which are
+/// bound by per-primitive setup (~0.3-0.5 µs per visible point).
+pub const SOFTWARE_POINT_BUDGET: usize = 100_000;
+
+/// What the last [`ViewRenderer::render_view`] drew.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ViewFrameStats {
+    pub points_total: u32,
+    pub points_drawn: u32,
+    pub points_as_pixels: bool,
+    pub line_segments: u32,
+    pub mesh_instances: u32,
 }
 
 /// Point clouds kept on the GPU at once (least recently used are dropped).
@@ -180,6 +201,8 @@ pub struct ViewRenderer {
     views: HashMap<u64, ViewState>,
     render_count: u64,
     point_cloud_uploads: u64,
+    default_point_budget: Option<usize>,
+    last_stats: ViewFrameStats,
 }
 
 impl ViewRenderer {
@@ -208,7 +231,24 @@ impl ViewRenderer {
             views: HashMap::new(),
             render_count: 0,
             point_cloud_uploads: 0,
+            default_point_budget: None,
+            last_stats: ViewFrameStats::default(),
         }
+    }
+
+    /// Sets the point budget used when a scene has none (`None`: draw all points).
+    pub fn set_default_point_budget(&mut self, budget: Option<usize>) {
+        self.default_point_budget = budget;
+    }
+
+    /// The budget used when a scene has none.
+    pub fn default_point_budget(&self) -> Option<usize> {
+        self.default_point_budget
+    }
+
+    /// What the last [`Self::render_view`] drew.
+    pub fn last_stats(&self) -> ViewFrameStats {
+        self.last_stats
     }
 
     /// How many point clouds were uploaded so far (each cloud id once while it stays cached).
@@ -246,7 +286,8 @@ impl ViewRenderer {
                 if self.point_clouds.len() >= MAX_CACHED_POINT_CLOUDS {
                     evict_oldest(&mut self.point_clouds, |c| c.last_used);
                 }
-                let instances = point_cloud::build_point_instances(cloud, point_cloud::DEFAULT_RADIUS_PER_DEPTH);
+                let mut instances = point_cloud::build_point_instances(cloud, point_cloud::DEFAULT_RADIUS_PER_DEPTH);
+                point_cloud::shuffle_for_level_of_detail(&mut instances);
                 let gpu = point_cloud::GpuPointCloud::upload(device, &instances);
                 self.point_clouds.insert(*cloud_id, CachedPointCloud { gpu, last_used: now });
                 self.point_cloud_uploads += 1;
@@ -301,8 +342,17 @@ impl ViewRenderer {
         // The target may be smaller than requested (clamped); points and lines keep their
         // on-screen size by scaling pixels-per-point with it.
         let target_scale = view.target.size_px[1] as f32 / size_px[1].max(1) as f32;
-        let uniforms =
+        let mut uniforms =
             FrameUniforms::new(camera, view.target.size_px, pixels_per_point * target_scale, scene.point_min_radius_px * target_scale);
+        let cloud = scene.point_cloud.as_ref().and_then(|(id, _)| self.point_clouds.get(id));
+        let point_draw = cloud.map(|cloud| {
+            let budget = scene.point_budget.or(self.default_point_budget).unwrap_or(usize::MAX);
+            let eye = camera.eye();
+            point_cloud::PointDraw::choose(&cloud.gpu, budget, [eye.x, eye.y, eye.z], uniforms.focal_length_px)
+        });
+        if let Some(how) = point_draw {
+            uniforms.point_radius_scale = how.radius_scale;
+        }
         queue.write_buffer(&view.frame_uniforms, 0, bytemuck::bytes_of(&uniforms));
 
         let segments = lines::build_line_segments(&scene.lines);
@@ -331,12 +381,20 @@ impl ViewRenderer {
         if let Some(buffer) = &mesh_buffer {
             self.mesh_renderer.draw(&mut pass, buffer, box_count, mesh_instances.len() as u32);
         }
-        if let Some(cached) = scene.point_cloud.as_ref().and_then(|(id, _)| self.point_clouds.get(id)) {
-            self.point_cloud_renderer.draw(&mut pass, &cached.gpu, std::env::var("H5_PIXELS").is_ok());
+        if let (Some(cloud), Some(how)) = (cloud, point_draw) {
+            self.point_cloud_renderer.draw(&mut pass, &cloud.gpu, how);
         }
         if let Some(buffer) = &line_buffer {
             self.line_renderer.draw(&mut pass, buffer, segments.len() as u32);
         }
+        drop(pass);
+        self.last_stats = ViewFrameStats {
+            points_total: cloud.map_or(0, |c| c.gpu.count),
+            points_drawn: point_draw.map_or(0, |d| d.count),
+            points_as_pixels: point_draw.is_some_and(|d| d.as_pixels),
+            line_segments: segments.len() as u32,
+            mesh_instances: mesh_instances.len() as u32,
+        };
     }
 
     /// Composites the last render of `view_id` over the pass's current viewport.
@@ -355,6 +413,7 @@ fn evict_oldest<V>(map: &mut HashMap<u64, V>, last_used: impl Fn(&V) -> u64) {
 
 /// Creates the [`ViewRenderer`] for egui's default render pass (no MSAA, no depth buffer) and
 /// stores it in egui-wgpu's callback resources. Call once, e.g. from the eframe creation context.
+/// On a CPU adapter the default point budget is [`SOFTWARE_POINT_BUDGET`].
 pub fn install(render_state: &egui_wgpu::RenderState) {
     install_with_output(render_state, OutputConfig::new(render_state.target_format));
 }
@@ -362,7 +421,10 @@ pub fn install(render_state: &egui_wgpu::RenderState) {
 /// Like [`install`], for an eframe set up with `multisampling` or a `depth_buffer`: pass the
 /// same values (e.g. `depth_stencil_format: egui_wgpu::depth_format_from_bits(depth, stencil)`).
 pub fn install_with_output(render_state: &egui_wgpu::RenderState, output: OutputConfig) {
-    let renderer = ViewRenderer::new(&render_state.device, output);
+    let mut renderer = ViewRenderer::new(&render_state.device, output);
+    if render_state.adapter.get_info().device_type == wgpu::DeviceType::Cpu {
+        renderer.set_default_point_budget(Some(SOFTWARE_POINT_BUDGET));
+    }
     render_state.renderer.write().callback_resources.insert(renderer);
 }
 

@@ -3,7 +3,13 @@
 //! Instance data lives in a vertex buffer uploaded once per cloud version (WebGL2 has no
 //! storage buffers in vertex shaders); each instance is expanded to one 3-vertex triangle
 //! around its disc. Colours are converted to linear on upload (unorm16) so the vertex shader,
-//! the bottleneck on software rasterisers, does no colour maths.
+//! does no colour maths.
+//!
+//! Level of detail: instances are uploaded in a shuffled order, so drawing the first `k` of
+//! them is a uniform subsample (drawn with radii scaled by `sqrt(n / k)` to keep the surface
+//! closed). Software rasterisers (lavapipe/llvmpipe) pay ~0.3-0.5 µs per visible point, so the
+//! renderer caps the points drawn there (see [`super::ViewRenderer`]). Clouds whose discs
+//! would be at most one pixel wide are drawn as one-pixel point primitives instead.
 
 use wgpu::util::DeviceExt as _;
 
@@ -63,14 +69,34 @@ pub fn build_point_instances(cloud: &PointCloud, radius_per_depth: f32) -> Vec<P
         .collect()
 }
 
-/// A point cloud uploaded to the GPU.
+/// Shuffles instances in place (Fisher-Yates, fixed seed) so any prefix is a uniform subsample.
+pub fn shuffle_for_level_of_detail(instances: &mut [PointInstance]) {
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut next = move || {
+        // SplitMix64.
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    for i in (1..instances.len()).rev() {
+        let j = (next() % (i as u64 + 1)) as usize;
+        instances.swap(i, j);
+    }
+}
+
+/// A point cloud uploaded to the GPU (in level-of-detail order).
 pub struct GpuPointCloud {
     pub instances: wgpu::Buffer,
     pub count: u32,
+    /// Mean position and median radius (metres), for choosing how to draw it.
+    pub centroid: [f32; 3],
+    pub median_radius_m: f32,
 }
 
 impl GpuPointCloud {
-    /// Uploads instances (an empty cloud gets a 1-instance dummy buffer and draws nothing).
+    /// Uploads instances (already shuffled); an empty cloud gets a dummy buffer and draws nothing.
     pub fn upload(device: &wgpu::Device, instances: &[PointInstance]) -> Self {
         let dummy = [<PointInstance as bytemuck::Zeroable>::zeroed()];
         let contents: &[PointInstance] = if instances.is_empty() { &dummy } else { instances };
@@ -79,7 +105,46 @@ impl GpuPointCloud {
             contents: bytemuck::cast_slice(contents),
             usage: wgpu::BufferUsages::VERTEX,
         });
-        Self { instances: buffer, count: instances.len() as u32 }
+        let mut centroid = [0.0f64; 3];
+        for instance in instances {
+            for (c, p) in centroid.iter_mut().zip(instance.position_radius) {
+                *c += p as f64;
+            }
+        }
+        let n = instances.len().max(1) as f64;
+        // Instances are shuffled: a prefix is a fair sample for the median.
+        let mut radii: Vec<f32> = instances.iter().take(4096).map(|i| i.position_radius[3]).collect();
+        radii.sort_by(f32::total_cmp);
+        Self {
+            instances: buffer,
+            count: instances.len() as u32,
+            centroid: centroid.map(|c| (c / n) as f32),
+            median_radius_m: radii.get(radii.len() / 2).copied().unwrap_or(0.0),
+        }
+    }
+}
+
+/// How a cloud is drawn this frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PointDraw {
+    /// Points drawn (a prefix of the shuffled instances).
+    pub count: u32,
+    /// Radius multiplier compensating for the subsampling.
+    pub radius_scale: f32,
+    /// One-pixel point primitives instead of discs.
+    pub as_pixels: bool,
+}
+
+impl PointDraw {
+    /// Chooses how to draw `cloud` with at most `budget` points, seen from `eye` with a
+    /// focal length of `focal_length_px`.
+    pub fn choose(cloud: &GpuPointCloud, budget: usize, eye: [f32; 3], focal_length_px: f32) -> Self {
+        let count = cloud.count.min(budget.clamp(1, u32::MAX as usize) as u32);
+        let radius_scale = if count == 0 { 1.0 } else { (cloud.count as f32 / count as f32).sqrt() };
+        let d = [cloud.centroid[0] - eye[0], cloud.centroid[1] - eye[1], cloud.centroid[2] - eye[2]];
+        let distance_m = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-3);
+        let radius_px = cloud.median_radius_m * radius_scale * focal_length_px / distance_m;
+        Self { count, radius_scale, as_pixels: radius_px <= 0.5 }
     }
 }
 
@@ -140,19 +205,20 @@ impl PointCloudRenderer {
         Self { discs, pixels }
     }
 
-    /// Records the draw of `cloud`, as discs or (`as_pixels`) as one-pixel points; the frame
-    /// bind group must already be set at group 0.
-    pub fn draw(&self, pass: &mut wgpu::RenderPass<'_>, cloud: &GpuPointCloud, as_pixels: bool) {
-        if cloud.count == 0 {
+    /// Records the draw of `cloud` as chosen by `how` (its radius scale must already be in the
+    /// frame uniforms, bound at group 0).
+    pub fn draw(&self, pass: &mut wgpu::RenderPass<'_>, cloud: &GpuPointCloud, how: PointDraw) {
+        let count = how.count.min(cloud.count);
+        if count == 0 {
             return;
         }
         pass.set_vertex_buffer(0, cloud.instances.slice(..));
-        if as_pixels {
+        if how.as_pixels {
             pass.set_pipeline(&self.pixels);
-            pass.draw(0..cloud.count, 0..1);
+            pass.draw(0..count, 0..1);
         } else {
             pass.set_pipeline(&self.discs);
-            pass.draw(0..3, 0..cloud.count);
+            pass.draw(0..3, 0..count);
         }
     }
 }
@@ -178,5 +244,25 @@ mod tests {
         assert!((instances[0].color_linear[1] as f32 / 65535.0 - 0.00699).abs() < 1e-4);
         assert!((instances[0].position_radius[3] - 0.02).abs() < 1e-6);
         assert!((instances[1].position_radius[3] - 0.005).abs() < 1e-6);
+    }
+
+    #[test]
+    fn shuffle_is_a_deterministic_permutation() {
+        let cloud = PointCloud {
+            positions_in_camera: (0..1000).map(|i| [i as f32, 0.0, 1.0]).collect(),
+            colors: vec![[0, 0, 0]; 1000],
+        };
+        let mut a = build_point_instances(&cloud, 0.01);
+        let mut b = a.clone();
+        shuffle_for_level_of_detail(&mut a);
+        shuffle_for_level_of_detail(&mut b);
+        assert_eq!(a, b);
+        let mut xs: Vec<u32> = a.iter().map(|i| i.position_radius[0] as u32).collect();
+        assert_ne!(xs[..10], [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]);
+        // A prefix covers the whole range roughly uniformly.
+        let prefix_mean = xs[..100].iter().sum::<u32>() as f32 / 100.0;
+        assert!((prefix_mean - 500.0).abs() < 100.0, "{prefix_mean}");
+        xs.sort_unstable();
+        assert_eq!(xs, (0..1000).collect::<Vec<_>>());
     }
 }

@@ -227,6 +227,7 @@ fn levenberg_marquardt(cam: &PinholeCamera, t0: &Isometry3<f64>, corr: &[&Corr],
     t
 }
 
+#[allow(clippy::too_many_arguments)]
 /// Fits one step. `points0[n]` are step-0 camera-frame points (`None` without depth), `observed[n]` the
 /// step's pixels, `visible[n]` its visibility; `init` is usually the previous step's motion.
 pub fn fit_step(

@@ -102,6 +102,7 @@ impl LilacConfig {
                 bins_x: input_size,
                 bins_y: input_size,
                 sentence_dim: teacher_dim,
+                prompt_features: super::cross_modal_adapter::PROMPT_FEATURES,
             },
             use_vp: true,
             decode: DecodeMode::Expected,
@@ -202,7 +203,7 @@ impl LilacModel {
         let (_, h, _, _) = points.dims4()?;
         let (h_mm, mem_mask, text_sentence) = self.encode(batch)?;
         let feats = point_features(points, &batch.point_mask)?; // (b, H, N, 6)
-        let out = self.decoder.forward(&feats, &batch.point_mask, &h_mm, &mem_mask, true)?; // (b, H+1, d)
+        let out = self.decoder.forward(&feats, &batch.point_mask, &h_mm, &mem_mask, &batch.prompt, true)?; // (b, H+1, d)
         let steps = out.narrow(1, 0, h - 1)?; // (b, H-1, d)
         let logits = self.decoder.point_logits(&steps, &feats.narrow(1, 0, h - 1)?)?; // (b, H-1, N, K)
         let (logits_x, logits_y) = self.decoder.split_logits(&logits)?;
@@ -236,7 +237,7 @@ impl LilacModel {
             let current = to_tensor(&tracks.iter().map(|ex| &ex[t]).collect::<Vec<_>>())?; // (b, 1, N, 2)
             let pair = Tensor::cat(&[&start, &current], 1)?; // (b, 2, N, 2): features need step 0
             let feats = point_features(&pair, &batch.point_mask)?.narrow(1, 1, 1)?; // (b, 1, N, 6)
-            let out = self.decoder.step(&feats, &batch.point_mask, &mut cache)?; // (b, 1, d)
+            let out = self.decoder.step(&feats, &batch.point_mask, &batch.prompt, &mut cache)?; // (b, 1, d)
             let logits = self.decoder.point_logits(&out, &feats)?; // (b, 1, N, K)
             let (lx, ly) = self.decoder.split_logits(&logits)?;
             let dx = decode_classes(&lx.squeeze(1)?, mode)?; // b × N

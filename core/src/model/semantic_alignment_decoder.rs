@@ -32,6 +32,10 @@ pub struct Config {
     pub bins_y: usize,
     /// Width of the CLS projection (the teacher's, 384).
     pub sentence_dim: usize,
+    /// Arrow features added to every point-set token (0: none). The arrow reaches the decoder through
+    /// `h_mm` anyway; this direct path makes it usable within a short CPU training.
+    #[serde(default)]
+    pub prompt_features: usize,
 }
 
 /// Self-attention (causal) → cross-attention to `h_mm` → feed-forward, pre-LayerNorm.
@@ -134,6 +138,7 @@ pub struct SemanticAlignmentDecoder {
     cfg: Config,
     set_in: Linear,
     set_out: Linear,
+    prompt: Option<Linear>,
     pos: Tensor,
     cls: Tensor,
     layers: Vec<DecoderLayer>,
@@ -155,6 +160,7 @@ impl SemanticAlignmentDecoder {
             cfg,
             set_in: linear(POINT_FEATURES, d, vb.pp("set_in"))?,
             set_out: linear(d, d, vb.pp("set_out"))?,
+            prompt: if cfg.prompt_features > 0 { Some(linear(cfg.prompt_features, d, vb.pp("prompt"))?) } else { None },
             pos: vb.get_with_hints((cfg.horizon + 1, d), "pos", init)?,
             cls: vb.get_with_hints((1, 1, d), "cls", init)?,
             layers,
@@ -173,13 +179,15 @@ impl SemanticAlignmentDecoder {
     /// Runs the decoder over the point sets of steps `0..T` (T ≤ H), plus the CLS token when `with_cls`.
     ///
     /// `features` (b, T, N, 6) from [`point_features`], `point_mask` (b, N), `memory` = `h_mm` (b, M, d),
-    /// `memory_mask` (b, M) 0/1. Returns the output tokens (b, T (+1), d).
+    /// `memory_mask` (b, M) 0/1, `prompt` the arrow features (b, prompt_features). Returns the output
+    /// tokens (b, T (+1), d).
     pub fn forward(
         &self,
         features: &Tensor,
         point_mask: &Tensor,
         memory: &Tensor,
         memory_mask: &Tensor,
+        prompt: &Tensor,
         with_cls: bool,
     ) -> Result<Tensor> {
         let features = &features.contiguous()?;
@@ -191,6 +199,7 @@ impl SemanticAlignmentDecoder {
         let per_point = self.set_in.forward(features)?.gelu()?; // (b, T, N, d)
         let pooled = per_point.broadcast_mul(&m)?.sum(2)?.broadcast_div(&m.sum(2)?.clamp(1.0, f64::MAX)?)?; // (b, T, d)
         let mut x = self.set_out.forward(&pooled)?.broadcast_add(&self.pos.narrow(0, 0, t)?)?; // (b, T, d)
+        x = self.add_prompt(x, prompt)?;
         if with_cls {
             let cls = self.cls.broadcast_add(&self.pos.narrow(0, self.cfg.horizon, 1)?)?; // (1, 1, d)
             let d = self.cfg.d_model;
@@ -218,7 +227,7 @@ impl SemanticAlignmentDecoder {
 
     /// Decodes the next point-set token incrementally: `features` (b, 1, N, 6) of step `cache.len`,
     /// `point_mask` (b, N). Returns its output token (b, 1, d), equal to [`Self::forward`]'s.
-    pub fn step(&self, features: &Tensor, point_mask: &Tensor, cache: &mut DecoderCache) -> Result<Tensor> {
+    pub fn step(&self, features: &Tensor, point_mask: &Tensor, prompt: &Tensor, cache: &mut DecoderCache) -> Result<Tensor> {
         let features = &features.contiguous()?;
         let (b, _, n, _) = features.dims4()?;
         let t = cache.len;
@@ -229,11 +238,20 @@ impl SemanticAlignmentDecoder {
         let per_point = self.set_in.forward(features)?.gelu()?; // (b, 1, N, d)
         let pooled = per_point.broadcast_mul(&m)?.sum(2)?.broadcast_div(&m.sum(2)?.clamp(1.0, f64::MAX)?)?; // (b, 1, d)
         let mut x = self.set_out.forward(&pooled)?.broadcast_add(&self.pos.narrow(0, t, 1)?)?; // (b, 1, d)
+        x = self.add_prompt(x, prompt)?;
         for (layer, lc) in self.layers.iter().zip(cache.layers.iter_mut()) {
             x = layer.step(&x, lc, &cache.memory_mask)?;
         }
         cache.len += 1;
         self.ln.forward(&x)
+    }
+
+    /// `x` (b, T, d) plus the projected arrow features (b, prompt_features) when configured.
+    fn add_prompt(&self, x: Tensor, prompt: &Tensor) -> Result<Tensor> {
+        match &self.prompt {
+            Some(p) => x.broadcast_add(&p.forward(prompt)?.unsqueeze(1)?),
+            None => Ok(x),
+        }
     }
 
     /// Per-point flow logits for the next step: `tokens` (b, T, d), `features` (b, T, N, 6) →

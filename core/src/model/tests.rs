@@ -142,9 +142,10 @@ fn decoder_is_causal() {
     let mask = Tensor::ones((2, 4), DType::F32, &dev).unwrap();
     let memory = Tensor::randn(0f32, 1.0, (2, 6, cfg.d_model), &dev).unwrap();
     let mem_mask = Tensor::ones((2, 6), DType::F32, &dev).unwrap();
+    let prompt = Tensor::randn(0f32, 1.0, (2, cfg.prompt_features), &dev).unwrap();
     let run = |p: &Tensor| {
         let f = point_features(p, &mask).unwrap();
-        dec.forward(&f, &mask, &memory, &mem_mask, true).unwrap()
+        dec.forward(&f, &mask, &memory, &mem_mask, &prompt, true).unwrap()
     };
     let a = run(&points);
     // Change only the last step's points (step 0 stays, so displacement features of earlier steps stay).
@@ -301,11 +302,12 @@ fn incremental_decoding_equals_the_full_decoder() {
     let mask = Tensor::new(&[[1f32, 1.0, 1.0, 0.0], [1.0, 1.0, 1.0, 1.0]], &dev).unwrap();
     let memory = Tensor::randn(0f32, 1.0, (2, 6, cfg.d_model), &dev).unwrap();
     let mem_mask = Tensor::new(&[[1f32, 1.0, 1.0, 1.0, 0.0, 0.0], [1.0; 6]], &dev).unwrap();
+    let prompt = Tensor::randn(0f32, 1.0, (2, cfg.prompt_features), &dev).unwrap();
     let feats = point_features(&points, &mask).unwrap();
-    let full = dec.forward(&feats, &mask, &memory, &mem_mask, false).unwrap(); // (2, 5, d)
+    let full = dec.forward(&feats, &mask, &memory, &mem_mask, &prompt, false).unwrap(); // (2, 5, d)
     let mut cache = dec.start_incremental(&memory, &mem_mask).unwrap();
     for t in 0..5 {
-        let out = dec.step(&feats.narrow(1, t, 1).unwrap(), &mask, &mut cache).unwrap();
+        let out = dec.step(&feats.narrow(1, t, 1).unwrap(), &mask, &prompt, &mut cache).unwrap();
         let diff = (out - full.narrow(1, t, 1).unwrap()).unwrap().abs().unwrap().max_all().unwrap();
         let diff = diff.to_scalar::<f32>().unwrap();
         assert!(diff < 1e-4, "step {t}: incremental differs by {diff}");

@@ -1,0 +1,89 @@
+//! The one-way pipeline after flow prediction: flow → 3D (lift + per-step rigid motion) →
+//! end-effector trajectory → HSR whole-body plan. Shared by the app and the CLI.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use crate::camera::PinholeCamera;
+use crate::detok::coarse::{coarse_trajectory, up_from_world_from_camera, CoarseTrajectory, DetokConfig, GraspKind};
+use crate::detok::DetokError;
+use crate::format::EePose;
+use crate::hsr::{plan_from_camera_trajectory, HsrConfiguration, HsrFk, HsrPlan, IkConfig};
+use crate::scene::DepthMap;
+
+/// The HSR's default start for previews: head tilted down to look at a table, arm folded.
+pub fn default_hsr_start() -> HsrConfiguration {
+    HsrConfiguration { head_tilt: -0.6, ..HsrConfiguration::neutral() }
+}
+
+/// Up (base +z) in the head camera frame of `start`.
+pub fn hsr_up_in_camera(start: &HsrConfiguration) -> Vector3<f64> {
+    HsrFk::new(start).base_footprint_from_camera().rotation.inverse() * Vector3::z()
+}
+
+/// What the pipeline needs besides the flow.
+#[derive(Clone, Copy, Debug)]
+pub struct TrajectoryInput<'a> {
+    pub camera: &'a PinholeCamera,
+    pub depth: Option<&'a DepthMap>,
+    /// `tracks[t][n]`, pixels, step 0 first.
+    pub tracks: &'a [Vec<[f64; 2]>],
+    pub visibility: Option<&'a [Vec<bool>]>,
+    pub instruction: &'a str,
+    /// The episode's `world_from_camera`, if known (gives "up"); else the HSR head camera's up is used.
+    pub world_from_camera: Option<&'a [[f64; 4]; 4]>,
+    pub start: HsrConfiguration,
+}
+
+/// Flow lifted to 3D, the end-effector trajectory and the robot's plan.
+#[derive(Clone, Debug)]
+pub struct TrajectoryOutput {
+    pub coarse: CoarseTrajectory,
+    /// `points_in_camera[t][n]`: step-0 points carried by each step's rigid motion (None without depth).
+    pub points_in_camera: Vec<Vec<Option<[f64; 3]>>>,
+    /// End-effector poses, camera frame.
+    pub ee_poses: Vec<EePose>,
+    pub plan: HsrPlan,
+    /// Maps the robot's `odom` frame into the camera frame of the image (for drawing the robot).
+    pub camera_from_odom: Isometry3<f64>,
+    pub start: HsrConfiguration,
+    pub grasp: GraspKind,
+}
+
+/// Runs flow → 3D → trajectory → robot.
+pub fn trajectory_from_flow(input: &TrajectoryInput<'_>) -> Result<TrajectoryOutput, DetokError> {
+    let up = match input.world_from_camera {
+        Some(m) => up_from_world_from_camera(m),
+        None => hsr_up_in_camera(&input.start),
+    };
+    let grasp = GraspKind::from_instruction(input.instruction);
+    let coarse = coarse_trajectory(
+        input.camera,
+        input.depth,
+        input.tracks,
+        input.visibility,
+        &up,
+        grasp,
+        &DetokConfig::default(),
+    )?;
+    let points_in_camera = coarse
+        .fits
+        .iter()
+        .map(|fit| {
+            coarse
+                .lifted
+                .points_in_camera
+                .iter()
+                .map(|p| {
+                    p.map(|x| {
+                        let q = fit.motion * Point3::new(x[0], x[1], x[2]);
+                        [q.x, q.y, q.z]
+                    })
+                })
+                .collect()
+        })
+        .collect();
+    let ee_poses = coarse.poses.clone();
+    let plan = plan_from_camera_trajectory(&ee_poses, &input.start, &IkConfig::default());
+    let camera_from_odom = HsrFk::new(&input.start).odom_from_camera().inverse();
+    Ok(TrajectoryOutput { coarse, points_in_camera, ee_poses, plan, camera_from_odom, start: input.start, grasp })
+}
