@@ -50,8 +50,9 @@ fn vs_main(@builtin(vertex_index) vertex_index: u32, instance: PointInstance) ->
         out.position = vec4<f32>(2.0, 2.0, 2.0, 1.0);
         return out;
     }
-    let radius_m = instance.position_radius.w * frame.point_radius_scale;
-    let radius_px = max(radius_m * frame.focal_length_px / center_clip.w, frame.point_min_radius_px);
+    // The level-of-detail scale applies after the minimum so subsampled clouds stay closed.
+    let radius_px = max(instance.position_radius.w * frame.focal_length_px / center_clip.w, frame.point_min_radius_px)
+        * frame.point_radius_scale;
     let offset_ndc = corner * radius_px * 2.0 / frame.viewport_size_px;
     out.position = vec4<f32>(center_clip.xy + offset_ndc * center_clip.w, center_clip.z, center_clip.w);
     return out;

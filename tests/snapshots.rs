@@ -94,7 +94,16 @@ fn whole_window_on_bundled_scene() {
         .wgpu()
         .build_eframe(|cc| lilac_studio::StudioApp::new(cc, None));
     harness.run();
+    // Wait for the flow worker (predictions arrive asynchronously), so the snapshot is deterministic.
+    let start = std::time::Instant::now();
+    while harness.state().flow.worker.as_ref().is_some_and(|w| w.busy()) {
+        assert!(start.elapsed().as_secs() < 60, "flow worker did not finish");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        harness.step();
+    }
+    harness.run();
     assert!(harness.state().errors.is_empty(), "errors: {:?}", harness.state().errors);
+    assert_eq!(harness.state().flow.results.len(), 3, "no arrow, MLLM and edited predictions");
     assert!(harness.state().current.is_some(), "the bundled default scene did not open");
     harness.snapshot_options("whole_window", &options());
 }

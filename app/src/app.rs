@@ -195,6 +195,15 @@ impl StudioApp {
         }
     }
 
+    /// Opens loose files (colour, optional depth, intrinsics).
+    #[cfg(not(target_arch = "wasm32"))]
+    pub fn open_loose(&mut self, args: &crate::cli::LooseArgs) {
+        match Catalog::loose(args) {
+            Ok(c) => self.set_catalog(c),
+            Err(e) => self.errors.push(format!("cannot open {}: {e:#}", args.rgb.display())),
+        }
+    }
+
     /// Opens a set or an episode folder; errors go to the banner.
     pub fn open_path(&mut self, path: PathBuf) {
         match Catalog::open(&path) {
@@ -418,6 +427,18 @@ impl StudioApp {
     /// Asks the worker for new predictions of `slots` for the current episode.
     pub fn request_flow(&mut self, slots: &[FlowSlot]) {
         let horizon = self.horizon();
+        if let Some(cur) = &mut self.current {
+            if cur.loaded.episode.tracks.is_empty() && cur.loaded.episode.target_bbox.is_none() {
+                // No tracks and no box: query points follow the arrow's start.
+                let mut ep = cur.loaded.episode.clone();
+                ep.visual_prompt = cur.editor.edited.map(|a| lilac_core::format::PromptRecord {
+                    start: a.start,
+                    end: a.end,
+                    source: "user".into(),
+                });
+                cur.query_points = lilac_core::flow::default_query_points(&ep, 32);
+            }
+        }
         let (Some(cur), Some(worker)) = (&self.current, &mut self.flow.worker) else { return };
         if cur.query_points.is_empty() {
             return;
@@ -596,6 +617,9 @@ impl StudioApp {
                     if ui.button("Copy JSON").clicked() {
                         ui.ctx().copy_text(json.clone());
                     }
+                    if ui.button("Copy CSV").clicked() {
+                        ui.ctx().copy_text(csv.clone());
+                    }
                     #[cfg(not(target_arch = "wasm32"))]
                     if ui.button("Export JSON + CSV").clicked() {
                         let dir = std::path::PathBuf::from(lilac_core::session::DEFAULT_SESSION_DIR);
@@ -662,8 +686,10 @@ impl StudioApp {
             ep.num_points()
         ));
         ui.separator();
-        ui.label("Instruction");
-        let r = ui.add(egui::TextEdit::multiline(&mut cur.instruction).desired_rows(2).desired_width(f32::INFINITY));
+        let label = ui.label("Instruction");
+        let r = ui
+            .add(egui::TextEdit::multiline(&mut cur.instruction).desired_rows(2).desired_width(f32::INFINITY))
+            .labelled_by(label.id);
         if r.lost_focus() {
             changes.push(Change::Instruction(cur.instruction.clone()));
         }
@@ -699,7 +725,7 @@ impl StudioApp {
         });
         ui.small("Drag the handles; arrow keys nudge the selected handle (Shift: 10 px, Tab: switch); Ctrl+Z / Ctrl+Shift+Z.");
         ui.separator();
-        ui.label("Prompt error label");
+        let label_title = ui.label("Prompt error label");
         let label_before = cur.label;
         egui::ComboBox::from_id_salt("error_label")
             .selected_text(cur.label.map_or("unlabelled", |l| l.as_str()))
@@ -708,15 +734,21 @@ impl StudioApp {
                 for l in PromptError::ALL {
                     ui.selectable_value(&mut cur.label, Some(l), l.as_str());
                 }
-            });
+            })
+            .response
+            .labelled_by(label_title.id);
         if cur.label != label_before {
             changes.push(Change::Label(cur.label));
         }
         if let Some(truth) = ep.visual_prompt_error.as_deref() {
             ui.small(format!("Recorded in the episode: {truth}"));
         }
-        ui.label("Notes");
-        if ui.add(egui::TextEdit::multiline(&mut cur.notes).desired_rows(3).desired_width(f32::INFINITY)).changed() {
+        let notes_label = ui.label("Notes");
+        if ui
+            .add(egui::TextEdit::multiline(&mut cur.notes).desired_rows(3).desired_width(f32::INFINITY))
+            .labelled_by(notes_label.id)
+            .changed()
+        {
             changes.push(Change::Notes(cur.notes.clone()));
         }
         ui.separator();

@@ -15,7 +15,7 @@ pub fn bundled_flow_model() -> Option<&'static [u8]> {
 }
 
 /// Where the episodes of a [`Catalog`] are read from.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub enum CatalogSource {
     /// `assets/default-set`, embedded in the binary.
     Bundled,
@@ -23,6 +23,8 @@ pub enum CatalogSource {
     Set(PathBuf),
     /// A single episode folder (with `episode.json`).
     Episode(PathBuf),
+    /// Loose colour (+ depth, intrinsics) files, already loaded.
+    Loose(Box<LoadedEpisode>),
 }
 
 /// One entry of the list to step through.
@@ -90,11 +92,48 @@ impl Catalog {
         }
     }
 
+    /// A scene from loose files (colour, optional depth and intrinsics), as an episode without tracks.
+    #[cfg(not(target_arch = "wasm32"))]
+    pub fn loose(args: &crate::cli::LooseArgs) -> anyhow::Result<Self> {
+        use lilac_core::scene::{load_loose, DepthEncoding, Intrinsics};
+        let encoding = DepthEncoding::from_name(&args.depth_format, args.depth_scale)?;
+        let intrinsics = args.intrinsics.as_deref().map(Intrinsics::parse_arg).transpose()?;
+        let scene = load_loose(&args.rgb, args.depth.as_deref().map(|d| (d, encoding)), intrinsics)?;
+        let id = args.rgb.file_stem().map_or("scene".into(), |s| s.to_string_lossy().to_string());
+        let episode = lilac_core::format::Episode {
+            format: "robot-flow-episode".into(),
+            version: lilac_core::format::FORMAT_VERSION,
+            id: id.clone(),
+            source: "loose files".into(),
+            instruction: String::new(),
+            image: args.rgb.display().to_string(),
+            depth: args.depth.as_ref().map(|d| d.display().to_string()),
+            depth_scale: None,
+            camera: scene.camera,
+            world_from_camera: None,
+            target_bbox: None,
+            mllm_bbox: None,
+            tracks: Vec::new(),
+            visibility: None,
+            visual_prompt: None,
+            visual_prompt_error: None,
+            ee_trajectory: None,
+            tags: None,
+        };
+        let dir = args.rgb.parent().map(Path::to_path_buf).unwrap_or_default();
+        let loaded = LoadedEpisode { episode, dir, scene };
+        Ok(Self {
+            source: CatalogSource::Loose(Box::new(loaded)),
+            entries: vec![CatalogEntry { id, split: String::new() }],
+        })
+    }
+
     /// A short description for the title bar.
     pub fn label(&self) -> String {
         match &self.source {
             CatalogSource::Bundled => "bundled default scenes".into(),
             CatalogSource::Set(p) | CatalogSource::Episode(p) => p.display().to_string(),
+            CatalogSource::Loose(l) => format!("loose files: {}", l.episode.image),
         }
     }
 
@@ -104,6 +143,10 @@ impl Catalog {
             CatalogSource::Bundled => "bundled:default-set".into(),
             CatalogSource::Set(p) | CatalogSource::Episode(p) => {
                 p.canonicalize().unwrap_or_else(|_| p.clone()).display().to_string()
+            }
+            CatalogSource::Loose(l) => {
+                let p = Path::new(&l.episode.image);
+                format!("loose:{}", p.canonicalize().unwrap_or_else(|_| p.to_path_buf()).display())
             }
         }
     }
@@ -128,6 +171,7 @@ impl Catalog {
             }
             CatalogSource::Set(root) => LoadedEpisode::load(&root.join("episodes").join(&entry.id))?,
             CatalogSource::Episode(dir) => LoadedEpisode::load(dir)?,
+            CatalogSource::Loose(l) => (**l).clone(),
         })
     }
 }

@@ -11,6 +11,20 @@ pub struct StudioArgs {
     pub bench_view_points: Option<usize>,
     /// Frames rendered by the benchmark.
     pub bench_frames: usize,
+    /// Loose files to open instead of an episode: `--rgb`, `--depth`, `--depth-format`, `--depth-scale`, `--intrinsics`.
+    pub loose: Option<LooseArgs>,
+}
+
+/// A scene from loose files.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LooseArgs {
+    pub rgb: PathBuf,
+    pub depth: Option<PathBuf>,
+    /// `png16`, `tum`, `sun` or `nyu`.
+    pub depth_format: String,
+    pub depth_scale: Option<f64>,
+    /// `fx,fy,cx,cy` or a JSON file.
+    pub intrinsics: Option<String>,
 }
 
 impl StudioArgs {
@@ -27,7 +41,7 @@ impl StudioArgs {
             match a.as_str() {
                 "-h" | "--help" => {
                     println!(
-                        "LILAC Studio\n\nUsage: lilac-studio [PATH]\n\n  PATH  an episode folder or a Robot Flow set (folder with dataset.json);\n        without it the bundled default scenes open.\n\nOptions:\n  --bench-view POINTS  render the 3D view offscreen and print frame times\n  --frames N           frames for --bench-view (default 60)\n"
+                        "LILAC Studio\n\nUsage: lilac-studio [PATH]\n\n  PATH  an episode folder or a Robot Flow set (folder with dataset.json);\n        without it the bundled default scenes open.\n\nLoose files instead of PATH:\n  --rgb FILE            colour image (PNG, JPEG, PPM)\n  --depth FILE          depth aligned with the colour image\n  --depth-format F      png16 (default), tum, sun or nyu\n  --depth-scale S       metres per raw unit for png16 (default 0.001)\n  --intrinsics I        fx,fy,cx,cy or a JSON file (default: 60 degree horizontal FOV)\n\nOptions:\n  --bench-view POINTS  render the 3D view offscreen and print frame times\n  --frames N           frames for --bench-view (default 60)\n"
                     );
                     std::process::exit(0);
                 }
@@ -35,6 +49,20 @@ impl StudioArgs {
                     let v = it.next().ok_or_else(|| anyhow::anyhow!("--bench-view needs a point count"))?;
                     out.bench_view_points =
                         Some(v.parse().map_err(|_| anyhow::anyhow!("--bench-view: {v:?} is not a count"))?);
+                }
+                "--rgb" | "--depth" | "--depth-format" | "--depth-scale" | "--intrinsics" => {
+                    let v = it.next().ok_or_else(|| anyhow::anyhow!("{a} needs a value"))?;
+                    let l = out.loose.get_or_insert_with(|| LooseArgs { depth_format: "png16".into(), ..Default::default() });
+                    match a.as_str() {
+                        "--rgb" => l.rgb = PathBuf::from(v),
+                        "--depth" => l.depth = Some(PathBuf::from(v)),
+                        "--depth-format" => l.depth_format = v,
+                        "--depth-scale" => {
+                            l.depth_scale =
+                                Some(v.parse().map_err(|_| anyhow::anyhow!("--depth-scale: {v:?} is not a number"))?)
+                        }
+                        _ => l.intrinsics = Some(v),
+                    }
                 }
                 "--frames" => {
                     let v = it.next().ok_or_else(|| anyhow::anyhow!("--frames needs a number"))?;
@@ -47,6 +75,14 @@ impl StudioArgs {
                     }
                     out.path = Some(PathBuf::from(path));
                 }
+            }
+        }
+        if let Some(l) = &out.loose {
+            if l.rgb.as_os_str().is_empty() {
+                anyhow::bail!("--depth, --depth-format, --depth-scale and --intrinsics need --rgb COLOUR");
+            }
+            if out.path.is_some() {
+                anyhow::bail!("give either PATH or --rgb, not both");
             }
         }
         Ok(out)
@@ -64,5 +100,8 @@ mod tests {
         assert_eq!(a.bench_view_points, Some(1000));
         assert!(StudioArgs::parse(["--bogus".to_string()]).is_err());
         assert!(StudioArgs::parse(["a".to_string(), "b".into()]).is_err());
+        let l = StudioArgs::parse(["--rgb".to_string(), "c.png".into(), "--depth-scale".into(), "0.0002".into()]).unwrap();
+        assert_eq!(l.loose.as_ref().map(|l| l.depth_scale), Some(Some(0.0002)));
+        assert!(StudioArgs::parse(["--depth".to_string(), "d.png".into()]).is_err());
     }
 }

@@ -20,10 +20,17 @@ fn main() -> anyhow::Result<()> {
         ..Default::default()
     };
     let open_path = args.path.clone();
+    let loose = args.loose.clone();
     eframe::run_native(
         "LILAC Studio",
         options,
-        Box::new(move |cc| Ok(Box::new(lilac_studio::StudioApp::new(cc, open_path)))),
+        Box::new(move |cc| {
+            let mut app = lilac_studio::StudioApp::new(cc, open_path);
+            if let Some(l) = &loose {
+                app.open_loose(l);
+            }
+            Ok(Box::new(app))
+        }),
     )
     .map_err(|e| anyhow::anyhow!("cannot start the window: {e}"))
 }

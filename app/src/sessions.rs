@@ -1,7 +1,9 @@
 //! Where the app keeps the user's work: a session file under `sessions/` natively (saved atomically
 //! after every edit), the browser's local storage on the web.
 
-use lilac_core::session::{EditKind as SessionEditKind, Session, SessionFile};
+use lilac_core::session::{EditKind as SessionEditKind, Session};
+#[cfg(not(target_arch = "wasm32"))]
+use lilac_core::session::SessionFile;
 
 use crate::editor::{Edit, EditKind};
 

@@ -17,10 +17,6 @@ use lilac_core::hsr::{isometry_from_pose, plan_from_camera_trajectory, pose_from
 use lilac_core::rng::Rng;
 use lilac_core::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
-/// The shipped refinement checkpoint.
-fn default_checkpoint() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/models/detok.safetensors")
-}
 
 #[derive(Args)]
 pub struct TrajectoryArgs {
@@ -42,7 +38,7 @@ pub struct TrajectoryArgs {
     /// Arm lift when the image was taken (the torso, hence the camera, rises by half of it), m.
     #[arg(long, default_value_t = 0.0)]
     arm_lift: f64,
-    /// Refinement checkpoint (.safetensors with its .json); defaults to assets/models/detok.safetensors.
+    /// Refinement checkpoint (.safetensors with its .json); defaults to the shipped assets/models/detok.safetensors.
     #[arg(long)]
     checkpoint: Option<PathBuf>,
     /// Skip the refinement stage.
@@ -114,16 +110,11 @@ fn load_refiner(a_checkpoint: Option<&Path>, no_refine: bool) -> anyhow::Result<
     if no_refine {
         return Ok(None);
     }
-    let explicit = a_checkpoint.is_some();
-    let path = a_checkpoint.map(Path::to_path_buf).unwrap_or_else(default_checkpoint);
-    if !path.exists() {
-        if explicit {
-            bail!("{}: checkpoint not found", path.display());
-        }
-        eprintln!("note: no refinement checkpoint at {}; coarse trajectory only", path.display());
-        return Ok(None);
-    }
-    let weights = std::fs::read(&path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let Some(path) = a_checkpoint else {
+        // The shipped checkpoint, embedded in lilac-core.
+        return Ok(Some(lilac_core::detok::refine::default_refiner().context("the shipped refinement checkpoint")?));
+    };
+    let weights = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
     let cfg_path = path.with_extension("json");
     let cfg = std::fs::read_to_string(&cfg_path).with_context(|| format!("{}: cannot read the checkpoint config", cfg_path.display()))?;
     let m = RefineDecoder::from_bytes(&weights, &cfg).with_context(|| format!("{}", path.display()))?;
@@ -246,6 +237,7 @@ pub fn run(a: TrajectoryArgs) -> anyhow::Result<()> {
         let out = serde_json::json!({
             "episode": e.id,
             "refined": refined,
+            "grasp": grasp,
             "hsr_start": start,
             "joint_names": WHOLE_BODY_JOINTS,
             "reachable_fraction": plan.reachable_fraction(),

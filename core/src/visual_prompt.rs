@@ -167,9 +167,9 @@ pub fn render_arrow_with_thickness(
             let cover = shaft.max(head);
             if cover > 0.0 {
                 let p = out.get_pixel_mut(x, y);
-                for c in 0..3 {
-                    let v = p.0[c] as f64 * (1.0 - cover) + ARROW_RGB[c] as f64 * cover;
-                    p.0[c] = v.round().clamp(0.0, 255.0) as u8;
+                for (channel, arrow_value) in p.0.iter_mut().zip(ARROW_RGB) {
+                    let v = *channel as f64 * (1.0 - cover) + arrow_value as f64 * cover;
+                    *channel = v.round().clamp(0.0, 255.0) as u8;
                 }
             }
         }

@@ -287,8 +287,9 @@ impl ViewRenderer {
                     evict_oldest(&mut self.point_clouds, |c| c.last_used);
                 }
                 let mut instances = point_cloud::build_point_instances(cloud, point_cloud::DEFAULT_RADIUS_PER_DEPTH);
+                let spacing_per_depth = point_cloud::estimate_spacing_per_depth(&instances);
                 point_cloud::shuffle_for_level_of_detail(&mut instances);
-                let gpu = point_cloud::GpuPointCloud::upload(device, &instances);
+                let gpu = point_cloud::GpuPointCloud::upload(device, &instances, spacing_per_depth);
                 self.point_clouds.insert(*cloud_id, CachedPointCloud { gpu, last_used: now });
                 self.point_cloud_uploads += 1;
             }

@@ -69,6 +69,30 @@ pub fn build_point_instances(cloud: &PointCloud, radius_per_depth: f32) -> Vec<P
         .collect()
 }
 
+/// Median distance between consecutive points divided by their depth (the angular spacing of
+/// a cloud unprojected from a depth image in row order); an overestimate for unordered clouds,
+/// which errs towards drawing discs.
+pub fn estimate_spacing_per_depth(instances: &[PointInstance]) -> f32 {
+    if instances.len() < 2 {
+        return f32::INFINITY;
+    }
+    let step = (instances.len() / 4096).max(1);
+    let mut ratios: Vec<f32> = (0..instances.len() - 1)
+        .step_by(step)
+        .map(|i| {
+            let (a, b) = (instances[i].position_radius, instances[i + 1].position_radius);
+            let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+            d / a[2].abs().max(1e-3)
+        })
+        .filter(|r| r.is_finite())
+        .collect();
+    if ratios.is_empty() {
+        return f32::INFINITY;
+    }
+    ratios.sort_by(f32::total_cmp);
+    ratios[ratios.len() / 2]
+}
+
 /// Shuffles instances in place (Fisher-Yates, fixed seed) so any prefix is a uniform subsample.
 pub fn shuffle_for_level_of_detail(instances: &mut [PointInstance]) {
     let mut state = 0x9E37_79B9_7F4A_7C15u64;
@@ -90,14 +114,16 @@ pub fn shuffle_for_level_of_detail(instances: &mut [PointInstance]) {
 pub struct GpuPointCloud {
     pub instances: wgpu::Buffer,
     pub count: u32,
-    /// Mean position and median radius (metres), for choosing how to draw it.
+    /// Mean position (metres) and typical neighbour spacing per metre of depth, for choosing
+    /// how to draw it.
     pub centroid: [f32; 3],
-    pub median_radius_m: f32,
+    pub spacing_per_depth: f32,
 }
 
 impl GpuPointCloud {
-    /// Uploads instances (already shuffled); an empty cloud gets a dummy buffer and draws nothing.
-    pub fn upload(device: &wgpu::Device, instances: &[PointInstance]) -> Self {
+    /// Uploads instances (already shuffled; `spacing_per_depth` from [`estimate_spacing_per_depth`]
+    /// before shuffling). An empty cloud gets a dummy buffer and draws nothing.
+    pub fn upload(device: &wgpu::Device, instances: &[PointInstance], spacing_per_depth: f32) -> Self {
         let dummy = [<PointInstance as bytemuck::Zeroable>::zeroed()];
         let contents: &[PointInstance] = if instances.is_empty() { &dummy } else { instances };
         let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -112,14 +138,11 @@ impl GpuPointCloud {
             }
         }
         let n = instances.len().max(1) as f64;
-        // Instances are shuffled: a prefix is a fair sample for the median.
-        let mut radii: Vec<f32> = instances.iter().take(4096).map(|i| i.position_radius[3]).collect();
-        radii.sort_by(f32::total_cmp);
         Self {
             instances: buffer,
             count: instances.len() as u32,
             centroid: centroid.map(|c| (c / n) as f32),
-            median_radius_m: radii.get(radii.len() / 2).copied().unwrap_or(0.0),
+            spacing_per_depth,
         }
     }
 }
@@ -129,7 +152,7 @@ impl GpuPointCloud {
 pub struct PointDraw {
     /// Points drawn (a prefix of the shuffled instances).
     pub count: u32,
-    /// Radius multiplier compensating for the subsampling.
+    /// Screen-radius multiplier compensating for the subsampling (`sqrt(total / count)`).
     pub radius_scale: f32,
     /// One-pixel point primitives instead of discs.
     pub as_pixels: bool,
@@ -143,8 +166,11 @@ impl PointDraw {
         let radius_scale = if count == 0 { 1.0 } else { (cloud.count as f32 / count as f32).sqrt() };
         let d = [cloud.centroid[0] - eye[0], cloud.centroid[1] - eye[1], cloud.centroid[2] - eye[2]];
         let distance_m = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-3);
-        let radius_px = cloud.median_radius_m * radius_scale * focal_length_px / distance_m;
-        Self { count, radius_scale, as_pixels: radius_px <= 0.5 }
+        // Neighbours (of the drawn subsample) under a pixel apart on screen: one-pixel points
+        // leave no holes and cost a fraction of discs on software rasterisers.
+        let spacing_m = cloud.spacing_per_depth * cloud.centroid[2].abs() * radius_scale;
+        let spacing_px = spacing_m * focal_length_px / distance_m;
+        Self { count, radius_scale, as_pixels: spacing_px <= 0.9 }
     }
 }
 
@@ -225,7 +251,7 @@ impl PointCloudRenderer {
 
 // Keep the GPU layout in sync with point_cloud.wgsl.
 const _: () = assert!(std::mem::size_of::<PointInstance>() == 24);
-const _: () = assert!(std::mem::size_of::<FrameUniforms>() % 16 == 0);
+const _: () = assert!(std::mem::size_of::<FrameUniforms>() == 144);
 
 #[cfg(test)]
 mod tests {

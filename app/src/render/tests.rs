@@ -47,6 +47,7 @@ fn test_scene() -> ViewScene {
         ],
         background: BACKGROUND,
         point_min_radius_px: 0.75,
+        point_budget: None,
     }
 }
 
@@ -173,4 +174,53 @@ fn composite_draws_the_view_into_an_egui_like_pass() {
     let (px, py) = pixel_of(&test_camera(), [0.05, -0.05, 1.0]);
     let red = at(SIZE_PX[0] as usize + px, py);
     assert!(red[0] > 240 && red[1] < 15 && red[2] < 15, "composited patch: {red:?}");
+}
+
+#[test]
+fn point_budget_subsamples_with_larger_discs() {
+    let gpu = HeadlessGpu::new().expect("a wgpu adapter (install mesa-vulkan-drivers)");
+    let mut renderer = ViewRenderer::new(&gpu.device, OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm));
+    let scene = ViewScene { point_budget: Some(200), ..test_scene() };
+    let pixels = render(&gpu, &mut renderer, &scene);
+    let stats = renderer.last_stats();
+    assert_eq!((stats.points_total, stats.points_drawn), (41 * 41, 200));
+    // The subsampled patch still covers its area: count red pixels inside it.
+    let camera = test_camera();
+    let (x0, y0) = pixel_of(&camera, [-0.08, -0.08, 1.0]);
+    let (x1, y1) = pixel_of(&camera, [0.08, -0.01, 1.0]);
+    let mut red = 0;
+    let mut total = 0;
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let c = rgba_at(&pixels, (x, y));
+            total += 1;
+            red += usize::from(c[0] > 200 && c[1] < 30);
+        }
+    }
+    assert!(red * 10 >= total * 9, "only {red} of {total} pixels red with 200 of 1681 points");
+}
+
+#[test]
+fn dense_far_clouds_are_drawn_as_pixels_without_holes() {
+    let gpu = HeadlessGpu::new().expect("a wgpu adapter (install mesa-vulkan-drivers)");
+    let mut renderer = ViewRenderer::new(&gpu.device, OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm));
+    let mut cloud = PointCloud::default();
+    for i in 0..200 {
+        for j in 0..200 {
+            cloud.positions_in_camera.push([-0.1 + 0.001 * j as f32, -0.1 + 0.001 * i as f32, 1.0]);
+            cloud.colors.push([0, 255, 0]);
+        }
+    }
+    let scene = ViewScene { point_cloud: Some((3, Arc::new(cloud))), background: BACKGROUND, ..ViewScene::default() };
+    let pixels = render(&gpu, &mut renderer, &scene);
+    assert!(renderer.last_stats().points_as_pixels);
+    let camera = test_camera();
+    let (x0, y0) = pixel_of(&camera, [-0.09, -0.09, 1.0]);
+    let (x1, y1) = pixel_of(&camera, [0.09, 0.09, 1.0]);
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let c = rgba_at(&pixels, (x, y));
+            assert!(c[1] > 240 && c[0] < 15, "hole at ({x}, {y}): {c:?}");
+        }
+    }
 }

@@ -267,6 +267,16 @@ impl RefineDecoder {
     }
 }
 
+/// The shipped checkpoint (`assets/models/detok.safetensors` + `.json`, trained by `lilac train-detok`
+/// on the synthetic benchmark), embedded so the web build needs no filesystem.
+pub const DEFAULT_WEIGHTS: &[u8] = include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/models/detok.safetensors"));
+pub const DEFAULT_CONFIG: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/models/detok.json"));
+
+/// The shipped refinement decoder.
+pub fn default_refiner() -> std::result::Result<RefineDecoder, DetokError> {
+    RefineDecoder::from_bytes(DEFAULT_WEIGHTS, DEFAULT_CONFIG)
+}
+
 /// What the decoder reads for one trajectory.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RefineInput {
@@ -431,6 +441,25 @@ mod tests {
         }
         // Step 0 keeps the coarse grasp orientation (the roll about the approach is a convention).
         assert!(r[0][3..].iter().all(|v| v.abs() < 1e-6));
+    }
+
+    #[test]
+    fn the_shipped_checkpoint_loads_and_refines() {
+        let m = default_refiner().unwrap();
+        assert_eq!(m.config().horizon, 8);
+        let cfg = *m.config();
+        let coarse: Vec<EePose> = (0..8).map(|t| pose(0.01 * t as f64, 0.0)).collect();
+        let rgb = RgbImage::from_pixel(64, 64, image::Rgb([200, 40, 40]));
+        let input = RefineInput {
+            flow: vec![[0.0; FLOW_FEATURES]; 8],
+            pose: vec![[0.1; POSE_FEATURES]; 8],
+            text_ids: hash_words(&cfg.text, "pick up the red block"),
+            patches: image_patches(&cfg.image, &rgb),
+        };
+        let out = m.refine(&input, &coarse).unwrap();
+        // A trained residual: small (centimetres), finite, not zero.
+        let moved: f64 = out.iter().zip(&coarse).map(|(a, b)| crate::detok::coarse::pose_error(a, b).0).sum();
+        assert!(moved > 1e-5 && moved < 0.8, "{moved}");
     }
 
     #[test]

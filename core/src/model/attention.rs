@@ -24,7 +24,7 @@ pub struct MultiHeadAttention {
 
 impl MultiHeadAttention {
     pub fn new(cfg: Config, vb: VarBuilder) -> Result<Self> {
-        if cfg.heads == 0 || cfg.d_model % cfg.heads != 0 {
+        if cfg.heads == 0 || !cfg.d_model.is_multiple_of(cfg.heads) {
             candle_core::bail!("d_model {} is not divisible by {} heads", cfg.d_model, cfg.heads);
         }
         Ok(Self {

@@ -73,6 +73,7 @@ pub struct Example {
 
 impl Example {
     /// Builds an example from an image, its instruction, arrows and tracks (all in image pixels).
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         cfg: &LilacConfig,
         rgb: &RgbImage,

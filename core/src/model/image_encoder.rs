@@ -94,7 +94,7 @@ pub struct ImageEncoder {
 
 impl ImageEncoder {
     pub fn new(cfg: Config, vb: VarBuilder) -> Result<Self> {
-        if cfg.patch == 0 || cfg.input_size % cfg.patch != 0 {
+        if cfg.patch == 0 || !cfg.input_size.is_multiple_of(cfg.patch) {
             candle_core::bail!("input_size {} is not a multiple of patch {}", cfg.input_size, cfg.patch);
         }
         let pos = vb.get_with_hints(

@@ -115,7 +115,7 @@ impl LilacConfig {
         if self.text.d_model != d || self.adapter.d_model != d || self.decoder.d_model != d {
             return Err("all components must share one d_model".into());
         }
-        if self.image.patch == 0 || self.image.input_size % self.image.patch != 0 {
+        if self.image.patch == 0 || !self.image.input_size.is_multiple_of(self.image.patch) {
             return Err(format!("input_size {} is not a multiple of patch {}", self.image.input_size, self.image.patch));
         }
         if self.decoder.horizon < 2 {
@@ -125,7 +125,7 @@ impl LilacConfig {
             return Err("bins and max_tokens must be positive".into());
         }
         for (what, heads) in [("text", self.text.heads), ("adapter", self.adapter.heads), ("decoder", self.decoder.heads)] {
-            if heads == 0 || d % heads != 0 {
+            if heads == 0 || !d.is_multiple_of(heads) {
                 return Err(format!("{what}: d_model {d} is not divisible by {heads} heads"));
             }
         }

@@ -22,6 +22,9 @@ use super::checkpoint::{self, CheckpointError};
 use super::lilac::{DecodeMode, LilacConfig, LilacModel};
 use super::loss;
 
+/// The frozen teacher: unit sentence embeddings of the given sentences, or a message.
+pub type TeacherFn<'a> = dyn FnMut(&[String]) -> Result<Vec<Vec<f32>>, String> + 'a;
+
 /// Hyper-parameters of one training run (stored in the state so a resumed run continues alike).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
@@ -284,7 +287,7 @@ fn load_split(
 fn teacher_embeddings(
     instructions: &[String],
     cache_path: &Path,
-    embed: &mut dyn FnMut(&[String]) -> Result<Vec<Vec<f32>>, String>,
+    embed: &mut TeacherFn<'_>,
 ) -> Result<Vec<Vec<f32>>, TrainError> {
     let mut cache: BTreeMap<String, Vec<f32>> = match std::fs::read_to_string(cache_path) {
         Ok(text) => serde_json::from_str(&text)
@@ -353,7 +356,7 @@ pub fn train(
     data: &Path,
     out: &Path,
     cfg: &TrainConfig,
-    embed: &mut dyn FnMut(&[String]) -> Result<Vec<Vec<f32>>, String>,
+    embed: &mut TeacherFn<'_>,
     progress: &mut dyn FnMut(TrainEvent<'_>),
 ) -> Result<TrainReport, TrainError> {
     cfg.model.validate().map_err(TrainError::Invalid)?;
