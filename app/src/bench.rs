@@ -1,10 +1,12 @@
 //! Headless benchmark of the 3D view renderer (`lilac-studio --bench-view POINTS`).
 
 use std::fmt;
+#[cfg(not(target_arch = "wasm32"))]
 use std::sync::Arc;
 
 use lilac_core::geometry::PointCloud;
 
+#[cfg(not(target_arch = "wasm32"))]
 use crate::render::{LineStrip, OrbitCamera, OutputConfig, ViewRenderer, ViewScene, SOFTWARE_POINT_BUDGET};
 
 /// Offscreen viewport the benchmark renders into, pixels.

@@ -526,6 +526,7 @@ pub fn bench_ik(a: BenchIkArgs) -> anyhow::Result<()> {
     let rcfg = RigidConfig::default();
     let (mut et, mut er, mut tm) = (Vec::new(), Vec::new(), Vec::new());
     let mut fails = 0;
+    let mut first_failure = None;
     for _ in 0..a.rigid_trials {
         let z = rng.range(0.5, 0.9);
         let centre = Vector3::new(rng.range(-0.1, 0.1), rng.range(-0.1, 0.1), z);
@@ -557,7 +558,10 @@ pub fn bench_ik(a: BenchIkArgs) -> anyhow::Result<()> {
                 et.push((c_est - c_true).norm() * 1000.0);
                 er.push(f.motion.rotation.angle_to(&truth.rotation).to_degrees());
             }
-            Err(_) => fails += 1,
+            Err(e) => {
+                fails += 1;
+                first_failure.get_or_insert(e.to_string());
+            }
         }
     }
     println!(
@@ -570,5 +574,8 @@ pub fn bench_ik(a: BenchIkArgs) -> anyhow::Result<()> {
         tm.iter().sum::<f64>() / tm.len().max(1) as f64,
         fails
     );
+    if let Some(e) = first_failure {
+        println!("  first failure: {e}");
+    }
     Ok(())
 }

@@ -135,6 +135,9 @@ impl FrameUniforms {
     }
 }
 
+// Keep in sync with the WGSL `FrameUniforms` (std140-compatible: 144 bytes).
+const _: () = assert!(std::mem::size_of::<FrameUniforms>() == 144);
+
 /// Reverse-Z depth test shared by the 3D pipelines.
 pub(crate) fn depth_stencil_state() -> wgpu::DepthStencilState {
     wgpu::DepthStencilState {

@@ -15,7 +15,7 @@ use wgpu::util::DeviceExt as _;
 
 use lilac_core::geometry::PointCloud;
 
-use super::{depth_stencil_state, FrameUniforms};
+use super::depth_stencil_state;
 use super::target::VIEW_COLOR_FORMAT;
 
 /// Default world radius of a point per metre of depth (about half a VGA pixel's footprint at
@@ -251,7 +251,6 @@ impl PointCloudRenderer {
 
 // Keep the GPU layout in sync with point_cloud.wgsl.
 const _: () = assert!(std::mem::size_of::<PointInstance>() == 24);
-const _: () = assert!(std::mem::size_of::<FrameUniforms>() == 144);
 
 #[cfg(test)]
 mod tests {
