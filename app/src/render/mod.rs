@@ -451,7 +451,10 @@ impl egui_wgpu::CallbackTrait for ViewCallback {
         callback_resources: &mut egui_wgpu::CallbackResources,
     ) -> Vec<wgpu::CommandBuffer> {
         let Some(renderer) = callback_resources.get_mut::<ViewRenderer>() else {
-            log::warn!("3D view: no ViewRenderer installed (call lilac_studio::render::install)");
+            static WARNED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+            if !WARNED.swap(true, std::sync::atomic::Ordering::Relaxed) {
+                log::warn!("3D view: no ViewRenderer installed (call lilac_studio::render::install)");
+            }
             return Vec::new();
         };
         let ppp = screen_descriptor.pixels_per_point;

@@ -309,15 +309,20 @@ pub fn fit_step(
     let mut it = 0;
     while it < max_iter && best_score.0 < n {
         it += 1;
-        let mut sample: Vec<usize> = Vec::with_capacity(k);
-        while sample.len() < k {
+        // Alternate local hypotheses (4 points, small-motion steps from the best start) with global
+        // ones (a 6-point DLT, independent of any start) so large motions are found too.
+        let global = it % 2 == 0 && n >= 6;
+        let size = if global { 6 } else { k };
+        let mut sample: Vec<usize> = Vec::with_capacity(size);
+        while sample.len() < size {
             let j = rng.below(n);
             if !sample.contains(&j) {
                 sample.push(j);
             }
         }
         let sub: Vec<&Corr> = sample.iter().map(|&j| all[j]).collect();
-        let Some(h) = small_motion(&start, &sub, 4) else { continue };
+        let hyp = if global { dlt(&sub).and_then(|t| small_motion(&t, &sub, 2)) } else { small_motion(&start, &sub, 4) };
+        let Some(h) = hyp else { continue };
         let s = score(&h);
         if s.1 < best_score.1 {
             best = h;
