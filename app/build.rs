@@ -33,7 +33,7 @@ fn main() {
         let _ = writeln!(code, "    ({rel:?}, include_bytes!({:?})),", path.canonicalize().unwrap_or(path.clone()));
     }
     code.push_str("];\n");
-    let model = assets.join("models").join("lilac-flow.safetensors");
+    let model = assets.join("models").join("lilac-small.safetensors");
     println!("cargo:rerun-if-changed={}", model.display());
     if model.exists() {
         let _ = writeln!(code, "/// The bundled default flow checkpoint.\npub static DEFAULT_FLOW_MODEL: Option<&[u8]> = Some(include_bytes!({:?}));", model.canonicalize().unwrap_or(model.clone()));

@@ -13,7 +13,9 @@ for row in "zero:baseline:zero" "arrow baseline:baseline:arrow" "LILAC w/o VP:$N
 import json, sys
 name, prompt = sys.argv[1], sys.argv[2]
 o = json.load(sys.stdin)["overall"]
-print(f"| {name} | {prompt} | {o[\"ade_px\"]:.2f} | {o[\"auc\"]:.3f} | {100*o[\"p_at_5\"]:.1f} | {100*o[\"p_at_10\"]:.1f} | {100*o[\"p_at_20\"]:.1f} | {o[\"points\"]} |")
+cells = [name, prompt, "%.2f" % o["ade_px"], "%.3f" % o["auc"], "%.1f" % (100 * o["p_at_5"]),
+         "%.1f" % (100 * o["p_at_10"]), "%.1f" % (100 * o["p_at_20"]), str(o["points"])]
+print("| " + " | ".join(cells) + " |")
 ' "$name" "$prompt"
   done
 done

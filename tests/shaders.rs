@@ -21,11 +21,18 @@ fn wgsl_files() -> Vec<PathBuf> {
 fn parse_and_validate(path: &Path) -> (naga::Module, naga::valid::ModuleInfo) {
     let source = std::fs::read_to_string(path).expect("shader is readable");
     let module = naga::front::wgsl::parse_str(&source).unwrap_or_else(|err| {
-        panic!("{}: WGSL parse error:\n{}", path.display(), err.emit_to_string_with_path(&source, &path.display().to_string()))
+        panic!(
+            "{}: WGSL parse error:\n{}",
+            path.display(),
+            err.emit_to_string_with_path(&source, &path.display().to_string())
+        )
     });
-    let info = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default())
-        .validate(&module)
-        .unwrap_or_else(|err| panic!("{}: validation error: {err:?}", path.display()));
+    let info = naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::default(),
+    )
+    .validate(&module)
+    .unwrap_or_else(|err| panic!("{}: validation error: {err:?}", path.display()));
     (module, info)
 }
 
@@ -35,19 +42,34 @@ fn shader_folder_holds_the_renderer_shaders() {
         .iter()
         .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
         .collect();
-    for expected in ["point_cloud.wgsl", "lines.wgsl", "mesh.wgsl", "composite.wgsl"] {
-        assert!(names.iter().any(|n| n == expected), "missing shaders/{expected}; found {names:?}");
+    for expected in [
+        "point_cloud.wgsl",
+        "lines.wgsl",
+        "mesh.wgsl",
+        "composite.wgsl",
+    ] {
+        assert!(
+            names.iter().any(|n| n == expected),
+            "missing shaders/{expected}; found {names:?}"
+        );
     }
 }
 
 #[test]
 fn every_shader_parses_and_validates() {
     let files = wgsl_files();
-    assert!(!files.is_empty(), "no .wgsl files in {}", shader_dir().display());
+    assert!(
+        !files.is_empty(),
+        "no .wgsl files in {}",
+        shader_dir().display()
+    );
     for path in &files {
         let (module, _info) = parse_and_validate(path);
         assert!(
-            module.entry_points.iter().any(|ep| ep.stage == naga::ShaderStage::Vertex),
+            module
+                .entry_points
+                .iter()
+                .any(|ep| ep.stage == naga::ShaderStage::Vertex),
             "{}: no vertex entry point",
             path.display()
         );
@@ -60,7 +82,10 @@ fn shaders_are_webgl2_compatible() {
         let (module, info) = parse_and_validate(path);
         for (index, entry_point) in module.entry_points.iter().enumerate() {
             assert!(
-                matches!(entry_point.stage, naga::ShaderStage::Vertex | naga::ShaderStage::Fragment),
+                matches!(
+                    entry_point.stage,
+                    naga::ShaderStage::Vertex | naga::ShaderStage::Fragment
+                ),
                 "{}: entry point `{}` is a {:?} stage; WebGL2 has only vertex and fragment stages",
                 path.display(),
                 entry_point.name,

@@ -89,10 +89,15 @@ fn view3d_point_cloud() {
 
 #[test]
 fn whole_window_on_bundled_scene() {
+    // A fresh session file, so earlier runs do not change what the window shows.
+    let session = std::env::temp_dir().join(format!("lilac-snapshot-session-{}.json", std::process::id()));
+    let _ = std::fs::remove_file(&session);
+    std::env::set_var("LILAC_SESSION", &session);
     let mut harness = Harness::builder()
         .with_size(egui::vec2(1280.0, 760.0))
         .wgpu()
         .build_eframe(|cc| lilac_studio::StudioApp::new(cc, None));
+    harness.state_mut().state.show_timings = false;
     harness.run();
     // Wait for the flow worker (predictions arrive asynchronously), so the snapshot is deterministic.
     let start = std::time::Instant::now();

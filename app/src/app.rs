@@ -29,6 +29,8 @@ pub struct PersistedState {
     pub show_ground_truth: bool,
     pub show_point_cloud: bool,
     pub show_robot: bool,
+    /// Show inference and planning times (off in snapshot tests, where they vary).
+    pub show_timings: bool,
     /// Steps per second while playing.
     pub play_rate_hz: f32,
 }
@@ -42,6 +44,7 @@ impl Default for PersistedState {
             show_ground_truth: true,
             show_point_cloud: true,
             show_robot: true,
+            show_timings: true,
             play_rate_hz: 3.0,
         }
     }
@@ -319,6 +322,7 @@ impl StudioApp {
                 ui.checkbox(&mut self.state.show_ground_truth, "Ground-truth tracks");
                 ui.checkbox(&mut self.state.show_point_cloud, "Point cloud");
                 ui.checkbox(&mut self.state.show_robot, "Robot");
+                ui.checkbox(&mut self.state.show_timings, "Timings");
                 if ui.button("Reset image zoom").clicked() {
                     self.state.image_view.zoom = 1.0;
                     self.state.image_view.pan = [0.0, 0.0];
@@ -532,8 +536,8 @@ impl StudioApp {
                     None => ui.label(""),
                 };
                 match self.flow.results.get(&slot) {
-                    Some(r) => ui.small(format!("{:.1} ms", r.duration_ms)),
-                    None => ui.label(""),
+                    Some(r) if self.state.show_timings => ui.small(format!("{:.1} ms", r.duration_ms)),
+                    _ => ui.label(""),
                 };
                 ui.end_row();
             }
@@ -570,13 +574,14 @@ impl StudioApp {
             }
             Some(Ok(traj)) => {
                 let plan = &traj.plan;
+                let timing =
+                    if self.state.show_timings { format!(" · {:.1} ms", result.trajectory_ms) } else { String::new() };
                 ui.small(format!(
-                    "{} waypoints · {:.0} % reachable · {:.1} s · grasp {:?} · {:.1} ms",
+                    "{} waypoints · {:.0} % reachable · {:.1} s · grasp {:?}{timing}",
                     plan.waypoints.len(),
                     100.0 * plan.reachable_fraction(),
                     plan.trajectory.duration_s(),
                     traj.grasp,
-                    result.trajectory_ms
                 ));
                 let unreachable: Vec<String> =
                     plan.waypoints.iter().enumerate().filter(|(_, w)| !w.reachable).map(|(t, _)| t.to_string()).collect();

@@ -7,7 +7,9 @@ use std::sync::Arc;
 use lilac_core::geometry::PointCloud;
 
 #[cfg(not(target_arch = "wasm32"))]
-use crate::render::{LineStrip, OrbitCamera, OutputConfig, ViewRenderer, ViewScene, SOFTWARE_POINT_BUDGET};
+use crate::render::{
+    LineStrip, OrbitCamera, OutputConfig, ViewRenderer, ViewScene, SOFTWARE_POINT_BUDGET,
+};
 
 /// Offscreen viewport the benchmark renders into, pixels.
 pub const BENCH_VIEWPORT_PX: [u32; 2] = [960, 720];
@@ -44,8 +46,16 @@ pub struct ViewBenchReport {
 
 impl fmt::Display for ViewBenchReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(f, "3D view benchmark on {} ({}, {})", self.adapter, self.backend, self.device_type)?;
-        write!(f, "  {} points, {} frames at {}x{} px", self.points, self.frames, self.viewport_px[0], self.viewport_px[1])?;
+        writeln!(
+            f,
+            "3D view benchmark on {} ({}, {})",
+            self.adapter, self.backend, self.device_type
+        )?;
+        write!(
+            f,
+            "  {} points, {} frames at {}x{} px",
+            self.points, self.frames, self.viewport_px[0], self.viewport_px[1]
+        )?;
         for run in &self.runs {
             write!(
                 f,
@@ -72,7 +82,10 @@ pub fn synthetic_point_cloud(points: usize) -> PointCloud {
     const WIDTH: usize = 640;
     let height = points.div_ceil(WIDTH).max(1);
     let camera = lilac_core::camera::PinholeCamera::centred(WIDTH as u32, height as u32, 525.0);
-    let mut cloud = PointCloud { positions_in_camera: Vec::with_capacity(points), colors: Vec::with_capacity(points) };
+    let mut cloud = PointCloud {
+        positions_in_camera: Vec::with_capacity(points),
+        colors: Vec::with_capacity(points),
+    };
     for i in 0..points {
         let (x, y) = ((i % WIDTH) as f64, (i / WIDTH) as f64);
         let v = y / height as f64;
@@ -81,8 +94,14 @@ pub fn synthetic_point_cloud(points: usize) -> PointCloud {
         let bump = (-(((u - 0.5) * 4.0).powi(2) + ((v - 0.6) * 4.0).powi(2))).exp();
         let depth_m = 1.6 - 0.6 * v - 0.15 * bump;
         let p = camera.unproject([x, y], depth_m);
-        cloud.positions_in_camera.push([p[0] as f32, p[1] as f32, p[2] as f32]);
-        cloud.colors.push([(255.0 * u) as u8, (255.0 * (1.0 - v)) as u8, (80.0 + 175.0 * bump) as u8]);
+        cloud
+            .positions_in_camera
+            .push([p[0] as f32, p[1] as f32, p[2] as f32]);
+        cloud.colors.push([
+            (255.0 * u) as u8,
+            (255.0 * (1.0 - v)) as u8,
+            (80.0 + 175.0 * bump) as u8,
+        ]);
     }
     cloud
 }
@@ -99,7 +118,8 @@ pub fn run_view_bench(points: usize, frames: usize) -> anyhow::Result<ViewBenchR
     let cloud = Arc::new(synthetic_point_cloud(points));
     let height = points.div_ceil(640).max(1) as u32;
     let intrinsics = lilac_core::camera::PinholeCamera::centred(640, height, 525.0);
-    let mut lines: Vec<LineStrip> = crate::view3d::frustum_lines(&intrinsics, crate::view3d::FRUSTUM_DEPTH_M);
+    let mut lines: Vec<LineStrip> =
+        crate::view3d::frustum_lines(&intrinsics, crate::view3d::FRUSTUM_DEPTH_M);
     lines.extend(crate::view3d::axes_lines(0.1));
     let mut budgets = vec![points];
     if gpu.adapter_info.device_type == wgpu::DeviceType::Cpu && SOFTWARE_POINT_BUDGET < points {
@@ -107,8 +127,12 @@ pub fn run_view_bench(points: usize, frames: usize) -> anyhow::Result<ViewBenchR
     }
     let mut runs = Vec::new();
     for budget in budgets {
-        let scene =
-            ViewScene { point_cloud: Some((1, Arc::clone(&cloud))), lines: lines.clone(), point_budget: Some(budget), ..ViewScene::default() };
+        let scene = ViewScene {
+            point_cloud: Some((1, Arc::clone(&cloud))),
+            lines: lines.clone(),
+            point_budget: Some(budget),
+            ..ViewScene::default()
+        };
         runs.push(bench_run(&gpu, &scene, frames)?);
     }
     Ok(ViewBenchReport {
@@ -124,7 +148,10 @@ pub fn run_view_bench(points: usize, frames: usize) -> anyhow::Result<ViewBenchR
 
 #[cfg(not(target_arch = "wasm32"))]
 fn bench_run(gpu: &HeadlessGpu, scene: &ViewScene, frames: usize) -> anyhow::Result<ViewBenchRun> {
-    let mut renderer = ViewRenderer::new(&gpu.device, OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm));
+    let mut renderer = ViewRenderer::new(
+        &gpu.device,
+        OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm),
+    );
     let base_camera = match &scene.point_cloud {
         Some((_, cloud)) => OrbitCamera::framing_point_cloud(cloud),
         None => OrbitCamera::default(),
@@ -135,10 +162,26 @@ fn bench_run(gpu: &HeadlessGpu, scene: &ViewScene, frames: usize) -> anyhow::Res
         if frame == 1 {
             cpu_start_ms = process_cpu_time_ms();
         }
-        let camera = OrbitCamera { yaw: base_camera.yaw + 0.01 * frame as f32, ..base_camera };
+        let camera = OrbitCamera {
+            yaw: base_camera.yaw + 0.01 * frame as f32,
+            ..base_camera
+        };
         let start = web_time::Instant::now();
-        let mut encoder = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("bench") });
-        renderer.render_view(&gpu.device, &gpu.queue, &mut encoder, 0, BENCH_VIEWPORT_PX, 1.0, &camera, scene);
+        let mut encoder = gpu
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("bench"),
+            });
+        renderer.render_view(
+            &gpu.device,
+            &gpu.queue,
+            &mut encoder,
+            0,
+            BENCH_VIEWPORT_PX,
+            1.0,
+            &camera,
+            scene,
+        );
         gpu.queue.submit([encoder.finish()]);
         gpu.device
             .poll(wgpu::PollType::wait_indefinitely())
@@ -150,7 +193,11 @@ fn bench_run(gpu: &HeadlessGpu, scene: &ViewScene, frames: usize) -> anyhow::Res
         _ => None,
     };
     let first_frame_ms = frame_ms[0];
-    let mut steady: Vec<f64> = if frame_ms.len() > 1 { frame_ms[1..].to_vec() } else { frame_ms.clone() };
+    let mut steady: Vec<f64> = if frame_ms.len() > 1 {
+        frame_ms[1..].to_vec()
+    } else {
+        frame_ms.clone()
+    };
     steady.sort_by(f64::total_cmp);
     let percentile = |q: f64| steady[((steady.len() - 1) as f64 * q).round() as usize];
     let stats = renderer.last_stats();
@@ -197,14 +244,25 @@ pub struct HeadlessGpu {
 #[cfg(not(target_arch = "wasm32"))]
 impl HeadlessGpu {
     pub fn new() -> anyhow::Result<Self> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle().with_env());
-        let adapter = block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default()))
-            .or_else(|_| {
-                block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-                    force_fallback_adapter: true,
-                    ..Default::default()
-                }))
-            })
+        // Primary backends first (Vulkan incl. lavapipe, Metal, DX12): probing GL without a
+        // display only prints noise. `WGPU_BACKEND` overrides.
+        let request = |backends: wgpu::Backends| {
+            let descriptor = wgpu::InstanceDescriptor {
+                backends,
+                ..wgpu::InstanceDescriptor::new_without_display_handle()
+            };
+            let instance = wgpu::Instance::new(descriptor.with_env());
+            block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).or_else(
+                |_| {
+                    block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+                        force_fallback_adapter: true,
+                        ..Default::default()
+                    }))
+                },
+            )
+        };
+        let adapter = request(wgpu::Backends::PRIMARY)
+            .or_else(|_| request(wgpu::Backends::all()))
             .map_err(|err| {
                 anyhow::anyhow!(
                     "no GPU adapter found ({err}); on Linux without a GPU install a software Vulkan driver \
@@ -213,11 +271,21 @@ impl HeadlessGpu {
             })?;
         let (device, queue) = block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("lilac headless"),
-            required_limits: wgpu::Limits::downlevel_webgl2_defaults().using_resolution(adapter.limits()),
+            required_limits:
+                wgpu::Limits::downlevel_webgl2_defaults().using_resolution(adapter.limits()),
             ..Default::default()
         }))
-        .map_err(|err| anyhow::anyhow!("cannot create a device on {}: {err}", adapter.get_info().name))?;
-        Ok(Self { adapter_info: adapter.get_info(), device, queue })
+        .map_err(|err| {
+            anyhow::anyhow!(
+                "cannot create a device on {}: {err}",
+                adapter.get_info().name
+            )
+        })?;
+        Ok(Self {
+            adapter_info: adapter.get_info(),
+            device,
+            queue,
+        })
     }
 }
 
@@ -243,6 +311,9 @@ mod tests {
         let cloud = synthetic_point_cloud(640 * 480);
         assert_eq!(cloud.len(), 307_200);
         assert_eq!(cloud.colors.len(), cloud.len());
-        assert!(cloud.positions_in_camera.iter().all(|p| p[2] > 0.5 && p[2] < 2.0));
+        assert!(cloud
+            .positions_in_camera
+            .iter()
+            .all(|p| p[2] > 0.5 && p[2] < 2.0));
     }
 }

@@ -35,7 +35,13 @@ pub struct OrbitCamera {
 
 impl Default for OrbitCamera {
     fn default() -> Self {
-        Self { target: [0.0, 0.0, 1.0], distance: 1.5, yaw: 0.0, pitch: 0.2, fov_y: 50f32.to_radians() }
+        Self {
+            target: [0.0, 0.0, 1.0],
+            distance: 1.5,
+            yaw: 0.0,
+            pitch: 0.2,
+            fov_y: 50f32.to_radians(),
+        }
     }
 }
 
@@ -65,11 +71,20 @@ impl OrbitCamera {
             .filter(|d| d.is_finite())
             .collect();
         dists.sort_by(f32::total_cmp);
-        let radius_m = dists.get(dists.len() * 9 / 10).copied().unwrap_or(0.5).max(0.05);
-        let mut camera = Self { target, ..Self::default() };
+        let radius_m = dists
+            .get(dists.len() * 9 / 10)
+            .copied()
+            .unwrap_or(0.5)
+            .max(0.05);
+        let mut camera = Self {
+            target,
+            ..Self::default()
+        };
         // Keep the eye at least slightly behind the image camera (z < 0) so the view matches the image.
         let fit_distance = radius_m / (0.5 * camera.fov_y).tan() * 1.1;
-        camera.distance = fit_distance.max(target[2] + 0.3).clamp(Self::MIN_DISTANCE_M, Self::MAX_DISTANCE_M);
+        camera.distance = fit_distance
+            .max(target[2] + 0.3)
+            .clamp(Self::MIN_DISTANCE_M, Self::MAX_DISTANCE_M);
         camera.pitch = 0.15;
         camera
     }
@@ -112,7 +127,11 @@ impl OrbitCamera {
     /// (y up, depth in 0..1 with 1 at the near plane). `aspect` is width / height.
     pub fn clip_from_view(&self, aspect: f32) -> Matrix4<f32> {
         let focal = 1.0 / (0.5 * self.fov_y).tan();
-        let aspect = if aspect.is_finite() && aspect > 0.0 { aspect } else { 1.0 };
+        let aspect = if aspect.is_finite() && aspect > 0.0 {
+            aspect
+        } else {
+            1.0
+        };
         #[rustfmt::skip]
         let m = Matrix4::new(
             focal / aspect, 0.0, 0.0, 0.0,
@@ -137,7 +156,8 @@ impl OrbitCamera {
     pub fn orbit(&mut self, delta_px: [f32; 2], height_px: f32) {
         let rad_per_px = std::f32::consts::PI / height_px.max(1.0);
         self.yaw -= delta_px[0] * rad_per_px;
-        self.pitch = (self.pitch - delta_px[1] * rad_per_px).clamp(-PITCH_LIMIT_RAD, PITCH_LIMIT_RAD);
+        self.pitch =
+            (self.pitch - delta_px[1] * rad_per_px).clamp(-PITCH_LIMIT_RAD, PITCH_LIMIT_RAD);
     }
 
     /// Moves the target so that the scene follows a pointer drag of `delta_px`.
@@ -153,7 +173,8 @@ impl OrbitCamera {
     /// Zooms by `factor` (> 1 moves closer).
     pub fn zoom(&mut self, factor: f32) {
         if factor.is_finite() && factor > 0.0 {
-            self.distance = (self.distance / factor).clamp(Self::MIN_DISTANCE_M, Self::MAX_DISTANCE_M);
+            self.distance =
+                (self.distance / factor).clamp(Self::MIN_DISTANCE_M, Self::MAX_DISTANCE_M);
         }
     }
 
@@ -170,21 +191,32 @@ mod tests {
 
     #[test]
     fn default_view_looks_like_the_image() {
-        let camera = OrbitCamera { pitch: 0.0, ..OrbitCamera::default() };
+        let camera = OrbitCamera {
+            pitch: 0.0,
+            ..OrbitCamera::default()
+        };
         // A point right of and below the target appears right and below (ndc y down is negative).
         let ndc = camera.project_to_ndc([0.1, 0.1, 1.0], 1.0).unwrap();
         assert!(ndc[0] > 0.0 && ndc[1] < 0.0, "{ndc:?}");
         // Reverse-Z: nearer points have larger depth, all in 0..1.
         let near = camera.project_to_ndc([0.0, 0.0, 0.5], 1.0).unwrap();
         let far = camera.project_to_ndc([0.0, 0.0, 5.0], 1.0).unwrap();
-        assert!(near[2] > far[2] && far[2] > 0.0 && near[2] <= 1.0, "{near:?} {far:?}");
+        assert!(
+            near[2] > far[2] && far[2] > 0.0 && near[2] <= 1.0,
+            "{near:?} {far:?}"
+        );
         // Behind the eye.
         assert!(camera.project_to_ndc([0.0, 0.0, -1.0], 1.0).is_none());
     }
 
     #[test]
     fn view_from_world_is_rigid_and_puts_target_ahead() {
-        let camera = OrbitCamera { yaw: 0.7, pitch: -0.4, distance: 2.0, ..OrbitCamera::default() };
+        let camera = OrbitCamera {
+            yaw: 0.7,
+            pitch: -0.4,
+            distance: 2.0,
+            ..OrbitCamera::default()
+        };
         let m = camera.view_from_world();
         let r = m.fixed_view::<3, 3>(0, 0);
         assert!((r * r.transpose() - nalgebra::Matrix3::identity()).norm() < 1e-5);
@@ -202,7 +234,11 @@ mod tests {
         };
         let camera = OrbitCamera::framing_point_cloud(&cloud);
         assert!(camera.eye().z < 0.0, "eye {:?}", camera.eye());
-        assert!(camera.eye().y < 0.0, "eye should be slightly above (y up is negative): {:?}", camera.eye());
+        assert!(
+            camera.eye().y < 0.0,
+            "eye should be slightly above (y up is negative): {:?}",
+            camera.eye()
+        );
         for p in &cloud.positions_in_camera {
             let ndc = camera.project_to_ndc(*p, 4.0 / 3.0).unwrap();
             assert!(ndc[0].abs() < 1.0 && ndc[1].abs() < 1.0, "{p:?} -> {ndc:?}");

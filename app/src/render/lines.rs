@@ -3,8 +3,8 @@
 //! Strips are flattened into segment instances every frame (they are small) and written into a
 //! growable vertex buffer.
 
-use super::{depth_stencil_state, LineStrip};
 use super::target::VIEW_COLOR_FORMAT;
+use super::{depth_stencil_state, LineStrip};
 
 /// One segment on the GPU: world end points (metres), sRGB colour, width in UI points.
 #[repr(C)]
@@ -33,7 +33,12 @@ const _: () = assert!(std::mem::size_of::<LineSegmentInstance>() == 32);
 
 /// Flattens strips into segments, skipping non-finite points and strips of fewer than two points.
 pub fn build_line_segments(strips: &[LineStrip]) -> Vec<LineSegmentInstance> {
-    let mut segments = Vec::with_capacity(strips.iter().map(|s| s.points.len().saturating_sub(1)).sum());
+    let mut segments = Vec::with_capacity(
+        strips
+            .iter()
+            .map(|s| s.points.len().saturating_sub(1))
+            .sum(),
+    );
     for strip in strips {
         if !(strip.width_px.is_finite() && strip.width_px > 0.0) {
             continue;
@@ -61,11 +66,20 @@ pub struct GrowableVertexBuffer {
 
 impl GrowableVertexBuffer {
     pub fn new(label: &'static str) -> Self {
-        Self { label, buffer: None, capacity_bytes: 0 }
+        Self {
+            label,
+            buffer: None,
+            capacity_bytes: 0,
+        }
     }
 
     /// Writes `bytes` (non-empty, multiple of 4) and returns the buffer holding them.
-    pub fn write(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, bytes: &[u8]) -> Option<&wgpu::Buffer> {
+    pub fn write(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        bytes: &[u8],
+    ) -> Option<&wgpu::Buffer> {
         if bytes.is_empty() {
             return None;
         }
@@ -111,7 +125,10 @@ impl LineRenderer {
                 compilation_options: Default::default(),
                 buffers: &[Some(LineSegmentInstance::layout())],
             },
-            primitive: wgpu::PrimitiveState { topology: wgpu::PrimitiveTopology::TriangleList, ..Default::default() },
+            primitive: wgpu::PrimitiveState {
+                topology: wgpu::PrimitiveTopology::TriangleList,
+                ..Default::default()
+            },
             depth_stencil: Some(depth_stencil_state()),
             multisample: wgpu::MultisampleState::default(),
             fragment: Some(wgpu::FragmentState {
@@ -144,9 +161,21 @@ mod tests {
     #[test]
     fn strips_flatten_into_segments() {
         let strips = vec![
-            LineStrip { points: vec![[0.0; 3], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]], color: [1, 2, 3, 255], width_px: 2.0 },
-            LineStrip { points: vec![[0.0; 3]], color: [0; 4], width_px: 2.0 },
-            LineStrip { points: vec![[0.0; 3], [f32::NAN, 0.0, 0.0], [0.0, 0.0, 1.0]], color: [0; 4], width_px: 1.0 },
+            LineStrip {
+                points: vec![[0.0; 3], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]],
+                color: [1, 2, 3, 255],
+                width_px: 2.0,
+            },
+            LineStrip {
+                points: vec![[0.0; 3]],
+                color: [0; 4],
+                width_px: 2.0,
+            },
+            LineStrip {
+                points: vec![[0.0; 3], [f32::NAN, 0.0, 0.0], [0.0, 0.0, 1.0]],
+                color: [0; 4],
+                width_px: 1.0,
+            },
         ];
         let segments = build_line_segments(&strips);
         assert_eq!(segments.len(), 2);

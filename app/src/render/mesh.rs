@@ -5,8 +5,8 @@
 
 use wgpu::util::DeviceExt as _;
 
-use super::{depth_stencil_state, MeshInstance, MeshShape};
 use super::target::VIEW_COLOR_FORMAT;
+use super::{depth_stencil_state, MeshInstance, MeshShape};
 
 /// Segments around a cylinder.
 const CYLINDER_SEGMENTS: u32 = 32;
@@ -20,7 +20,8 @@ pub struct MeshVertex {
 }
 
 impl MeshVertex {
-    const ATTRIBUTES: [wgpu::VertexAttribute; 2] = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
+    const ATTRIBUTES: [wgpu::VertexAttribute; 2] =
+        wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
 }
 
 /// One shape instance on the GPU: column-major `world_from_model`, sRGB colour.
@@ -32,8 +33,7 @@ pub struct MeshInstanceGpu {
 }
 
 impl MeshInstanceGpu {
-    const ATTRIBUTES: [wgpu::VertexAttribute; 5] =
-        wgpu::vertex_attr_array![2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4, 6 => Unorm8x4];
+    const ATTRIBUTES: [wgpu::VertexAttribute; 5] = wgpu::vertex_attr_array![2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4, 6 => Unorm8x4];
 }
 
 const _: () = assert!(std::mem::size_of::<MeshInstanceGpu>() == 68);
@@ -60,7 +60,10 @@ pub fn unit_box() -> ShapeGeometry {
                 p[axis] = 0.5 * sign;
                 p[u] = a;
                 p[v] = b;
-                vertices.push(MeshVertex { position_model: p, normal_model: normal });
+                vertices.push(MeshVertex {
+                    position_model: p,
+                    normal_model: normal,
+                });
             }
             indices.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
         }
@@ -78,7 +81,10 @@ pub fn unit_cylinder(segments: u32) -> ShapeGeometry {
     for i in 0..=n {
         let (s, c) = angle(i).sin_cos();
         for z in [-0.5, 0.5] {
-            vertices.push(MeshVertex { position_model: [0.5 * c, 0.5 * s, z], normal_model: [c, s, 0.0] });
+            vertices.push(MeshVertex {
+                position_model: [0.5 * c, 0.5 * s, z],
+                normal_model: [c, s, 0.0],
+            });
         }
     }
     for i in 0..n {
@@ -89,10 +95,16 @@ pub fn unit_cylinder(segments: u32) -> ShapeGeometry {
     for z in [-0.5f32, 0.5] {
         let normal = [0.0, 0.0, z.signum()];
         let centre = vertices.len() as u32;
-        vertices.push(MeshVertex { position_model: [0.0, 0.0, z], normal_model: normal });
+        vertices.push(MeshVertex {
+            position_model: [0.0, 0.0, z],
+            normal_model: normal,
+        });
         for i in 0..n {
             let (s, c) = angle(i).sin_cos();
-            vertices.push(MeshVertex { position_model: [0.5 * c, 0.5 * s, z], normal_model: normal });
+            vertices.push(MeshVertex {
+                position_model: [0.5 * c, 0.5 * s, z],
+                normal_model: normal,
+            });
         }
         for i in 0..n {
             let a = centre + 1 + i;
@@ -105,12 +117,25 @@ pub fn unit_cylinder(segments: u32) -> ShapeGeometry {
 
 /// Groups instances by shape: returns GPU instances (boxes first) and the box count.
 pub fn build_mesh_instances(meshes: &[MeshInstance]) -> (Vec<MeshInstanceGpu>, u32) {
-    let to_gpu = |m: &MeshInstance| MeshInstanceGpu { world_from_model: m.world_from_model, color: m.color };
+    let to_gpu = |m: &MeshInstance| MeshInstanceGpu {
+        world_from_model: m.world_from_model,
+        color: m.color,
+    };
     let valid = |m: &&MeshInstance| m.world_from_model.iter().flatten().all(|v| v.is_finite());
-    let mut instances: Vec<MeshInstanceGpu> =
-        meshes.iter().filter(valid).filter(|m| m.shape == MeshShape::Box).map(to_gpu).collect();
+    let mut instances: Vec<MeshInstanceGpu> = meshes
+        .iter()
+        .filter(valid)
+        .filter(|m| m.shape == MeshShape::Box)
+        .map(to_gpu)
+        .collect();
     let box_count = instances.len() as u32;
-    instances.extend(meshes.iter().filter(valid).filter(|m| m.shape == MeshShape::Cylinder).map(to_gpu));
+    instances.extend(
+        meshes
+            .iter()
+            .filter(valid)
+            .filter(|m| m.shape == MeshShape::Cylinder)
+            .map(to_gpu),
+    );
     (instances, box_count)
 }
 
@@ -132,7 +157,11 @@ impl GpuShape {
             contents: bytemuck::cast_slice(&geometry.indices),
             usage: wgpu::BufferUsages::INDEX,
         });
-        Self { vertices, indices, index_count: geometry.indices.len() as u32 }
+        Self {
+            vertices,
+            indices,
+            index_count: geometry.indices.len() as u32,
+        }
     }
 }
 
@@ -175,7 +204,10 @@ impl MeshRenderer {
                 ],
             },
             // No culling: instance transforms may mirror, and the shader lights both sides.
-            primitive: wgpu::PrimitiveState { topology: wgpu::PrimitiveTopology::TriangleList, ..Default::default() },
+            primitive: wgpu::PrimitiveState {
+                topology: wgpu::PrimitiveTopology::TriangleList,
+                ..Default::default()
+            },
             depth_stencil: Some(depth_stencil_state()),
             multisample: wgpu::MultisampleState::default(),
             fragment: Some(wgpu::FragmentState {
@@ -190,18 +222,31 @@ impl MeshRenderer {
         Self {
             pipeline,
             unit_box: GpuShape::upload(device, "unit_box", &unit_box()),
-            unit_cylinder: GpuShape::upload(device, "unit_cylinder", &unit_cylinder(CYLINDER_SEGMENTS)),
+            unit_cylinder: GpuShape::upload(
+                device,
+                "unit_cylinder",
+                &unit_cylinder(CYLINDER_SEGMENTS),
+            ),
         }
     }
 
     /// Draws `total` instances from `instances`, the first `box_count` of which are boxes.
-    pub fn draw(&self, pass: &mut wgpu::RenderPass<'_>, instances: &wgpu::Buffer, box_count: u32, total: u32) {
+    pub fn draw(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        instances: &wgpu::Buffer,
+        box_count: u32,
+        total: u32,
+    ) {
         if total == 0 {
             return;
         }
         pass.set_pipeline(&self.pipeline);
         pass.set_vertex_buffer(1, instances.slice(..));
-        for (shape, range) in [(&self.unit_box, 0..box_count), (&self.unit_cylinder, box_count..total)] {
+        for (shape, range) in [
+            (&self.unit_box, 0..box_count),
+            (&self.unit_cylinder, box_count..total),
+        ] {
             if range.is_empty() {
                 continue;
             }
@@ -220,7 +265,10 @@ mod tests {
     fn unit_shapes_are_closed_and_in_bounds() {
         for geometry in [unit_box(), unit_cylinder(16)] {
             assert_eq!(geometry.indices.len() % 3, 0);
-            assert!(geometry.indices.iter().all(|&i| (i as usize) < geometry.vertices.len()));
+            assert!(geometry
+                .indices
+                .iter()
+                .all(|&i| (i as usize) < geometry.vertices.len()));
             for v in &geometry.vertices {
                 assert!(v.position_model.iter().all(|c| c.abs() <= 0.5 + 1e-6));
                 let len: f32 = v.normal_model.iter().map(|c| c * c).sum::<f32>().sqrt();
@@ -232,14 +280,34 @@ mod tests {
 
     #[test]
     fn instances_are_grouped_boxes_first() {
-        let identity = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
+        let identity = [
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ];
         let meshes = vec![
-            MeshInstance { shape: MeshShape::Cylinder, world_from_model: identity, color: [1, 0, 0, 255] },
-            MeshInstance { shape: MeshShape::Box, world_from_model: identity, color: [2, 0, 0, 255] },
-            MeshInstance { shape: MeshShape::Cylinder, world_from_model: identity, color: [3, 0, 0, 255] },
+            MeshInstance {
+                shape: MeshShape::Cylinder,
+                world_from_model: identity,
+                color: [1, 0, 0, 255],
+            },
+            MeshInstance {
+                shape: MeshShape::Box,
+                world_from_model: identity,
+                color: [2, 0, 0, 255],
+            },
+            MeshInstance {
+                shape: MeshShape::Cylinder,
+                world_from_model: identity,
+                color: [3, 0, 0, 255],
+            },
         ];
         let (instances, box_count) = build_mesh_instances(&meshes);
         assert_eq!(box_count, 1);
-        assert_eq!(instances.iter().map(|i| i.color[0]).collect::<Vec<_>>(), vec![2, 1, 3]);
+        assert_eq!(
+            instances.iter().map(|i| i.color[0]).collect::<Vec<_>>(),
+            vec![2, 1, 3]
+        );
     }
 }

@@ -54,14 +54,23 @@ pub struct MeshInstance {
 
 impl MeshInstance {
     /// A unit shape scaled by `size_m` and placed by the column-major `world_from_local` pose.
-    pub fn scaled(shape: MeshShape, world_from_local: [[f32; 4]; 4], size_m: [f32; 3], color: [u8; 4]) -> Self {
+    pub fn scaled(
+        shape: MeshShape,
+        world_from_local: [[f32; 4]; 4],
+        size_m: [f32; 3],
+        color: [u8; 4],
+    ) -> Self {
         let mut world_from_model = world_from_local;
         for (column, scale) in world_from_model.iter_mut().zip(size_m) {
             for value in column.iter_mut().take(3) {
                 *value *= scale;
             }
         }
-        Self { shape, world_from_model, color }
+        Self {
+            shape,
+            world_from_model,
+            color,
+        }
     }
 }
 
@@ -76,7 +85,8 @@ pub struct ViewScene {
     pub background: [u8; 4],
     /// Points are never drawn smaller than this radius (physical pixels).
     pub point_min_radius_px: f32,
-    /// At most this many points are drawn (a uniform subsample with larger discs);
+    /// At most about this many *visible* points are drawn (a random subsample with larger discs,
+    /// at least 1/32 of the cloud);
     /// `None`: the renderer's default (all on GPUs, [`SOFTWARE_POINT_BUDGET`] on CPU adapters).
     pub point_budget: Option<usize>,
 }
@@ -115,7 +125,12 @@ pub struct FrameUniforms {
 
 impl FrameUniforms {
     /// Uniforms for `camera` looking into a `size_px` viewport.
-    pub fn new(camera: &OrbitCamera, size_px: [u32; 2], pixels_per_point: f32, point_min_radius_px: f32) -> Self {
+    pub fn new(
+        camera: &OrbitCamera,
+        size_px: [u32; 2],
+        pixels_per_point: f32,
+        point_min_radius_px: f32,
+    ) -> Self {
         let [w, h] = [size_px[0].max(1) as f32, size_px[1].max(1) as f32];
         let [right, down, forward] = camera.basis();
         let light = (-forward - 0.6 * down - 0.3 * right).normalize();
@@ -127,7 +142,11 @@ impl FrameUniforms {
             viewport_size_px: [w, h],
             focal_length_px: camera.focal_length_px(h),
             near_plane_m: OrbitCamera::NEAR_PLANE_M,
-            pixels_per_point: if pixels_per_point.is_finite() && pixels_per_point > 0.0 { pixels_per_point } else { 1.0 },
+            pixels_per_point: if pixels_per_point.is_finite() && pixels_per_point > 0.0 {
+                pixels_per_point
+            } else {
+                1.0
+            },
             point_min_radius_px: point_min_radius_px.max(0.0),
             point_radius_scale: 1.0,
             _padding: 0.0,
@@ -153,9 +172,18 @@ pub(crate) fn depth_stencil_state() -> wgpu::DepthStencilState {
 fn linear_clear_color(srgb: [u8; 4]) -> wgpu::Color {
     let to_linear = |c: u8| {
         let c = c as f64 / 255.0;
-        if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) }
+        if c <= 0.04045 {
+            c / 12.92
+        } else {
+            ((c + 0.055) / 1.055).powf(2.4)
+        }
     };
-    wgpu::Color { r: to_linear(srgb[0]), g: to_linear(srgb[1]), b: to_linear(srgb[2]), a: 1.0 }
+    wgpu::Color {
+        r: to_linear(srgb[0]),
+        g: to_linear(srgb[1]),
+        b: to_linear(srgb[2]),
+        a: 1.0,
+    }
 }
 
 /// Default [`ViewScene::point_budget`] on software rasterisers (lavapipe/llvmpipe), which are
@@ -219,7 +247,9 @@ impl ViewRenderer {
                 ty: wgpu::BindingType::Buffer {
                     ty: wgpu::BufferBindingType::Uniform,
                     has_dynamic_offset: false,
-                    min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<FrameUniforms>() as u64),
+                    min_binding_size: wgpu::BufferSize::new(
+                        std::mem::size_of::<FrameUniforms>() as u64
+                    ),
                 },
                 count: None,
             }],
@@ -289,11 +319,18 @@ impl ViewRenderer {
                 if self.point_clouds.len() >= MAX_CACHED_POINT_CLOUDS {
                     evict_oldest(&mut self.point_clouds, |c| c.last_used);
                 }
-                let mut instances = point_cloud::build_point_instances(cloud, point_cloud::DEFAULT_RADIUS_PER_DEPTH);
-                let spacing_per_depth = point_cloud::estimate_spacing_per_depth(&instances);
-                point_cloud::shuffle_for_level_of_detail(&mut instances);
-                let gpu = point_cloud::GpuPointCloud::upload(device, &instances, spacing_per_depth);
-                self.point_clouds.insert(*cloud_id, CachedPointCloud { gpu, last_used: now });
+                let instances = point_cloud::build_point_instances(
+                    cloud,
+                    point_cloud::DEFAULT_RADIUS_PER_DEPTH,
+                );
+                let gpu = point_cloud::GpuPointCloud::upload(device, &instances);
+                self.point_clouds.insert(
+                    *cloud_id,
+                    CachedPointCloud {
+                        gpu,
+                        last_used: now,
+                    },
+                );
                 self.point_cloud_uploads += 1;
             }
         }
@@ -302,10 +339,15 @@ impl ViewRenderer {
         if !self.views.contains_key(&view_id) && self.views.len() >= MAX_VIEWS {
             evict_oldest(&mut self.views, |v| v.last_used);
         }
-        let needs_new_target = self.views.get(&view_id).is_none_or(|v| !v.target.matches(size_px));
+        let needs_new_target = self
+            .views
+            .get(&view_id)
+            .is_none_or(|v| !v.target.matches(size_px));
         if needs_new_target {
             let target = ViewTarget::new(device, size_px);
-            let composite_bind_group = self.composite_renderer.bind_group(device, &target.color_view);
+            let composite_bind_group = self
+                .composite_renderer
+                .bind_group(device, &target.color_view);
             match self.views.get_mut(&view_id) {
                 Some(view) => {
                     view.target = target;
@@ -321,7 +363,10 @@ impl ViewRenderer {
                     let frame_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
                         label: Some("view_frame"),
                         layout: &self.frame_layout,
-                        entries: &[wgpu::BindGroupEntry { binding: 0, resource: frame_uniforms.as_entire_binding() }],
+                        entries: &[wgpu::BindGroupEntry {
+                            binding: 0,
+                            resource: frame_uniforms.as_entire_binding(),
+                        }],
                     });
                     self.views.insert(
                         view_id,
@@ -346,13 +391,28 @@ impl ViewRenderer {
         // The target may be smaller than requested (clamped); points and lines keep their
         // on-screen size by scaling pixels-per-point with it.
         let target_scale = view.target.size_px[1] as f32 / size_px[1].max(1) as f32;
-        let mut uniforms =
-            FrameUniforms::new(camera, view.target.size_px, pixels_per_point * target_scale, scene.point_min_radius_px * target_scale);
-        let cloud = scene.point_cloud.as_ref().and_then(|(id, _)| self.point_clouds.get(id));
+        let mut uniforms = FrameUniforms::new(
+            camera,
+            view.target.size_px,
+            pixels_per_point * target_scale,
+            scene.point_min_radius_px * target_scale,
+        );
+        let cloud = scene
+            .point_cloud
+            .as_ref()
+            .and_then(|(id, _)| self.point_clouds.get(id));
         let point_draw = cloud.map(|cloud| {
-            let budget = scene.point_budget.or(self.default_point_budget).unwrap_or(usize::MAX);
-            let eye = camera.eye();
-            point_cloud::PointDraw::choose(&cloud.gpu, budget, [eye.x, eye.y, eye.z], uniforms.focal_length_px)
+            let budget = scene
+                .point_budget
+                .or(self.default_point_budget)
+                .unwrap_or(usize::MAX);
+            let clip_from_world = camera.clip_from_world(view.target.aspect());
+            point_cloud::PointDraw::choose(
+                &cloud.gpu,
+                budget,
+                &clip_from_world,
+                uniforms.focal_length_px,
+            )
         });
         if let Some(how) = point_draw {
             uniforms.point_radius_scale = how.radius_scale;
@@ -360,9 +420,15 @@ impl ViewRenderer {
         queue.write_buffer(&view.frame_uniforms, 0, bytemuck::bytes_of(&uniforms));
 
         let segments = lines::build_line_segments(&scene.lines);
-        let line_buffer = view.line_instances.write(device, queue, bytemuck::cast_slice(&segments)).cloned();
+        let line_buffer = view
+            .line_instances
+            .write(device, queue, bytemuck::cast_slice(&segments))
+            .cloned();
         let (mesh_instances, box_count) = mesh::build_mesh_instances(&scene.meshes);
-        let mesh_buffer = view.mesh_instances.write(device, queue, bytemuck::cast_slice(&mesh_instances)).cloned();
+        let mesh_buffer = view
+            .mesh_instances
+            .write(device, queue, bytemuck::cast_slice(&mesh_instances))
+            .cloned();
 
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("view3d"),
@@ -370,11 +436,17 @@ impl ViewRenderer {
                 view: &view.target.color_view,
                 depth_slice: None,
                 resolve_target: None,
-                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(linear_clear_color(scene.background)), store: wgpu::StoreOp::Store },
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(linear_clear_color(scene.background)),
+                    store: wgpu::StoreOp::Store,
+                },
             })],
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &view.target.depth_view,
-                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(0.0), store: wgpu::StoreOp::Discard }),
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(0.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
                 stencil_ops: None,
             }),
             timestamp_writes: None,
@@ -383,13 +455,15 @@ impl ViewRenderer {
         });
         pass.set_bind_group(0, &view.frame_bind_group, &[]);
         if let Some(buffer) = &mesh_buffer {
-            self.mesh_renderer.draw(&mut pass, buffer, box_count, mesh_instances.len() as u32);
+            self.mesh_renderer
+                .draw(&mut pass, buffer, box_count, mesh_instances.len() as u32);
         }
         if let (Some(cloud), Some(how)) = (cloud, point_draw) {
             self.point_cloud_renderer.draw(&mut pass, &cloud.gpu, how);
         }
         if let Some(buffer) = &line_buffer {
-            self.line_renderer.draw(&mut pass, buffer, segments.len() as u32);
+            self.line_renderer
+                .draw(&mut pass, buffer, segments.len() as u32);
         }
         drop(pass);
         self.last_stats = ViewFrameStats {
@@ -404,13 +478,18 @@ impl ViewRenderer {
     /// Composites the last render of `view_id` over the pass's current viewport.
     pub fn paint_view(&self, view_id: u64, pass: &mut wgpu::RenderPass<'_>) {
         if let Some(view) = self.views.get(&view_id) {
-            self.composite_renderer.draw(pass, &view.composite_bind_group);
+            self.composite_renderer
+                .draw(pass, &view.composite_bind_group);
         }
     }
 }
 
 fn evict_oldest<V>(map: &mut HashMap<u64, V>, last_used: impl Fn(&V) -> u64) {
-    if let Some(oldest) = map.iter().min_by_key(|(_, v)| last_used(v)).map(|(k, _)| *k) {
+    if let Some(oldest) = map
+        .iter()
+        .min_by_key(|(_, v)| last_used(v))
+        .map(|(k, _)| *k)
+    {
         map.remove(&oldest);
     }
 }
@@ -429,7 +508,11 @@ pub fn install_with_output(render_state: &egui_wgpu::RenderState, output: Output
     if render_state.adapter.get_info().device_type == wgpu::DeviceType::Cpu {
         renderer.set_default_point_budget(Some(SOFTWARE_POINT_BUDGET));
     }
-    render_state.renderer.write().callback_resources.insert(renderer);
+    render_state
+        .renderer
+        .write()
+        .callback_resources
+        .insert(renderer);
 }
 
 /// The egui paint callback of one 3D view: renders in `prepare`, composites in `paint`.
@@ -451,15 +534,30 @@ impl egui_wgpu::CallbackTrait for ViewCallback {
         callback_resources: &mut egui_wgpu::CallbackResources,
     ) -> Vec<wgpu::CommandBuffer> {
         let Some(renderer) = callback_resources.get_mut::<ViewRenderer>() else {
-            static WARNED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+            static WARNED: std::sync::atomic::AtomicBool =
+                std::sync::atomic::AtomicBool::new(false);
             if !WARNED.swap(true, std::sync::atomic::Ordering::Relaxed) {
-                log::warn!("3D view: no ViewRenderer installed (call lilac_studio::render::install)");
+                log::warn!(
+                    "3D view: no ViewRenderer installed (call lilac_studio::render::install)"
+                );
             }
             return Vec::new();
         };
         let ppp = screen_descriptor.pixels_per_point;
-        let size_px = [(self.rect.width() * ppp).round().max(1.0) as u32, (self.rect.height() * ppp).round().max(1.0) as u32];
-        renderer.render_view(device, queue, egui_encoder, self.view_id, size_px, ppp, &self.camera, &self.scene);
+        let size_px = [
+            (self.rect.width() * ppp).round().max(1.0) as u32,
+            (self.rect.height() * ppp).round().max(1.0) as u32,
+        ];
+        renderer.render_view(
+            device,
+            queue,
+            egui_encoder,
+            self.view_id,
+            size_px,
+            ppp,
+            &self.camera,
+            &self.scene,
+        );
         Vec::new()
     }
 

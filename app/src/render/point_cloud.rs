@@ -5,9 +5,11 @@
 //! around its disc. Colours are converted to linear on upload (unorm16) so the vertex shader,
 //! does no colour maths.
 //!
-//! Level of detail: instances are uploaded in a shuffled order, so drawing the first `k` of
-//! them is a uniform subsample (drawn with radii scaled by `sqrt(n / k)` to keep the surface
-//! closed). Software rasterisers (lavapipe/llvmpipe) pay ~0.3-0.5 µs per visible point, so the
+//! Level of detail: instances are uploaded in nested random groups (1/32 of the points, another
+//! 1/32, 1/16, 1/8, 1/4, 1/2), each group in the original order, which keeps the spatial locality
+//! software rasterisers need (a full shuffle made them 2x slower). A prefix ending at a group
+//! boundary is a uniform random subsample (a plain stride would alias with the image rows of a
+//! depth-image cloud), drawn with radii scaled by `sqrt(n / k)` to keep the surface closed. Software rasterisers (lavapipe/llvmpipe) pay ~0.3-0.5 µs per visible point, so the
 //! renderer caps the points drawn there (see [`super::ViewRenderer`]). Clouds whose discs
 //! would be at most one pixel wide are drawn as one-pixel point primitives instead.
 
@@ -31,7 +33,8 @@ pub struct PointInstance {
 }
 
 impl PointInstance {
-    const ATTRIBUTES: [wgpu::VertexAttribute; 2] = wgpu::vertex_attr_array![0 => Float32x4, 1 => Unorm16x4];
+    const ATTRIBUTES: [wgpu::VertexAttribute; 2] =
+        wgpu::vertex_attr_array![0 => Float32x4, 1 => Unorm16x4];
 
     fn layout(step_mode: wgpu::VertexStepMode) -> wgpu::VertexBufferLayout<'static> {
         wgpu::VertexBufferLayout {
@@ -47,7 +50,11 @@ fn linear_u16_from_srgb_table() -> [u16; 256] {
     let mut table = [0u16; 256];
     for (i, entry) in table.iter_mut().enumerate() {
         let c = i as f64 / 255.0;
-        let linear = if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) };
+        let linear = if c <= 0.04045 {
+            c / 12.92
+        } else {
+            ((c + 0.055) / 1.055).powf(2.4)
+        };
         *entry = (linear * 65535.0).round() as u16;
     }
     table
@@ -60,11 +67,21 @@ pub fn build_point_instances(cloud: &PointCloud, radius_per_depth: f32) -> Vec<P
     cloud
         .positions_in_camera
         .iter()
-        .zip(cloud.colors.iter().chain(std::iter::repeat(&[200, 200, 200])))
+        .zip(
+            cloud
+                .colors
+                .iter()
+                .chain(std::iter::repeat(&[200, 200, 200])),
+        )
         .filter(|(p, _)| p.iter().all(|v| v.is_finite()))
         .map(|(p, c)| PointInstance {
             position_radius: [p[0], p[1], p[2], (p[2].abs() * radius_per_depth).max(1e-3)],
-            color_linear: [lut[c[0] as usize], lut[c[1] as usize], lut[c[2] as usize], u16::MAX],
+            color_linear: [
+                lut[c[0] as usize],
+                lut[c[1] as usize],
+                lut[c[2] as usize],
+                u16::MAX,
+            ],
         })
         .collect()
 }
@@ -80,7 +97,10 @@ pub fn estimate_spacing_per_depth(instances: &[PointInstance]) -> f32 {
     let mut ratios: Vec<f32> = (0..instances.len() - 1)
         .step_by(step)
         .map(|i| {
-            let (a, b) = (instances[i].position_radius, instances[i + 1].position_radius);
+            let (a, b) = (
+                instances[i].position_radius,
+                instances[i + 1].position_radius,
+            );
             let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
             d / a[2].abs().max(1e-3)
         })
@@ -93,21 +113,37 @@ pub fn estimate_spacing_per_depth(instances: &[PointInstance]) -> f32 {
     ratios[ratios.len() / 2]
 }
 
-/// Shuffles instances in place (Fisher-Yates, fixed seed) so any prefix is a uniform subsample.
-pub fn shuffle_for_level_of_detail(instances: &mut [PointInstance]) {
-    let mut state = 0x9E37_79B9_7F4A_7C15u64;
-    let mut next = move || {
-        // SplitMix64.
-        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    };
-    for i in (1..instances.len()).rev() {
-        let j = (next() % (i as u64 + 1)) as usize;
-        instances.swap(i, j);
+/// A well-mixed 64-bit hash (SplitMix64 finaliser).
+fn split_mix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The coarsest level-of-detail group holds about `1 / LOD_COARSEST_STRIDE` of the points (a power of two).
+pub const LOD_COARSEST_STRIDE: usize = 32;
+
+/// Reorders instances into level-of-detail groups (group `g` holds about a `2^g / 32` share,
+/// chosen by a fixed hash of the index; each group keeps the original order). Returns the
+/// reordered instances and the cumulative group ends (ascending, the last is the total): the
+/// prefix up to `ends[k]` is a random subsample of about `n / (LOD_COARSEST_STRIDE >> k)` points.
+pub fn order_for_level_of_detail(instances: &[PointInstance]) -> (Vec<PointInstance>, Vec<u32>) {
+    let levels = LOD_COARSEST_STRIDE.trailing_zeros();
+    let group_of = |i: usize| levels - (split_mix64(i as u64).trailing_zeros().min(levels)); // 0 = coarsest
+    let mut ordered = Vec::with_capacity(instances.len());
+    let mut ends = Vec::with_capacity(levels as usize + 1);
+    for group in 0..=levels {
+        ordered.extend(
+            instances
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| group_of(*i) == group)
+                .map(|(_, p)| *p),
+        );
+        ends.push(ordered.len() as u32);
     }
+    (ordered, ends)
 }
 
 /// A point cloud uploaded to the GPU (in level-of-detail order).
@@ -118,14 +154,25 @@ pub struct GpuPointCloud {
     /// how to draw it.
     pub centroid: [f32; 3],
     pub spacing_per_depth: f32,
+    /// Cumulative ends of the level-of-detail groups (see [`order_for_level_of_detail`]).
+    pub lod_ends: Vec<u32>,
+    /// CPU copy of the coarsest group's positions, for per-frame visibility estimates.
+    pub lod_sample: Vec<[f32; 3]>,
 }
 
 impl GpuPointCloud {
-    /// Uploads instances (already shuffled; `spacing_per_depth` from [`estimate_spacing_per_depth`]
-    /// before shuffling). An empty cloud gets a dummy buffer and draws nothing.
-    pub fn upload(device: &wgpu::Device, instances: &[PointInstance], spacing_per_depth: f32) -> Self {
+    /// Orders `instances` for level of detail and uploads them. An empty cloud gets a dummy
+    /// buffer and draws nothing.
+    pub fn upload(device: &wgpu::Device, instances: &[PointInstance]) -> Self {
+        let spacing_per_depth = estimate_spacing_per_depth(instances);
+        let (instances, lod_ends) = order_for_level_of_detail(instances);
+        let instances = instances.as_slice();
         let dummy = [<PointInstance as bytemuck::Zeroable>::zeroed()];
-        let contents: &[PointInstance] = if instances.is_empty() { &dummy } else { instances };
+        let contents: &[PointInstance] = if instances.is_empty() {
+            &dummy
+        } else {
+            instances
+        };
         let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("point_cloud_instances"),
             contents: bytemuck::cast_slice(contents),
@@ -143,6 +190,18 @@ impl GpuPointCloud {
             count: instances.len() as u32,
             centroid: centroid.map(|c| (c / n) as f32),
             spacing_per_depth,
+            lod_sample: instances
+                .iter()
+                .take(lod_ends.first().copied().unwrap_or(0) as usize)
+                .map(|p| {
+                    [
+                        p.position_radius[0],
+                        p.position_radius[1],
+                        p.position_radius[2],
+                    ]
+                })
+                .collect(),
+            lod_ends,
         }
     }
 }
@@ -150,7 +209,7 @@ impl GpuPointCloud {
 /// How a cloud is drawn this frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PointDraw {
-    /// Points drawn (a prefix of the shuffled instances).
+    /// Points drawn (a prefix of the level-of-detail ordered instances).
     pub count: u32,
     /// Screen-radius multiplier compensating for the subsampling (`sqrt(total / count)`).
     pub radius_scale: f32,
@@ -158,19 +217,75 @@ pub struct PointDraw {
     pub as_pixels: bool,
 }
 
+/// Extra radius factor for subsampled clouds: a random subsample leaves Poisson gaps that
+/// `sqrt(n / k)` alone does not close.
+const SUBSAMPLE_RADIUS_FACTOR: f32 = 1.3;
+
 impl PointDraw {
-    /// Chooses how to draw `cloud` with at most `budget` points, seen from `eye` with a
-    /// focal length of `focal_length_px`.
-    pub fn choose(cloud: &GpuPointCloud, budget: usize, eye: [f32; 3], focal_length_px: f32) -> Self {
-        let count = cloud.count.min(budget.clamp(1, u32::MAX as usize) as u32);
-        let radius_scale = if count == 0 { 1.0 } else { (cloud.count as f32 / count as f32).sqrt() };
-        let d = [cloud.centroid[0] - eye[0], cloud.centroid[1] - eye[1], cloud.centroid[2] - eye[2]];
-        let distance_m = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-3);
-        // Neighbours (of the drawn subsample) under a pixel apart on screen: one-pixel points
-        // leave no holes and cost a fraction of discs on software rasterisers.
-        let spacing_m = cloud.spacing_per_depth * cloud.centroid[2].abs() * radius_scale;
-        let spacing_px = spacing_m * focal_length_px / distance_m;
-        Self { count, radius_scale, as_pixels: spacing_px <= 0.9 }
+    /// Chooses how to draw `cloud` with at most `budget` visible points through `clip_from_world`
+    /// (a viewport with focal length `focal_length_px`). Visibility and on-screen spacing are
+    /// estimated from the cloud's coarsest level-of-detail group, projected on the CPU.
+    pub fn choose(
+        cloud: &GpuPointCloud,
+        budget: usize,
+        clip_from_world: &nalgebra::Matrix4<f32>,
+        focal_length_px: f32,
+    ) -> Self {
+        // depth-in-source-camera / depth-in-view of visible sample points.
+        let mut depth_ratios: Vec<f32> = cloud
+            .lod_sample
+            .iter()
+            .filter_map(|p| {
+                let clip = clip_from_world * nalgebra::Vector4::new(p[0], p[1], p[2], 1.0);
+                let visible = clip.w > super::OrbitCamera::NEAR_PLANE_M
+                    && clip.x.abs() <= clip.w
+                    && clip.y.abs() <= clip.w;
+                visible.then(|| p[2].abs() / clip.w)
+            })
+            .collect();
+        let visible_fraction = if cloud.lod_sample.is_empty() {
+            1.0
+        } else {
+            (depth_ratios.len() as f32 / cloud.lod_sample.len() as f32)
+                .max(1.0 / cloud.lod_sample.len() as f32)
+        };
+        // The finest level whose visible part fits the budget (at least the coarsest level).
+        let budget_total = (budget as f64 / visible_fraction as f64).min(u32::MAX as f64) as u32;
+        let count = if cloud.count <= budget_total {
+            cloud.count
+        } else {
+            cloud
+                .lod_ends
+                .iter()
+                .copied()
+                .filter(|&end| end <= budget_total)
+                .max()
+                .or_else(|| cloud.lod_ends.first().copied())
+                .unwrap_or(cloud.count)
+        };
+        let subsample_scale = if count == 0 {
+            1.0
+        } else {
+            (cloud.count as f32 / count as f32).sqrt()
+        };
+        let radius_scale = if count < cloud.count {
+            subsample_scale * SUBSAMPLE_RADIUS_FACTOR
+        } else {
+            1.0
+        };
+        // One-pixel points when (nearly) all visible neighbours are under a pixel apart: no
+        // holes, and a fraction of the cost of discs on software rasterisers.
+        depth_ratios.sort_by(f32::total_cmp);
+        let near_ratio = depth_ratios
+            .get(depth_ratios.len() * 98 / 100)
+            .copied()
+            .unwrap_or(f32::INFINITY);
+        let spacing_px = cloud.spacing_per_depth * subsample_scale * near_ratio * focal_length_px;
+        Self {
+            count,
+            radius_scale,
+            as_pixels: count == cloud.count && spacing_px <= 1.0,
+        }
     }
 }
 
@@ -184,7 +299,9 @@ impl PointCloudRenderer {
     pub fn new(device: &wgpu::Device, frame_layout: &wgpu::BindGroupLayout) -> Self {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("point_cloud.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("../../../shaders/point_cloud.wgsl").into()),
+            source: wgpu::ShaderSource::Wgsl(
+                include_str!("../../../shaders/point_cloud.wgsl").into(),
+            ),
         });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("point_cloud"),
@@ -201,7 +318,10 @@ impl PointCloudRenderer {
                     compilation_options: Default::default(),
                     buffers: &[Some(PointInstance::layout(step_mode))],
                 },
-                primitive: wgpu::PrimitiveState { topology, ..Default::default() },
+                primitive: wgpu::PrimitiveState {
+                    topology,
+                    ..Default::default()
+                },
                 depth_stencil: Some(depth_stencil_state()),
                 multisample: wgpu::MultisampleState::default(),
                 fragment: Some(wgpu::FragmentState {
@@ -272,22 +392,41 @@ mod tests {
     }
 
     #[test]
-    fn shuffle_is_a_deterministic_permutation() {
+    fn level_of_detail_groups_are_nested_uniform_subsamples_in_order() {
+        let n = 100_000;
         let cloud = PointCloud {
-            positions_in_camera: (0..1000).map(|i| [i as f32, 0.0, 1.0]).collect(),
-            colors: vec![[0, 0, 0]; 1000],
+            positions_in_camera: (0..n).map(|i| [i as f32, 0.0, 1.0]).collect(),
+            colors: vec![[0, 0, 0]; n],
         };
-        let mut a = build_point_instances(&cloud, 0.01);
-        let mut b = a.clone();
-        shuffle_for_level_of_detail(&mut a);
-        shuffle_for_level_of_detail(&mut b);
-        assert_eq!(a, b);
-        let mut xs: Vec<u32> = a.iter().map(|i| i.position_radius[0] as u32).collect();
-        assert_ne!(xs[..10], [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]);
-        // A prefix covers the whole range roughly uniformly.
-        let prefix_mean = xs[..100].iter().sum::<u32>() as f32 / 100.0;
-        assert!((prefix_mean - 500.0).abs() < 100.0, "{prefix_mean}");
-        xs.sort_unstable();
-        assert_eq!(xs, (0..1000).collect::<Vec<_>>());
+        let (ordered, ends) = order_for_level_of_detail(&build_point_instances(&cloud, 0.01));
+        assert_eq!(ends.len(), 6);
+        assert_eq!(*ends.last().unwrap() as usize, n);
+        let xs: Vec<u32> = ordered
+            .iter()
+            .map(|i| i.position_radius[0] as u32)
+            .collect();
+        let mut all = xs.clone();
+        all.sort_unstable();
+        assert_eq!(all, (0..n as u32).collect::<Vec<_>>(), "a permutation");
+        let mut start = 0;
+        for (k, &end) in ends.iter().enumerate() {
+            let expected = n as f64 / (LOD_COARSEST_STRIDE >> k) as f64;
+            assert!(
+                (end as f64 - expected).abs() < 0.1 * expected,
+                "level {k}: {end} vs {expected}"
+            );
+            let group = &xs[start..end as usize];
+            assert!(
+                group.windows(2).all(|w| w[0] < w[1]),
+                "group {k} keeps the original order"
+            );
+            // Spread over the whole cloud, not clustered.
+            let mean = group.iter().map(|&x| x as f64).sum::<f64>() / group.len() as f64;
+            assert!(
+                (mean - n as f64 / 2.0).abs() < 0.05 * n as f64,
+                "group {k} mean {mean}"
+            );
+            start = end as usize;
+        }
     }
 }

@@ -15,7 +15,10 @@ pub fn clamp_target_size(size_px: [u32; 2]) -> [u32; 2] {
         return [w, h];
     }
     let scale = MAX_TARGET_SIDE_PX as f64 / longest as f64;
-    [((w as f64 * scale).round() as u32).clamp(1, MAX_TARGET_SIDE_PX), ((h as f64 * scale).round() as u32).clamp(1, MAX_TARGET_SIDE_PX)]
+    [
+        ((w as f64 * scale).round() as u32).clamp(1, MAX_TARGET_SIDE_PX),
+        ((h as f64 * scale).round() as u32).clamp(1, MAX_TARGET_SIDE_PX),
+    ]
 }
 
 /// Offscreen colour and depth textures of one size.
@@ -30,7 +33,11 @@ impl ViewTarget {
     /// Creates a target of `size_px` (clamped with [`clamp_target_size`]).
     pub fn new(device: &wgpu::Device, size_px: [u32; 2]) -> Self {
         let size_px = clamp_target_size(size_px);
-        let extent = wgpu::Extent3d { width: size_px[0], height: size_px[1], depth_or_array_layers: 1 };
+        let extent = wgpu::Extent3d {
+            width: size_px[0],
+            height: size_px[1],
+            depth_or_array_layers: 1,
+        };
         let color = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("view_target_color"),
             size: extent,
@@ -55,7 +62,12 @@ impl ViewTarget {
         });
         let color_view = color.create_view(&wgpu::TextureViewDescriptor::default());
         let depth_view = depth.create_view(&wgpu::TextureViewDescriptor::default());
-        Self { color, color_view, depth_view, size_px }
+        Self {
+            color,
+            color_view,
+            depth_view,
+            size_px,
+        }
     }
 
     /// Whether this target already has the (clamped) size `size_px`.
@@ -70,7 +82,11 @@ impl ViewTarget {
 
     /// Copies the colour texture back to the CPU as tightly packed sRGB RGBA8 rows.
     /// Blocks until the GPU is done (native only; tests and benchmarks).
-    pub fn read_color_rgba8(&self, device: &wgpu::Device, queue: &wgpu::Queue) -> anyhow::Result<Vec<u8>> {
+    pub fn read_color_rgba8(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+    ) -> anyhow::Result<Vec<u8>> {
         read_texture_rgba8(device, queue, &self.color, self.size_px)
     }
 }
@@ -85,14 +101,17 @@ pub fn read_texture_rgba8(
 ) -> anyhow::Result<Vec<u8>> {
     let [w, h] = size_px;
     let unpadded_row = w * 4;
-    let padded_row = unpadded_row.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+    let padded_row = unpadded_row.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+        * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
     let buffer = device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("view_target_readback"),
         size: padded_row as u64 * h as u64,
         usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
         mapped_at_creation: false,
     });
-    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("view_target_readback") });
+    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+        label: Some("view_target_readback"),
+    });
     encoder.copy_texture_to_buffer(
         wgpu::TexelCopyTextureInfo {
             texture,
@@ -102,9 +121,17 @@ pub fn read_texture_rgba8(
         },
         wgpu::TexelCopyBufferInfo {
             buffer: &buffer,
-            layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(padded_row), rows_per_image: Some(h) },
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(padded_row),
+                rows_per_image: Some(h),
+            },
         },
-        wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+        wgpu::Extent3d {
+            width: w,
+            height: h,
+            depth_or_array_layers: 1,
+        },
     );
     queue.submit([encoder.finish()]);
     let (sender, receiver) = std::sync::mpsc::channel();
@@ -113,7 +140,9 @@ pub fn read_texture_rgba8(
     });
     device
         .poll(wgpu::PollType::wait_indefinitely())
-        .map_err(|err| anyhow::anyhow!("waiting for the GPU to read back the view target failed: {err}"))?;
+        .map_err(|err| {
+            anyhow::anyhow!("waiting for the GPU to read back the view target failed: {err}")
+        })?;
     receiver
         .recv()
         .map_err(|_| anyhow::anyhow!("the view target readback was dropped"))?

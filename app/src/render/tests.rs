@@ -12,7 +12,12 @@ const SIZE_PX: [u32; 2] = [160, 120];
 const BACKGROUND: [u8; 4] = [10, 20, 30, 255];
 
 fn identity_scaled(translation: [f32; 3], size: f32) -> [[f32; 4]; 4] {
-    [[size, 0.0, 0.0, 0.0], [0.0, size, 0.0, 0.0], [0.0, 0.0, size, 0.0], [translation[0], translation[1], translation[2], 1.0]]
+    [
+        [size, 0.0, 0.0, 0.0],
+        [0.0, size, 0.0, 0.0],
+        [0.0, 0.0, size, 0.0],
+        [translation[0], translation[1], translation[2], 1.0],
+    ]
 }
 
 /// A red square patch of points at z = 1 m around the optical axis.
@@ -20,7 +25,9 @@ fn red_patch() -> Arc<PointCloud> {
     let mut cloud = PointCloud::default();
     for i in 0..41 {
         for j in 0..41 {
-            cloud.positions_in_camera.push([-0.1 + 0.005 * i as f32, -0.1 + 0.005 * j as f32, 1.0]);
+            cloud
+                .positions_in_camera
+                .push([-0.1 + 0.005 * i as f32, -0.1 + 0.005 * j as f32, 1.0]);
             cloud.colors.push([255, 0, 0]);
         }
     }
@@ -28,16 +35,30 @@ fn red_patch() -> Arc<PointCloud> {
 }
 
 fn test_camera() -> OrbitCamera {
-    OrbitCamera { target: [0.0, 0.0, 1.0], distance: 1.5, yaw: 0.0, pitch: 0.0, fov_y: 50f32.to_radians() }
+    OrbitCamera {
+        target: [0.0, 0.0, 1.0],
+        distance: 1.5,
+        yaw: 0.0,
+        pitch: 0.0,
+        fov_y: 50f32.to_radians(),
+    }
 }
 
 fn test_scene() -> ViewScene {
     ViewScene {
         point_cloud: Some((7, red_patch())),
-        lines: vec![LineStrip { points: vec![[-0.3, -0.25, 1.0], [0.3, -0.25, 1.0]], color: [255, 255, 0, 255], width_px: 3.0 }],
+        lines: vec![LineStrip {
+            points: vec![[-0.3, -0.25, 1.0], [0.3, -0.25, 1.0]],
+            color: [255, 255, 0, 255],
+            width_px: 3.0,
+        }],
         meshes: vec![
             // Green box right of the patch.
-            MeshInstance { shape: MeshShape::Box, world_from_model: identity_scaled([0.3, 0.0, 1.0], 0.1), color: [0, 255, 0, 255] },
+            MeshInstance {
+                shape: MeshShape::Box,
+                world_from_model: identity_scaled([0.3, 0.0, 1.0], 0.1),
+                color: [0, 255, 0, 255],
+            },
             // Blue cylinder in front of the patch's lower-left quarter (depth test).
             MeshInstance {
                 shape: MeshShape::Cylinder,
@@ -52,7 +73,9 @@ fn test_scene() -> ViewScene {
 }
 
 fn pixel_of(camera: &OrbitCamera, point: [f32; 3]) -> (usize, usize) {
-    let ndc = camera.project_to_ndc(point, SIZE_PX[0] as f32 / SIZE_PX[1] as f32).expect("point in front");
+    let ndc = camera
+        .project_to_ndc(point, SIZE_PX[0] as f32 / SIZE_PX[1] as f32)
+        .expect("point in front");
     let x = (ndc[0] + 1.0) * 0.5 * SIZE_PX[0] as f32;
     let y = (1.0 - ndc[1]) * 0.5 * SIZE_PX[1] as f32;
     (x as usize, y as usize)
@@ -64,10 +87,25 @@ fn rgba_at(pixels: &[u8], (x, y): (usize, usize)) -> [u8; 4] {
 }
 
 fn render(gpu: &HeadlessGpu, renderer: &mut ViewRenderer, scene: &ViewScene) -> Vec<u8> {
-    let mut encoder = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
-    renderer.render_view(&gpu.device, &gpu.queue, &mut encoder, 1, SIZE_PX, 1.0, &test_camera(), scene);
+    let mut encoder = gpu
+        .device
+        .create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
+    renderer.render_view(
+        &gpu.device,
+        &gpu.queue,
+        &mut encoder,
+        1,
+        SIZE_PX,
+        1.0,
+        &test_camera(),
+        scene,
+    );
     gpu.queue.submit([encoder.finish()]);
-    renderer.view_target(1).unwrap().read_color_rgba8(&gpu.device, &gpu.queue).unwrap()
+    renderer
+        .view_target(1)
+        .unwrap()
+        .read_color_rgba8(&gpu.device, &gpu.queue)
+        .unwrap()
 }
 
 fn dominant_channel(c: [u8; 4]) -> usize {
@@ -77,7 +115,10 @@ fn dominant_channel(c: [u8; 4]) -> usize {
 #[test]
 fn renders_points_meshes_and_lines_with_depth() {
     let gpu = HeadlessGpu::new().expect("a wgpu adapter (install mesa-vulkan-drivers)");
-    let mut renderer = ViewRenderer::new(&gpu.device, OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm));
+    let mut renderer = ViewRenderer::new(
+        &gpu.device,
+        OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm),
+    );
     let scene = test_scene();
     let pixels = render(&gpu, &mut renderer, &scene);
     let camera = test_camera();
@@ -86,7 +127,10 @@ fn renders_points_meshes_and_lines_with_depth() {
     for corner in [(0, 0), (SIZE_PX[0] as usize - 1, SIZE_PX[1] as usize - 1)] {
         let c = rgba_at(&pixels, corner);
         for k in 0..3 {
-            assert!(c[k].abs_diff(BACKGROUND[k]) <= 1, "corner {corner:?}: {c:?}");
+            assert!(
+                c[k].abs_diff(BACKGROUND[k]) <= 1,
+                "corner {corner:?}: {c:?}"
+            );
         }
     }
     // The point cloud's red where the patch is (upper right quarter: no cylinder there).
@@ -94,22 +138,37 @@ fn renders_points_meshes_and_lines_with_depth() {
     assert!(red[0] > 240 && red[1] < 15 && red[2] < 15, "patch: {red:?}");
     // The box is shaded green.
     let green = rgba_at(&pixels, pixel_of(&camera, [0.3, 0.0, 0.95]));
-    assert!(dominant_channel(green) == 1 && green[1] > 60 && green[0] < 10, "box: {green:?}");
+    assert!(
+        dominant_channel(green) == 1 && green[1] > 60 && green[0] < 10,
+        "box: {green:?}"
+    );
     // The cylinder in front hides the patch behind it.
     let blue = rgba_at(&pixels, pixel_of(&camera, [-0.05, 0.05, 0.78]));
-    assert!(dominant_channel(blue) == 2 && blue[0] < 10, "cylinder over the patch: {blue:?}");
+    assert!(
+        dominant_channel(blue) == 2 && blue[0] < 10,
+        "cylinder over the patch: {blue:?}"
+    );
     // The yellow line.
     let yellow = rgba_at(&pixels, pixel_of(&camera, [0.0, -0.25, 1.0]));
-    assert!(yellow[0] > 240 && yellow[1] > 240 && yellow[2] < 15, "line: {yellow:?}");
+    assert!(
+        yellow[0] > 240 && yellow[1] > 240 && yellow[2] < 15,
+        "line: {yellow:?}"
+    );
     // Between the patch and the box: background.
     let gap = rgba_at(&pixels, pixel_of(&camera, [0.18, 0.0, 1.0]));
-    assert!(gap[0].abs_diff(BACKGROUND[0]) <= 1 && gap[2].abs_diff(BACKGROUND[2]) <= 1, "gap: {gap:?}");
+    assert!(
+        gap[0].abs_diff(BACKGROUND[0]) <= 1 && gap[2].abs_diff(BACKGROUND[2]) <= 1,
+        "gap: {gap:?}"
+    );
 }
 
 #[test]
 fn point_cloud_uploads_once_per_id_and_target_follows_size() {
     let gpu = HeadlessGpu::new().expect("a wgpu adapter (install mesa-vulkan-drivers)");
-    let mut renderer = ViewRenderer::new(&gpu.device, OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm));
+    let mut renderer = ViewRenderer::new(
+        &gpu.device,
+        OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm),
+    );
     let mut scene = test_scene();
     for _ in 0..3 {
         render(&gpu, &mut renderer, &scene);
@@ -119,8 +178,19 @@ fn point_cloud_uploads_once_per_id_and_target_follows_size() {
     render(&gpu, &mut renderer, &scene);
     assert_eq!(renderer.point_cloud_uploads(), 2);
 
-    let mut encoder = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
-    renderer.render_view(&gpu.device, &gpu.queue, &mut encoder, 1, [5000, 2500], 2.0, &test_camera(), &scene);
+    let mut encoder = gpu
+        .device
+        .create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
+    renderer.render_view(
+        &gpu.device,
+        &gpu.queue,
+        &mut encoder,
+        1,
+        [5000, 2500],
+        2.0,
+        &test_camera(),
+        &scene,
+    );
     gpu.queue.submit([encoder.finish()]);
     assert_eq!(renderer.view_target(1).unwrap().size_px, [2048, 1024]);
 }
@@ -137,7 +207,11 @@ fn composite_draws_the_view_into_an_egui_like_pass() {
     let size = [SIZE_PX[0] * 2, SIZE_PX[1]];
     let output = gpu.device.create_texture(&wgpu::TextureDescriptor {
         label: Some("fake_egui_target"),
-        size: wgpu::Extent3d { width: size[0], height: size[1], depth_or_array_layers: 1 },
+        size: wgpu::Extent3d {
+            width: size[0],
+            height: size[1],
+            depth_or_array_layers: 1,
+        },
         mip_level_count: 1,
         sample_count: 1,
         dimension: wgpu::TextureDimension::D2,
@@ -146,7 +220,9 @@ fn composite_draws_the_view_into_an_egui_like_pass() {
         view_formats: &[],
     });
     let output_view = output.create_view(&Default::default());
-    let mut encoder = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
+    let mut encoder = gpu
+        .device
+        .create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
     {
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("fake_egui_pass"),
@@ -154,11 +230,21 @@ fn composite_draws_the_view_into_an_egui_like_pass() {
                 view: &output_view,
                 depth_slice: None,
                 resolve_target: None,
-                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::WHITE), store: wgpu::StoreOp::Store },
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::WHITE),
+                    store: wgpu::StoreOp::Store,
+                },
             })],
             ..Default::default()
         });
-        pass.set_viewport(SIZE_PX[0] as f32, 0.0, SIZE_PX[0] as f32, SIZE_PX[1] as f32, 0.0, 1.0);
+        pass.set_viewport(
+            SIZE_PX[0] as f32,
+            0.0,
+            SIZE_PX[0] as f32,
+            SIZE_PX[1] as f32,
+            0.0,
+            1.0,
+        );
         renderer.paint_view(1, &mut pass);
     }
     gpu.queue.submit([encoder.finish()]);
@@ -170,20 +256,37 @@ fn composite_draws_the_view_into_an_egui_like_pass() {
     // Left half untouched (white); right half shows the view: background corner, red patch.
     assert_eq!(at(5, 5), [255, 255, 255]);
     let corner = at(SIZE_PX[0] as usize + 2, 2);
-    assert!(corner.iter().zip(BACKGROUND).all(|(a, b)| a.abs_diff(b) <= 2), "composited background: {corner:?}");
+    assert!(
+        corner
+            .iter()
+            .zip(BACKGROUND)
+            .all(|(a, b)| a.abs_diff(b) <= 2),
+        "composited background: {corner:?}"
+    );
     let (px, py) = pixel_of(&test_camera(), [0.05, -0.05, 1.0]);
     let red = at(SIZE_PX[0] as usize + px, py);
-    assert!(red[0] > 240 && red[1] < 15 && red[2] < 15, "composited patch: {red:?}");
+    assert!(
+        red[0] > 240 && red[1] < 15 && red[2] < 15,
+        "composited patch: {red:?}"
+    );
 }
 
 #[test]
 fn point_budget_subsamples_with_larger_discs() {
     let gpu = HeadlessGpu::new().expect("a wgpu adapter (install mesa-vulkan-drivers)");
-    let mut renderer = ViewRenderer::new(&gpu.device, OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm));
-    let scene = ViewScene { point_budget: Some(200), ..test_scene() };
+    let mut renderer = ViewRenderer::new(
+        &gpu.device,
+        OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm),
+    );
+    let scene = ViewScene {
+        point_budget: Some(200),
+        ..test_scene()
+    };
     let pixels = render(&gpu, &mut renderer, &scene);
     let stats = renderer.last_stats();
-    assert_eq!((stats.points_total, stats.points_drawn), (41 * 41, 200));
+    // The finest complete level within 200 points: about 1/16 of 1681 points.
+    assert_eq!(stats.points_total, 41 * 41);
+    assert!((70..=200).contains(&stats.points_drawn), "{stats:?}");
     // The subsampled patch still covers its area: count red pixels inside it.
     let camera = test_camera();
     let (x0, y0) = pixel_of(&camera, [-0.08, -0.08, 1.0]);
@@ -197,21 +300,34 @@ fn point_budget_subsamples_with_larger_discs() {
             red += usize::from(c[0] > 200 && c[1] < 30);
         }
     }
-    assert!(red * 10 >= total * 9, "only {red} of {total} pixels red with 200 of 1681 points");
+    assert!(
+        red * 10 >= total * 9,
+        "only {red} of {total} pixels red with {} of 1681 points",
+        stats.points_drawn
+    );
 }
 
 #[test]
 fn dense_far_clouds_are_drawn_as_pixels_without_holes() {
     let gpu = HeadlessGpu::new().expect("a wgpu adapter (install mesa-vulkan-drivers)");
-    let mut renderer = ViewRenderer::new(&gpu.device, OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm));
+    let mut renderer = ViewRenderer::new(
+        &gpu.device,
+        OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm),
+    );
     let mut cloud = PointCloud::default();
     for i in 0..200 {
         for j in 0..200 {
-            cloud.positions_in_camera.push([-0.1 + 0.001 * j as f32, -0.1 + 0.001 * i as f32, 1.0]);
+            cloud
+                .positions_in_camera
+                .push([-0.1 + 0.001 * j as f32, -0.1 + 0.001 * i as f32, 1.0]);
             cloud.colors.push([0, 255, 0]);
         }
     }
-    let scene = ViewScene { point_cloud: Some((3, Arc::new(cloud))), background: BACKGROUND, ..ViewScene::default() };
+    let scene = ViewScene {
+        point_cloud: Some((3, Arc::new(cloud))),
+        background: BACKGROUND,
+        ..ViewScene::default()
+    };
     let pixels = render(&gpu, &mut renderer, &scene);
     assert!(renderer.last_stats().points_as_pixels);
     let camera = test_camera();

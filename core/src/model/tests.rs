@@ -28,7 +28,7 @@ fn temp_dir(name: &str) -> PathBuf {
 /// A 32 px episode: a square at a random place moving left or right by 2 px per step.
 fn tiny_episode(i: usize) -> (RgbImage, Vec<Vec<[f64; 2]>>, String) {
     let mut rng = Rng::derived(7, i as u64);
-    let right = i % 2 == 0;
+    let right = i.is_multiple_of(2);
     let (cx, cy) = (rng.range(12.0, 20.0), rng.range(8.0, 24.0));
     let mut img = RgbImage::from_pixel(32, 32, image::Rgb([40, 40, 40]));
     for y in 0..32u32 {
