@@ -49,6 +49,10 @@ pub struct TrainArgs {
     /// Validate on at most this many val episodes per epoch.
     #[arg(long, default_value_t = 300)]
     val_max: usize,
+    /// Also write an f16 copy of the best checkpoint as `<out stem>-f16.safetensors` (half the size,
+    /// for shipping). Re-running a finished training with this flag only exports.
+    #[arg(long)]
+    f16: bool,
     /// Folder with the MiniLM teacher (default: $LILAC_MINILM_DIR or ~/.cache/lilac/minilm).
     #[arg(long)]
     teacher: Option<PathBuf>,
@@ -115,6 +119,12 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         started.elapsed().as_secs_f64(),
         a.out.display()
     );
+    if a.f16 {
+        let stem = a.out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "lilac".into());
+        let dst = a.out.with_file_name(format!("{stem}-f16.safetensors"));
+        lilac_core::model::checkpoint::convert(&a.out, &dst, lilac_core::model::checkpoint::DType::F16)?;
+        println!("f16 copy: {}", dst.display());
+    }
     Ok(())
 }
 

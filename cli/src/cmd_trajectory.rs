@@ -13,6 +13,7 @@ use lilac_core::detok::train::{self, summarize, DetokSample, ErrorSummary, Train
 use lilac_core::format::{Dataset, EePose, LoadedEpisode, Split};
 use lilac_core::hsr::ik::{self, IkConfig};
 use lilac_core::hsr::kinematics::{whole_body_limits, HsrConfiguration, HsrFk, WHOLE_BODY_JOINTS};
+use lilac_core::pipeline::hsr_up_in_camera;
 use lilac_core::hsr::{isometry_from_pose, plan_from_camera_trajectory, pose_from_isometry, HsrPlan};
 use lilac_core::rng::Rng;
 use lilac_core::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
@@ -125,10 +126,6 @@ fn start_config(a: &TrajectoryArgs) -> HsrConfiguration {
     HsrConfiguration { head_pan: a.head_pan, head_tilt: a.head_tilt, arm_lift: a.arm_lift, ..Default::default() }
 }
 
-/// Up (base +z) in the head camera frame of `start`.
-fn hsr_up_in_camera(start: &HsrConfiguration) -> Vector3<f64> {
-    HsrFk::new(start).base_footprint_from_camera().rotation.inverse() * Vector3::z()
-}
 
 fn add_noise(tracks: &[Vec<[f64; 2]>], sigma: f64, rng: &mut Rng) -> Vec<Vec<[f64; 2]>> {
     tracks

@@ -4,7 +4,8 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use candle_core::{DType, Device, Tensor};
+pub use candle_core::DType;
+use candle_core::{Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 
 use super::lilac::{LilacConfig, LilacModel};
@@ -54,6 +55,25 @@ pub fn save(varmap: &VarMap, cfg: &LilacConfig, path: &Path) -> Result<(), Check
     std::fs::rename(&tmp, path).map_err(|e| CheckpointError::Write(format!("{}: {e}", path.display())))?;
     let json = serde_json::to_string_pretty(cfg).map_err(|e| CheckpointError::Write(e.to_string()))?;
     let side = path.with_extension("json");
+    std::fs::write(&side, json).map_err(|e| CheckpointError::Write(format!("{}: {e}", side.display())))
+}
+
+/// Rewrites the checkpoint `src` as `dst` with every weight stored as `dtype` (e.g. `F16` to halve a
+/// shipped file; loading converts back to f32). The config tensor is kept; the JSON sidecar is written.
+pub fn convert(src: &Path, dst: &Path, dtype: DType) -> Result<(), CheckpointError> {
+    let bytes = std::fs::read(src).map_err(|source| CheckpointError::Io { path: src.to_path_buf(), source })?;
+    let tensors = candle_core::safetensors::load_buffer(&bytes, &Device::Cpu)
+        .map_err(|e| CheckpointError::File { path: src.to_path_buf(), source: Box::new(CheckpointError::NotSafetensors(e.to_string())) })?;
+    let cfg = config_from_tensors(&tensors)
+        .map_err(|e| CheckpointError::File { path: src.to_path_buf(), source: Box::new(e) })?;
+    let mut out = HashMap::with_capacity(tensors.len());
+    for (name, t) in tensors {
+        let t = if name == CONFIG_TENSOR { t } else { t.to_dtype(dtype).map_err(|e| CheckpointError::Write(e.to_string()))? };
+        out.insert(name, t);
+    }
+    candle_core::safetensors::save(&out, dst).map_err(|e| CheckpointError::Write(format!("{}: {e}", dst.display())))?;
+    let json = serde_json::to_string_pretty(&cfg).map_err(|e| CheckpointError::Write(e.to_string()))?;
+    let side = dst.with_extension("json");
     std::fs::write(&side, json).map_err(|e| CheckpointError::Write(format!("{}: {e}", side.display())))
 }
 

@@ -313,3 +313,23 @@ fn incremental_decoding_equals_the_full_decoder() {
         assert!(diff < 1e-4, "step {t}: incremental differs by {diff}");
     }
 }
+
+#[test]
+fn f16_conversion_halves_the_file_and_predicts_nearly_the_same() {
+    let root = temp_dir("f16");
+    let (varmap, model) = tiny_model();
+    let path = root.join("m.safetensors");
+    checkpoint::save(&varmap, model.config(), &path).unwrap();
+    let half = root.join("m-f16.safetensors");
+    checkpoint::convert(&path, &half, DType::F16).unwrap();
+    let (full_len, half_len) = (std::fs::metadata(&path).unwrap().len(), std::fs::metadata(&half).unwrap().len());
+    assert!(half_len * 10 < full_len * 6, "{full_len} -> {half_len}");
+    let loaded = LilacModel::load(&half).unwrap();
+    let (img, tracks, instr) = tiny_episode(3);
+    let cam = PinholeCamera::centred(32, 32, 30.0);
+    let q = FlowQuery { rgb: &img, camera: &cam, instruction: &instr, arrow: oracle_arrow(&tracks), query_points: &tracks[0], horizon: 8 };
+    let (a, b) = (model.predict(&q).unwrap(), loaded.predict(&q).unwrap());
+    let max_diff = a.iter().flatten().zip(b.iter().flatten()).map(|(p, q)| (p[0] - q[0]).abs().max((p[1] - q[1]).abs())).fold(0.0, f64::max);
+    assert!(max_diff < 0.5, "f16 predictions differ by {max_diff} px");
+    let _ = std::fs::remove_dir_all(&root);
+}
