@@ -5,7 +5,9 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 fn collect(dir: &Path, root: &Path, out: &mut Vec<(String, PathBuf)>) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
     let mut entries: Vec<_> = entries.flatten().map(|e| e.path()).collect();
     entries.sort();
     for path in entries {
@@ -19,7 +21,8 @@ fn collect(dir: &Path, root: &Path, out: &mut Vec<(String, PathBuf)>) {
 }
 
 fn main() {
-    let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| ".".into()));
+    let manifest =
+        PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| ".".into()));
     let assets = manifest.join("..").join("assets");
     let set = assets.join("default-set");
     println!("cargo:rerun-if-changed={}", set.display());
@@ -30,7 +33,11 @@ fn main() {
     }
     let mut code = String::from("/// Files of `assets/default-set`, relative path and bytes.\npub static DEFAULT_SET: &[(&str, &[u8])] = &[\n");
     for (rel, path) in &files {
-        let _ = writeln!(code, "    ({rel:?}, include_bytes!({:?})),", path.canonicalize().unwrap_or(path.clone()));
+        let _ = writeln!(
+            code,
+            "    ({rel:?}, include_bytes!({:?})),",
+            path.canonicalize().unwrap_or(path.clone())
+        );
     }
     code.push_str("];\n");
     let model = assets.join("models").join("lilac-small.safetensors");
@@ -40,7 +47,8 @@ fn main() {
     } else {
         code.push_str("/// The bundled default flow checkpoint (absent in this build).\npub static DEFAULT_FLOW_MODEL: Option<&[u8]> = None;\n");
     }
-    let out = PathBuf::from(std::env::var("OUT_DIR").unwrap_or_else(|_| ".".into())).join("default_assets.rs");
+    let out = PathBuf::from(std::env::var("OUT_DIR").unwrap_or_else(|_| ".".into()))
+        .join("default_assets.rs");
     if let Err(e) = std::fs::write(&out, code) {
         panic!("cannot write {}: {e}", out.display());
     }

@@ -8,7 +8,9 @@ use lilac_core::camera::PinholeCamera;
 use lilac_core::format::LoadedEpisode;
 use lilac_core::geometry;
 use lilac_core::scene::{self, DepthEncoding, Intrinsics, SceneError};
-use lilac_core::session::{self, EditKind, Session, SessionError, SessionFile, SESSION_SCHEMA_VERSION};
+use lilac_core::session::{
+    self, EditKind, Session, SessionError, SessionFile, SESSION_SCHEMA_VERSION,
+};
 use lilac_core::visual_prompt::{Arrow, PromptError};
 
 /// A fresh, empty temporary folder for one test.
@@ -23,17 +25,23 @@ fn temp_dir(name: &str) -> PathBuf {
 fn assert_mentions(err: &dyn std::fmt::Display, parts: &[&str]) {
     let msg = err.to_string();
     for p in parts {
-        assert!(msg.contains(p), "error message {msg:?} should mention {p:?}");
+        assert!(
+            msg.contains(p),
+            "error message {msg:?} should mention {p:?}"
+        );
     }
 }
 
 fn write_rgb(path: &Path, w: u32, h: u32) {
-    let img = image::RgbImage::from_fn(w, h, |x, y| image::Rgb([(x * 10) as u8, (y * 10) as u8, 7]));
+    let img =
+        image::RgbImage::from_fn(w, h, |x, y| image::Rgb([(x * 10) as u8, (y * 10) as u8, 7]));
     img.save(path).unwrap();
 }
 
 fn write_depth16(path: &Path, w: u32, h: u32, raw: impl Fn(u32, u32) -> u16) {
-    let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(w, h, |x, y| image::Luma([raw(x, y)]));
+    let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(w, h, |x, y| {
+        image::Luma([raw(x, y)])
+    });
     img.save(path).unwrap();
 }
 
@@ -175,9 +183,15 @@ fn bad_intrinsics_values() {
         ("525,525,-3,239.5", "cx must be a finite non-negative"),
         ("525,525,319.5,inf", "cy must be a finite non-negative"),
         ("525,525,319.5", "expected 4 comma-separated numbers"),
-        ("525,525,319.5,239.5,1", "expected 4 comma-separated numbers"),
+        (
+            "525,525,319.5,239.5,1",
+            "expected 4 comma-separated numbers",
+        ),
         ("525,525,abc,239.5", "cx \"abc\" is not a number"),
-        ("525;525;319.5;239.5", "neither fx,fy,cx,cy nor an existing JSON file"),
+        (
+            "525;525;319.5;239.5",
+            "neither fx,fy,cx,cy nor an existing JSON file",
+        ),
     ] {
         let err = Intrinsics::parse_arg(text).unwrap_err();
         assert_mentions(&err, &["intrinsics", expect]);
@@ -190,7 +204,12 @@ fn intrinsics_wrong_for_image() {
     let rgb = dir.join("c.png");
     write_rgb(&rgb, 40, 30);
     // Principal point outside the image: values given in the wrong order.
-    let err = scene::load_loose(&rgb, None, Some(Intrinsics::parse_values("31.5,23.5,100,100").unwrap())).unwrap_err();
+    let err = scene::load_loose(
+        &rgb,
+        None,
+        Some(Intrinsics::parse_values("31.5,23.5,100,100").unwrap()),
+    )
+    .unwrap_err();
     assert_mentions(&err, &["principal point", "outside the 40x30 image"]);
     // A JSON file written for another image size.
     let json = dir.join("cam.json");
@@ -199,7 +218,8 @@ fn intrinsics_wrong_for_image() {
         r#"{"width": 640, "height": 480, "fx": 525, "fy": 525, "cx": 19.5, "cy": 14.5}"#,
     )
     .unwrap();
-    let err = scene::load_loose(&rgb, None, Some(Intrinsics::read_json(&json).unwrap())).unwrap_err();
+    let err =
+        scene::load_loose(&rgb, None, Some(Intrinsics::read_json(&json).unwrap())).unwrap_err();
     assert_mentions(&err, &[&p(&json), "640x480", "40x30"]);
 }
 
@@ -207,7 +227,11 @@ fn intrinsics_wrong_for_image() {
 fn bad_intrinsics_json() {
     let dir = temp_dir("intr-json");
     for (name, text, expect) in [
-        ("missing.json", r#"{"fx": 525, "cx": 319.5, "cy": 239.5}"#, "missing fy"),
+        (
+            "missing.json",
+            r#"{"fx": 525, "cx": 319.5, "cy": 239.5}"#,
+            "missing fy",
+        ),
         ("broken.json", r#"{"fx": 525, "fy": "#, "not valid JSON"),
         (
             "string.json",
@@ -224,7 +248,11 @@ fn bad_intrinsics_json() {
             r#"{"width": 640, "fx": 5, "fy": 5, "cx": 1, "cy": 1}"#,
             "both width and height",
         ),
-        ("array.json", r#"[525, 525, 319.5, 239.5]"#, "expected a JSON object"),
+        (
+            "array.json",
+            r#"[525, 525, 319.5, 239.5]"#,
+            "expected a JSON object",
+        ),
     ] {
         let path = dir.join(name);
         std::fs::write(&path, text).unwrap();
@@ -288,7 +316,10 @@ fn bad_depth_scale_and_format() {
         assert_mentions(&err, &["depth scale must be a finite positive"]);
     }
     let err = DepthEncoding::from_name("exr", None).unwrap_err();
-    assert_mentions(&err, &["unknown depth format", "exr", "png16, tum, sun, nyu"]);
+    assert_mentions(
+        &err,
+        &["unknown depth format", "exr", "png16, tum, sun, nyu"],
+    );
     let err = DepthEncoding::from_name("sun", Some(0.001)).unwrap_err();
     assert_mentions(&err, &["depth scale only applies to png16/tum"]);
     // A bad scale is refused before any file is read.
@@ -323,17 +354,29 @@ fn malformed_and_unreadable_sessions() {
     assert!(matches!(err, SessionError::Malformed { .. }));
     assert_mentions(&err, &[&p(&path), "not a valid session file"]);
 
-    std::fs::write(&path, r#"{"created": "x", "modified": "y", "episodes": []}"#).unwrap();
-    assert_mentions(&Session::load(&path).unwrap_err(), &[&p(&path), "no schema_version"]);
+    std::fs::write(
+        &path,
+        r#"{"created": "x", "modified": "y", "episodes": []}"#,
+    )
+    .unwrap();
+    assert_mentions(
+        &Session::load(&path).unwrap_err(),
+        &[&p(&path), "no schema_version"],
+    );
 
     let a = r#"{"set_path": "s", "episode_id": "e", "mllm_arrow": null, "edited_arrow": null,
         "original_instruction": "", "edited_instruction": "", "created": "", "modified": ""}"#;
     std::fs::write(
         &path,
-        format!(r#"{{"schema_version": 1, "created": "", "modified": "", "episodes": [{a}, {a}]}}"#),
+        format!(
+            r#"{{"schema_version": 1, "created": "", "modified": "", "episodes": [{a}, {a}]}}"#
+        ),
     )
     .unwrap();
-    assert_mentions(&Session::load(&path).unwrap_err(), &[&p(&path), "appears twice"]);
+    assert_mentions(
+        &Session::load(&path).unwrap_err(),
+        &[&p(&path), "appears twice"],
+    );
 
     // A folder is not a readable session file, and SessionFile refuses to save over it.
     let folder = dir.join("folder.json");
@@ -370,7 +413,10 @@ fn png16_round_trip() {
     assert_eq!(d.get(0, 0), None);
     assert_eq!(d.valid_count(), 19);
     // TUM scale: raw / 5000.
-    let tum = DepthEncoding::from_name("tum", None).unwrap().load(&path).unwrap();
+    let tum = DepthEncoding::from_name("tum", None)
+        .unwrap()
+        .load(&path)
+        .unwrap();
     assert!((tum.depth_m[1] as f64 - 1000.0 / 5000.0).abs() < 1e-6);
 }
 
@@ -414,7 +460,10 @@ fn nyu_little_endian_decoding() {
 #[test]
 fn intrinsics_parsing() {
     let i = Intrinsics::parse_arg(" 525, 526 ,319.5,239.5").unwrap();
-    assert_eq!((i.fx, i.fy, i.cx, i.cy, i.size), (525.0, 526.0, 319.5, 239.5, None));
+    assert_eq!(
+        (i.fx, i.fy, i.cx, i.cy, i.size),
+        (525.0, 526.0, 319.5, 239.5, None)
+    );
     let cam = i.camera_for(640, 480).unwrap();
     assert_eq!(
         cam,
@@ -446,7 +495,10 @@ fn intrinsics_parsing() {
         r#"{"format": "robot-flow-episode", "camera": {"width": 8, "height": 6, "fx": 7, "fy": 7, "cx": 3.5, "cy": 2.5}}"#,
     )
     .unwrap();
-    let cam = Intrinsics::parse_arg(&p(&ep)).unwrap().camera_for(8, 6).unwrap();
+    let cam = Intrinsics::parse_arg(&p(&ep))
+        .unwrap()
+        .camera_for(8, 6)
+        .unwrap();
     assert_eq!((cam.fx, cam.cx, cam.cy), (7.0, 3.5, 2.5));
 
     // A PinholeCamera converts and keeps its size.
@@ -523,7 +575,10 @@ fn episode_loading() {
     let ep = LoadedEpisode::load(&dir).unwrap();
     assert_eq!(ep.episode.id, "tiny-0001");
     assert_eq!(ep.episode.horizon(), 2);
-    assert_eq!(ep.episode.mllm_arrow(), Some(Arrow::new([1.5, 1.0], [0.5, 1.0])));
+    assert_eq!(
+        ep.episode.mllm_arrow(),
+        Some(Arrow::new([1.5, 1.0], [0.5, 1.0]))
+    );
     assert_eq!(ep.scene.camera.fx, 4.0);
     let d = ep.scene.depth.as_ref().unwrap();
     // raw 2300 x 0.0005 = 1.15 m at x = 3.
@@ -544,8 +599,16 @@ fn session_round_trip_and_atomic_save() {
     let mut s = Session::new();
     let mllm = Arrow::new([10.0, 20.0], [30.0, 40.0]);
     {
-        let e = s.episode_or_insert("/data/set-a", "synth-000001", Some(mllm), "move the red block");
-        e.edit_arrow(EditKind::MoveEnd, Some(Arrow::new([10.0, 20.0], [50.0, 45.0])));
+        let e = s.episode_or_insert(
+            "/data/set-a",
+            "synth-000001",
+            Some(mllm),
+            "move the red block",
+        );
+        e.edit_arrow(
+            EditKind::MoveEnd,
+            Some(Arrow::new([10.0, 20.0], [50.0, 45.0])),
+        );
         e.edit_instruction("move the red block right");
         e.set_notes("arrow too short");
         e.set_error_label(Some(PromptError::OverlyShort));
@@ -576,14 +639,23 @@ fn session_round_trip_and_atomic_save() {
     assert!(text.contains("\"overly_short\""), "{text}");
 
     // The string form for local storage round-trips too.
-    let again = Session::from_json_str(&s.to_json_string(), Path::new("localStorage:lilac-session")).unwrap();
+    let again =
+        Session::from_json_str(&s.to_json_string(), Path::new("localStorage:lilac-session"))
+            .unwrap();
     assert_eq!(again, s);
 
     // Timestamps are RFC 3339 UTC: YYYY-MM-DDTHH:MM:SS.mmmZ.
     let ts = &e.history[0].timestamp;
     let b = ts.as_bytes();
     assert_eq!(ts.len(), 24, "{ts}");
-    assert!(ts.ends_with('Z') && b[4] == b'-' && b[7] == b'-' && b[10] == b'T' && b[13] == b':' && b[19] == b'.');
+    assert!(
+        ts.ends_with('Z')
+            && b[4] == b'-'
+            && b[7] == b'-'
+            && b[10] == b'T'
+            && b[13] == b':'
+            && b[19] == b'.'
+    );
     assert!(ts.as_str() >= "2024-01-01", "{ts}");
     assert_eq!(
         session::format_rfc3339_utc(1_700_000_000, 0),
@@ -624,16 +696,24 @@ fn newer_schema_refused_and_file_untouched() {
     std::fs::write(&path, text).unwrap();
 
     let err = Session::load(&path).unwrap_err();
-    assert!(matches!(err, SessionError::NewerSchema { found: 2, .. }), "{err}");
+    assert!(
+        matches!(err, SessionError::NewerSchema { found: 2, .. }),
+        "{err}"
+    );
     assert_mentions(
         &err,
-        &[&p(&path), "schema_version 2", &format!("({SESSION_SCHEMA_VERSION})")],
+        &[
+            &p(&path),
+            "schema_version 2",
+            &format!("({SESSION_SCHEMA_VERSION})"),
+        ],
     );
 
     let mut f = SessionFile::open(&path);
     assert!(f.is_read_only());
     assert!(f.load_error().is_some());
-    f.session_mut().episode_or_insert("set", "ep", None, "instruction");
+    f.session_mut()
+        .episode_or_insert("set", "ep", None, "instruction");
     let err = f.save().unwrap_err();
     assert!(matches!(err, SessionError::SaveRefused { .. }));
     assert_mentions(&err, &[&p(&path), "refusing to save", "newer"]);
@@ -651,6 +731,9 @@ fn newer_schema_refused_and_file_untouched() {
     assert!(!f.is_read_only());
     assert_eq!(Session::load(&other).unwrap().episodes.len(), 1);
     // save_as will not replace the unreadable file either.
-    assert_mentions(&f.save_as(&path).unwrap_err(), &[&p(&path), "refusing to save"]);
+    assert_mentions(
+        &f.save_as(&path).unwrap_err(),
+        &[&p(&path), "refusing to save"],
+    );
     assert_eq!(std::fs::read_to_string(&path).unwrap(), text);
 }

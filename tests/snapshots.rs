@@ -24,7 +24,11 @@ fn test_card() -> egui::ColorImage {
     for y in 0..h {
         for x in 0..w {
             let obj = (20..36).contains(&x) && (24..40).contains(&y);
-            let (r, g, b) = if obj { (40, 40, 200) } else { ((x * 2) as u8 + 60, (y * 3) as u8 + 50, 90) };
+            let (r, g, b) = if obj {
+                (40, 40, 200)
+            } else {
+                ((x * 2) as u8 + 60, (y * 3) as u8 + 50, 90)
+            };
             px.extend_from_slice(&[r, g, b]);
         }
     }
@@ -33,21 +37,43 @@ fn test_card() -> egui::ColorImage {
 
 #[test]
 fn image_view_with_arrow_and_tracks() {
-    let tracks: Vec<Vec<[f64; 2]>> =
-        (0..8).map(|t| (0..4).map(|n| [22.0 + 4.0 * n as f64 + 6.0 * t as f64, 30.0 - 1.5 * t as f64]).collect()).collect();
+    let tracks: Vec<Vec<[f64; 2]>> = (0..8)
+        .map(|t| {
+            (0..4)
+                .map(|n| {
+                    [
+                        22.0 + 4.0 * n as f64 + 6.0 * t as f64,
+                        30.0 - 1.5 * t as f64,
+                    ]
+                })
+                .collect()
+        })
+        .collect();
     let mut editor = ArrowEditor::new(Some(Arrow::new([28.0, 32.0], [70.0, 20.0])), None);
     editor.nudge(lilac_studio::editor::Handle::End, [6.0, 4.0]);
     let mut state = ImageViewState::default();
     let mut texture = None;
-    let mut harness = Harness::builder().with_size(egui::vec2(480.0, 320.0)).wgpu().build_ui(|ui| {
-        let tex = texture.get_or_insert_with(|| ui.ctx().load_texture("card", test_card(), egui::TextureOptions::NEAREST)).clone();
-        let overlay = ImageOverlay {
-            target_bbox: Some([20.0, 24.0, 35.0, 39.0]),
-            tracks: vec![TrackOverlay { tracks: &tracks, color: egui::Color32::from_rgb(60, 160, 255), dashed: false }],
-            step: 3,
-        };
-        image_view_ui(ui, &tex, [96, 64], &mut state, &mut editor, &overlay);
-    });
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(480.0, 320.0))
+        .wgpu()
+        .build_ui(|ui| {
+            let tex = texture
+                .get_or_insert_with(|| {
+                    ui.ctx()
+                        .load_texture("card", test_card(), egui::TextureOptions::NEAREST)
+                })
+                .clone();
+            let overlay = ImageOverlay {
+                target_bbox: Some([20.0, 24.0, 35.0, 39.0]),
+                tracks: vec![TrackOverlay {
+                    tracks: &tracks,
+                    color: egui::Color32::from_rgb(60, 160, 255),
+                    dashed: false,
+                }],
+                step: 3,
+            };
+            image_view_ui(ui, &tex, [96, 64], &mut state, &mut editor, &overlay);
+        });
     harness.run();
     harness.snapshot_options("image_view_arrow", &options());
 }
@@ -59,8 +85,10 @@ fn plane_cloud(w: usize, h: usize) -> PointCloud {
         for x in 0..w {
             let u = x as f32 / w as f32 - 0.5;
             let v = y as f32 / h as f32 - 0.5;
-            c.positions_in_camera.push([u * 1.2, v * 0.9, 1.5 + v * 0.6]);
-            c.colors.push([(x * 255 / w) as u8, (y * 255 / h) as u8, 160]);
+            c.positions_in_camera
+                .push([u * 1.2, v * 0.9, 1.5 + v * 0.6]);
+            c.colors
+                .push([(x * 255 / w) as u8, (y * 255 / h) as u8, 160]);
         }
     }
     c
@@ -77,12 +105,20 @@ fn view3d_point_cloud() {
     );
     lilac_studio::render::install(&render_state);
     let renderer = egui_kittest::wgpu::WgpuTestRenderer::from_render_state(render_state);
-    let mut harness = Harness::builder().with_size(egui::vec2(400.0, 300.0)).renderer(renderer).build_ui(|ui| {
-        let mut scene = ViewScene { point_cloud: Some((1, cloud.clone())), ..Default::default() };
-        scene.lines.extend(lilac_studio::view3d::frustum_lines(&camera_model, 0.3));
-        scene.lines.extend(lilac_studio::view3d::axes_lines(0.1));
-        lilac_studio::view3d::view3d_ui(ui, &mut camera, scene);
-    });
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(400.0, 300.0))
+        .renderer(renderer)
+        .build_ui(|ui| {
+            let mut scene = ViewScene {
+                point_cloud: Some((1, cloud.clone())),
+                ..Default::default()
+            };
+            scene
+                .lines
+                .extend(lilac_studio::view3d::frustum_lines(&camera_model, 0.3));
+            scene.lines.extend(lilac_studio::view3d::axes_lines(0.1));
+            lilac_studio::view3d::view3d_ui(ui, &mut camera, scene);
+        });
     harness.run();
     harness.snapshot_options("view3d_point_cloud", &options());
 }
@@ -90,7 +126,10 @@ fn view3d_point_cloud() {
 #[test]
 fn whole_window_on_bundled_scene() {
     // A fresh session file, so earlier runs do not change what the window shows.
-    let session = std::env::temp_dir().join(format!("lilac-snapshot-session-{}.json", std::process::id()));
+    let session = std::env::temp_dir().join(format!(
+        "lilac-snapshot-session-{}.json",
+        std::process::id()
+    ));
     let _ = std::fs::remove_file(&session);
     std::env::set_var("LILAC_SESSION", &session);
     let mut harness = Harness::builder()
@@ -101,14 +140,31 @@ fn whole_window_on_bundled_scene() {
     harness.run();
     // Wait for the flow worker (predictions arrive asynchronously), so the snapshot is deterministic.
     let start = std::time::Instant::now();
-    while harness.state().flow.worker.as_ref().is_some_and(|w| w.busy()) {
+    while harness
+        .state()
+        .flow
+        .worker
+        .as_ref()
+        .is_some_and(|w| w.busy())
+    {
         assert!(start.elapsed().as_secs() < 60, "flow worker did not finish");
         std::thread::sleep(std::time::Duration::from_millis(20));
         harness.step();
     }
     harness.run();
-    assert!(harness.state().errors.is_empty(), "errors: {:?}", harness.state().errors);
-    assert_eq!(harness.state().flow.results.len(), 3, "no arrow, MLLM and edited predictions");
-    assert!(harness.state().current.is_some(), "the bundled default scene did not open");
+    assert!(
+        harness.state().errors.is_empty(),
+        "errors: {:?}",
+        harness.state().errors
+    );
+    assert_eq!(
+        harness.state().flow.results.len(),
+        3,
+        "no arrow, MLLM and edited predictions"
+    );
+    assert!(
+        harness.state().current.is_some(),
+        "the bundled default scene did not open"
+    );
     harness.snapshot_options("whole_window", &options());
 }

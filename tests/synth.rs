@@ -40,7 +40,11 @@ fn read_tree(root: &Path) -> BTreeMap<String, Vec<u8>> {
 }
 
 fn small_cfg() -> SynthConfig {
-    SynthConfig { size_px: 64, points: 16, ..SynthConfig::default() }
+    SynthConfig {
+        size_px: 64,
+        points: 16,
+        ..SynthConfig::default()
+    }
 }
 
 #[test]
@@ -54,15 +58,29 @@ fn equal_seeds_give_byte_identical_sets_and_different_seeds_differ() {
     assert_eq!(ta.len(), 1 + 10 * 3);
     assert!(ta == tb, "equal seeds must give byte-identical sets");
     let differing = ta.iter().filter(|(k, v)| tc.get(*k) != Some(v)).count();
-    assert!(differing >= 25, "only {differing} files differ between seeds 42 and 43");
+    assert!(
+        differing >= 25,
+        "only {differing} files differ between seeds 42 and 43"
+    );
     // Generation order does not matter: episode 7 alone equals episode 7 of the set.
-    let alone = generate::encode_episode(&generate::generate_episode(42, 7, &cfg).unwrap()).unwrap();
+    let alone =
+        generate::encode_episode(&generate::generate_episode(42, 7, &cfg).unwrap()).unwrap();
     assert_eq!(alone.rgb_png, ta["episodes/synth-000007/rgb.png"]);
-    assert_eq!(alone.episode_json.as_bytes(), &ta["episodes/synth-000007/episode.json"][..]);
+    assert_eq!(
+        alone.episode_json.as_bytes(),
+        &ta["episodes/synth-000007/episode.json"][..]
+    );
     // Splits are disjoint and cover the set.
     let ds = Dataset::open(&a).unwrap();
     let mut all = ds.all_ids();
-    assert_eq!((ds.ids(Split::Train).len(), ds.ids(Split::Val).len(), ds.ids(Split::Test).len()), (6, 2, 2));
+    assert_eq!(
+        (
+            ds.ids(Split::Train).len(),
+            ds.ids(Split::Val).len(),
+            ds.ids(Split::Test).len()
+        ),
+        (6, 2, 2)
+    );
     all.sort();
     all.dedup();
     assert_eq!(all.len(), 10);
@@ -77,7 +95,10 @@ fn quat(q: [f64; 4]) -> UnitQuaternion<f64> {
 
 #[test]
 fn ground_truth_is_consistent_with_depth_box_and_end_effector() {
-    let cfg = SynthConfig { depth_noise: false, ..SynthConfig::default() };
+    let cfg = SynthConfig {
+        depth_noise: false,
+        ..SynthConfig::default()
+    };
     let root = temp_dir("gt");
     generate::write_set(&root, 12, 5, &cfg, 0.0, 0.0, |_, _| {}).unwrap();
     let ds = Dataset::open(&root).unwrap();
@@ -92,10 +113,16 @@ fn ground_truth_is_consistent_with_depth_box_and_end_effector() {
         assert!(ep.tags.as_ref().unwrap().contains_key("object"));
         assert!(!ep.instruction.is_empty());
         let vis = ep.visibility.as_ref().unwrap();
-        assert!(vis[0].iter().all(|v| *v), "{id}: query points are visible at step 0");
+        assert!(
+            vis[0].iter().all(|v| *v),
+            "{id}: query points are visible at step 0"
+        );
         let b = ep.target_bbox.unwrap();
         for p in &ep.tracks[0] {
-            assert!(p[0] >= b[0] && p[0] <= b[2] && p[1] >= b[1] && p[1] <= b[3], "{id}: query point {p:?} outside box {b:?}");
+            assert!(
+                p[0] >= b[0] && p[0] <= b[2] && p[1] >= b[1] && p[1] <= b[3],
+                "{id}: query point {p:?} outside box {b:?}"
+            );
         }
         // Lift the query points with the depth image, move them with the end effector's relative
         // motion, and compare with the ground-truth tracks: the grasp is carried rigidly.
@@ -108,7 +135,9 @@ fn ground_truth_is_consistent_with_depth_box_and_end_effector() {
         };
         let grasp0_inv = pose(0).inverse();
         for (n, q) in ep.tracks[0].iter().enumerate() {
-            let Some(z) = depth.get(q[0].round() as i64, q[1].round() as i64) else { continue };
+            let Some(z) = depth.get(q[0].round() as i64, q[1].round() as i64) else {
+                continue;
+            };
             let p0 = Point3::from(cam.unproject(*q, z as f64));
             for (t, vis_t) in vis.iter().enumerate().skip(1) {
                 if !vis_t[n] {
@@ -123,7 +152,11 @@ fn ground_truth_is_consistent_with_depth_box_and_end_effector() {
     }
     errors_px.sort_by(f64::total_cmp);
     let median = errors_px[errors_px.len() / 2];
-    assert!(errors_px.len() > 500 && median < 1.0, "median reprojection error {median} px over {}", errors_px.len());
+    assert!(
+        errors_px.len() > 500 && median < 1.0,
+        "median reprojection error {median} px over {}",
+        errors_px.len()
+    );
     assert!(tasks.len() >= 4, "only tasks {tasks:?} in 12 episodes");
     std::fs::remove_dir_all(root).unwrap();
 }
@@ -131,28 +164,51 @@ fn ground_truth_is_consistent_with_depth_box_and_end_effector() {
 #[test]
 fn simulated_mllm_error_rates_match_the_paper_within_5_points() {
     let mllm = SimulatedMllm::default();
-    let tracks = vec![vec![[30.0, 40.0], [34.0, 42.0]], vec![[60.0, 50.0], [64.0, 52.0]]];
+    let tracks = vec![
+        vec![[30.0, 40.0], [34.0, 42.0]],
+        vec![[60.0, 50.0], [64.0, 52.0]],
+    ];
     let n = 2000;
     let mut counts: BTreeMap<PromptError, u32> = BTreeMap::new();
     for i in 0..n {
         let mut rng = Rng::derived(2024, i);
-        let a = mllm.answer(&tracks, [28.0, 38.0, 36.0, 44.0], (128, 128), &mut rng).unwrap();
+        let a = mllm
+            .answer(&tracks, [28.0, 38.0, 36.0, 44.0], (128, 128), &mut rng)
+            .unwrap();
         assert_eq!(a.arrow.is_none(), a.label == PromptError::NoVisualPrompt);
         *counts.entry(a.label).or_default() += 1;
     }
     for (label, per_100) in PAPER_RATES_PER_100 {
         let measured = 100.0 * counts.get(&label).copied().unwrap_or(0) as f64 / n as f64;
-        eprintln!("{:<22} measured {measured:5.1} %  paper {per_100} %", label.as_str());
-        assert!((measured - per_100 as f64).abs() <= 5.0, "{}: {measured:.1} % vs paper {per_100} %", label.as_str());
+        eprintln!(
+            "{:<22} measured {measured:5.1} %  paper {per_100} %",
+            label.as_str()
+        );
+        assert!(
+            (measured - per_100 as f64).abs() <= 5.0,
+            "{}: {measured:.1} % vs paper {per_100} %",
+            label.as_str()
+        );
     }
-    let failures: u32 = counts.iter().filter(|(l, _)| **l != PromptError::Ok).map(|(_, c)| *c).sum();
+    let failures: u32 = counts
+        .iter()
+        .filter(|(l, _)| **l != PromptError::Ok)
+        .map(|(_, c)| *c)
+        .sum();
     let rate = 100.0 * failures as f64 / n as f64;
-    assert!((rate - 37.0).abs() <= 5.0, "failure rate {rate:.1} % vs paper 37 %");
+    assert!(
+        (rate - 37.0).abs() <= 5.0,
+        "failure rate {rate:.1} % vs paper 37 %"
+    );
 }
 
 #[test]
 fn generated_sets_carry_the_labels_and_oracle_mode_is_error_free() {
-    let cfg = SynthConfig { size_px: 48, points: 8, ..SynthConfig::default() };
+    let cfg = SynthConfig {
+        size_px: 48,
+        points: 8,
+        ..SynthConfig::default()
+    };
     let mut labels: BTreeMap<String, u32> = BTreeMap::new();
     for i in 0..300 {
         let ep = generate::generate_episode(9, i, &cfg).unwrap().episode;
@@ -162,21 +218,31 @@ fn generated_sets_carry_the_labels_and_oracle_mode_is_error_free() {
         *labels.entry(label).or_default() += 1;
     }
     let ok = 100.0 * labels["ok"] as f64 / 300.0;
-    assert!((ok - 63.0).abs() < 9.0, "ok rate {ok:.1} % in a 300-episode set ({labels:?})");
+    assert!(
+        (ok - 63.0).abs() < 9.0,
+        "ok rate {ok:.1} % in a 300-episode set ({labels:?})"
+    );
     assert_eq!(labels.len(), 7, "{labels:?}");
-    let oracle = SynthConfig { oracle_prompts: true, ..cfg };
+    let oracle = SynthConfig {
+        oracle_prompts: true,
+        ..cfg
+    };
     for i in 0..20 {
         let ep = generate::generate_episode(9, i, &oracle).unwrap().episode;
         assert_eq!(ep.visual_prompt_error.as_deref(), Some("ok"));
         let arrow = ep.mllm_arrow().unwrap();
         let truth = lilac_core::visual_prompt::oracle_arrow(&ep.tracks).unwrap();
-        assert!((arrow.start[0] - truth.start[0]).abs() < 1e-2 && (arrow.end[1] - truth.end[1]).abs() < 1e-2);
+        assert!(
+            (arrow.start[0] - truth.start[0]).abs() < 1e-2
+                && (arrow.end[1] - truth.end[1]).abs() < 1e-2
+        );
     }
 }
 
 /// Writes one good synthetic episode into `dir` and returns its JSON as a value.
 fn good_episode(dir: &Path) -> serde_json::Value {
-    let enc = generate::encode_episode(&generate::generate_episode(1, 0, &small_cfg()).unwrap()).unwrap();
+    let enc =
+        generate::encode_episode(&generate::generate_episode(1, 0, &small_cfg()).unwrap()).unwrap();
     std::fs::create_dir_all(dir).unwrap();
     std::fs::write(dir.join("episode.json"), &enc.episode_json).unwrap();
     std::fs::write(dir.join("rgb.png"), &enc.rgb_png).unwrap();
@@ -205,26 +271,49 @@ fn bad_episodes_give_clear_errors() {
     .unwrap();
 
     let msg = load_with(&dir, |_| std::fs::remove_file(dir.join("rgb.png")).unwrap());
-    assert!(msg.contains("rgb.png") && msg.contains("cannot read"), "{msg}");
+    assert!(
+        msg.contains("rgb.png") && msg.contains("cannot read"),
+        "{msg}"
+    );
 
     let msg = load_with(&dir, |v| {
         v["tracks"][3].as_array_mut().unwrap().pop();
     });
     assert!(msg.contains("tracks[3]") && msg.contains("H x N"), "{msg}");
 
-    let msg = load_with(&dir, |v| v["target_bbox"] = serde_json::json!([500.0, 500.0, 600.0, 600.0]));
-    assert!(msg.contains("target_bbox") && msg.contains("outside"), "{msg}");
+    let msg = load_with(&dir, |v| {
+        v["target_bbox"] = serde_json::json!([500.0, 500.0, 600.0, 600.0])
+    });
+    assert!(
+        msg.contains("target_bbox") && msg.contains("outside"),
+        "{msg}"
+    );
 
     let msg = load_with(&dir, |v| v["visual_prompt_error"] = "wrong_colour".into());
-    assert!(msg.contains("wrong_colour") && msg.contains("incorrect_end_point"), "{msg}");
+    assert!(
+        msg.contains("wrong_colour") && msg.contains("incorrect_end_point"),
+        "{msg}"
+    );
 
     let msg = load_with(&dir, |v| v["version"] = 2.into());
-    assert!(msg.contains("version 2") && msg.contains("episode.json"), "{msg}");
+    assert!(
+        msg.contains("version 2") && msg.contains("episode.json"),
+        "{msg}"
+    );
 
-    let msg = load_with(&dir, |v| v["visibility"].as_array_mut().unwrap().pop().map(|_| ()).unwrap());
+    let msg = load_with(&dir, |v| {
+        v["visibility"]
+            .as_array_mut()
+            .unwrap()
+            .pop()
+            .map(|_| ())
+            .unwrap()
+    });
     assert!(msg.contains("visibility"), "{msg}");
 
-    let msg = load_with(&dir, |v| v["mllm_bbox"] = serde_json::json!([10.0, 10.0, 5.0, 5.0]));
+    let msg = load_with(&dir, |v| {
+        v["mllm_bbox"] = serde_json::json!([10.0, 10.0, 5.0, 5.0])
+    });
     assert!(msg.contains("mllm_bbox"), "{msg}");
 
     // A folder that is neither empty nor a set is refused by the writer.
@@ -236,13 +325,19 @@ fn bad_episodes_give_clear_errors() {
 #[test]
 fn baselines_evaluate_as_expected() {
     let root = temp_dir("eval");
-    let cfg = SynthConfig { size_px: 96, ..SynthConfig::default() };
+    let cfg = SynthConfig {
+        size_px: 96,
+        ..SynthConfig::default()
+    };
     generate::write_set(&root, 40, 3, &cfg, 0.0, 0.5, |_, _| {}).unwrap();
     let ds = Dataset::open(&root).unwrap();
     let run = |p: &dyn lilac_core::flow::FlowPredictor, prompt| {
         let mut calls = 0;
         let mut progress = |_: usize, _: usize| calls += 1;
-        let cfg = EvalConfig { prompt, ..EvalConfig::default() };
+        let cfg = EvalConfig {
+            prompt,
+            ..EvalConfig::default()
+        };
         let r = evaluate(&ds, p, &cfg, Some(&mut progress)).unwrap();
         assert_eq!(calls, 20);
         r
@@ -259,7 +354,12 @@ fn baselines_evaluate_as_expected() {
     // Without an arrow the arrow baseline is the zero baseline.
     assert_eq!(arrow_none.overall, zero.overall);
     // The error-free arrow helps; MLLM errors cost accuracy.
-    assert!(arrow_oracle.overall.ade_px < zero.overall.ade_px, "{:?} vs {:?}", arrow_oracle.overall, zero.overall);
+    assert!(
+        arrow_oracle.overall.ade_px < zero.overall.ade_px,
+        "{:?} vs {:?}",
+        arrow_oracle.overall,
+        zero.overall
+    );
     assert!(arrow_oracle.overall.ade_px < arrow_mllm.overall.ade_px);
     let per_task_points: u64 = zero.per_tag.values().map(|m| m.points).sum();
     assert_eq!(per_task_points, zero.points);
@@ -269,10 +369,18 @@ fn baselines_evaluate_as_expected() {
 fn rlds_example(instruction: &str, w: u32, h: u32) -> Example {
     let img = image::RgbImage::from_fn(w, h, |x, y| image::Rgb([(x * 4) as u8, (y * 4) as u8, 90]));
     let mut jpeg = Vec::new();
-    image::codecs::jpeg::JpegEncoder::new(&mut jpeg).encode_image(&img).unwrap();
+    image::codecs::jpeg::JpegEncoder::new(&mut jpeg)
+        .encode_image(&img)
+        .unwrap();
     let mut features = BTreeMap::new();
-    features.insert("steps/observation/image_0".into(), Feature::Bytes(vec![jpeg.clone(), jpeg]));
-    features.insert("steps/language_instruction".into(), Feature::Bytes(vec![instruction.as_bytes().to_vec(); 2]));
+    features.insert(
+        "steps/observation/image_0".into(),
+        Feature::Bytes(vec![jpeg.clone(), jpeg]),
+    );
+    features.insert(
+        "steps/language_instruction".into(),
+        Feature::Bytes(vec![instruction.as_bytes().to_vec(); 2]),
+    );
     features.insert("steps/action".into(), Feature::Float(vec![0.0; 14]));
     features.insert("steps/is_first".into(), Feature::Int64(vec![1, 0]));
     Example { features }
@@ -284,16 +392,31 @@ fn rlds_shards_import_as_episodes_without_tracks() {
     std::fs::create_dir_all(&root).unwrap();
     let shard = root.join("toy_dataset-val.tfrecord-00000-of-00001");
     let mut bytes = Vec::new();
-    rlds::tfrecord::write_record(&mut bytes, &rlds_example("put carrot on plate", 40, 30).encode(true)).unwrap();
-    rlds::tfrecord::write_record(&mut bytes, &rlds_example("open the drawer", 40, 30).encode(false)).unwrap();
+    rlds::tfrecord::write_record(
+        &mut bytes,
+        &rlds_example("put carrot on plate", 40, 30).encode(true),
+    )
+    .unwrap();
+    rlds::tfrecord::write_record(
+        &mut bytes,
+        &rlds_example("open the drawer", 40, 30).encode(false),
+    )
+    .unwrap();
     std::fs::write(&shard, &bytes).unwrap();
     let out = root.join("set");
-    let summary = rlds::import_shards(std::slice::from_ref(&shard), &out, "bridge", |_, _| {}).unwrap();
+    let summary =
+        rlds::import_shards(std::slice::from_ref(&shard), &out, "bridge", |_, _| {}).unwrap();
     assert_eq!(summary.episodes, 2);
     assert_eq!(summary.sizes, vec!["40x30".to_string()]);
     let ds = Dataset::open(&out).unwrap();
     let ids = ds.ids(Split::Val).to_vec();
-    assert_eq!(ids, vec!["bridge-val-000000".to_string(), "bridge-val-000001".to_string()]);
+    assert_eq!(
+        ids,
+        vec![
+            "bridge-val-000000".to_string(),
+            "bridge-val-000001".to_string()
+        ]
+    );
     let le = ds.load_episode(&ids[1]).unwrap();
     assert_eq!(le.episode.instruction, "open the drawer");
     assert_eq!(le.episode.source, "bridge");
@@ -304,8 +427,12 @@ fn rlds_shards_import_as_episodes_without_tracks() {
     let mut bad = bytes.clone();
     bad[20] ^= 0x40;
     std::fs::write(&shard, &bad).unwrap();
-    let err = rlds::import_shards(std::slice::from_ref(&shard), &out, "bridge", |_, _| {}).unwrap_err();
+    let err =
+        rlds::import_shards(std::slice::from_ref(&shard), &out, "bridge", |_, _| {}).unwrap_err();
     let msg = err.to_string();
-    assert!(msg.contains("checksum") && msg.contains("toy_dataset-val"), "{msg}");
+    assert!(
+        msg.contains("checksum") && msg.contains("toy_dataset-val"),
+        "{msg}"
+    );
     std::fs::remove_dir_all(root).unwrap();
 }

@@ -33,8 +33,11 @@ fn minilm_matches_reference_embeddings() {
         );
     }
     let teacher = MiniLmTeacher::load(&dir).expect("load teacher");
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/fixtures/minilm_reference.json"))
-        .expect("read fixture");
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../tests/fixtures/minilm_reference.json"
+    ))
+    .expect("read fixture");
     let reference: Reference = serde_json::from_str(&text).expect("parse fixture");
     assert!(reference.sentences.len() >= 5);
     let mut embeddings = Vec::new();
@@ -44,7 +47,11 @@ fn minilm_matches_reference_embeddings() {
         let norm: f64 = e.iter().map(|v| (*v as f64).powi(2)).sum::<f64>().sqrt();
         assert!((norm - 1.0).abs() < 1e-4, "{:?}: norm {norm}", s.text);
         let c = cosine(&e, &s.embedding);
-        assert!(c >= 0.9999, "{:?}: cosine to reference {c:.6} < 0.9999", s.text);
+        assert!(
+            c >= 0.9999,
+            "{:?}: cosine to reference {c:.6} < 0.9999",
+            s.text
+        );
         embeddings.push(e);
     }
     // Different sentences give different embeddings (the check above is not satisfied by a constant).

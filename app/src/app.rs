@@ -13,10 +13,10 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 use crate::catalog::Catalog;
-use crate::flow_worker::{BoxedPredictor, FlowJob, FlowResult, FlowSlot, FlowWorker};
 use crate::editor::ArrowEditor;
-use crate::sessions::{session_kind, Change, SessionStore};
+use crate::flow_worker::{BoxedPredictor, FlowJob, FlowResult, FlowSlot, FlowWorker};
 use crate::image_view::{image_view_ui, ImageOverlay, ImageViewState, TrackOverlay};
+use crate::sessions::{session_kind, Change, SessionStore};
 
 /// State persisted between runs (eframe storage: a file natively, local storage on the web).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -88,7 +88,10 @@ impl Default for FlowPanel {
             results: BTreeMap::new(),
             generation: 0,
             live: true,
-            show: FlowSlot::ALL.iter().map(|s| (*s, *s != FlowSlot::NoArrow)).collect(),
+            show: FlowSlot::ALL
+                .iter()
+                .map(|s| (*s, *s != FlowSlot::NoArrow))
+                .collect(),
             robot_slot: FlowSlot::Edited,
         }
     }
@@ -111,10 +114,15 @@ pub fn default_predictor() -> (BoxedPredictor, Option<String>) {
             Ok(m) => (Box::new(m), None),
             Err(e) => (
                 Box::new(ArrowBaseline),
-                Some(format!("the bundled flow model cannot be loaded ({e}); using the arrow baseline")),
+                Some(format!(
+                    "the bundled flow model cannot be loaded ({e}); using the arrow baseline"
+                )),
             ),
         },
-        None => (Box::new(ArrowBaseline), Some("this build has no bundled flow model; using the arrow baseline".into())),
+        None => (
+            Box::new(ArrowBaseline),
+            Some("this build has no bundled flow model; using the arrow baseline".into()),
+        ),
     }
 }
 
@@ -156,7 +164,8 @@ impl StudioApp {
         let sessions = SessionStore::open_default();
         #[cfg(target_arch = "wasm32")]
         let sessions = SessionStore::from_web_storage(
-            cc.storage.and_then(|s| s.get_string(crate::sessions::WEB_STORAGE_KEY)),
+            cc.storage
+                .and_then(|s| s.get_string(crate::sessions::WEB_STORAGE_KEY)),
         );
         let mut app = Self::with_state(state, sessions);
         let (predictor, warning) = default_predictor();
@@ -203,7 +212,9 @@ impl StudioApp {
     pub fn open_loose(&mut self, args: &crate::cli::LooseArgs) {
         match Catalog::loose(args) {
             Ok(c) => self.set_catalog(c),
-            Err(e) => self.errors.push(format!("cannot open {}: {e:#}", args.rgb.display())),
+            Err(e) => self
+                .errors
+                .push(format!("cannot open {}: {e:#}", args.rgb.display())),
         }
     }
 
@@ -214,7 +225,9 @@ impl StudioApp {
                 self.state.last_path = Some(path);
                 self.set_catalog(c);
             }
-            Err(e) => self.errors.push(format!("cannot open {}: {e:#}", path.display())),
+            Err(e) => self
+                .errors
+                .push(format!("cannot open {}: {e:#}", path.display())),
         }
     }
 
@@ -242,8 +255,18 @@ impl StudioApp {
                 let key = catalog.key();
                 let saved = self.sessions.session().episode(&key, &loaded.episode.id);
                 let (edited, instruction, notes, label) = match saved {
-                    Some(s) => (s.edited_arrow, s.edited_instruction.clone(), s.notes.clone(), s.error_label),
-                    None => (mllm, loaded.episode.instruction.clone(), String::new(), loaded.episode.prompt_error()),
+                    Some(s) => (
+                        s.edited_arrow,
+                        s.edited_instruction.clone(),
+                        s.notes.clone(),
+                        s.error_label,
+                    ),
+                    None => (
+                        mllm,
+                        loaded.episode.instruction.clone(),
+                        String::new(),
+                        loaded.episode.prompt_error(),
+                    ),
                 };
                 self.next_cloud_id += 1;
                 let query_points = lilac_core::flow::default_query_points(&loaded.episode, 32);
@@ -277,7 +300,11 @@ impl StudioApp {
                 self.request_flow(&FlowSlot::ALL);
             }
             Err(e) => {
-                let id = catalog.entries.get(i).map_or("?", |e| e.id.as_str()).to_string();
+                let id = catalog
+                    .entries
+                    .get(i)
+                    .map_or("?", |e| e.id.as_str())
+                    .to_string();
                 self.errors.push(format!("cannot load episode {id}: {e:#}"));
             }
         }
@@ -285,14 +312,16 @@ impl StudioApp {
 
     /// Horizon of the current episode (at least 1).
     pub fn horizon(&self) -> usize {
-        self.current.as_ref().map_or(lilac_core::DEFAULT_HORIZON, |c| {
-            let h = c.loaded.episode.horizon();
-            if h == 0 {
-                lilac_core::DEFAULT_HORIZON
-            } else {
-                h
-            }
-        })
+        self.current
+            .as_ref()
+            .map_or(lilac_core::DEFAULT_HORIZON, |c| {
+                let h = c.loaded.episode.horizon();
+                if h == 0 {
+                    lilac_core::DEFAULT_HORIZON
+                } else {
+                    h
+                }
+            })
     }
 
     fn menu_ui(&mut self, ui: &mut egui::Ui) {
@@ -300,7 +329,11 @@ impl StudioApp {
             ui.menu_button("File", |ui| {
                 if ui.button("Open…").clicked() {
                     self.open_dialog = Some(
-                        self.state.last_path.as_ref().map(|p| p.display().to_string()).unwrap_or_default(),
+                        self.state
+                            .last_path
+                            .as_ref()
+                            .map(|p| p.display().to_string())
+                            .unwrap_or_default(),
                     );
                     ui.close();
                 }
@@ -339,7 +372,9 @@ impl StudioApp {
     }
 
     fn open_dialog_ui(&mut self, ctx: &egui::Context) {
-        let Some(text) = &mut self.open_dialog else { return };
+        let Some(text) = &mut self.open_dialog else {
+            return;
+        };
         let mut open = true;
         let mut chosen = None;
         egui::Window::new("Open a set or an episode")
@@ -347,7 +382,11 @@ impl StudioApp {
             .open(&mut open)
             .show(ctx, |ui| {
                 ui.label("Folder with dataset.json (a set) or episode.json (one episode):");
-                let r = ui.add(egui::TextEdit::singleline(text).desired_width(420.0).hint_text("/path/to/set"));
+                let r = ui.add(
+                    egui::TextEdit::singleline(text)
+                        .desired_width(420.0)
+                        .hint_text("/path/to/set"),
+                );
                 let enter = r.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
                 if ui.button("Open").clicked() || enter {
                     chosen = Some(PathBuf::from(text.trim()));
@@ -362,16 +401,21 @@ impl StudioApp {
     }
 
     fn save_as_dialog_ui(&mut self, ctx: &egui::Context) {
-        let Some(text) = &mut self.save_as_dialog else { return };
+        let Some(text) = &mut self.save_as_dialog else {
+            return;
+        };
         let mut open = true;
         let mut chosen = None;
-        egui::Window::new("Save session as").collapsible(false).open(&mut open).show(ctx, |ui| {
-            ui.label("Session file (JSON); an unreadable file there is never overwritten:");
-            ui.add(egui::TextEdit::singleline(text).desired_width(420.0));
-            if ui.button("Save").clicked() {
-                chosen = Some(PathBuf::from(text.trim()));
-            }
-        });
+        egui::Window::new("Save session as")
+            .collapsible(false)
+            .open(&mut open)
+            .show(ctx, |ui| {
+                ui.label("Session file (JSON); an unreadable file there is never overwritten:");
+                ui.add(egui::TextEdit::singleline(text).desired_width(420.0));
+                if ui.button("Save").clicked() {
+                    chosen = Some(PathBuf::from(text.trim()));
+                }
+            });
         if let Some(_p) = chosen {
             self.save_as_dialog = None;
             #[cfg(not(target_arch = "wasm32"))]
@@ -415,7 +459,11 @@ impl StudioApp {
         egui::ScrollArea::vertical().show_rows(ui, 18.0, catalog.entries.len(), |ui, range| {
             for i in range {
                 let e = &catalog.entries[i];
-                let text = if e.split.is_empty() { e.id.clone() } else { format!("{}  ({})", e.id, e.split) };
+                let text = if e.split.is_empty() {
+                    e.id.clone()
+                } else {
+                    format!("{}  ({})", e.id, e.split)
+                };
                 if ui.selectable_label(current == Some(i), text).clicked() {
                     chosen = Some(i);
                 }
@@ -443,7 +491,9 @@ impl StudioApp {
                 cur.query_points = lilac_core::flow::default_query_points(&ep, 32);
             }
         }
-        let (Some(cur), Some(worker)) = (&self.current, &mut self.flow.worker) else { return };
+        let (Some(cur), Some(worker)) = (&self.current, &mut self.flow.worker) else {
+            return;
+        };
         if cur.query_points.is_empty() {
             return;
         }
@@ -472,7 +522,9 @@ impl StudioApp {
 
     /// Collects finished predictions for the current episode.
     pub fn poll_flow(&mut self) {
-        let Some(worker) = &mut self.flow.worker else { return };
+        let Some(worker) = &mut self.flow.worker else {
+            return;
+        };
         let results = worker.poll();
         let Some(cur) = &self.current else { return };
         for r in results {
@@ -482,7 +534,11 @@ impl StudioApp {
             if let Err(e) = &r.tracks {
                 self.errors.push(format!("flow ({}): {e}", r.slot.label()));
             }
-            let newer = self.flow.results.get(&r.slot).is_none_or(|old| old.generation < r.generation);
+            let newer = self
+                .flow
+                .results
+                .get(&r.slot)
+                .is_none_or(|old| old.generation < r.generation);
             if newer {
                 self.flow.results.insert(r.slot, r);
             }
@@ -498,7 +554,8 @@ impl StudioApp {
         }
         let pred = self.flow.results.get(&slot)?.tracks.as_ref().ok()?;
         let mut acc = lilac_core::metrics::MetricsAccumulator::new();
-        acc.add_episode(pred, &ep.tracks, ep.visibility.as_deref(), 1.0).ok()?;
+        acc.add_episode(pred, &ep.tracks, ep.visibility.as_deref(), 1.0)
+            .ok()?;
         let m = acc.finish();
         m.ade_px.is_finite().then_some(m.ade_px)
     }
@@ -512,7 +569,11 @@ impl StudioApp {
         let busy = worker.busy();
         let name = worker.name().to_string();
         ui.horizontal(|ui| {
-            if ui.button("Generate").on_hover_text("Regenerate the flow for the current arrows and instruction").clicked() {
+            if ui
+                .button("Generate")
+                .on_hover_text("Regenerate the flow for the current arrows and instruction")
+                .clicked()
+            {
                 self.request_flow(&FlowSlot::ALL);
             }
             ui.checkbox(&mut self.flow.live, "live while dragging");
@@ -521,8 +582,15 @@ impl StudioApp {
             }
         });
         ui.small(format!("model: {name}"));
-        if self.current.as_ref().is_some_and(|c| c.query_points.is_empty()) {
-            ui.colored_label(Color32::from_rgb(255, 200, 120), "No query points (no tracks, box or arrow).");
+        if self
+            .current
+            .as_ref()
+            .is_some_and(|c| c.query_points.is_empty())
+        {
+            ui.colored_label(
+                Color32::from_rgb(255, 200, 120),
+                "No query points (no tracks, box or arrow).",
+            );
         }
         egui::Grid::new("flow_slots").num_columns(3).show(ui, |ui| {
             for slot in FlowSlot::ALL {
@@ -536,13 +604,19 @@ impl StudioApp {
                     None => ui.label(""),
                 };
                 match self.flow.results.get(&slot) {
-                    Some(r) if self.state.show_timings => ui.small(format!("{:.1} ms", r.duration_ms)),
+                    Some(r) if self.state.show_timings => {
+                        ui.small(format!("{:.1} ms", r.duration_ms))
+                    }
                     _ => ui.label(""),
                 };
                 ui.end_row();
             }
         });
-        if self.current.as_ref().is_some_and(|c| !c.loaded.episode.tracks.is_empty()) {
+        if self
+            .current
+            .as_ref()
+            .is_some_and(|c| !c.loaded.episode.tracks.is_empty())
+        {
             ui.small("ADE against the episode's ground-truth tracks (δ = 1 px).");
         }
     }
@@ -570,12 +644,18 @@ impl StudioApp {
                 ui.label("No trajectory.");
             }
             Some(Err(e)) => {
-                ui.colored_label(Color32::from_rgb(255, 110, 110), format!("Trajectory failed: {e}"));
+                ui.colored_label(
+                    Color32::from_rgb(255, 110, 110),
+                    format!("Trajectory failed: {e}"),
+                );
             }
             Some(Ok(traj)) => {
                 let plan = &traj.plan;
-                let timing =
-                    if self.state.show_timings { format!(" · {:.1} ms", result.trajectory_ms) } else { String::new() };
+                let timing = if self.state.show_timings {
+                    format!(" · {:.1} ms", result.trajectory_ms)
+                } else {
+                    String::new()
+                };
                 ui.small(format!(
                     "{} waypoints · {:.0} % reachable · {:.1} s · grasp {:?}{timing}",
                     plan.waypoints.len(),
@@ -583,8 +663,13 @@ impl StudioApp {
                     plan.trajectory.duration_s(),
                     traj.grasp,
                 ));
-                let unreachable: Vec<String> =
-                    plan.waypoints.iter().enumerate().filter(|(_, w)| !w.reachable).map(|(t, _)| t.to_string()).collect();
+                let unreachable: Vec<String> = plan
+                    .waypoints
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, w)| !w.reachable)
+                    .map(|(t, _)| t.to_string())
+                    .collect();
                 if !unreachable.is_empty() {
                     ui.colored_label(
                         Color32::from_rgb(255, 170, 60),
@@ -599,7 +684,10 @@ impl StudioApp {
                 }
                 for (joint, steps) in limits {
                     let steps: Vec<String> = steps.iter().map(|t| t.to_string()).collect();
-                    ui.colored_label(Color32::from_rgb(255, 210, 90), format!("{joint} at its limit in steps {}", steps.join(", ")));
+                    ui.colored_label(
+                        Color32::from_rgb(255, 210, 90),
+                        format!("{joint} at its limit in steps {}", steps.join(", ")),
+                    );
                 }
                 if let Some(gt) = &cur.loaded.episode.ee_trajectory {
                     let errs: Vec<(f64, f64)> = traj
@@ -627,7 +715,8 @@ impl StudioApp {
                     }
                     #[cfg(not(target_arch = "wasm32"))]
                     if ui.button("Export JSON + CSV").clicked() {
-                        let dir = std::path::PathBuf::from(lilac_core::session::DEFAULT_SESSION_DIR);
+                        let dir =
+                            std::path::PathBuf::from(lilac_core::session::DEFAULT_SESSION_DIR);
                         let base = dir.join(format!("{id}-trajectory"));
                         let result = std::fs::create_dir_all(&dir)
                             .and_then(|_| std::fs::write(base.with_extension("json"), &json))
@@ -647,7 +736,9 @@ impl StudioApp {
         if changes.is_empty() {
             return;
         }
-        let (Some(cur), Some(catalog)) = (&self.current, &self.catalog) else { return };
+        let (Some(cur), Some(catalog)) = (&self.current, &self.catalog) else {
+            return;
+        };
         let key = catalog.key();
         let entry = self.sessions.session_mut().episode_or_insert(
             &key,
@@ -680,20 +771,30 @@ impl StudioApp {
 
     fn inspector_ui(&mut self, ui: &mut egui::Ui) -> Vec<Change> {
         let mut changes = Vec::new();
-        let Some(cur) = &mut self.current else { return changes };
+        let Some(cur) = &mut self.current else {
+            return changes;
+        };
         let ep = &cur.loaded.episode;
         ui.heading(&ep.id);
         ui.label(format!(
             "{}×{} px · {} · {} tracked points",
             ep.camera.width,
             ep.camera.height,
-            if cur.loaded.scene.depth.is_some() { "depth" } else { "no depth" },
+            if cur.loaded.scene.depth.is_some() {
+                "depth"
+            } else {
+                "no depth"
+            },
             ep.num_points()
         ));
         ui.separator();
         let label = ui.label("Instruction");
         let r = ui
-            .add(egui::TextEdit::multiline(&mut cur.instruction).desired_rows(2).desired_width(f32::INFINITY))
+            .add(
+                egui::TextEdit::multiline(&mut cur.instruction)
+                    .desired_rows(2)
+                    .desired_width(f32::INFINITY),
+            )
             .labelled_by(label.id);
         if r.lost_focus() {
             changes.push(Change::Instruction(cur.instruction.clone()));
@@ -704,7 +805,11 @@ impl StudioApp {
         match &ed.edited {
             Some(a) => ui.monospace(format!(
                 "start ({:.1}, {:.1})  end ({:.1}, {:.1})  {:.1} px",
-                a.start[0], a.start[1], a.end[0], a.end[1], a.length_px()
+                a.start[0],
+                a.start[1],
+                a.end[0],
+                a.end[1],
+                a.length_px()
             )),
             None => ui.label("none"),
         };
@@ -714,17 +819,29 @@ impl StudioApp {
             (Some(_), true) => "Edited (MLLM arrow shown in orange).",
         });
         ui.horizontal_wrapped(|ui| {
-            if ui.add_enabled(ed.is_modified(), egui::Button::new("Reset to MLLM")).clicked() {
+            if ui
+                .add_enabled(ed.is_modified(), egui::Button::new("Reset to MLLM"))
+                .clicked()
+            {
                 changes.extend(ed.reset().map(Change::Arrow));
             }
-            if ui.add_enabled(ed.can_undo(), egui::Button::new("Undo")).clicked() {
+            if ui
+                .add_enabled(ed.can_undo(), egui::Button::new("Undo"))
+                .clicked()
+            {
                 changes.extend(ed.undo().map(Change::Undo));
             }
-            if ui.add_enabled(ed.can_redo(), egui::Button::new("Redo")).clicked() {
+            if ui
+                .add_enabled(ed.can_redo(), egui::Button::new("Redo"))
+                .clicked()
+            {
                 changes.extend(ed.redo().map(Change::Arrow));
             }
             ui.toggle_value(&mut self.state.image_view.draw_mode, "Draw new");
-            if ui.add_enabled(ed.edited.is_some(), egui::Button::new("Remove")).clicked() {
+            if ui
+                .add_enabled(ed.edited.is_some(), egui::Button::new("Remove"))
+                .clicked()
+            {
                 changes.extend(ed.delete().map(Change::Arrow));
             }
         });
@@ -750,14 +867,22 @@ impl StudioApp {
         }
         let notes_label = ui.label("Notes");
         if ui
-            .add(egui::TextEdit::multiline(&mut cur.notes).desired_rows(3).desired_width(f32::INFINITY))
+            .add(
+                egui::TextEdit::multiline(&mut cur.notes)
+                    .desired_rows(3)
+                    .desired_width(f32::INFINITY),
+            )
             .labelled_by(notes_label.id)
             .changed()
         {
             changes.push(Change::Notes(cur.notes.clone()));
         }
         ui.separator();
-        ui.small(format!("Session: {} ({} saves)", self.sessions.location(), self.sessions.saves));
+        ui.small(format!(
+            "Session: {} ({} saves)",
+            self.sessions.location(),
+            self.sessions.saves
+        ));
         if let Some(e) = &self.sessions.last_error {
             ui.colored_label(Color32::from_rgb(255, 110, 110), e);
         }
@@ -770,7 +895,11 @@ impl StudioApp {
     fn step_bar_ui(&mut self, ui: &mut egui::Ui) {
         let h = self.horizon();
         ui.horizontal(|ui| {
-            let label = if self.playback.playing { "Pause" } else { "Play" };
+            let label = if self.playback.playing {
+                "Pause"
+            } else {
+                "Play"
+            };
             if ui.button(label).clicked() {
                 self.playback.playing = !self.playback.playing;
             }
@@ -796,7 +925,9 @@ impl StudioApp {
 
     fn shortcuts(&mut self, ctx: &egui::Context) -> Vec<Change> {
         let mut changes = Vec::new();
-        let Some(cur) = &mut self.current else { return changes };
+        let Some(cur) = &mut self.current else {
+            return changes;
+        };
         let typing = ctx.egui_wants_keyboard_input();
         if typing {
             return changes;
@@ -805,8 +936,14 @@ impl StudioApp {
             let redo = i.consume_shortcut(&egui::KeyboardShortcut::new(
                 egui::Modifiers::COMMAND | egui::Modifiers::SHIFT,
                 egui::Key::Z,
-            )) || i.consume_shortcut(&egui::KeyboardShortcut::new(egui::Modifiers::COMMAND, egui::Key::Y));
-            let undo = i.consume_shortcut(&egui::KeyboardShortcut::new(egui::Modifiers::COMMAND, egui::Key::Z));
+            )) || i.consume_shortcut(&egui::KeyboardShortcut::new(
+                egui::Modifiers::COMMAND,
+                egui::Key::Y,
+            ));
+            let undo = i.consume_shortcut(&egui::KeyboardShortcut::new(
+                egui::Modifiers::COMMAND,
+                egui::Key::Z,
+            ));
             (undo, redo)
         });
         if undo {
@@ -827,14 +964,23 @@ impl StudioApp {
         let rgb = &cur.loaded.scene.rgb;
         let size = [rgb.width(), rgb.height()];
         let texture = cur.texture.get_or_insert_with(|| {
-            let img = egui::ColorImage::from_rgb([size[0] as usize, size[1] as usize], rgb.as_raw());
-            ui.ctx().load_texture(format!("episode-{}", cur.loaded.episode.id), img, egui::TextureOptions::NEAREST)
+            let img =
+                egui::ColorImage::from_rgb([size[0] as usize, size[1] as usize], rgb.as_raw());
+            ui.ctx().load_texture(
+                format!("episode-{}", cur.loaded.episode.id),
+                img,
+                egui::TextureOptions::NEAREST,
+            )
         });
         let texture = texture.clone();
         let gt = cur.loaded.episode.tracks.clone();
         let mut tracks = Vec::new();
         if self.state.show_ground_truth && !gt.is_empty() {
-            tracks.push(TrackOverlay { tracks: &gt, color: Color32::from_rgb(60, 160, 255), dashed: true });
+            tracks.push(TrackOverlay {
+                tracks: &gt,
+                color: Color32::from_rgb(60, 160, 255),
+                dashed: true,
+            });
         }
         let predicted: Vec<(FlowSlot, Vec<Vec<[f64; 2]>>)> = self
             .flow
@@ -844,7 +990,11 @@ impl StudioApp {
             .filter_map(|(slot, r)| r.tracks.as_ref().ok().map(|t| (*slot, t.clone())))
             .collect();
         for (slot, t) in &predicted {
-            tracks.push(TrackOverlay { tracks: t, color: slot_color(*slot), dashed: false });
+            tracks.push(TrackOverlay {
+                tracks: t,
+                color: slot_color(*slot),
+                dashed: false,
+            });
         }
         let mut live_drag = false;
         let overlay = ImageOverlay {
@@ -854,11 +1004,26 @@ impl StudioApp {
         };
         let avail = ui.available_size();
         let wide = avail.x >= avail.y * 0.9;
-        let layout = if wide { egui::Layout::left_to_right(egui::Align::Min) } else { egui::Layout::top_down(egui::Align::Min) };
-        let half = if wide { egui::vec2(avail.x / 2.0 - 4.0, avail.y) } else { egui::vec2(avail.x, avail.y / 2.0 - 4.0) };
+        let layout = if wide {
+            egui::Layout::left_to_right(egui::Align::Min)
+        } else {
+            egui::Layout::top_down(egui::Align::Min)
+        };
+        let half = if wide {
+            egui::vec2(avail.x / 2.0 - 4.0, avail.y)
+        } else {
+            egui::vec2(avail.x, avail.y / 2.0 - 4.0)
+        };
         ui.with_layout(layout, |ui| {
             ui.allocate_ui(half, |ui| {
-                let out = image_view_ui(ui, &texture, size, &mut self.state.image_view, &mut cur.editor, &overlay);
+                let out = image_view_ui(
+                    ui,
+                    &texture,
+                    size,
+                    &mut self.state.image_view,
+                    &mut cur.editor,
+                    &overlay,
+                );
                 changes.extend(out.edit.map(Change::Arrow));
                 live_drag = out.dragging;
                 if let Some(px) = out.hover_px {
@@ -866,7 +1031,12 @@ impl StudioApp {
                 }
             });
             ui.allocate_ui(half, |ui| {
-                let scene = crate::scene3d::build_view_scene(cur, self.playback.step, &self.state, &self.flow);
+                let scene = crate::scene3d::build_view_scene(
+                    cur,
+                    self.playback.step,
+                    &self.state,
+                    &self.flow,
+                );
                 crate::view3d::view3d_ui(ui, &mut self.state.camera, scene);
             });
         });
@@ -887,22 +1057,30 @@ impl eframe::App for StudioApp {
             egui::Panel::top("errors").show(ui, |ui| self.errors_ui(ui));
         }
         egui::Panel::bottom("steps").show(ui, |ui| self.step_bar_ui(ui));
-        egui::Panel::left("episodes").default_size(210.0).show(ui, |ui| self.episode_list_ui(ui));
-        egui::Panel::right("inspector").default_size(300.0).show(ui, |ui| {
-            changes.extend(
-                egui::ScrollArea::vertical()
-                    .show(ui, |ui| {
-                        let c = self.inspector_ui(ui);
-                        ui.separator();
-                        self.flow_ui(ui);
-                        ui.separator();
-                        self.robot_ui(ui);
-                        c
-                    })
-                    .inner,
-            );
-        });
-        changes.extend(egui::CentralPanel::default().show(ui, |ui| self.central_ui(ui)).inner);
+        egui::Panel::left("episodes")
+            .default_size(210.0)
+            .show(ui, |ui| self.episode_list_ui(ui));
+        egui::Panel::right("inspector")
+            .default_size(300.0)
+            .show(ui, |ui| {
+                changes.extend(
+                    egui::ScrollArea::vertical()
+                        .show(ui, |ui| {
+                            let c = self.inspector_ui(ui);
+                            ui.separator();
+                            self.flow_ui(ui);
+                            ui.separator();
+                            self.robot_ui(ui);
+                            c
+                        })
+                        .inner,
+                );
+            });
+        changes.extend(
+            egui::CentralPanel::default()
+                .show(ui, |ui| self.central_ui(ui))
+                .inner,
+        );
         self.record(changes);
         self.open_dialog_ui(&ctx);
         self.save_as_dialog_ui(&ctx);
@@ -911,6 +1089,9 @@ impl eframe::App for StudioApp {
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
         eframe::set_value(storage, eframe::APP_KEY, &self.state);
         #[cfg(target_arch = "wasm32")]
-        storage.set_string(crate::sessions::WEB_STORAGE_KEY, self.sessions.to_json_string());
+        storage.set_string(
+            crate::sessions::WEB_STORAGE_KEY,
+            self.sessions.to_json_string(),
+        );
     }
 }

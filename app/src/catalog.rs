@@ -45,7 +45,10 @@ pub struct Catalog {
 fn entries_of(index: &DatasetIndex) -> Vec<CatalogEntry> {
     let mut out = Vec::new();
     let mut push = |split: &str, ids: &Vec<String>| {
-        out.extend(ids.iter().map(|id| CatalogEntry { id: id.clone(), split: split.to_string() }));
+        out.extend(ids.iter().map(|id| CatalogEntry {
+            id: id.clone(),
+            split: split.to_string(),
+        }));
     };
     for s in ["train", "val", "test"] {
         if let Some(ids) = index.splits.get(s) {
@@ -61,32 +64,48 @@ fn entries_of(index: &DatasetIndex) -> Vec<CatalogEntry> {
 }
 
 fn bundled_file(rel: &str) -> Option<&'static [u8]> {
-    bundled::DEFAULT_SET.iter().find(|(p, _)| *p == rel).map(|(_, b)| *b)
+    bundled::DEFAULT_SET
+        .iter()
+        .find(|(p, _)| *p == rel)
+        .map(|(_, b)| *b)
 }
 
 impl Catalog {
     /// The bundled default scenes.
     pub fn bundled() -> anyhow::Result<Self> {
-        let bytes = bundled_file("dataset.json")
-            .ok_or_else(|| anyhow::anyhow!("this build has no bundled scenes (assets/default-set is missing)"))?;
+        let bytes = bundled_file("dataset.json").ok_or_else(|| {
+            anyhow::anyhow!("this build has no bundled scenes (assets/default-set is missing)")
+        })?;
         let index: DatasetIndex = serde_json::from_slice(bytes)
             .map_err(|e| anyhow::anyhow!("bundled assets/default-set/dataset.json: {e}"))?;
-        Ok(Self { source: CatalogSource::Bundled, entries: entries_of(&index) })
+        Ok(Self {
+            source: CatalogSource::Bundled,
+            entries: entries_of(&index),
+        })
     }
 
     /// Opens a set folder (with `dataset.json`) or a single episode folder (with `episode.json`).
     pub fn open(path: &Path) -> anyhow::Result<Self> {
         if path.join("dataset.json").is_file() {
             let ds = Dataset::open(path)?;
-            Ok(Self { source: CatalogSource::Set(path.to_path_buf()), entries: entries_of(&ds.index) })
+            Ok(Self {
+                source: CatalogSource::Set(path.to_path_buf()),
+                entries: entries_of(&ds.index),
+            })
         } else if path.join("episode.json").is_file() {
             let ep = lilac_core::format::Episode::read(&path.join("episode.json"))?;
             Ok(Self {
                 source: CatalogSource::Episode(path.to_path_buf()),
-                entries: vec![CatalogEntry { id: ep.id, split: String::new() }],
+                entries: vec![CatalogEntry {
+                    id: ep.id,
+                    split: String::new(),
+                }],
             })
         } else if path.is_dir() {
-            anyhow::bail!("{}: neither a Robot Flow set (dataset.json) nor an episode (episode.json)", path.display())
+            anyhow::bail!(
+                "{}: neither a Robot Flow set (dataset.json) nor an episode (episode.json)",
+                path.display()
+            )
         } else {
             anyhow::bail!("{}: no such folder", path.display())
         }
@@ -97,9 +116,20 @@ impl Catalog {
     pub fn loose(args: &crate::cli::LooseArgs) -> anyhow::Result<Self> {
         use lilac_core::scene::{load_loose, DepthEncoding, Intrinsics};
         let encoding = DepthEncoding::from_name(&args.depth_format, args.depth_scale)?;
-        let intrinsics = args.intrinsics.as_deref().map(Intrinsics::parse_arg).transpose()?;
-        let scene = load_loose(&args.rgb, args.depth.as_deref().map(|d| (d, encoding)), intrinsics)?;
-        let id = args.rgb.file_stem().map_or("scene".into(), |s| s.to_string_lossy().to_string());
+        let intrinsics = args
+            .intrinsics
+            .as_deref()
+            .map(Intrinsics::parse_arg)
+            .transpose()?;
+        let scene = load_loose(
+            &args.rgb,
+            args.depth.as_deref().map(|d| (d, encoding)),
+            intrinsics,
+        )?;
+        let id = args
+            .rgb
+            .file_stem()
+            .map_or("scene".into(), |s| s.to_string_lossy().to_string());
         let episode = lilac_core::format::Episode {
             format: "robot-flow-episode".into(),
             version: lilac_core::format::FORMAT_VERSION,
@@ -121,10 +151,17 @@ impl Catalog {
             tags: None,
         };
         let dir = args.rgb.parent().map(Path::to_path_buf).unwrap_or_default();
-        let loaded = LoadedEpisode { episode, dir, scene };
+        let loaded = LoadedEpisode {
+            episode,
+            dir,
+            scene,
+        };
         Ok(Self {
             source: CatalogSource::Loose(Box::new(loaded)),
-            entries: vec![CatalogEntry { id, split: String::new() }],
+            entries: vec![CatalogEntry {
+                id,
+                split: String::new(),
+            }],
         })
     }
 
@@ -141,35 +178,57 @@ impl Catalog {
     pub fn key(&self) -> String {
         match &self.source {
             CatalogSource::Bundled => "bundled:default-set".into(),
-            CatalogSource::Set(p) | CatalogSource::Episode(p) => {
-                p.canonicalize().unwrap_or_else(|_| p.clone()).display().to_string()
-            }
+            CatalogSource::Set(p) | CatalogSource::Episode(p) => p
+                .canonicalize()
+                .unwrap_or_else(|_| p.clone())
+                .display()
+                .to_string(),
             CatalogSource::Loose(l) => {
                 let p = Path::new(&l.episode.image);
-                format!("loose:{}", p.canonicalize().unwrap_or_else(|_| p.to_path_buf()).display())
+                format!(
+                    "loose:{}",
+                    p.canonicalize()
+                        .unwrap_or_else(|_| p.to_path_buf())
+                        .display()
+                )
             }
         }
     }
 
     /// Loads entry `i` with its images.
     pub fn load(&self, i: usize) -> anyhow::Result<LoadedEpisode> {
-        let entry = self.entries.get(i).ok_or_else(|| anyhow::anyhow!("no episode {i} in this list"))?;
+        let entry = self
+            .entries
+            .get(i)
+            .ok_or_else(|| anyhow::anyhow!("no episode {i} in this list"))?;
         Ok(match &self.source {
             CatalogSource::Bundled => {
                 let dir = PathBuf::from("assets/default-set/episodes").join(&entry.id);
                 let prefix = format!("episodes/{}/", entry.id);
-                let json = bundled_file(&format!("{prefix}episode.json"))
-                    .ok_or_else(|| anyhow::anyhow!("bundled episode {} has no episode.json", entry.id))?;
-                let json = std::str::from_utf8(json)
-                    .map_err(|e| anyhow::anyhow!("bundled episode {}: episode.json is not UTF-8: {e}", entry.id))?;
+                let json = bundled_file(&format!("{prefix}episode.json")).ok_or_else(|| {
+                    anyhow::anyhow!("bundled episode {} has no episode.json", entry.id)
+                })?;
+                let json = std::str::from_utf8(json).map_err(|e| {
+                    anyhow::anyhow!(
+                        "bundled episode {}: episode.json is not UTF-8: {e}",
+                        entry.id
+                    )
+                })?;
                 LoadedEpisode::from_parts(&dir, json, |name| {
-                    bundled_file(&format!("{prefix}{name}")).map(<[u8]>::to_vec).ok_or_else(|| SceneError::Io {
-                        path: dir.join(name),
-                        source: std::io::Error::new(std::io::ErrorKind::NotFound, "not bundled"),
-                    })
+                    bundled_file(&format!("{prefix}{name}"))
+                        .map(<[u8]>::to_vec)
+                        .ok_or_else(|| SceneError::Io {
+                            path: dir.join(name),
+                            source: std::io::Error::new(
+                                std::io::ErrorKind::NotFound,
+                                "not bundled",
+                            ),
+                        })
                 })?
             }
-            CatalogSource::Set(root) => LoadedEpisode::load(&root.join("episodes").join(&entry.id))?,
+            CatalogSource::Set(root) => {
+                LoadedEpisode::load(&root.join("episodes").join(&entry.id))?
+            }
             CatalogSource::Episode(dir) => LoadedEpisode::load(dir)?,
             CatalogSource::Loose(l) => (**l).clone(),
         })

@@ -35,7 +35,10 @@ impl StudioArgs {
 
     /// Parses arguments (without the program name).
     pub fn parse(args: impl IntoIterator<Item = String>) -> anyhow::Result<Self> {
-        let mut out = StudioArgs { bench_frames: 60, ..Default::default() };
+        let mut out = StudioArgs {
+            bench_frames: 60,
+            ..Default::default()
+        };
         let mut it = args.into_iter();
         while let Some(a) = it.next() {
             match a.as_str() {
@@ -46,29 +49,45 @@ impl StudioArgs {
                     std::process::exit(0);
                 }
                 "--bench-view" => {
-                    let v = it.next().ok_or_else(|| anyhow::anyhow!("--bench-view needs a point count"))?;
-                    out.bench_view_points =
-                        Some(v.parse().map_err(|_| anyhow::anyhow!("--bench-view: {v:?} is not a count"))?);
+                    let v = it
+                        .next()
+                        .ok_or_else(|| anyhow::anyhow!("--bench-view needs a point count"))?;
+                    out.bench_view_points = Some(
+                        v.parse()
+                            .map_err(|_| anyhow::anyhow!("--bench-view: {v:?} is not a count"))?,
+                    );
                 }
                 "--rgb" | "--depth" | "--depth-format" | "--depth-scale" | "--intrinsics" => {
-                    let v = it.next().ok_or_else(|| anyhow::anyhow!("{a} needs a value"))?;
-                    let l = out.loose.get_or_insert_with(|| LooseArgs { depth_format: "png16".into(), ..Default::default() });
+                    let v = it
+                        .next()
+                        .ok_or_else(|| anyhow::anyhow!("{a} needs a value"))?;
+                    let l = out.loose.get_or_insert_with(|| LooseArgs {
+                        depth_format: "png16".into(),
+                        ..Default::default()
+                    });
                     match a.as_str() {
                         "--rgb" => l.rgb = PathBuf::from(v),
                         "--depth" => l.depth = Some(PathBuf::from(v)),
                         "--depth-format" => l.depth_format = v,
                         "--depth-scale" => {
-                            l.depth_scale =
-                                Some(v.parse().map_err(|_| anyhow::anyhow!("--depth-scale: {v:?} is not a number"))?)
+                            l.depth_scale = Some(v.parse().map_err(|_| {
+                                anyhow::anyhow!("--depth-scale: {v:?} is not a number")
+                            })?)
                         }
                         _ => l.intrinsics = Some(v),
                     }
                 }
                 "--frames" => {
-                    let v = it.next().ok_or_else(|| anyhow::anyhow!("--frames needs a number"))?;
-                    out.bench_frames = v.parse().map_err(|_| anyhow::anyhow!("--frames: {v:?} is not a number"))?;
+                    let v = it
+                        .next()
+                        .ok_or_else(|| anyhow::anyhow!("--frames needs a number"))?;
+                    out.bench_frames = v
+                        .parse()
+                        .map_err(|_| anyhow::anyhow!("--frames: {v:?} is not a number"))?;
                 }
-                flag if flag.starts_with('-') => anyhow::bail!("unknown option {flag} (see --help)"),
+                flag if flag.starts_with('-') => {
+                    anyhow::bail!("unknown option {flag} (see --help)")
+                }
                 path => {
                     if out.path.is_some() {
                         anyhow::bail!("only one PATH can be opened, got a second: {path}");
@@ -79,7 +98,9 @@ impl StudioArgs {
         }
         if let Some(l) = &out.loose {
             if l.rgb.as_os_str().is_empty() {
-                anyhow::bail!("--depth, --depth-format, --depth-scale and --intrinsics need --rgb COLOUR");
+                anyhow::bail!(
+                    "--depth, --depth-format, --depth-scale and --intrinsics need --rgb COLOUR"
+                );
             }
             if out.path.is_some() {
                 anyhow::bail!("give either PATH or --rgb, not both");
@@ -95,12 +116,19 @@ mod tests {
 
     #[test]
     fn parses_path_and_bench() {
-        let a = StudioArgs::parse(["set".to_string(), "--bench-view".into(), "1000".into()]).unwrap();
+        let a =
+            StudioArgs::parse(["set".to_string(), "--bench-view".into(), "1000".into()]).unwrap();
         assert_eq!(a.path, Some(PathBuf::from("set")));
         assert_eq!(a.bench_view_points, Some(1000));
         assert!(StudioArgs::parse(["--bogus".to_string()]).is_err());
         assert!(StudioArgs::parse(["a".to_string(), "b".into()]).is_err());
-        let l = StudioArgs::parse(["--rgb".to_string(), "c.png".into(), "--depth-scale".into(), "0.0002".into()]).unwrap();
+        let l = StudioArgs::parse([
+            "--rgb".to_string(),
+            "c.png".into(),
+            "--depth-scale".into(),
+            "0.0002".into(),
+        ])
+        .unwrap();
         assert_eq!(l.loose.as_ref().map(|l| l.depth_scale), Some(Some(0.0002)));
         assert!(StudioArgs::parse(["--depth".to_string(), "d.png".into()]).is_err());
     }

@@ -59,12 +59,20 @@ pub struct ArrowEditor {
 impl ArrowEditor {
     /// An editor starting from the MLLM's arrow (or a previously edited one, when `edited` is given).
     pub fn new(mllm: Option<Arrow>, edited: Option<Arrow>) -> Self {
-        Self { mllm, edited: edited.or(mllm), ..Default::default() }
+        Self {
+            mllm,
+            edited: edited.or(mllm),
+            ..Default::default()
+        }
     }
 
     /// An editor restored from a session: `edited` may be `None` (the arrow was removed).
     pub fn restored(mllm: Option<Arrow>, edited: Option<Arrow>) -> Self {
-        Self { mllm, edited, ..Default::default() }
+        Self {
+            mllm,
+            edited,
+            ..Default::default()
+        }
     }
 
     /// True when the edited arrow differs from the MLLM's.
@@ -76,7 +84,11 @@ impl ArrowEditor {
         if after == self.edited {
             return None;
         }
-        let edit = Edit { kind, before: self.edited, after };
+        let edit = Edit {
+            kind,
+            before: self.edited,
+            after,
+        };
         self.edited = after;
         self.undo.push(edit);
         self.redo.clear();

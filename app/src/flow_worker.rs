@@ -6,7 +6,9 @@ use std::sync::Arc;
 
 use lilac_core::camera::PinholeCamera;
 use lilac_core::flow::{FlowPredictor, FlowQuery, Tracks};
-use lilac_core::pipeline::{default_hsr_start, trajectory_from_flow, TrajectoryInput, TrajectoryOutput};
+use lilac_core::pipeline::{
+    default_hsr_start, trajectory_from_flow, TrajectoryInput, TrajectoryOutput,
+};
 use lilac_core::scene::{DepthMap, RgbImage};
 use lilac_core::visual_prompt::Arrow;
 
@@ -149,27 +151,41 @@ impl FlowWorker {
         {
             let (tx, job_rx) = std::sync::mpsc::channel::<FlowJob>();
             let (result_tx, rx) = std::sync::mpsc::channel::<FlowResult>();
-            let spawned = std::thread::Builder::new().name("flow-worker".into()).spawn(move || {
-                while let Ok(first) = job_rx.recv() {
-                    let mut jobs = vec![first];
-                    jobs.extend(job_rx.try_iter());
-                    for job in newest_per_slot(jobs) {
-                        if result_tx.send(run_job(predictor.as_ref(), job)).is_err() {
-                            return;
+            let spawned = std::thread::Builder::new()
+                .name("flow-worker".into())
+                .spawn(move || {
+                    while let Ok(first) = job_rx.recv() {
+                        let mut jobs = vec![first];
+                        jobs.extend(job_rx.try_iter());
+                        for job in newest_per_slot(jobs) {
+                            if result_tx.send(run_job(predictor.as_ref(), job)).is_err() {
+                                return;
+                            }
+                            repaint();
                         }
-                        repaint();
                     }
-                }
-            });
+                });
             if let Err(e) = spawned {
                 log::error!("cannot start the flow worker thread: {e}");
             }
-            Self { name, tx, rx, submitted: Default::default(), received: Default::default() }
+            Self {
+                name,
+                tx,
+                rx,
+                submitted: Default::default(),
+                received: Default::default(),
+            }
         }
         #[cfg(target_arch = "wasm32")]
         {
             let _ = repaint;
-            Self { name, predictor, pending: Vec::new(), submitted: Default::default(), received: Default::default() }
+            Self {
+                name,
+                predictor,
+                pending: Vec::new(),
+                submitted: Default::default(),
+                received: Default::default(),
+            }
         }
     }
 
@@ -191,7 +207,9 @@ impl FlowWorker {
 
     /// True while jobs are queued or running.
     pub fn busy(&self) -> bool {
-        self.submitted.iter().any(|(slot, g)| self.received.get(slot).is_none_or(|r| r < g))
+        self.submitted
+            .iter()
+            .any(|(slot, g)| self.received.get(slot).is_none_or(|r| r < g))
     }
 
     fn mark_received(&mut self, results: &[FlowResult]) {
@@ -208,7 +226,9 @@ impl FlowWorker {
         #[cfg(target_arch = "wasm32")]
         let results: Vec<FlowResult> = {
             let jobs = newest_per_slot(std::mem::take(&mut self.pending));
-            jobs.into_iter().map(|j| run_job(self.predictor.as_ref(), j)).collect()
+            jobs.into_iter()
+                .map(|j| run_job(self.predictor.as_ref(), j))
+                .collect()
         };
         self.mark_received(&results);
         results

@@ -24,7 +24,13 @@ pub struct ImageViewState {
 
 impl Default for ImageViewState {
     fn default() -> Self {
-        Self { zoom: 1.0, pan: [0.0, 0.0], selected: Some(Handle::End), draw_mode: false, drag: None }
+        Self {
+            zoom: 1.0,
+            pan: [0.0, 0.0],
+            selected: Some(Handle::End),
+            draw_mode: false,
+            drag: None,
+        }
     }
 }
 
@@ -71,7 +77,11 @@ pub struct PixelMapping {
 
 impl PixelMapping {
     pub fn to_screen(&self, px: [f64; 2]) -> Pos2 {
-        self.origin + Vec2::new((px[0] as f32 + 0.5) * self.scale, (px[1] as f32 + 0.5) * self.scale)
+        self.origin
+            + Vec2::new(
+                (px[0] as f32 + 0.5) * self.scale,
+                (px[1] as f32 + 0.5) * self.scale,
+            )
     }
 
     pub fn to_pixel(&self, p: Pos2) -> [f64; 2] {
@@ -82,7 +92,11 @@ impl PixelMapping {
 
 /// Colour for step `t` of `h`: from the base colour (early) to white-ish yellow (late).
 pub fn step_color(base: Color32, t: usize, h: usize) -> Color32 {
-    let f = if h <= 1 { 1.0 } else { t as f32 / (h - 1) as f32 };
+    let f = if h <= 1 {
+        1.0
+    } else {
+        t as f32 / (h - 1) as f32
+    };
     let late = Color32::from_rgb(255, 240, 80);
     base.lerp_to_gamma(late, f)
 }
@@ -99,7 +113,11 @@ fn draw_arrow(painter: &egui::Painter, m: &PixelMapping, a: &Arrow, color: Color
         let head = (len * 0.25).clamp(6.0, 18.0);
         let a1 = e - d * head + n * head * 0.5;
         let a2 = e - d * head - n * head * 0.5;
-        painter.add(egui::Shape::convex_polygon(vec![e, a1, a2], color, Stroke::NONE));
+        painter.add(egui::Shape::convex_polygon(
+            vec![e, a1, a2],
+            color,
+            Stroke::NONE,
+        ));
     }
 }
 
@@ -139,7 +157,9 @@ pub fn image_view_ui(
             }
         }
     }
-    if response.dragged_by(egui::PointerButton::Secondary) || response.dragged_by(egui::PointerButton::Middle) {
+    if response.dragged_by(egui::PointerButton::Secondary)
+        || response.dragged_by(egui::PointerButton::Middle)
+    {
         let d = response.drag_delta();
         state.pan = [state.pan[0] + d.x, state.pan[1] + d.y];
     }
@@ -152,13 +172,26 @@ pub fn image_view_ui(
     let size = Vec2::new(w * scale, h * scale);
     let centre = rect.center() + Vec2::from(state.pan);
     let image_rect = Rect::from_center_size(centre, size);
-    let m = PixelMapping { origin: image_rect.min, scale };
-    painter.image(texture.id(), image_rect, Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)), Color32::WHITE);
+    let m = PixelMapping {
+        origin: image_rect.min,
+        scale,
+    };
+    painter.image(
+        texture.id(),
+        image_rect,
+        Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
+        Color32::WHITE,
+    );
 
     // Target box.
     if let Some(b) = overlay.target_bbox {
         let r = Rect::from_min_max(m.to_screen([b[0], b[1]]), m.to_screen([b[2], b[3]]));
-        painter.rect_stroke(r, 0.0, Stroke::new(1.5, Color32::from_rgb(255, 210, 0)), egui::StrokeKind::Middle);
+        painter.rect_stroke(
+            r,
+            0.0,
+            Stroke::new(1.5, Color32::from_rgb(255, 210, 0)),
+            egui::StrokeKind::Middle,
+        );
     }
 
     // Tracks, coloured by step; the current step's points are larger.
@@ -177,7 +210,11 @@ pub fn image_view_ui(
                 }
             }
             if let Some(step) = ov.tracks.get(overlay.step.min(horizon.saturating_sub(1))) {
-                painter.circle_filled(m.to_screen(step[p]), 2.5, step_color(ov.color, overlay.step, horizon));
+                painter.circle_filled(
+                    m.to_screen(step[p]),
+                    2.5,
+                    step_color(ov.color, overlay.step, horizon),
+                );
             }
         }
     }
@@ -185,7 +222,13 @@ pub fn image_view_ui(
     // The MLLM's arrow as loaded (thin, orange) and the edited arrow (thick, red, with handles).
     if let Some(a) = &editor.mllm {
         if editor.is_modified() {
-            draw_arrow(&painter, &m, a, Color32::from_rgba_unmultiplied(255, 150, 0, 200), 2.0);
+            draw_arrow(
+                &painter,
+                &m,
+                a,
+                Color32::from_rgba_unmultiplied(255, 150, 0, 200),
+                2.0,
+            );
         }
     }
     let handle_radius = 7.0;
@@ -211,7 +254,9 @@ pub fn image_view_ui(
                     state.selected = Some(h);
                     Some(DragKind::Handle(h))
                 }
-                _ if state.draw_mode || editor.edited.is_none() => Some(DragKind::New { start: m.to_pixel(p) }),
+                _ if state.draw_mode || editor.edited.is_none() => Some(DragKind::New {
+                    start: m.to_pixel(p),
+                }),
                 _ => None,
             };
         }
@@ -248,7 +293,12 @@ pub fn image_view_ui(
         ] {
             let c = m.to_screen(pos);
             let selected = state.selected == Some(h);
-            painter.circle(c, handle_radius, col.gamma_multiply(0.6), Stroke::new(if selected { 2.5 } else { 1.0 }, Color32::WHITE));
+            painter.circle(
+                c,
+                handle_radius,
+                col.gamma_multiply(0.6),
+                Stroke::new(if selected { 2.5 } else { 1.0 }, Color32::WHITE),
+            );
         }
     } else {
         painter.text(

@@ -29,19 +29,38 @@ pub fn track_lines(points_in_camera: &[Vec<Option<[f64; 3]>>], color: [u8; 4]) -
     let n = points_in_camera.first().map_or(0, |s| s.len());
     (0..n)
         .filter_map(|i| {
-            let pts: Vec<[f32; 3]> =
-                points_in_camera.iter().filter_map(|step| step.get(i).copied().flatten()).map(f32x3).collect();
-            (pts.len() >= 2).then_some(LineStrip { points: pts, color, width_px: 1.5 })
+            let pts: Vec<[f32; 3]> = points_in_camera
+                .iter()
+                .filter_map(|step| step.get(i).copied().flatten())
+                .map(f32x3)
+                .collect();
+            (pts.len() >= 2).then_some(LineStrip {
+                points: pts,
+                color,
+                width_px: 1.5,
+            })
         })
         .collect()
 }
 
 /// The end-effector path and a small gripper frame (axes) at every pose.
-pub fn trajectory_lines(poses: &[lilac_core::format::EePose], color: [u8; 4], frames: bool) -> Vec<LineStrip> {
-    let mut out = vec![LineStrip { points: poses.iter().map(|p| f32x3(p.position)).collect(), color, width_px: 3.0 }];
+pub fn trajectory_lines(
+    poses: &[lilac_core::format::EePose],
+    color: [u8; 4],
+    frames: bool,
+) -> Vec<LineStrip> {
+    let mut out = vec![LineStrip {
+        points: poses.iter().map(|p| f32x3(p.position)).collect(),
+        color,
+        width_px: 3.0,
+    }];
     if frames {
         for p in poses {
-            out.extend(crate::view3d::axes_lines_at(column_major(&isometry_from_pose(p)), 0.03, 1.5));
+            out.extend(crate::view3d::axes_lines_at(
+                column_major(&isometry_from_pose(p)),
+                0.03,
+                1.5,
+            ));
         }
     }
     out
@@ -49,7 +68,11 @@ pub fn trajectory_lines(poses: &[lilac_core::format::EePose], color: [u8; 4], fr
 
 /// The HSR at whole-body configuration `q` (index `step` of the plan), in the image's camera frame.
 pub fn robot_meshes(traj: &TrajectoryOutput, step: usize) -> Vec<MeshInstance> {
-    let Some(wp) = traj.plan.trajectory.points.get(step.min(traj.plan.trajectory.points.len().saturating_sub(1)))
+    let Some(wp) = traj
+        .plan
+        .trajectory
+        .points
+        .get(step.min(traj.plan.trajectory.points.len().saturating_sub(1)))
     else {
         return Vec::new();
     };
@@ -57,55 +80,107 @@ pub fn robot_meshes(traj: &TrajectoryOutput, step: usize) -> Vec<MeshInstance> {
     let fk = HsrFk::new(&config);
     let mut out = Vec::with_capacity(SHAPES.len());
     for shape in &SHAPES {
-        let Some(odom_from_link) = fk.odom_from_link(shape.link) else { continue };
+        let Some(odom_from_link) = fk.odom_from_link(shape.link) else {
+            continue;
+        };
         let camera_from_link = traj.camera_from_odom * odom_from_link;
         let (local, size, mesh) = match shape.primitive {
             Primitive::Box { min, max } => {
-                let c = Vector3::new((min[0] + max[0]) / 2.0, (min[1] + max[1]) / 2.0, (min[2] + max[2]) / 2.0);
-                let size = [(max[0] - min[0]) as f32, (max[1] - min[1]) as f32, (max[2] - min[2]) as f32];
-                (Isometry3::from_parts(Translation3::from(c), UnitQuaternion::identity()), size, MeshShape::Box)
+                let c = Vector3::new(
+                    (min[0] + max[0]) / 2.0,
+                    (min[1] + max[1]) / 2.0,
+                    (min[2] + max[2]) / 2.0,
+                );
+                let size = [
+                    (max[0] - min[0]) as f32,
+                    (max[1] - min[1]) as f32,
+                    (max[2] - min[2]) as f32,
+                ];
+                (
+                    Isometry3::from_parts(Translation3::from(c), UnitQuaternion::identity()),
+                    size,
+                    MeshShape::Box,
+                )
             }
-            Primitive::Cylinder { center, axis, radius, length } => {
+            Primitive::Cylinder {
+                center,
+                axis,
+                radius,
+                length,
+            } => {
                 let rot = match axis {
-                    Axis::X => UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2),
-                    Axis::Y => UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+                    Axis::X => UnitQuaternion::from_axis_angle(
+                        &Vector3::y_axis(),
+                        std::f64::consts::FRAC_PI_2,
+                    ),
+                    Axis::Y => UnitQuaternion::from_axis_angle(
+                        &Vector3::x_axis(),
+                        std::f64::consts::FRAC_PI_2,
+                    ),
                     Axis::Z => UnitQuaternion::identity(),
                 };
                 let c = Vector3::new(center[0], center[1], center[2]);
                 let d = (2.0 * radius) as f32;
-                (Isometry3::from_parts(Translation3::from(c), rot), [d, d, length as f32], MeshShape::Cylinder)
+                (
+                    Isometry3::from_parts(Translation3::from(c), rot),
+                    [d, d, length as f32],
+                    MeshShape::Cylinder,
+                )
             }
         };
         let [r, g, b] = shape.color;
-        out.push(MeshInstance::scaled(mesh, column_major(&(camera_from_link * local)), size, [r, g, b, 255]));
+        out.push(MeshInstance::scaled(
+            mesh,
+            column_major(&(camera_from_link * local)),
+            size,
+            [r, g, b, 255],
+        ));
     }
     out
 }
 
 /// The 3D scene for the current episode at `step`.
-pub fn build_view_scene(cur: &CurrentEpisode, step: usize, state: &PersistedState, flow: &FlowPanel) -> ViewScene {
+pub fn build_view_scene(
+    cur: &CurrentEpisode,
+    step: usize,
+    state: &PersistedState,
+    flow: &FlowPanel,
+) -> ViewScene {
     let mut scene = ViewScene::default();
     if state.show_point_cloud && !cur.cloud.is_empty() {
         scene.point_cloud = Some((cur.cloud_id, cur.cloud.clone()));
     }
-    scene.lines.extend(crate::view3d::frustum_lines(&cur.loaded.scene.camera, crate::view3d::FRUSTUM_DEPTH_M));
+    scene.lines.extend(crate::view3d::frustum_lines(
+        &cur.loaded.scene.camera,
+        crate::view3d::FRUSTUM_DEPTH_M,
+    ));
     scene.lines.extend(crate::view3d::axes_lines(0.1));
     if state.show_ground_truth {
         if let Some(gt) = &cur.loaded.episode.ee_trajectory {
-            scene.lines.extend(trajectory_lines(gt, [60, 160, 255, 255], false));
+            scene
+                .lines
+                .extend(trajectory_lines(gt, [60, 160, 255, 255], false));
         }
     }
     for slot in FlowSlot::ALL {
         if !flow.show.get(&slot).copied().unwrap_or(false) {
             continue;
         }
-        let Some(Some(Ok(traj))) = flow.results.get(&slot).map(|r| r.trajectory.as_ref().map(|t| t.as_ref())) else {
+        let Some(Some(Ok(traj))) = flow
+            .results
+            .get(&slot)
+            .map(|r| r.trajectory.as_ref().map(|t| t.as_ref()))
+        else {
             continue;
         };
         let color = rgba(slot_color(slot));
-        scene.lines.extend(track_lines(&traj.points_in_camera, color));
+        scene
+            .lines
+            .extend(track_lines(&traj.points_in_camera, color));
         let robot_slot = slot == flow.robot_slot;
-        scene.lines.extend(trajectory_lines(&traj.ee_poses, color, robot_slot));
+        scene
+            .lines
+            .extend(trajectory_lines(&traj.ee_poses, color, robot_slot));
         if robot_slot && state.show_robot {
             scene.meshes.extend(robot_meshes(traj, step));
         }

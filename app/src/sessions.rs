@@ -1,9 +1,9 @@
 //! Where the app keeps the user's work: a session file under `sessions/` natively (saved atomically
 //! after every edit), the browser's local storage on the web.
 
-use lilac_core::session::{EditKind as SessionEditKind, Session};
 #[cfg(not(target_arch = "wasm32"))]
 use lilac_core::session::SessionFile;
+use lilac_core::session::{EditKind as SessionEditKind, Session};
 
 use crate::editor::{Edit, EditKind};
 
@@ -40,7 +40,10 @@ impl SessionStore {
     pub fn open_default() -> Self {
         let path = std::env::var_os("LILAC_SESSION")
             .map(std::path::PathBuf::from)
-            .unwrap_or_else(|| std::path::PathBuf::from(lilac_core::session::DEFAULT_SESSION_DIR).join("session.json"));
+            .unwrap_or_else(|| {
+                std::path::PathBuf::from(lilac_core::session::DEFAULT_SESSION_DIR)
+                    .join("session.json")
+            });
         Self::open(&path)
     }
 
@@ -48,8 +51,14 @@ impl SessionStore {
     #[cfg(not(target_arch = "wasm32"))]
     pub fn open(path: &std::path::Path) -> Self {
         let file = SessionFile::open(path);
-        let last_error = file.load_error().map(|e| format!("{e} — edits are kept in memory only; use Save session as…"));
-        Self { file, last_error, saves: 0 }
+        let last_error = file
+            .load_error()
+            .map(|e| format!("{e} — edits are kept in memory only; use Save session as…"));
+        Self {
+            file,
+            last_error,
+            saves: 0,
+        }
     }
 
     /// The session kept in the browser's local storage (JSON text), or a new one.
@@ -66,7 +75,11 @@ impl SessionStore {
             },
             None => Session::new(),
         };
-        Self { session, last_error, saves: 0 }
+        Self {
+            session,
+            last_error,
+            saves: 0,
+        }
     }
 
     pub fn session(&self) -> &Session {

@@ -35,7 +35,10 @@ pub struct EvalArgs {
 /// until it provides a loader this reports that checkpoints cannot be evaluated yet.
 fn load_checkpoint_predictor(path: &Path) -> anyhow::Result<Box<dyn FlowPredictor>> {
     if !path.exists() {
-        anyhow::bail!("{}: no such checkpoint (use baseline:zero, baseline:arrow or a checkpoint file)", path.display());
+        anyhow::bail!(
+            "{}: no such checkpoint (use baseline:zero, baseline:arrow or a checkpoint file)",
+            path.display()
+        );
     }
     let model = lilac_core::model::LilacModel::load(path)?;
     Ok(Box::new(model))
@@ -53,11 +56,19 @@ fn predictor(model: &str) -> anyhow::Result<Box<dyn FlowPredictor>> {
 }
 
 fn pct(v: f64) -> String {
-    if v.is_finite() { format!("{:.1}", 100.0 * v) } else { "-".into() }
+    if v.is_finite() {
+        format!("{:.1}", 100.0 * v)
+    } else {
+        "-".into()
+    }
 }
 
 fn num(v: f64, digits: usize) -> String {
-    if v.is_finite() { format!("{v:.digits$}") } else { "-".into() }
+    if v.is_finite() {
+        format!("{v:.digits$}")
+    } else {
+        "-".into()
+    }
 }
 
 fn row(name: &str, m: &FlowMetrics) -> String {
@@ -89,7 +100,10 @@ pub fn format_table(r: &EvalReport, data: &Path) -> String {
         r.resolutions.join(", ")
     ));
     if r.skipped_without_tracks > 0 {
-        s.push_str(&format!("({} episodes without tracks skipped)\n", r.skipped_without_tracks));
+        s.push_str(&format!(
+            "({} episodes without tracks skipped)\n",
+            r.skipped_without_tracks
+        ));
     }
     s.push_str(&format!(
         "{:<14} {:>8} {:>9} {:>8} {:>7} {:>8} {:>9} {:>9}\n",
@@ -106,11 +120,19 @@ pub fn format_table(r: &EvalReport, data: &Path) -> String {
 
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     if !(a.delta.is_finite() && a.delta >= 0.0) {
-        anyhow::bail!("--delta must be a non-negative number of pixels, got {}", a.delta);
+        anyhow::bail!(
+            "--delta must be a non-negative number of pixels, got {}",
+            a.delta
+        );
     }
     let model = predictor(&a.model)?;
     let dataset = Dataset::open(&a.data)?;
-    let cfg = EvalConfig { split: a.split, prompt: a.prompt, delta_px: a.delta, ..EvalConfig::default() };
+    let cfg = EvalConfig {
+        split: a.split,
+        prompt: a.prompt,
+        delta_px: a.delta,
+        ..EvalConfig::default()
+    };
     let total = dataset.ids(a.split).len() as u64;
     let bar = crate::progress::bar(total, "eval");
     let mut on_progress = |done: usize, _total: usize| bar.set_position(done as u64);
@@ -120,7 +142,10 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         let mut v = serde_json::to_value(&report)?;
         if let Some(obj) = v.as_object_mut() {
             obj.remove("sums");
-            obj.insert("data".into(), serde_json::Value::String(a.data.display().to_string()));
+            obj.insert(
+                "data".into(),
+                serde_json::Value::String(a.data.display().to_string()),
+            );
         }
         println!("{}", serde_json::to_string(&v)?);
     } else {

@@ -20,13 +20,24 @@ pub struct ImportArgs {
 }
 
 pub fn run(a: ImportArgs) -> anyhow::Result<()> {
-    if a.source.is_empty() || !a.source.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+    if a.source.is_empty()
+        || !a
+            .source
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    {
         anyhow::bail!("--source must be a short name of letters, digits, '-' or '_' (it prefixes episode ids), got {:?}", a.source);
     }
     let bar = crate::progress::bar(a.input.len() as u64, "import");
-    let summary = import_shards(&a.input, &a.out, &a.source, |done, _| bar.set_position(done as u64))?;
+    let summary = import_shards(&a.input, &a.out, &a.source, |done, _| {
+        bar.set_position(done as u64)
+    })?;
     bar.finish_and_clear();
-    let splits: Vec<String> = summary.splits.iter().map(|(k, v)| format!("{k} {v}")).collect();
+    let splits: Vec<String> = summary
+        .splits
+        .iter()
+        .map(|(k, v)| format!("{k} {v}"))
+        .collect();
     println!(
         "imported {} episodes from {} shard(s) into {} [{}], image sizes {}, {} without instruction (no tracks, no depth, default intrinsics)",
         summary.episodes,

@@ -67,34 +67,46 @@ impl CameraSource {
 }
 
 fn info(a: InfoArgs) -> anyhow::Result<()> {
-    let (scene, source, depth_desc): (Scene, CameraSource, Option<(PathBuf, String)>) = if let Some(dir) = &a.episode {
-        let ep = LoadedEpisode::load(dir)?;
-        let depth_desc = ep.episode.depth.as_ref().map(|d| {
-            let scale = ep.episode.depth_scale.unwrap_or(scene::DEFAULT_DEPTH_SCALE);
-            (dir.join(d), DepthEncoding::Png16 { scale }.describe())
-        });
-        (ep.scene, CameraSource::Episode, depth_desc)
-    } else {
-        let rgb = a.rgb.as_ref().context("--rgb or --episode is required")?;
-        let intrinsics = a.intrinsics.as_deref().map(Intrinsics::parse_arg).transpose()?;
-        let source = if intrinsics.is_some() {
-            CameraSource::Given
+    let (scene, source, depth_desc): (Scene, CameraSource, Option<(PathBuf, String)>) =
+        if let Some(dir) = &a.episode {
+            let ep = LoadedEpisode::load(dir)?;
+            let depth_desc = ep.episode.depth.as_ref().map(|d| {
+                let scale = ep.episode.depth_scale.unwrap_or(scene::DEFAULT_DEPTH_SCALE);
+                (dir.join(d), DepthEncoding::Png16 { scale }.describe())
+            });
+            (ep.scene, CameraSource::Episode, depth_desc)
         } else {
-            CameraSource::Default
+            let rgb = a.rgb.as_ref().context("--rgb or --episode is required")?;
+            let intrinsics = a
+                .intrinsics
+                .as_deref()
+                .map(Intrinsics::parse_arg)
+                .transpose()?;
+            let source = if intrinsics.is_some() {
+                CameraSource::Given
+            } else {
+                CameraSource::Default
+            };
+            let depth = match &a.depth {
+                Some(path) => Some((
+                    path.as_path(),
+                    DepthEncoding::from_name(&a.depth_format, a.depth_scale)?,
+                )),
+                None => None,
+            };
+            let depth_desc = depth.map(|(p, e)| (p.to_path_buf(), e.describe()));
+            (
+                scene::load_loose(rgb, depth, intrinsics)?,
+                source,
+                depth_desc,
+            )
         };
-        let depth = match &a.depth {
-            Some(path) => Some((
-                path.as_path(),
-                DepthEncoding::from_name(&a.depth_format, a.depth_scale)?,
-            )),
-            None => None,
-        };
-        let depth_desc = depth.map(|(p, e)| (p.to_path_buf(), e.describe()));
-        (scene::load_loose(rgb, depth, intrinsics)?, source, depth_desc)
-    };
     let cam = scene.camera;
     let stats = scene.depth.as_ref().and_then(DepthMap::stats);
-    let cloud = scene.depth.as_ref().map(|d| geometry::unproject(d, &scene.rgb, &cam));
+    let cloud = scene
+        .depth
+        .as_ref()
+        .map(|d| geometry::unproject(d, &scene.rgb, &cam));
     let centroid = cloud.as_ref().and_then(|c| c.centroid());
 
     if a.json {
@@ -129,7 +141,9 @@ fn info(a: InfoArgs) -> anyhow::Result<()> {
     let note = match source {
         CameraSource::Given => "given",
         CameraSource::Episode => "from episode.json",
-        CameraSource::Default => "ASSUMED: no intrinsics given, centred camera with 60 deg horizontal FOV",
+        CameraSource::Default => {
+            "ASSUMED: no intrinsics given, centred camera with 60 deg horizontal FOV"
+        }
     };
     println!(
         "camera       fx {:.3} fy {:.3} cx {:.3} cy {:.3} ({note})",
@@ -200,16 +214,31 @@ fn synthetic_frame(width: u32, height: u32, seed: u64) -> anyhow::Result<(DepthM
             rgb_raw[i..i + 3].copy_from_slice(&[(u * 255.0) as u8, (v * 255.0) as u8, 128]);
         }
     }
-    let rgb = RgbImage::from_raw(width, height, rgb_raw).context("synthetic colour buffer has the wrong size")?;
-    Ok((DepthMap { width, height, depth_m }, rgb))
+    let rgb = RgbImage::from_raw(width, height, rgb_raw)
+        .context("synthetic colour buffer has the wrong size")?;
+    Ok((
+        DepthMap {
+            width,
+            height,
+            depth_m,
+        },
+        rgb,
+    ))
 }
 
 /// `lilac bench unproject`: unprojects a synthetic frame `iters` times and prints mean, p50, p95.
 pub fn bench_unproject(a: BenchUnprojectArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(a.width > 0 && a.height > 0, "--width and --height must be positive");
+    anyhow::ensure!(
+        a.width > 0 && a.height > 0,
+        "--width and --height must be positive"
+    );
     anyhow::ensure!(a.iters > 0, "--iters must be positive");
     let (depth, rgb) = synthetic_frame(a.width, a.height, a.seed)?;
-    let cam = PinholeCamera::centred(a.width, a.height, scene::default_camera(a.width, a.height).fx);
+    let cam = PinholeCamera::centred(
+        a.width,
+        a.height,
+        scene::default_camera(a.width, a.height).fx,
+    );
     let valid = depth.valid_count();
     for _ in 0..3 {
         std::hint::black_box(geometry::unproject(&depth, &rgb, &cam));
@@ -224,7 +253,9 @@ pub fn bench_unproject(a: BenchUnprojectArgs) -> anyhow::Result<()> {
     }
     times_ms.sort_by(f64::total_cmp);
     let mean = times_ms.iter().sum::<f64>() / times_ms.len() as f64;
-    let pct = |p: f64| times_ms[((p * (times_ms.len() - 1) as f64).round() as usize).min(times_ms.len() - 1)];
+    let pct = |p: f64| {
+        times_ms[((p * (times_ms.len() - 1) as f64).round() as usize).min(times_ms.len() - 1)]
+    };
     println!(
         "unproject {}x{}: {valid} valid depth pixels ({:.1} %), {points} points, {} iterations",
         a.width,

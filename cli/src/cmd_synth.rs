@@ -73,7 +73,8 @@ pub fn run(a: SynthArgs) -> anyhow::Result<()> {
             s.spawn(move || {
                 let mut i = k;
                 while i < n {
-                    let r = generate::generate_episode(seed, i, &cfg).and_then(|ep| generate::encode_episode(&ep));
+                    let r = generate::generate_episode(seed, i, &cfg)
+                        .and_then(|ep| generate::encode_episode(&ep));
                     if tx.send(r).is_err() {
                         return;
                     }
@@ -91,7 +92,10 @@ pub fn run(a: SynthArgs) -> anyhow::Result<()> {
     })?;
     bar.finish();
     generate::write_index(&a.out, a.horizon, splits.clone())?;
-    let counts: Vec<String> = splits.iter().map(|(k, v)| format!("{k} {}", v.len())).collect();
+    let counts: Vec<String> = splits
+        .iter()
+        .map(|(k, v)| format!("{k} {}", v.len()))
+        .collect();
     println!(
         "wrote {} episodes ({}x{} px, H = {}, N = {}, {} prompts) to {} [{}]",
         a.episodes,
@@ -99,7 +103,11 @@ pub fn run(a: SynthArgs) -> anyhow::Result<()> {
         a.size,
         a.horizon,
         a.points,
-        if a.oracle_prompts { "oracle" } else { "simulated-MLLM" },
+        if a.oracle_prompts {
+            "oracle"
+        } else {
+            "simulated-MLLM"
+        },
         a.out.display(),
         counts.join(", ")
     );
@@ -122,12 +130,16 @@ pub struct BenchSynthArgs {
 
 /// `lilac bench synth`: generation plus PNG/JSON encoding in memory on one thread (no disk writes).
 pub fn bench_synth(a: BenchSynthArgs) -> anyhow::Result<()> {
-    let cfg = SynthConfig { size_px: a.size, ..SynthConfig::default() };
+    let cfg = SynthConfig {
+        size_px: a.size,
+        ..SynthConfig::default()
+    };
     let (mut gen_s, mut enc_s, mut bytes) = (0.0, 0.0, 0usize);
     let start = std::time::Instant::now();
     for i in 0..a.episodes {
         let t0 = std::time::Instant::now();
-        let ep = generate::generate_episode(a.seed, i, &cfg).with_context(|| format!("episode {i}"))?;
+        let ep =
+            generate::generate_episode(a.seed, i, &cfg).with_context(|| format!("episode {i}"))?;
         let t1 = std::time::Instant::now();
         let enc = generate::encode_episode(&ep)?;
         enc_s += t1.elapsed().as_secs_f64();
@@ -148,7 +160,10 @@ pub fn bench_synth(a: BenchSynthArgs) -> anyhow::Result<()> {
         bytes as f64 / n / 1024.0
     );
     if a.size == 128 {
-        println!("  goal >= 100 episodes/s at 128 px: {}", if n / total >= 100.0 { "met" } else { "NOT met" });
+        println!(
+            "  goal >= 100 episodes/s at 128 px: {}",
+            if n / total >= 100.0 { "met" } else { "NOT met" }
+        );
     }
     Ok(())
 }

@@ -71,14 +71,18 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     cfg.max_train_episodes = a.max_train;
     cfg.val_max_episodes = a.val_max;
     if let Some(parent) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("cannot create {}", parent.display()))?;
     }
 
     let teacher_dir = a.teacher.clone().unwrap_or_else(default_teacher_dir);
     let mut teacher: Option<MiniLmTeacher> = None;
     let mut embed = |sentences: &[String]| -> Result<Vec<Vec<f32>>, String> {
         if teacher.is_none() {
-            eprintln!("computing MiniLM embeddings of {} instructions (cached afterwards)", sentences.len());
+            eprintln!(
+                "computing MiniLM embeddings of {} instructions (cached afterwards)",
+                sentences.len()
+            );
             teacher = Some(MiniLmTeacher::load(&teacher_dir).map_err(|e| e.to_string())?);
         }
         let t = teacher.as_ref().ok_or("teacher not loaded")?;
@@ -87,9 +91,16 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
 
     let bar = crate::progress::bar(1, "train");
     // Lines go above the bar, or to stderr when the bar is hidden (not a terminal, e.g. under nohup).
-    let say = |bar: &indicatif::ProgressBar, line: String| if bar.is_hidden() { eprintln!("{line}") } else { bar.println(line) };
+    let say = |bar: &indicatif::ProgressBar, line: String| {
+        if bar.is_hidden() {
+            eprintln!("{line}")
+        } else {
+            bar.println(line)
+        }
+    };
     let started = Instant::now();
-    let mut on_event = |e: TrainEvent<'_>| match e {
+    let mut on_event = |e: TrainEvent<'_>| {
+        match e {
         TrainEvent::Started { train_episodes, val_episodes, steps_per_epoch, start_epoch, epochs } => {
             say(&bar, format!(
                 "training on {train_episodes} episodes (val {val_episodes}), {steps_per_epoch} steps/epoch, epochs {start_epoch}..{epochs}"
@@ -106,6 +117,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             r.epoch, r.train.total, r.train.flow, r.train.sem, r.train.distill, r.val_ade_argmax, r.val_ade_expected,
             r.samples_per_s, r.elapsed_s
         )),
+    }
     };
     let report = train::train(&a.data, &a.out, &cfg, &mut embed, &mut on_event)?;
     bar.finish_and_clear();
@@ -120,9 +132,17 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         a.out.display()
     );
     if a.f16 {
-        let stem = a.out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "lilac".into());
+        let stem = a
+            .out
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "lilac".into());
         let dst = a.out.with_file_name(format!("{stem}-f16.safetensors"));
-        lilac_core::model::checkpoint::convert(&a.out, &dst, lilac_core::model::checkpoint::DType::F16)?;
+        lilac_core::model::checkpoint::convert(
+            &a.out,
+            &dst,
+            lilac_core::model::checkpoint::DType::F16,
+        )?;
         println!("f16 copy: {}", dst.display());
     }
     Ok(())
@@ -160,13 +180,15 @@ pub fn bench_infer(a: BenchInferArgs) -> anyhow::Result<()> {
         None => LilacModel::fresh(LilacConfig::small())?,
     };
     let s = a.size.max(8);
-    let pixels: Vec<u8> =
-        (0..s * s).flat_map(|i| [((i % s) * 255 / s) as u8, ((i / s) * 255 / s) as u8, 90]).collect();
+    let pixels: Vec<u8> = (0..s * s)
+        .flat_map(|i| [((i % s) * 255 / s) as u8, ((i / s) * 255 / s) as u8, 90])
+        .collect();
     let rgb = RgbImage::from_raw(s, s, pixels).context("bench image")?;
     let cam = PinholeCamera::centred(s, s, s as f64);
     let c = s as f64 / 2.0;
-    let points: Vec<[f64; 2]> =
-        (0..a.points.max(1)).map(|i| [c + (i % 6) as f64 - 3.0, c + (i / 6) as f64 - 3.0]).collect();
+    let points: Vec<[f64; 2]> = (0..a.points.max(1))
+        .map(|i| [c + (i % 6) as f64 - 3.0, c + (i / 6) as f64 - 3.0])
+        .collect();
     let horizon = model.config().decoder.horizon;
     let query = FlowQuery {
         rgb: &rgb,
@@ -222,6 +244,9 @@ pub fn bench_infer(a: BenchInferArgs) -> anyhow::Result<()> {
         median(&mut enc),
         median(&mut total)
     );
-    println!("  threads: RAYON_NUM_THREADS={} (unset = all cores)", std::env::var("RAYON_NUM_THREADS").unwrap_or_default());
+    println!(
+        "  threads: RAYON_NUM_THREADS={} (unset = all cores)",
+        std::env::var("RAYON_NUM_THREADS").unwrap_or_default()
+    );
     Ok(())
 }

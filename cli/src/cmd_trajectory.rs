@@ -6,18 +6,21 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use clap::Args;
-use lilac_core::detok::coarse::{coarse_trajectory, episode_up, pose_error, relative_rotation_error, DetokConfig, GraspKind};
+use lilac_core::detok::coarse::{
+    coarse_trajectory, episode_up, pose_error, relative_rotation_error, DetokConfig, GraspKind,
+};
 use lilac_core::detok::refine::{refine_input, RefineConfig, RefineDecoder};
 use lilac_core::detok::rigid::{fit_step, RigidConfig};
 use lilac_core::detok::train::{self, summarize, DetokSample, ErrorSummary, TrainConfig};
 use lilac_core::format::{Dataset, EePose, LoadedEpisode, Split};
 use lilac_core::hsr::ik::{self, IkConfig};
 use lilac_core::hsr::kinematics::{whole_body_limits, HsrConfiguration, HsrFk, WHOLE_BODY_JOINTS};
-use lilac_core::pipeline::hsr_up_in_camera;
-use lilac_core::hsr::{isometry_from_pose, plan_from_camera_trajectory, pose_from_isometry, HsrPlan};
-use lilac_core::rng::Rng;
+use lilac_core::hsr::{
+    isometry_from_pose, plan_from_camera_trajectory, pose_from_isometry, HsrPlan,
+};
 use lilac_core::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-
+use lilac_core::pipeline::hsr_up_in_camera;
+use lilac_core::rng::Rng;
 
 #[derive(Args)]
 pub struct TrajectoryArgs {
@@ -91,47 +94,83 @@ fn load_flow(path: &Path) -> anyhow::Result<Vec<Vec<[f64; 2]>>> {
     struct Flow {
         tracks: Vec<Vec<[f64; 2]>>,
     }
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    let f: Flow = serde_json::from_str(&text)
-        .with_context(|| format!("{}: expected {{\"tracks\": H x N x [x, y]}}", path.display()))?;
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let f: Flow = serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{}: expected {{\"tracks\": H x N x [x, y]}}",
+            path.display()
+        )
+    })?;
     let n = f.tracks.first().map_or(0, |s| s.len());
     if n == 0 {
         bail!("{}: tracks are empty", path.display());
     }
     if let Some((t, s)) = f.tracks.iter().enumerate().find(|(_, s)| s.len() != n) {
-        bail!("{}: tracks[{t}] has {} points but tracks[0] has {n}", path.display(), s.len());
+        bail!(
+            "{}: tracks[{t}] has {} points but tracks[0] has {n}",
+            path.display(),
+            s.len()
+        );
     }
-    if f.tracks.iter().flatten().any(|p| !(p[0].is_finite() && p[1].is_finite())) {
+    if f.tracks
+        .iter()
+        .flatten()
+        .any(|p| !(p[0].is_finite() && p[1].is_finite()))
+    {
         bail!("{}: tracks hold a non-finite point", path.display());
     }
     Ok(f.tracks)
 }
 
-fn load_refiner(a_checkpoint: Option<&Path>, no_refine: bool) -> anyhow::Result<Option<RefineDecoder>> {
+fn load_refiner(
+    a_checkpoint: Option<&Path>,
+    no_refine: bool,
+) -> anyhow::Result<Option<RefineDecoder>> {
     if no_refine {
         return Ok(None);
     }
     let Some(path) = a_checkpoint else {
         // The shipped checkpoint, embedded in lilac-core.
-        return Ok(Some(lilac_core::detok::refine::default_refiner().context("the shipped refinement checkpoint")?));
+        return Ok(Some(
+            lilac_core::detok::refine::default_refiner()
+                .context("the shipped refinement checkpoint")?,
+        ));
     };
-    let weights = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let weights =
+        std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
     let cfg_path = path.with_extension("json");
-    let cfg = std::fs::read_to_string(&cfg_path).with_context(|| format!("{}: cannot read the checkpoint config", cfg_path.display()))?;
-    let m = RefineDecoder::from_bytes(&weights, &cfg).with_context(|| format!("{}", path.display()))?;
+    let cfg = std::fs::read_to_string(&cfg_path)
+        .with_context(|| format!("{}: cannot read the checkpoint config", cfg_path.display()))?;
+    let m =
+        RefineDecoder::from_bytes(&weights, &cfg).with_context(|| format!("{}", path.display()))?;
     Ok(Some(m))
 }
 
 fn start_config(a: &TrajectoryArgs) -> HsrConfiguration {
-    HsrConfiguration { head_pan: a.head_pan, head_tilt: a.head_tilt, arm_lift: a.arm_lift, ..Default::default() }
+    HsrConfiguration {
+        head_pan: a.head_pan,
+        head_tilt: a.head_tilt,
+        arm_lift: a.arm_lift,
+        ..Default::default()
+    }
 }
-
 
 fn add_noise(tracks: &[Vec<[f64; 2]>], sigma: f64, rng: &mut Rng) -> Vec<Vec<[f64; 2]>> {
     tracks
         .iter()
         .enumerate()
-        .map(|(t, s)| s.iter().map(|p| if t == 0 { *p } else { [p[0] + sigma * rng.normal(), p[1] + sigma * rng.normal()] }).collect())
+        .map(|(t, s)| {
+            s.iter()
+                .map(|p| {
+                    if t == 0 {
+                        *p
+                    } else {
+                        [p[0] + sigma * rng.normal(), p[1] + sigma * rng.normal()]
+                    }
+                })
+                .collect()
+        })
         .collect()
 }
 
@@ -158,36 +197,71 @@ pub fn run(a: TrajectoryArgs) -> anyhow::Result<()> {
     if let Some(data) = a.data.clone() {
         return run_split(&a, &data);
     }
-    let Some(dir) = a.episode.clone() else { bail!("give --episode DIR (or --data DIR for a whole split)") };
-    let ep = LoadedEpisode::load(&dir).with_context(|| format!("loading episode {}", dir.display()))?;
+    let Some(dir) = a.episode.clone() else {
+        bail!("give --episode DIR (or --data DIR for a whole split)")
+    };
+    let ep =
+        LoadedEpisode::load(&dir).with_context(|| format!("loading episode {}", dir.display()))?;
     let e = &ep.episode;
     let tracks = match &a.flow {
         Some(p) => {
             let t = load_flow(p)?;
             if !e.tracks.is_empty() && t[0].len() != e.num_points() {
-                bail!("{}: {} points per step but the episode tracks {}", p.display(), t[0].len(), e.num_points());
+                bail!(
+                    "{}: {} points per step but the episode tracks {}",
+                    p.display(),
+                    t[0].len(),
+                    e.num_points()
+                );
             }
             t
         }
-        None if e.tracks.is_empty() => bail!("{}: the episode has no tracks; give --flow FLOW.json", dir.display()),
+        None if e.tracks.is_empty() => bail!(
+            "{}: the episode has no tracks; give --flow FLOW.json",
+            dir.display()
+        ),
         None => e.tracks.clone(),
     };
     // Visibility only applies to the episode's own tracks.
-    let vis = if a.flow.is_none() { e.visibility.as_deref() } else { None };
+    let vis = if a.flow.is_none() {
+        e.visibility.as_deref()
+    } else {
+        None
+    };
     let start = start_config(&a);
     let up = episode_up(e).unwrap_or_else(|| hsr_up_in_camera(&start));
     let dcfg = DetokConfig::default();
     let grasp = GraspKind::from_instruction(&e.instruction);
-    let coarse = coarse_trajectory(&e.camera, ep.scene.depth.as_ref(), &tracks, vis, &up, grasp, &dcfg)
-        .with_context(|| format!("episode {}", dir.display()))?;
+    let coarse = coarse_trajectory(
+        &e.camera,
+        ep.scene.depth.as_ref(),
+        &tracks,
+        vis,
+        &up,
+        grasp,
+        &dcfg,
+    )
+    .with_context(|| format!("episode {}", dir.display()))?;
     let refiner = load_refiner(a.checkpoint.as_deref(), a.no_refine)?;
     let poses = match &refiner {
         Some(m) if m.config().horizon == tracks.len() => {
-            let input = refine_input(m.config(), &coarse, &tracks, vis, &e.camera, &e.instruction, &ep.scene.rgb);
+            let input = refine_input(
+                m.config(),
+                &coarse,
+                &tracks,
+                vis,
+                &e.camera,
+                &e.instruction,
+                &ep.scene.rgb,
+            );
             m.refine(&input, &coarse.poses)?
         }
         Some(m) => {
-            eprintln!("note: the checkpoint is for H = {}, the flow has {} steps; coarse only", m.config().horizon, tracks.len());
+            eprintln!(
+                "note: the checkpoint is for H = {}, the flow has {} steps; coarse only",
+                m.config().horizon,
+                tracks.len()
+            );
             coarse.poses.clone()
         }
         None => coarse.poses.clone(),
@@ -202,7 +276,9 @@ pub fn run(a: TrajectoryArgs) -> anyhow::Result<()> {
             match truth.and_then(|g| g.get(t)) {
                 Some(g) => {
                     let (et, _) = pose_error(&pred[t], g);
-                    let er = relative_rotation_error(pred, truth.map_or(&[][..], |v| v.as_slice()), t).unwrap_or(f64::NAN);
+                    let er =
+                        relative_rotation_error(pred, truth.map_or(&[][..], |v| v.as_slice()), t)
+                            .unwrap_or(f64::NAN);
                     (Some(et * 1000.0), Some(er.to_degrees()))
                 }
                 None => (None, None),
@@ -251,11 +327,24 @@ pub fn run(a: TrajectoryArgs) -> anyhow::Result<()> {
         tracks[0].len(),
         coarse.lifted.valid_count(),
         grasp,
-        if refined { "coarse + refined" } else { "coarse" }
+        if refined {
+            "coarse + refined"
+        } else {
+            "coarse"
+        }
     );
-    println!("HSR start: head pan {:.3}, tilt {:.3}, arm lift {:.3}; up in camera {:.3?}", a.head_pan, a.head_tilt, a.arm_lift, [up.x, up.y, up.z]);
+    println!(
+        "HSR start: head pan {:.3}, tilt {:.3}, arm lift {:.3}; up in camera {:.3?}",
+        a.head_pan,
+        a.head_tilt,
+        a.arm_lift,
+        [up.x, up.y, up.z]
+    );
     println!("\nend-effector (hand_palm_link) poses, camera frame and base_footprint frame (m, quaternion x y z w):");
-    println!("{:>2}  {:>26}  {:>26}  {:>32}  {:>9}", "t", "camera xyz", "base xyz", "base quaternion", "fit inl/rms");
+    println!(
+        "{:>2}  {:>26}  {:>26}  {:>32}  {:>9}",
+        "t", "camera xyz", "base xyz", "base quaternion", "fit inl/rms"
+    );
     for s in &steps {
         println!(
             "{:>2}  {:>8.4} {:>8.4} {:>8.4}  {:>8.4} {:>8.4} {:>8.4}  {:>7.4} {:>7.4} {:>7.4} {:>7.4}  {:>3}/{:<3} {:.2}px",
@@ -264,13 +353,35 @@ pub fn run(a: TrajectoryArgs) -> anyhow::Result<()> {
             s.rigid_usable, s.rigid_rms_px
         );
     }
-    println!("\nHSR whole-body joint trajectory ({}):", WHOLE_BODY_JOINTS.join(", "));
+    println!(
+        "\nHSR whole-body joint trajectory ({}):",
+        WHOLE_BODY_JOINTS.join(", ")
+    );
     for s in &steps {
         let j: Vec<String> = s.joints.iter().map(|v| format!("{v:>7.3}")).collect();
-        let flags = if s.limit_hits.is_empty() { String::new() } else { format!(" at limit: {}", s.limit_hits.join(", ")) };
-        println!("{:>2}  t={:>6.2}s  {}  {}{}", s.step, s.time_s, j.join(" "), if s.reachable { "reachable" } else { "UNREACHABLE" }, flags);
+        let flags = if s.limit_hits.is_empty() {
+            String::new()
+        } else {
+            format!(" at limit: {}", s.limit_hits.join(", "))
+        };
+        println!(
+            "{:>2}  t={:>6.2}s  {}  {}{}",
+            s.step,
+            s.time_s,
+            j.join(" "),
+            if s.reachable {
+                "reachable"
+            } else {
+                "UNREACHABLE"
+            },
+            flags
+        );
     }
-    println!("reachable {:.0} %, duration {:.2} s", 100.0 * plan.reachable_fraction(), plan.trajectory.duration_s());
+    println!(
+        "reachable {:.0} %, duration {:.2} s",
+        100.0 * plan.reachable_fraction(),
+        plan.trajectory.duration_s()
+    );
     if truth.is_some() {
         println!("\nerror against ee_trajectory (translation mm / rotation of the motion since step 0, deg):");
         for s in &steps {
@@ -298,19 +409,29 @@ fn prepare_split(
     seed: u64,
     what: &str,
 ) -> anyhow::Result<(Vec<DetokSample>, Vec<String>)> {
-    let ids: Vec<String> = ds.ids(split).iter().take(limit.unwrap_or(usize::MAX)).cloned().collect();
+    let ids: Vec<String> = ds
+        .ids(split)
+        .iter()
+        .take(limit.unwrap_or(usize::MAX))
+        .cloned()
+        .collect();
     if ids.is_empty() {
         bail!("{}: split {} is empty", ds.root.display(), split.as_str());
     }
     let bar = crate::progress::bar(ids.len() as u64, what);
     let dcfg = DetokConfig::default();
-    let fallback_up = hsr_up_in_camera(&HsrConfiguration { head_tilt: -0.6, ..Default::default() });
+    let fallback_up = hsr_up_in_camera(&HsrConfiguration {
+        head_tilt: -0.6,
+        ..Default::default()
+    });
     let mut rng = Rng::new(seed);
     let mut out = Vec::with_capacity(ids.len());
     let mut failed = Vec::new();
     for id in &ids {
         bar.inc(1);
-        let ep = ds.load_episode(id).with_context(|| format!("loading {id}"))?;
+        let ep = ds
+            .load_episode(id)
+            .with_context(|| format!("loading {id}"))?;
         let noisy = (noise_px > 0.0).then(|| add_noise(&ep.episode.tracks, noise_px, &mut rng));
         match train::prepare_sample(&ep, noisy.as_deref(), rcfg, &dcfg, &fallback_up) {
             Ok(s) => out.push(s),
@@ -332,9 +453,12 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
     let ds = Dataset::open(data)?;
     let split: Split = a.split.parse().map_err(anyhow::Error::msg)?;
     let refiner = load_refiner(a.checkpoint.as_deref(), a.no_refine)?;
-    let rcfg = refiner.as_ref().map_or_else(RefineConfig::default, |m| *m.config());
+    let rcfg = refiner
+        .as_ref()
+        .map_or_else(RefineConfig::default, |m| *m.config());
     let t0 = Instant::now();
-    let (samples, failed) = prepare_split(&ds, split, a.limit, &rcfg, a.flow_noise_px, 99, "detok")?;
+    let (samples, failed) =
+        prepare_split(&ds, split, a.limit, &rcfg, a.flow_noise_px, 99, "detok")?;
     let stage1_s = t0.elapsed().as_secs_f64();
     let mut refined: Vec<Vec<EePose>> = Vec::new();
     if let Some(m) = &refiner {
@@ -352,14 +476,19 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
         total += plan.waypoints.len();
         if !a.summary {
             let c = summarize([(s.coarse.as_slice(), s.truth.as_slice())]);
-            let r = refined.get(k).map(|r| summarize([(r.as_slice(), s.truth.as_slice())]));
+            let r = refined
+                .get(k)
+                .map(|r| summarize([(r.as_slice(), s.truth.as_slice())]));
             println!(
                 "{:<14} {:<14} coarse {:>7.2} mm {:>6.2}°{}  reachable {:.0} %",
                 s.id,
                 s.task,
                 c.median_translation_mm,
                 c.median_rotation_deg,
-                r.map_or(String::new(), |r| format!("  refined {:>7.2} mm {:>6.2}°", r.median_translation_mm, r.median_rotation_deg)),
+                r.map_or(String::new(), |r| format!(
+                    "  refined {:>7.2} mm {:>6.2}°",
+                    r.median_translation_mm, r.median_rotation_deg
+                )),
                 100.0 * plan.reachable_fraction()
             );
         }
@@ -375,20 +504,57 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
     for f in failed.iter().take(5) {
         println!("  rejected {f}");
     }
-    print_summary("motion only (GT grasp)", &summarize(samples.iter().map(|s| (s.carried_truth.as_slice(), s.truth.as_slice()))));
-    print_summary("coarse", &summarize(samples.iter().map(|s| (s.coarse.as_slice(), s.truth.as_slice()))));
+    print_summary(
+        "motion only (GT grasp)",
+        &summarize(
+            samples
+                .iter()
+                .map(|s| (s.carried_truth.as_slice(), s.truth.as_slice())),
+        ),
+    );
+    print_summary(
+        "coarse",
+        &summarize(
+            samples
+                .iter()
+                .map(|s| (s.coarse.as_slice(), s.truth.as_slice())),
+        ),
+    );
     if !refined.is_empty() {
-        print_summary("refined", &summarize(samples.iter().zip(&refined).map(|(s, r)| (r.as_slice(), s.truth.as_slice()))));
+        print_summary(
+            "refined",
+            &summarize(
+                samples
+                    .iter()
+                    .zip(&refined)
+                    .map(|(s, r)| (r.as_slice(), s.truth.as_slice())),
+            ),
+        );
     }
     // Per task.
     let mut tasks: Vec<String> = samples.iter().map(|s| s.task.clone()).collect();
     tasks.sort();
     tasks.dedup();
     for t in &tasks {
-        let idx: Vec<usize> = (0..samples.len()).filter(|&k| &samples[k].task == t).collect();
-        let c = summarize(idx.iter().map(|&k| (samples[k].coarse.as_slice(), samples[k].truth.as_slice())));
-        let m = summarize(idx.iter().map(|&k| (samples[k].carried_truth.as_slice(), samples[k].truth.as_slice())));
-        let r = (!refined.is_empty()).then(|| summarize(idx.iter().map(|&k| (refined[k].as_slice(), samples[k].truth.as_slice()))));
+        let idx: Vec<usize> = (0..samples.len())
+            .filter(|&k| &samples[k].task == t)
+            .collect();
+        let c = summarize(
+            idx.iter()
+                .map(|&k| (samples[k].coarse.as_slice(), samples[k].truth.as_slice())),
+        );
+        let m = summarize(idx.iter().map(|&k| {
+            (
+                samples[k].carried_truth.as_slice(),
+                samples[k].truth.as_slice(),
+            )
+        }));
+        let r = (!refined.is_empty()).then(|| {
+            summarize(
+                idx.iter()
+                    .map(|&k| (refined[k].as_slice(), samples[k].truth.as_slice())),
+            )
+        });
         println!(
             "  {:<14} n={:<4} motion {:>6.2} mm {:>5.2}°  coarse {:>6.2} mm {:>5.2}°{}",
             t,
@@ -397,7 +563,10 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
             m.median_rotation_deg,
             c.median_translation_mm,
             c.median_rotation_deg,
-            r.map_or(String::new(), |r| format!("  refined {:>6.2} mm {:>5.2}°", r.median_translation_mm, r.median_rotation_deg))
+            r.map_or(String::new(), |r| format!(
+                "  refined {:>6.2} mm {:>5.2}°",
+                r.median_translation_mm, r.median_rotation_deg
+            ))
         );
     }
     println!(
@@ -413,33 +582,83 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
 pub fn run_train_detok(a: TrainDetokArgs) -> anyhow::Result<()> {
     let ds = Dataset::open(&a.data)?;
     let rcfg = RefineConfig::default();
-    let (mut train_set, failed) = prepare_split(&ds, Split::Train, a.limit, &rcfg, 0.0, a.seed, "train")?;
+    let (mut train_set, failed) =
+        prepare_split(&ds, Split::Train, a.limit, &rcfg, 0.0, a.seed, "train")?;
     if a.flow_noise_px > 0.0 {
-        let (noisy, _) = prepare_split(&ds, Split::Train, a.limit, &rcfg, a.flow_noise_px, a.seed + 1, "train+noise")?;
+        let (noisy, _) = prepare_split(
+            &ds,
+            Split::Train,
+            a.limit,
+            &rcfg,
+            a.flow_noise_px,
+            a.seed + 1,
+            "train+noise",
+        )?;
         train_set.extend(noisy);
     }
     let (val_set, _) = prepare_split(&ds, Split::Val, Some(500), &rcfg, 0.0, a.seed, "val")?;
-    println!("train-detok: {} training samples ({} episodes rejected), {} val samples", train_set.len(), failed.len(), val_set.len());
-    let tcfg = TrainConfig { steps: a.steps, batch: a.batch, learning_rate: a.lr, seed: a.seed, ..Default::default() };
+    println!(
+        "train-detok: {} training samples ({} episodes rejected), {} val samples",
+        train_set.len(),
+        failed.len(),
+        val_set.len()
+    );
+    let tcfg = TrainConfig {
+        steps: a.steps,
+        batch: a.batch,
+        learning_rate: a.lr,
+        seed: a.seed,
+        ..Default::default()
+    };
     let t0 = Instant::now();
     let bar = crate::progress::bar(a.steps as u64, "train");
     let (varmap, model) = train::train(&rcfg, &tcfg, &train_set, &val_set, 100, |log| {
         bar.set_position(log.step as u64);
         if log.step % 500 == 0 || log.step == a.steps {
-            bar.suspend(|| println!("step {:>5}  train L1 {:.4}  val L1 {:.4} (cm / 0.1 rad units)", log.step, log.train_l1, log.val_l1));
+            bar.suspend(|| {
+                println!(
+                    "step {:>5}  train L1 {:.4}  val L1 {:.4} (cm / 0.1 rad units)",
+                    log.step, log.train_l1, log.val_l1
+                )
+            });
         }
     })?;
     bar.finish_and_clear();
     if let Some(dir) = a.out.parent() {
         if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("{}: cannot create", dir.display()))?;
         }
     }
     let cfg_path = train::save_checkpoint(&varmap, &rcfg, &a.out)?;
-    println!("trained {} steps in {:.1} s; wrote {} and {}", a.steps, t0.elapsed().as_secs_f64(), a.out.display(), cfg_path.display());
-    let refined: Vec<Vec<EePose>> = val_set.iter().map(|s| model.refine(&s.input, &s.coarse)).collect::<Result<_, _>>()?;
-    print_summary("val coarse", &summarize(val_set.iter().map(|s| (s.coarse.as_slice(), s.truth.as_slice()))));
-    print_summary("val refined (autoregressive)", &summarize(val_set.iter().zip(&refined).map(|(s, r)| (r.as_slice(), s.truth.as_slice()))));
+    println!(
+        "trained {} steps in {:.1} s; wrote {} and {}",
+        a.steps,
+        t0.elapsed().as_secs_f64(),
+        a.out.display(),
+        cfg_path.display()
+    );
+    let refined: Vec<Vec<EePose>> = val_set
+        .iter()
+        .map(|s| model.refine(&s.input, &s.coarse))
+        .collect::<Result<_, _>>()?;
+    print_summary(
+        "val coarse",
+        &summarize(
+            val_set
+                .iter()
+                .map(|s| (s.coarse.as_slice(), s.truth.as_slice())),
+        ),
+    );
+    print_summary(
+        "val refined (autoregressive)",
+        &summarize(
+            val_set
+                .iter()
+                .zip(&refined)
+                .map(|(s, r)| (r.as_slice(), s.truth.as_slice())),
+        ),
+    );
     Ok(())
 }
 
@@ -515,7 +734,11 @@ pub fn bench_ik(a: BenchIkArgs) -> anyhow::Result<()> {
         worst,
         iters as f64 / a.poses.max(1) as f64
     );
-    println!("  worst error of the solved: {:.3} mm, {:.4}°", max_pe * 1000.0, max_re.to_degrees());
+    println!(
+        "  worst error of the solved: {:.3} mm, {:.4}°",
+        max_pe * 1000.0,
+        max_re.to_degrees()
+    );
 
     // Rigid fit on synthetic correspondences: 48 points of a 12 cm object at 0.5–0.9 m, motion up to
     // ±5 cm / ±15°, 0.5 px noise, 30 % outliers.
@@ -527,26 +750,51 @@ pub fn bench_ik(a: BenchIkArgs) -> anyhow::Result<()> {
     for _ in 0..a.rigid_trials {
         let z = rng.range(0.5, 0.9);
         let centre = Vector3::new(rng.range(-0.1, 0.1), rng.range(-0.1, 0.1), z);
-        let x0: Vec<Vector3<f64>> = (0..48).map(|_| centre + Vector3::new(rng.range(-0.06, 0.06), rng.range(-0.06, 0.06), rng.range(-0.04, 0.04))).collect();
+        let x0: Vec<Vector3<f64>> = (0..48)
+            .map(|_| {
+                centre
+                    + Vector3::new(
+                        rng.range(-0.06, 0.06),
+                        rng.range(-0.06, 0.06),
+                        rng.range(-0.04, 0.04),
+                    )
+            })
+            .collect();
         let axis = Vector3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
         let rot = UnitQuaternion::from_scaled_axis(axis * rng.range(-15f64, 15.0).to_radians());
-        let shift = Vector3::new(rng.range(-0.05, 0.05), rng.range(-0.05, 0.05), rng.range(-0.05, 0.05));
+        let shift = Vector3::new(
+            rng.range(-0.05, 0.05),
+            rng.range(-0.05, 0.05),
+            rng.range(-0.05, 0.05),
+        );
         // Rotate about the object's centre, then shift.
-        let truth = Isometry3::from_parts(Translation3::from(centre + shift), rot) * Isometry3::from_parts(Translation3::from(-centre), UnitQuaternion::identity());
+        let truth = Isometry3::from_parts(Translation3::from(centre + shift), rot)
+            * Isometry3::from_parts(Translation3::from(-centre), UnitQuaternion::identity());
         let obs: Vec<[f64; 2]> = x0
             .iter()
             .enumerate()
             .map(|(i, p)| {
                 let q = truth * Point3::from(*p);
                 match cam.project([q.x, q.y, q.z]) {
-                    Some(u) if i % 10 >= 3 => [u[0] + 0.5 * rng.normal(), u[1] + 0.5 * rng.normal()],
+                    Some(u) if i % 10 >= 3 => {
+                        [u[0] + 0.5 * rng.normal(), u[1] + 0.5 * rng.normal()]
+                    }
                     _ => [rng.range(0.0, 255.0), rng.range(0.0, 255.0)],
                 }
             })
             .collect();
         let pts: Vec<Option<[f64; 3]>> = x0.iter().map(|p| Some([p.x, p.y, p.z])).collect();
         let t0 = Instant::now();
-        match fit_step(&cam, &pts, &obs, None, &Isometry3::identity(), &rcfg, 1, &mut rng) {
+        match fit_step(
+            &cam,
+            &pts,
+            &obs,
+            None,
+            &Isometry3::identity(),
+            &rcfg,
+            1,
+            &mut rng,
+        ) {
             Ok(f) => {
                 tm.push(t0.elapsed().as_secs_f64() * 1000.0);
                 // Error at the object's centre (what a grasp there would feel) and in rotation.

@@ -37,7 +37,11 @@ impl FlowPredictor for ArrowBaseline {
         Ok((0..query.horizon)
             .map(|t| {
                 let s = t as f64 / last;
-                query.query_points.iter().map(|p| [p[0] + s * dx, p[1] + s * dy]).collect()
+                query
+                    .query_points
+                    .iter()
+                    .map(|p| [p[0] + s * dx, p[1] + s * dy])
+                    .collect()
             })
             .collect())
     }
@@ -73,6 +77,9 @@ mod tests {
         q.arrow = None;
         assert_eq!(ArrowBaseline.predict(&q).unwrap(), zero);
         q.horizon = 1;
-        assert!(matches!(ArrowBaseline.predict(&q), Err(FlowError::BadHorizon(1))));
+        assert!(matches!(
+            ArrowBaseline.predict(&q),
+            Err(FlowError::BadHorizon(1))
+        ));
     }
 }

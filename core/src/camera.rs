@@ -40,7 +40,10 @@ impl PinholeCamera {
     /// Checks that focal lengths are positive and finite, the principal point finite, the size non-zero.
     pub fn validate(&self) -> Result<(), IntrinsicsError> {
         if self.width == 0 || self.height == 0 {
-            return Err(IntrinsicsError::EmptyImage { width: self.width, height: self.height });
+            return Err(IntrinsicsError::EmptyImage {
+                width: self.width,
+                height: self.height,
+            });
         }
         for (name, value) in [("fx", self.fx), ("fy", self.fy)] {
             if !(value.is_finite() && value > 0.0) {

@@ -40,7 +40,9 @@ impl std::str::FromStr for PromptMode {
             "mllm" => Ok(PromptMode::Mllm),
             "oracle" => Ok(PromptMode::Oracle),
             "none" => Ok(PromptMode::None),
-            other => Err(format!("unknown prompt mode {other:?} (expected mllm, oracle or none)")),
+            other => Err(format!(
+                "unknown prompt mode {other:?} (expected mllm, oracle or none)"
+            )),
         }
     }
 }
@@ -58,7 +60,12 @@ pub struct EvalConfig {
 
 impl Default for EvalConfig {
     fn default() -> Self {
-        Self { split: Split::Test, prompt: PromptMode::Mllm, delta_px: DEFAULT_DELTA_PX, tag: "task".into() }
+        Self {
+            split: Split::Test,
+            prompt: PromptMode::Mllm,
+            delta_px: DEFAULT_DELTA_PX,
+            tag: "task".into(),
+        }
     }
 }
 
@@ -127,10 +134,25 @@ pub fn evaluate_episode(
         query_points,
         horizon: ep.tracks.len(),
     };
-    let pred = predictor.predict(&query).map_err(|source| EvalError::Flow { id: id.clone(), source })?;
-    let tag = ep.tags.as_ref().and_then(|t| t.get(&cfg.tag)).map(String::as_str);
-    sums.add_episode(tag, &pred, &ep.tracks, ep.visibility.as_deref(), cfg.delta_px)
-        .map_err(|source| EvalError::Metrics { id, source })
+    let pred = predictor
+        .predict(&query)
+        .map_err(|source| EvalError::Flow {
+            id: id.clone(),
+            source,
+        })?;
+    let tag = ep
+        .tags
+        .as_ref()
+        .and_then(|t| t.get(&cfg.tag))
+        .map(String::as_str);
+    sums.add_episode(
+        tag,
+        &pred,
+        &ep.tracks,
+        ep.visibility.as_deref(),
+        cfg.delta_px,
+    )
+    .map_err(|source| EvalError::Metrics { id, source })
 }
 
 /// Evaluates `predictor` on a split. `progress(done, total)` is called after each episode.
@@ -142,7 +164,10 @@ pub fn evaluate(
 ) -> Result<EvalReport, EvalError> {
     let ids = dataset.ids(cfg.split);
     if ids.is_empty() {
-        return Err(EvalError::EmptySplit { root: dataset.root.clone(), split: cfg.split.as_str() });
+        return Err(EvalError::EmptySplit {
+            root: dataset.root.clone(),
+            split: cfg.split.as_str(),
+        });
     }
     let mut sums = TaggedMetrics::default();
     let mut resolutions = BTreeSet::new();
@@ -154,14 +179,20 @@ pub fn evaluate(
         } else {
             evaluate_episode(&loaded, predictor, cfg, &mut sums)?;
             episodes += 1;
-            resolutions.insert(format!("{}x{}", loaded.scene.camera.width, loaded.scene.camera.height));
+            resolutions.insert(format!(
+                "{}x{}",
+                loaded.scene.camera.width, loaded.scene.camera.height
+            ));
         }
         if let Some(p) = progress.as_mut() {
             p(i + 1, ids.len());
         }
     }
     if episodes == 0 {
-        return Err(EvalError::NoTracks { root: dataset.root.clone(), split: cfg.split.as_str() });
+        return Err(EvalError::NoTracks {
+            root: dataset.root.clone(),
+            split: cfg.split.as_str(),
+        });
     }
     Ok(EvalReport {
         model: predictor.name(),
@@ -173,7 +204,11 @@ pub fn evaluate(
         skipped_without_tracks: skipped,
         points: sums.overall.count,
         overall: sums.overall.finish(),
-        per_tag: sums.per_tag.iter().map(|(k, v)| (k.clone(), v.finish())).collect(),
+        per_tag: sums
+            .per_tag
+            .iter()
+            .map(|(k, v)| (k.clone(), v.finish()))
+            .collect(),
         sums,
     })
 }

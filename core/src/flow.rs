@@ -80,7 +80,12 @@ pub fn default_query_points(episode: &crate::format::Episode, n: usize) -> Vec<[
     }
     if let Some(a) = episode.mllm_arrow() {
         let r = 0.04 * episode.camera.width.max(episode.camera.height) as f64;
-        return grid([a.start[0] - r, a.start[1] - r, a.start[0] + r, a.start[1] + r]);
+        return grid([
+            a.start[0] - r,
+            a.start[1] - r,
+            a.start[0] + r,
+            a.start[1] + r,
+        ]);
     }
     Vec::new()
 }

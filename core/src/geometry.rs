@@ -56,7 +56,9 @@ pub fn unproject(depth: &DepthMap, rgb: &RgbImage, camera: &PinholeCamera) -> Po
             if !(z > 0.0 && z.is_finite()) {
                 continue;
             }
-            cloud.positions_in_camera.push([(x as f32 - cx) * inv_fx * z, ry * z, z]);
+            cloud
+                .positions_in_camera
+                .push([(x as f32 - cx) * inv_fx * z, ry * z, z]);
             let c = if same_size {
                 let i = (y * w + x) * 3;
                 [rgb_raw[i], rgb_raw[i + 1], rgb_raw[i + 2]]

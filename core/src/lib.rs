@@ -18,8 +18,8 @@ pub mod geometry;
 pub mod hsr;
 pub mod metrics;
 pub mod model;
-pub mod rlds;
 pub mod pipeline;
+pub mod rlds;
 pub mod rng;
 pub mod scene;
 pub mod session;
@@ -30,9 +30,9 @@ pub mod visual_prompt;
 
 pub use camera::PinholeCamera;
 pub use format::{Dataset, Episode, EpisodeError, Split};
-pub use visual_prompt::{Arrow, PromptError};
 /// Re-exported so the CLI and the app name the same geometry types as core.
 pub use nalgebra;
+pub use visual_prompt::{Arrow, PromptError};
 
 /// Number of flow steps H used throughout the paper.
 pub const DEFAULT_HORIZON: usize = 8;

@@ -23,7 +23,12 @@ pub enum MetricsError {
     #[error("step {t}: prediction has {pred} points but ground truth has {gt}")]
     PointCount { t: usize, pred: usize, gt: usize },
     #[error("visibility is {rows} x {cols} but tracks are {steps} x {points}")]
-    VisibilityShape { rows: usize, cols: usize, steps: usize, points: usize },
+    VisibilityShape {
+        rows: usize,
+        cols: usize,
+        steps: usize,
+        points: usize,
+    },
     #[error("step {t}, point {n}: prediction {p:?} is not finite")]
     NonFinite { t: usize, n: usize, p: [f64; 2] },
 }
@@ -80,12 +85,19 @@ impl MetricsAccumulator {
         delta_px: f64,
     ) -> Result<u64, MetricsError> {
         if pred.len() != gt.len() {
-            return Err(MetricsError::StepCount { pred: pred.len(), gt: gt.len() });
+            return Err(MetricsError::StepCount {
+                pred: pred.len(),
+                gt: gt.len(),
+            });
         }
         let n_points = gt.first().map_or(0, |s| s.len());
         for (t, (p, g)) in pred.iter().zip(gt).enumerate() {
             if p.len() != g.len() || g.len() != n_points {
-                return Err(MetricsError::PointCount { t, pred: p.len(), gt: g.len() });
+                return Err(MetricsError::PointCount {
+                    t,
+                    pred: p.len(),
+                    gt: g.len(),
+                });
             }
         }
         if let Some(vis) = visibility {
@@ -177,7 +189,10 @@ impl TaggedMetrics {
         let mut acc = MetricsAccumulator::new();
         let added = acc.add_episode(pred, gt, visibility, delta_px)?;
         self.overall.merge(&acc);
-        self.per_tag.entry(tag.unwrap_or("untagged").to_string()).or_default().merge(&acc);
+        self.per_tag
+            .entry(tag.unwrap_or("untagged").to_string())
+            .or_default()
+            .merge(&acc);
         Ok(added)
     }
 
@@ -218,7 +233,11 @@ mod tests {
         assert_eq!(m.p_at_10, 0.5);
         assert_eq!(m.p_at_20, 1.0);
         // P@k: k=1..3 → 0, k=4..12 → 0.5, k=13..20 → 1. AUC = (9·0.5 + 8·1) / 20.
-        assert!((m.auc - (9.0 * 0.5 + 8.0) / 20.0).abs() < 1e-12, "{}", m.auc);
+        assert!(
+            (m.auc - (9.0 * 0.5 + 8.0) / 20.0).abs() < 1e-12,
+            "{}",
+            m.auc
+        );
     }
 
     #[test]
@@ -249,18 +268,26 @@ mod tests {
     #[test]
     fn shape_errors_and_empty_sets() {
         let mut acc = MetricsAccumulator::new();
-        assert!(matches!(acc.add_episode(&gt()[..2], &gt(), None, 1.0), Err(MetricsError::StepCount { .. })));
+        assert!(matches!(
+            acc.add_episode(&gt()[..2], &gt(), None, 1.0),
+            Err(MetricsError::StepCount { .. })
+        ));
         let mut bad = gt();
         bad[1].pop();
-        assert!(matches!(acc.add_episode(&bad, &gt(), None, 1.0), Err(MetricsError::PointCount { t: 1, .. })));
+        assert!(matches!(
+            acc.add_episode(&bad, &gt(), None, 1.0),
+            Err(MetricsError::PointCount { t: 1, .. })
+        ));
         assert!(acc.finish().ade_px.is_nan());
     }
 
     #[test]
     fn tagged_metrics_split_by_tag() {
         let mut tm = TaggedMetrics::default();
-        tm.add_episode(Some("pick"), &gt(), &gt(), None, 1.0).unwrap();
-        tm.add_episode(Some("push"), &gt(), &gt(), None, 1.0).unwrap();
+        tm.add_episode(Some("pick"), &gt(), &gt(), None, 1.0)
+            .unwrap();
+        tm.add_episode(Some("push"), &gt(), &gt(), None, 1.0)
+            .unwrap();
         assert_eq!(tm.overall.count, 4);
         assert_eq!(tm.per_tag["pick"].count, 2);
         assert_eq!(tm.per_tag.len(), 2);

@@ -4,7 +4,9 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::camera::PinholeCamera;
-use crate::detok::coarse::{coarse_trajectory, up_from_world_from_camera, CoarseTrajectory, DetokConfig, GraspKind};
+use crate::detok::coarse::{
+    coarse_trajectory, up_from_world_from_camera, CoarseTrajectory, DetokConfig, GraspKind,
+};
 use crate::detok::DetokError;
 use crate::format::EePose;
 use crate::hsr::{plan_from_camera_trajectory, HsrConfiguration, HsrFk, HsrPlan, IkConfig};
@@ -12,12 +14,19 @@ use crate::scene::DepthMap;
 
 /// The HSR's default start for previews: head tilted down to look at a table, arm folded.
 pub fn default_hsr_start() -> HsrConfiguration {
-    HsrConfiguration { head_tilt: -0.6, ..HsrConfiguration::neutral() }
+    HsrConfiguration {
+        head_tilt: -0.6,
+        ..HsrConfiguration::neutral()
+    }
 }
 
 /// Up (base +z) in the head camera frame of `start`.
 pub fn hsr_up_in_camera(start: &HsrConfiguration) -> Vector3<f64> {
-    HsrFk::new(start).base_footprint_from_camera().rotation.inverse() * Vector3::z()
+    HsrFk::new(start)
+        .base_footprint_from_camera()
+        .rotation
+        .inverse()
+        * Vector3::z()
 }
 
 /// What the pipeline needs besides the flow.
@@ -85,5 +94,13 @@ pub fn trajectory_from_flow(input: &TrajectoryInput<'_>) -> Result<TrajectoryOut
     let ee_poses = coarse.poses.clone();
     let plan = plan_from_camera_trajectory(&ee_poses, &input.start, &IkConfig::default());
     let camera_from_odom = HsrFk::new(&input.start).odom_from_camera().inverse();
-    Ok(TrajectoryOutput { coarse, points_in_camera, ee_poses, plan, camera_from_odom, start: input.start, grasp })
+    Ok(TrajectoryOutput {
+        coarse,
+        points_in_camera,
+        ee_poses,
+        plan,
+        camera_from_odom,
+        start: input.start,
+        grasp,
+    })
 }

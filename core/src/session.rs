@@ -81,7 +81,12 @@ pub struct EpisodeSession {
 
 impl EpisodeSession {
     /// A fresh, unedited entry.
-    pub fn new(set_path: &str, episode_id: &str, mllm_arrow: Option<Arrow>, instruction: &str) -> Self {
+    pub fn new(
+        set_path: &str,
+        episode_id: &str,
+        mllm_arrow: Option<Arrow>,
+        instruction: &str,
+    ) -> Self {
         let now = now_rfc3339();
         Self {
             set_path: set_path.to_string(),
@@ -192,9 +197,15 @@ impl Default for Session {
 #[derive(Debug, thiserror::Error)]
 pub enum SessionError {
     #[error("{path}: cannot read session: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: cannot write session: {source}")]
-    Write { path: PathBuf, source: std::io::Error },
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: not a valid session file: {message}")]
     Malformed { path: PathBuf, message: String },
     #[error(
@@ -247,8 +258,12 @@ impl Session {
         {
             Some(i) => i,
             None => {
-                self.episodes
-                    .push(EpisodeSession::new(set_path, episode_id, mllm_arrow, instruction));
+                self.episodes.push(EpisodeSession::new(
+                    set_path,
+                    episode_id,
+                    mllm_arrow,
+                    instruction,
+                ));
                 self.episodes.len() - 1
             }
         };
@@ -272,12 +287,15 @@ impl Session {
             path: path.to_path_buf(),
             message,
         };
-        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| malformed(e.to_string()))?;
+        let value: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| malformed(e.to_string()))?;
         let version = match value.get("schema_version") {
             None => return Err(malformed("no schema_version field".into())),
-            Some(v) => v
-                .as_u64()
-                .ok_or_else(|| malformed(format!("schema_version must be a positive integer, got {v}")))?,
+            Some(v) => v.as_u64().ok_or_else(|| {
+                malformed(format!(
+                    "schema_version must be a positive integer, got {v}"
+                ))
+            })?,
         };
         if version > SESSION_SCHEMA_VERSION as u64 {
             return Err(SessionError::NewerSchema {
@@ -288,7 +306,8 @@ impl Session {
         if version == 0 {
             return Err(malformed("schema_version 0 is not a valid version".into()));
         }
-        let session: Session = serde_json::from_value(value).map_err(|e| malformed(e.to_string()))?;
+        let session: Session =
+            serde_json::from_value(value).map_err(|e| malformed(e.to_string()))?;
         session.check().map_err(malformed)?;
         Ok(session)
     }
@@ -342,7 +361,10 @@ impl Session {
         }
         let file_name = path.file_name().ok_or_else(|| SessionError::Write {
             path: path.to_path_buf(),
-            source: std::io::Error::new(std::io::ErrorKind::InvalidInput, "session path has no file name"),
+            source: std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                "session path has no file name",
+            ),
         })?;
         let mut tmp_name = file_name.to_os_string();
         tmp_name.push(".tmp");
@@ -392,12 +414,16 @@ impl SessionFile {
                 load_error: None,
                 ours: true,
             },
-            Err(SessionError::Read { source, .. }) if source.kind() == std::io::ErrorKind::NotFound => Self {
-                path: path.to_path_buf(),
-                session: Session::new(),
-                load_error: None,
-                ours: false,
-            },
+            Err(SessionError::Read { source, .. })
+                if source.kind() == std::io::ErrorKind::NotFound =>
+            {
+                Self {
+                    path: path.to_path_buf(),
+                    session: Session::new(),
+                    load_error: None,
+                    ours: false,
+                }
+            }
             Err(e) => Self {
                 path: path.to_path_buf(),
                 session: Session::new(),
@@ -435,7 +461,9 @@ impl SessionFile {
         if let Some(e) = &self.load_error {
             return Err(SessionError::SaveRefused {
                 path: self.path.clone(),
-                reason: format!("the existing file could not be loaded ({e}); save under another name"),
+                reason: format!(
+                    "the existing file could not be loaded ({e}); save under another name"
+                ),
             });
         }
         if !self.ours && self.path.exists() {
@@ -514,9 +542,18 @@ mod tests {
     #[test]
     fn rfc3339_known_dates() {
         assert_eq!(format_rfc3339_utc(0, 0), "1970-01-01T00:00:00.000Z");
-        assert_eq!(format_rfc3339_utc(951_782_400, 5), "2000-02-29T00:00:00.005Z");
-        assert_eq!(format_rfc3339_utc(1_700_000_000, 250), "2023-11-14T22:13:20.250Z");
-        assert_eq!(format_rfc3339_utc(4_102_444_799, 999), "2099-12-31T23:59:59.999Z");
+        assert_eq!(
+            format_rfc3339_utc(951_782_400, 5),
+            "2000-02-29T00:00:00.005Z"
+        );
+        assert_eq!(
+            format_rfc3339_utc(1_700_000_000, 250),
+            "2023-11-14T22:13:20.250Z"
+        );
+        assert_eq!(
+            format_rfc3339_utc(4_102_444_799, 999),
+            "2099-12-31T23:59:59.999Z"
+        );
     }
 
     #[test]
@@ -536,6 +573,9 @@ mod tests {
         assert_eq!(e.edited_arrow, Some(Arrow::new([1.0, 2.0], [9.0, 9.0])));
         e.reset_arrow();
         assert_eq!(e.edited_arrow, Some(mllm));
-        assert_eq!(e.history.last().map(|h| h.kind), Some(EditKind::ResetToMllm));
+        assert_eq!(
+            e.history.last().map(|h| h.kind),
+            Some(EditKind::ResetToMllm)
+        );
     }
 }

@@ -39,7 +39,9 @@ pub fn default_teacher_dir() -> PathBuf {
     if let Some(dir) = std::env::var_os("LILAC_MINILM_DIR") {
         return PathBuf::from(dir);
     }
-    let home = std::env::var_os("HOME").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("."));
+    let home = std::env::var_os("HOME")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("."));
     home.join(".cache").join("lilac").join("minilm")
 }
 
@@ -60,32 +62,57 @@ impl MiniLmTeacher {
             }
         }
         let config_path = dir.join("config.json");
-        let text = std::fs::read_to_string(&config_path)
-            .map_err(|e| TeacherError::Invalid { path: config_path.clone(), message: e.to_string() })?;
-        let config: Config = serde_json::from_str(&text)
-            .map_err(|e| TeacherError::Invalid { path: config_path.clone(), message: e.to_string() })?;
+        let text = std::fs::read_to_string(&config_path).map_err(|e| TeacherError::Invalid {
+            path: config_path.clone(),
+            message: e.to_string(),
+        })?;
+        let config: Config = serde_json::from_str(&text).map_err(|e| TeacherError::Invalid {
+            path: config_path.clone(),
+            message: e.to_string(),
+        })?;
         if config.hidden_size != TEACHER_DIM {
             return Err(TeacherError::Invalid {
                 path: config_path,
-                message: format!("hidden_size is {}, expected {TEACHER_DIM} (all-MiniLM-L6-v2)", config.hidden_size),
+                message: format!(
+                    "hidden_size is {}, expected {TEACHER_DIM} (all-MiniLM-L6-v2)",
+                    config.hidden_size
+                ),
             });
         }
         let tok_path = dir.join("tokenizer.json");
-        let mut tokenizer = Tokenizer::from_file(&tok_path)
-            .map_err(|e| TeacherError::Invalid { path: tok_path.clone(), message: e.to_string() })?;
+        let mut tokenizer = Tokenizer::from_file(&tok_path).map_err(|e| TeacherError::Invalid {
+            path: tok_path.clone(),
+            message: e.to_string(),
+        })?;
         tokenizer.with_padding(None);
         tokenizer
             .with_truncation(None)
-            .map_err(|e| TeacherError::Invalid { path: tok_path, message: e.to_string() })?;
+            .map_err(|e| TeacherError::Invalid {
+                path: tok_path,
+                message: e.to_string(),
+            })?;
         let device = Device::Cpu;
         let weights_path = dir.join("model.safetensors");
-        let bytes = std::fs::read(&weights_path)
-            .map_err(|e| TeacherError::Invalid { path: weights_path.clone(), message: e.to_string() })?;
-        let vb = VarBuilder::from_buffered_safetensors(bytes, DType::F32, &device)
-            .map_err(|e| TeacherError::Invalid { path: weights_path.clone(), message: e.to_string() })?;
-        let bert = BertModel::load(vb, &config)
-            .map_err(|e| TeacherError::Invalid { path: weights_path, message: e.to_string() })?;
-        Ok(Self { bert, tokenizer, device })
+        let bytes = std::fs::read(&weights_path).map_err(|e| TeacherError::Invalid {
+            path: weights_path.clone(),
+            message: e.to_string(),
+        })?;
+        let vb =
+            VarBuilder::from_buffered_safetensors(bytes, DType::F32, &device).map_err(|e| {
+                TeacherError::Invalid {
+                    path: weights_path.clone(),
+                    message: e.to_string(),
+                }
+            })?;
+        let bert = BertModel::load(vb, &config).map_err(|e| TeacherError::Invalid {
+            path: weights_path,
+            message: e.to_string(),
+        })?;
+        Ok(Self {
+            bert,
+            tokenizer,
+            device,
+        })
     }
 
     /// Loads from [`default_teacher_dir`].
@@ -95,11 +122,16 @@ impl MiniLmTeacher {
 
     /// The unit-length 384-d embedding of one sentence.
     pub fn embed(&self, sentence: &str) -> Result<Vec<f32>, TeacherError> {
-        let enc = self.tokenizer.encode(sentence, true).map_err(|e| TeacherError::Tokenizer(e.to_string()))?;
+        let enc = self
+            .tokenizer
+            .encode(sentence, true)
+            .map_err(|e| TeacherError::Tokenizer(e.to_string()))?;
         let ids = enc.get_ids();
         let n = ids.len();
         if n == 0 {
-            return Err(TeacherError::Tokenizer(format!("{sentence:?} gave no tokens")));
+            return Err(TeacherError::Tokenizer(format!(
+                "{sentence:?} gave no tokens"
+            )));
         }
         let mask: Vec<u32> = enc.get_attention_mask().to_vec();
         let input_ids = Tensor::new(ids, &self.device)?.unsqueeze(0)?; // (1, n)
@@ -110,7 +142,11 @@ impl MiniLmTeacher {
         let summed = hidden.broadcast_mul(&mask_f)?.sum(1)?; // (1, 384)
         let count = mask_f.sum(1)?.clamp(1e-9, f64::MAX)?; // (1, 1)
         let pooled = summed.broadcast_div(&count)?; // (1, 384)
-        let norm = pooled.sqr()?.sum_keepdim(1)?.sqrt()?.clamp(1e-12, f64::MAX)?;
+        let norm = pooled
+            .sqr()?
+            .sum_keepdim(1)?
+            .sqrt()?
+            .clamp(1e-12, f64::MAX)?;
         let unit = pooled.broadcast_div(&norm)?.squeeze(0)?; // (384,)
         Ok(unit.to_vec1::<f32>()?)
     }

@@ -70,7 +70,10 @@ impl Arrow {
 
     /// Both endpoints finite.
     pub fn is_finite(&self) -> bool {
-        self.start.iter().chain(self.end.iter()).all(|v| v.is_finite())
+        self.start
+            .iter()
+            .chain(self.end.iter())
+            .all(|v| v.is_finite())
     }
 }
 
@@ -84,7 +87,9 @@ pub fn oracle_arrow(tracks: &[Vec<[f64; 2]>]) -> Option<Arrow> {
     }
     let n = first.len() as f64;
     let mean = |pts: &[[f64; 2]]| {
-        let s = pts.iter().fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
+        let s = pts
+            .iter()
+            .fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
         [s[0] / n, s[1] / n]
     };
     Some(Arrow::new(mean(first), mean(last)))
@@ -117,13 +122,21 @@ pub fn render_arrow_with_thickness(
     let [sx, sy] = arrow.start;
     let [ex, ey] = arrow.end;
     let len = arrow.length_px();
-    let (dx, dy) = if len > 1e-9 { ((ex - sx) / len, (ey - sy) / len) } else { (1.0, 0.0) };
+    let (dx, dy) = if len > 1e-9 {
+        ((ex - sx) / len, (ey - sy) / len)
+    } else {
+        (1.0, 0.0)
+    };
     let (px, py) = (-dy, dx);
     // Head: at most 40 % of the arrow, at least 3 shaft widths.
     let head_len = (4.0 * thickness_px).max(4.0).min(0.4 * len);
     let head_half_w = 0.6 * head_len.max(2.0 * thickness_px);
     let (bx, by) = (ex - head_len * dx, ey - head_len * dy);
-    let tri = [[ex, ey], [bx + head_half_w * px, by + head_half_w * py], [bx - head_half_w * px, by - head_half_w * py]];
+    let tri = [
+        [ex, ey],
+        [bx + head_half_w * px, by + head_half_w * py],
+        [bx - head_half_w * px, by - head_half_w * py],
+    ];
     // Signed distance to the triangle's edges (negative inside), counter-clockwise or not.
     let orient = {
         let [a, b, c] = tri;
@@ -147,7 +160,11 @@ pub fn render_arrow_with_thickness(
     let seg_dist = |x: f64, y: f64| {
         let (vx, vy) = (shaft_end[0] - sx, shaft_end[1] - sy);
         let l2 = vx * vx + vy * vy;
-        let t = if l2 > 1e-12 { (((x - sx) * vx + (y - sy) * vy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+        let t = if l2 > 1e-12 {
+            (((x - sx) * vx + (y - sy) * vy) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         let (cx, cy) = (sx + t * vx - x, sy + t * vy - y);
         (cx * cx + cy * cy).sqrt()
     };
@@ -163,7 +180,11 @@ pub fn render_arrow_with_thickness(
         for x in x0..=x1 {
             let (fx, fy) = (x as f64, y as f64);
             let shaft = (half + 0.5 - seg_dist(fx, fy)).clamp(0.0, 1.0);
-            let head = if len > 1e-9 { (0.5 - tri_sd(fx, fy)).clamp(0.0, 1.0) } else { 0.0 };
+            let head = if len > 1e-9 {
+                (0.5 - tri_sd(fx, fy)).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             let cover = shaft.max(head);
             if cover > 0.0 {
                 let p = out.get_pixel_mut(x, y);
@@ -189,8 +210,14 @@ mod render_tests {
         assert_eq!(out.get_pixel(40, 64).0, [255, 0, 0]);
         assert_eq!(out.get_pixel(99, 64).0, [255, 0, 0]);
         // The head is wider than the shaft.
-        assert!(out.get_pixel(96, 66).0[1] < 100, "head not wider than shaft");
-        assert!(out.get_pixel(40, 68).0 == [200, 200, 200], "shaft too thick");
+        assert!(
+            out.get_pixel(96, 66).0[1] < 100,
+            "head not wider than shaft"
+        );
+        assert!(
+            out.get_pixel(40, 68).0 == [200, 200, 200],
+            "shaft too thick"
+        );
         // Far away and behind the start: untouched.
         assert_eq!(out.get_pixel(10, 10).0, [200, 200, 200]);
         assert_eq!(out.get_pixel(10, 64).0, [200, 200, 200]);
@@ -200,7 +227,10 @@ mod render_tests {
     #[test]
     fn non_finite_arrow_leaves_image_unchanged_and_outside_arrows_do_not_panic() {
         let img = RgbImage::from_pixel(32, 24, image::Rgb([1, 2, 3]));
-        assert_eq!(render_arrow(&img, &Arrow::new([f64::NAN, 0.0], [1.0, 1.0])), img);
+        assert_eq!(
+            render_arrow(&img, &Arrow::new([f64::NAN, 0.0], [1.0, 1.0])),
+            img
+        );
         let _ = render_arrow(&img, &Arrow::new([-500.0, -500.0], [-400.0, -450.0]));
         let _ = render_arrow(&img, &Arrow::new([5.0, 5.0], [5.0, 5.0]));
     }

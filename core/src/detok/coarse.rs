@@ -28,7 +28,11 @@ pub struct DetokConfig {
 
 impl Default for DetokConfig {
     fn default() -> Self {
-        Self { lift: LiftConfig::default(), rigid: RigidConfig::default(), top_band_m: 0.012 }
+        Self {
+            lift: LiftConfig::default(),
+            rigid: RigidConfig::default(),
+            top_band_m: 0.012,
+        }
     }
 }
 
@@ -49,7 +53,10 @@ impl GraspKind {
     /// everything else from above.
     pub fn from_instruction(text: &str) -> Self {
         let lower = text.to_lowercase();
-        let words: Vec<&str> = lower.split(|c: char| !c.is_alphanumeric()).filter(|w| !w.is_empty()).collect();
+        let words: Vec<&str> = lower
+            .split(|c: char| !c.is_alphanumeric())
+            .filter(|w| !w.is_empty())
+            .collect();
         let has = |w: &[&str]| words.iter().any(|x| w.contains(x));
         if has(&["drawer", "drawers"]) {
             GraspKind::DrawerHandle
@@ -79,25 +86,47 @@ pub struct CoarseTrajectory {
 impl CoarseTrajectory {
     /// The same motion carrying another step-0 pose (e.g. a ground-truth grasp).
     pub fn carry(&self, camera_from_grasp: &Isometry3<f64>) -> Vec<EePose> {
-        self.fits.iter().map(|f| pose_from_isometry(&(f.motion * camera_from_grasp))).collect()
+        self.fits
+            .iter()
+            .map(|f| pose_from_isometry(&(f.motion * camera_from_grasp)))
+            .collect()
     }
 }
 
 /// The top-down grasp on the lifted points, `camera_from_grasp`.
-pub fn top_down_grasp(lifted: &LiftedPoints, up_in_camera: &Vector3<f64>, top_band_m: f64) -> Result<Isometry3<f64>, DetokError> {
+pub fn top_down_grasp(
+    lifted: &LiftedPoints,
+    up_in_camera: &Vector3<f64>,
+    top_band_m: f64,
+) -> Result<Isometry3<f64>, DetokError> {
     let up = up_in_camera
         .try_normalize(1e-9)
         .ok_or_else(|| DetokError::Shape("the up direction is zero".into()))?;
-    let pts: Vec<Vector3<f64>> = lifted.points_in_camera.iter().flatten().map(|p| Vector3::new(p[0], p[1], p[2])).collect();
+    let pts: Vec<Vector3<f64>> = lifted
+        .points_in_camera
+        .iter()
+        .flatten()
+        .map(|p| Vector3::new(p[0], p[1], p[2]))
+        .collect();
     if pts.is_empty() {
-        return Err(DetokError::NoValidDepth { points: lifted.points_in_camera.len() });
+        return Err(DetokError::NoValidDepth {
+            points: lifted.points_in_camera.len(),
+        });
     }
-    let top_h = pts.iter().map(|p| p.dot(&up)).fold(f64::NEG_INFINITY, f64::max);
-    let top: Vec<&Vector3<f64>> = pts.iter().filter(|p| p.dot(&up) >= top_h - top_band_m).collect();
+    let top_h = pts
+        .iter()
+        .map(|p| p.dot(&up))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let top: Vec<&Vector3<f64>> = pts
+        .iter()
+        .filter(|p| p.dot(&up) >= top_h - top_band_m)
+        .collect();
     let mean: Vector3<f64> = top.iter().copied().sum::<Vector3<f64>>() / top.len() as f64;
     // In-plane basis (e1 ≈ camera x projected, e2 = up × e1).
     let cam_x = Vector3::x();
-    let e1 = (cam_x - up * up.dot(&cam_x)).try_normalize(1e-9).unwrap_or_else(|| up.cross(&Vector3::z()).normalize());
+    let e1 = (cam_x - up * up.dot(&cam_x))
+        .try_normalize(1e-9)
+        .unwrap_or_else(|| up.cross(&Vector3::z()).normalize());
     let e2 = up.cross(&e1);
     // Horizontal centre = middle of the top's extent along e1 and e2 (robust percentiles), which,
     // unlike the mean, is not pulled toward the camera by the denser near side or the front face.
@@ -115,9 +144,18 @@ pub fn top_down_grasp(lifted: &LiftedPoints, up_in_camera: &Vector3<f64>, top_ba
         cov += v * v.transpose();
     }
     let eig = cov.symmetric_eigen();
-    let major = if eig.eigenvalues[0] >= eig.eigenvalues[1] { eig.eigenvectors.column(0) } else { eig.eigenvectors.column(1) };
-    let aniso = (eig.eigenvalues[0] - eig.eigenvalues[1]).abs() / (eig.eigenvalues[0] + eig.eigenvalues[1]).max(1e-12);
-    let mut x_hint = if top.len() >= 3 && aniso > 0.2 { e1 * major[0] + e2 * major[1] } else { e1 };
+    let major = if eig.eigenvalues[0] >= eig.eigenvalues[1] {
+        eig.eigenvectors.column(0)
+    } else {
+        eig.eigenvectors.column(1)
+    };
+    let aniso = (eig.eigenvalues[0] - eig.eigenvalues[1]).abs()
+        / (eig.eigenvalues[0] + eig.eigenvalues[1]).max(1e-12);
+    let mut x_hint = if top.len() >= 3 && aniso > 0.2 {
+        e1 * major[0] + e2 * major[1]
+    } else {
+        e1
+    };
     if x_hint.dot(&cam_x) < 0.0 {
         x_hint = -x_hint;
     }
@@ -145,16 +183,25 @@ pub fn side_grasp(
     let up = up_in_camera
         .try_normalize(1e-9)
         .ok_or_else(|| DetokError::Shape("the up direction is zero".into()))?;
-    let pts: Vec<Vector3<f64>> = lifted.points_in_camera.iter().flatten().map(|p| Vector3::new(p[0], p[1], p[2])).collect();
+    let pts: Vec<Vector3<f64>> = lifted
+        .points_in_camera
+        .iter()
+        .flatten()
+        .map(|p| Vector3::new(p[0], p[1], p[2]))
+        .collect();
     if pts.is_empty() {
-        return Err(DetokError::NoValidDepth { points: lifted.points_in_camera.len() });
+        return Err(DetokError::NoValidDepth {
+            points: lifted.points_in_camera.len(),
+        });
     }
     let n = pts.len() as f64;
     let mean: Vector3<f64> = pts.iter().sum::<Vector3<f64>>() / n;
     let flat = |v: Vector3<f64>| v - up * up.dot(&v);
     // Horizontal motion direction of the points' centre; toward the camera if the object barely moves.
     let moved = (motion * Point3::from(mean)).coords - mean;
-    let toward_camera = flat(-mean).try_normalize(1e-9).unwrap_or_else(|| up.cross(&Vector3::x()));
+    let toward_camera = flat(-mean)
+        .try_normalize(1e-9)
+        .unwrap_or_else(|| up.cross(&Vector3::x()));
     let dir = flat(moved).try_normalize(1e-4).unwrap_or(toward_camera);
     let heights: Vec<f64> = pts.iter().map(|p| p.dot(&up)).collect();
     let top_h = heights.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -163,16 +210,26 @@ pub fn side_grasp(
     let (position, approach) = match kind {
         GraspKind::DrawerHandle => {
             // The front faces the camera: outward is ± the motion axis, on the camera's side.
-            let outward = if dir.dot(&toward_camera) >= 0.0 { dir } else { -dir };
+            let outward = if dir.dot(&toward_camera) >= 0.0 {
+                dir
+            } else {
+                -dir
+            };
             let s_mid = robust_mid(pts.iter().map(|p| p.dot(&side)).collect());
             let h_mid = robust_mid(heights.clone());
-            let front = pts.iter().map(|p| p.dot(&outward)).fold(f64::NEG_INFINITY, f64::max);
+            let front = pts
+                .iter()
+                .map(|p| p.dot(&outward))
+                .fold(f64::NEG_INFINITY, f64::max);
             let c = side * s_mid + up * h_mid + outward * (front + DRAWER_HANDLE_OFFSET_M);
             (c, -outward)
         }
         _ => {
             // Centre of the top, then behind the object by its footprint radius, at mid height.
-            let top: Vec<&Vector3<f64>> = pts.iter().filter(|p| p.dot(&up) >= top_h - top_band_m).collect();
+            let top: Vec<&Vector3<f64>> = pts
+                .iter()
+                .filter(|p| p.dot(&up) >= top_h - top_band_m)
+                .collect();
             let c_side = robust_mid(top.iter().map(|p| p.dot(&side)).collect());
             let c_dir = robust_mid(top.iter().map(|p| p.dot(&dir)).collect());
             let centre = side * c_side + dir * c_dir;
@@ -201,7 +258,13 @@ pub fn coarse_trajectory(
     let first = tracks.first().ok_or(DetokError::NoPoints)?;
     let vis0 = visibility.and_then(|v| v.first()).map(|v| v.as_slice());
     let lifted = lift_step0(depth, camera, first, vis0, &cfg.lift)?;
-    let fits = fit_tracks(camera, &lifted.points_in_camera, tracks, visibility, &cfg.rigid)?;
+    let fits = fit_tracks(
+        camera,
+        &lifted.points_in_camera,
+        tracks,
+        visibility,
+        &cfg.rigid,
+    )?;
     let camera_from_grasp = match grasp {
         GraspKind::TopDown => top_down_grasp(&lifted, up_in_camera, cfg.top_band_m)?,
         GraspKind::PushBehind | GraspKind::DrawerHandle => {
@@ -209,8 +272,16 @@ pub fn coarse_trajectory(
             side_grasp(&lifted, up_in_camera, &motion, grasp, cfg.top_band_m)?
         }
     };
-    let poses = fits.iter().map(|f| pose_from_isometry(&(f.motion * camera_from_grasp))).collect();
-    Ok(CoarseTrajectory { camera_from_grasp, fits, poses, lifted })
+    let poses = fits
+        .iter()
+        .map(|f| pose_from_isometry(&(f.motion * camera_from_grasp)))
+        .collect();
+    Ok(CoarseTrajectory {
+        camera_from_grasp,
+        fits,
+        poses,
+        lifted,
+    })
 }
 
 /// Up (world +z) in the camera frame from a row-major `world_from_camera`.
@@ -228,7 +299,10 @@ pub fn episode_up(ep: &crate::format::Episode) -> Option<Vector3<f64>> {
 pub fn pose_error(a: &EePose, b: &EePose) -> (f64, f64) {
     let ta = crate::hsr::isometry_from_pose(a);
     let tb = crate::hsr::isometry_from_pose(b);
-    ((ta.translation.vector - tb.translation.vector).norm(), ta.rotation.angle_to(&tb.rotation))
+    (
+        (ta.translation.vector - tb.translation.vector).norm(),
+        ta.rotation.angle_to(&tb.rotation),
+    )
 }
 
 /// Rotation error (rad) of the motion relative to step 0: `angle(R_a,t R_a,0ᵀ, R_b,t R_b,0ᵀ)`;
@@ -250,7 +324,13 @@ mod tests {
     use nalgebra::UnitQuaternion;
 
     /// A 6 × 4 × 5 cm box on a table 0.6 m in front of a camera looking down 40°.
-    fn synthetic_box() -> (PinholeCamera, DepthMap, Vec<Vector3<f64>>, Vector3<f64>, Isometry3<f64>) {
+    fn synthetic_box() -> (
+        PinholeCamera,
+        DepthMap,
+        Vec<Vector3<f64>>,
+        Vector3<f64>,
+        Isometry3<f64>,
+    ) {
         let cam = PinholeCamera::centred(256, 256, 300.0);
         let tilt = 40f64.to_radians();
         // camera_from_world: world z up; camera looks along world +y, pitched down.
@@ -262,11 +342,19 @@ mod tests {
         let (hx, hy, h) = (0.03, 0.02, 0.05);
         // Ray-cast the box and the table (z = 0) per pixel; track every 3rd box pixel.
         let o = world_from_camera.translation.vector;
-        let mut depth = DepthMap { width: 256, height: 256, depth_m: vec![0.0; 256 * 256] };
+        let mut depth = DepthMap {
+            width: 256,
+            height: 256,
+            depth_m: vec![0.0; 256 * 256],
+        };
         let mut pts = Vec::new();
         for v in 0..256 {
             for u in 0..256 {
-                let dc = Vector3::new((u as f64 - cam.cx) / cam.fx, (v as f64 - cam.cy) / cam.fy, 1.0);
+                let dc = Vector3::new(
+                    (u as f64 - cam.cx) / cam.fx,
+                    (v as f64 - cam.cy) / cam.fy,
+                    1.0,
+                );
                 let d = world_from_camera.rotation * dc;
                 let (lo, hi) = ([-hx, -hy, 0.0], [hx, hy, h]);
                 let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
@@ -294,14 +382,28 @@ mod tests {
     #[test]
     fn grasp_is_top_centre_top_down_and_carried_by_the_motion() {
         let (cam, depth, pts, up, truth_grasp) = synthetic_box();
-        let motion = Isometry3::from_parts(Translation3::new(0.03, 0.0, -0.02), UnitQuaternion::from_scaled_axis(up * 0.3));
+        let motion = Isometry3::from_parts(
+            Translation3::new(0.03, 0.0, -0.02),
+            UnitQuaternion::from_scaled_axis(up * 0.3),
+        );
         let tracks: Vec<Vec<[f64; 2]>> = (0..4)
             .map(|t| {
                 let m = Isometry3::identity().lerp_slerp(&motion, t as f64 / 3.0);
-                pts.iter().map(|p| project_point(&cam, &(m * Point3::from(*p))).unwrap()).collect()
+                pts.iter()
+                    .map(|p| project_point(&cam, &(m * Point3::from(*p))).unwrap())
+                    .collect()
             })
             .collect();
-        let c = coarse_trajectory(&cam, Some(&depth), &tracks, None, &up, GraspKind::TopDown, &DetokConfig::default()).unwrap();
+        let c = coarse_trajectory(
+            &cam,
+            Some(&depth),
+            &tracks,
+            None,
+            &up,
+            GraspKind::TopDown,
+            &DetokConfig::default(),
+        )
+        .unwrap();
         let dp = (c.camera_from_grasp.translation.vector - truth_grasp.translation.vector).norm();
         assert!(dp < 0.006, "grasp point off by {dp} m");
         let approach = c.camera_from_grasp.rotation * Vector3::z();
@@ -315,24 +417,74 @@ mod tests {
         assert!((last.translation.vector - expect.translation.vector).norm() < 2e-3);
         assert!(last.rotation.angle_to(&expect.rotation) < 0.01);
         let carried = c.carry(&truth_grasp);
-        let (et, er) = pose_error(carried.last().unwrap(), &crate::hsr::pose_from_isometry(&(motion * truth_grasp)));
+        let (et, er) = pose_error(
+            carried.last().unwrap(),
+            &crate::hsr::pose_from_isometry(&(motion * truth_grasp)),
+        );
         assert!(et < 2e-3 && er < 0.01, "{et} {er}");
     }
 
     #[test]
     fn bad_input_gives_clear_errors() {
         let (cam, depth, pts, up, _) = synthetic_box();
-        let tracks: Vec<Vec<[f64; 2]>> =
-            vec![pts.iter().map(|p| project_point(&cam, &Point3::from(*p)).unwrap()).collect(); 3];
-        let e = coarse_trajectory(&cam, None, &tracks, None, &up, GraspKind::TopDown, &DetokConfig::default()).unwrap_err();
+        let tracks: Vec<Vec<[f64; 2]>> = vec![
+            pts.iter()
+                .map(|p| project_point(&cam, &Point3::from(*p)).unwrap())
+                .collect();
+            3
+        ];
+        let e = coarse_trajectory(
+            &cam,
+            None,
+            &tracks,
+            None,
+            &up,
+            GraspKind::TopDown,
+            &DetokConfig::default(),
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("no depth"), "{e}");
-        let empty = DepthMap { width: 256, height: 256, depth_m: vec![0.0; 256 * 256] };
-        let e = coarse_trajectory(&cam, Some(&empty), &tracks, None, &up, GraspKind::TopDown, &DetokConfig::default()).unwrap_err();
+        let empty = DepthMap {
+            width: 256,
+            height: 256,
+            depth_m: vec![0.0; 256 * 256],
+        };
+        let e = coarse_trajectory(
+            &cam,
+            Some(&empty),
+            &tracks,
+            None,
+            &up,
+            GraspKind::TopDown,
+            &DetokConfig::default(),
+        )
+        .unwrap_err();
         assert!(matches!(e, DetokError::NoValidDepth { .. }), "{e}");
         let two: Vec<Vec<[f64; 2]>> = tracks.iter().map(|s| s[..2].to_vec()).collect();
-        let e = coarse_trajectory(&cam, Some(&depth), &two, None, &up, GraspKind::TopDown, &DetokConfig::default()).unwrap_err();
-        assert!(matches!(e, DetokError::TooFewPoints { usable: 2, .. }), "{e}");
-        let e = coarse_trajectory(&cam, Some(&depth), &[], None, &up, GraspKind::TopDown, &DetokConfig::default()).unwrap_err();
+        let e = coarse_trajectory(
+            &cam,
+            Some(&depth),
+            &two,
+            None,
+            &up,
+            GraspKind::TopDown,
+            &DetokConfig::default(),
+        )
+        .unwrap_err();
+        assert!(
+            matches!(e, DetokError::TooFewPoints { usable: 2, .. }),
+            "{e}"
+        );
+        let e = coarse_trajectory(
+            &cam,
+            Some(&depth),
+            &[],
+            None,
+            &up,
+            GraspKind::TopDown,
+            &DetokConfig::default(),
+        )
+        .unwrap_err();
         assert!(matches!(e, DetokError::NoPoints));
     }
 }
@@ -343,9 +495,18 @@ mod grasp_kind_tests {
 
     #[test]
     fn grasp_kind_follows_the_instruction() {
-        assert_eq!(GraspKind::from_instruction("Could you open the top drawer?"), GraspKind::DrawerHandle);
-        assert_eq!(GraspKind::from_instruction("slide the red block left"), GraspKind::PushBehind);
-        assert_eq!(GraspKind::from_instruction("put the can into the bowl"), GraspKind::TopDown);
+        assert_eq!(
+            GraspKind::from_instruction("Could you open the top drawer?"),
+            GraspKind::DrawerHandle
+        );
+        assert_eq!(
+            GraspKind::from_instruction("slide the red block left"),
+            GraspKind::PushBehind
+        );
+        assert_eq!(
+            GraspKind::from_instruction("put the can into the bowl"),
+            GraspKind::TopDown
+        );
     }
 
     #[test]
@@ -356,15 +517,24 @@ mod grasp_kind_tests {
         for k in 0..24 {
             let a = k as f64 / 24.0 * std::f64::consts::TAU;
             for j in 0..5 {
-                pts.push(Some([0.03 * a.cos(), -0.02 * j as f64, 0.6 + 0.03 * a.sin()]));
+                pts.push(Some([
+                    0.03 * a.cos(),
+                    -0.02 * j as f64,
+                    0.6 + 0.03 * a.sin(),
+                ]));
             }
             pts.push(Some([0.015 * a.cos(), -0.08, 0.6 + 0.015 * a.sin()]));
         }
-        let lifted = LiftedPoints { points_in_camera: pts };
+        let lifted = LiftedPoints {
+            points_in_camera: pts,
+        };
         let motion = Isometry3::translation(0.1, 0.0, 0.0); // pushed to +x
         let g = side_grasp(&lifted, &up, &motion, GraspKind::PushBehind, 0.012).unwrap();
         let p = g.translation.vector;
-        assert!((p.x + 0.03).abs() < 0.004 && (p.z - 0.6).abs() < 0.004, "{p}");
+        assert!(
+            (p.x + 0.03).abs() < 0.004 && (p.z - 0.6).abs() < 0.004,
+            "{p}"
+        );
         assert!((p.y + 0.04).abs() < 0.004, "mid height {p}");
         assert!((g.rotation * Vector3::z()).x > 0.999);
     }

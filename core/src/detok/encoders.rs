@@ -48,7 +48,11 @@ impl HashedTextEncoder {
     pub fn new(cfg: TextConfig, vb: VarBuilder) -> Result<Self> {
         let words = embedding(cfg.buckets, cfg.d_model, vb.pp("words"))?;
         let positions = embedding(cfg.max_words, cfg.d_model, vb.pp("positions"))?;
-        Ok(Self { cfg, words, positions })
+        Ok(Self {
+            cfg,
+            words,
+            positions,
+        })
     }
 
     /// `ids`: (b, max_words) u32 → (b, max_words, d).
@@ -89,7 +93,8 @@ pub fn image_patches(cfg: &ImageConfig, rgb: &RgbImage) -> Vec<f32> {
         for px in 0..g {
             for y in 0..cfg.patch {
                 for x in 0..cfg.patch {
-                    let p = small.get_pixel((px * cfg.patch + x) as u32, (py * cfg.patch + y) as u32);
+                    let p =
+                        small.get_pixel((px * cfg.patch + x) as u32, (py * cfg.patch + y) as u32);
                     out.extend(p.0.iter().map(|v| *v as f32 / 255.0));
                 }
             }
@@ -112,13 +117,21 @@ impl PatchImageEncoder {
         let proj = linear(cfg.patch_dim(), cfg.d_model, vb.pp("proj"))?;
         let positions = embedding(cfg.num_patches(), cfg.d_model, vb.pp("positions"))?;
         let norm = layer_norm(cfg.d_model, 1e-5, vb.pp("norm"))?;
-        Ok(Self { cfg, proj, positions, norm })
+        Ok(Self {
+            cfg,
+            proj,
+            positions,
+            norm,
+        })
     }
 
     /// `patches`: (b, P, patch_dim) → (b, P + 1, d).
     pub fn forward(&self, patches: &Tensor) -> Result<Tensor> {
         let pos = Tensor::arange(0u32, self.cfg.num_patches() as u32, patches.device())?;
-        let x = self.proj.forward(patches)?.broadcast_add(&self.positions.forward(&pos)?.unsqueeze(0)?)?; // (b, P, d)
+        let x = self
+            .proj
+            .forward(patches)?
+            .broadcast_add(&self.positions.forward(&pos)?.unsqueeze(0)?)?; // (b, P, d)
         let pooled = x.mean_keepdim(1)?; // (b, 1, d)
         self.norm.forward(&Tensor::cat(&[x, pooled], 1)?)
     }

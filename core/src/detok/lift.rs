@@ -23,7 +23,11 @@ pub struct LiftConfig {
 
 impl Default for LiftConfig {
     fn default() -> Self {
-        Self { radius_px: 1, max_radius_px: 3, edge_fraction: 0.05 }
+        Self {
+            radius_px: 1,
+            max_radius_px: 3,
+            edge_fraction: 0.05,
+        }
     }
 }
 
@@ -55,16 +59,31 @@ pub fn depth_at(depth: &DepthMap, pixel: [f64; 2], cfg: &LiftConfig) -> Option<f
     }
     values.sort_by(|a, b| a.total_cmp(b));
     let nearest = values[0] as f64;
-    let keep = values.iter().take_while(|v| (**v as f64) <= nearest * (1.0 + cfg.edge_fraction)).count();
+    let keep = values
+        .iter()
+        .take_while(|v| (**v as f64) <= nearest * (1.0 + cfg.edge_fraction))
+        .count();
     let kept = &values[..keep.max(1)];
     let m = kept.len();
-    let med = if m % 2 == 1 { kept[m / 2] as f64 } else { 0.5 * (kept[m / 2 - 1] as f64 + kept[m / 2] as f64) };
+    let med = if m % 2 == 1 {
+        kept[m / 2] as f64
+    } else {
+        0.5 * (kept[m / 2 - 1] as f64 + kept[m / 2] as f64)
+    };
     Some(med)
 }
 
 /// Lifts each point (`None` where there is no depth) into the camera frame.
-pub fn lift_points(depth: &DepthMap, camera: &PinholeCamera, points: &[[f64; 2]], cfg: &LiftConfig) -> Vec<Option<[f64; 3]>> {
-    points.iter().map(|p| depth_at(depth, *p, cfg).map(|d| camera.unproject(*p, d))).collect()
+pub fn lift_points(
+    depth: &DepthMap,
+    camera: &PinholeCamera,
+    points: &[[f64; 2]],
+    cfg: &LiftConfig,
+) -> Vec<Option<[f64; 3]>> {
+    points
+        .iter()
+        .map(|p| depth_at(depth, *p, cfg).map(|d| camera.unproject(*p, d)))
+        .collect()
 }
 
 /// The step-0 points lifted into the camera frame.
@@ -124,9 +143,13 @@ pub fn lift_step0(
             }
         }
     }
-    let out = LiftedPoints { points_in_camera: lifted };
+    let out = LiftedPoints {
+        points_in_camera: lifted,
+    };
     if out.valid_count() == 0 {
-        return Err(DetokError::NoValidDepth { points: points.len() });
+        return Err(DetokError::NoValidDepth {
+            points: points.len(),
+        });
     }
     Ok(out)
 }
@@ -136,7 +159,11 @@ mod tests {
     use super::*;
 
     fn plane(w: u32, h: u32, d: f32) -> DepthMap {
-        DepthMap { width: w, height: h, depth_m: vec![d; (w * h) as usize] }
+        DepthMap {
+            width: w,
+            height: h,
+            depth_m: vec![d; (w * h) as usize],
+        }
     }
 
     #[test]
@@ -185,12 +212,22 @@ mod tests {
         let p1 = l.points_in_camera[1].unwrap();
         assert!((p1[0] - 0.1).abs() < 1e-12);
 
-        assert!(matches!(lift_step0(None, &cam, &pts, None, &LiftConfig::default()), Err(DetokError::NoDepth)));
+        assert!(matches!(
+            lift_step0(None, &cam, &pts, None, &LiftConfig::default()),
+            Err(DetokError::NoDepth)
+        ));
         let empty = plane(20, 20, 0.0);
         let e = lift_step0(Some(&empty), &cam, &pts, None, &LiftConfig::default()).unwrap_err();
         assert!(matches!(e, DetokError::NoValidDepth { points: 2 }));
         assert!(e.to_string().contains("valid depth reading"), "{e}");
-        let hidden = lift_step0(Some(&d), &cam, &pts, Some(&[false, true]), &LiftConfig::default()).unwrap();
+        let hidden = lift_step0(
+            Some(&d),
+            &cam,
+            &pts,
+            Some(&[false, true]),
+            &LiftConfig::default(),
+        )
+        .unwrap();
         assert_eq!(hidden.valid_count(), 1);
     }
 }

@@ -26,9 +26,18 @@ pub enum DetokError {
     #[error("none of the {points} step-0 track points has a valid depth reading (holes, or outside the image)")]
     NoValidDepth { points: usize },
     #[error("depth map is {depth_w}x{depth_h} but the camera is {cam_w}x{cam_h}")]
-    DepthSize { depth_w: u32, depth_h: u32, cam_w: u32, cam_h: u32 },
+    DepthSize {
+        depth_w: u32,
+        depth_h: u32,
+        cam_w: u32,
+        cam_h: u32,
+    },
     #[error("step {step}: only {usable} usable points (visible at this step, with depth at step 0); the rigid fit needs at least {needed}")]
-    TooFewPoints { step: usize, usable: usize, needed: usize },
+    TooFewPoints {
+        step: usize,
+        usable: usize,
+        needed: usize,
+    },
     #[error("step {step}: no rigid motion explains the tracks ({usable} usable points, fewer than 3 inliers)")]
     NoConsensus { step: usize, usable: usize },
     #[error("bad input: {0}")]

@@ -21,7 +21,10 @@ use crate::hsr::{isometry_from_pose, pose_from_isometry};
 use crate::scene::RgbImage;
 
 use super::coarse::CoarseTrajectory;
-use super::encoders::{hash_words, image_patches, text_batch, HashedTextEncoder, ImageConfig, PatchImageEncoder, TextConfig};
+use super::encoders::{
+    hash_words, image_patches, text_batch, HashedTextEncoder, ImageConfig, PatchImageEncoder,
+    TextConfig,
+};
 use super::DetokError;
 
 /// Features of one flow token.
@@ -57,8 +60,16 @@ impl Default for RefineConfig {
             heads: 4,
             layers: 2,
             d_ff: 128,
-            text: TextConfig { buckets: 512, max_words: 16, d_model: d },
-            image: ImageConfig { input_size: 32, patch: 8, d_model: d },
+            text: TextConfig {
+                buckets: 512,
+                max_words: 16,
+                d_model: d,
+            },
+            image: ImageConfig {
+                input_size: 32,
+                patch: 8,
+                d_model: d,
+            },
         }
     }
 }
@@ -75,7 +86,13 @@ pub struct Attention {
 
 impl Attention {
     pub fn new(d: usize, heads: usize, vb: VarBuilder) -> Result<Self> {
-        Ok(Self { q: linear(d, d, vb.pp("q"))?, k: linear(d, d, vb.pp("k"))?, v: linear(d, d, vb.pp("v"))?, o: linear(d, d, vb.pp("o"))?, heads })
+        Ok(Self {
+            q: linear(d, d, vb.pp("q"))?,
+            k: linear(d, d, vb.pp("k"))?,
+            v: linear(d, d, vb.pp("v"))?,
+            o: linear(d, d, vb.pp("o"))?,
+            heads,
+        })
     }
 
     /// `x`: (b, n, d), `kv`: (b, m, d), `mask`: (n, m) additive → (b, n, d).
@@ -84,7 +101,9 @@ impl Attention {
         let m = kv.dim(1)?;
         let h = self.heads;
         let dh = d / h;
-        let split = |t: Tensor, len: usize| -> Result<Tensor> { t.reshape((b, len, h, dh))?.transpose(1, 2)?.contiguous() };
+        let split = |t: Tensor, len: usize| -> Result<Tensor> {
+            t.reshape((b, len, h, dh))?.transpose(1, 2)?.contiguous()
+        };
         let q = split(self.q.forward(x)?, n)?; // (b, h, n, dh)
         let k = split(self.k.forward(kv)?, m)?; // (b, h, m, dh)
         let v = split(self.v.forward(kv)?, m)?;
@@ -107,7 +126,10 @@ pub struct FeedForward {
 
 impl FeedForward {
     pub fn new(d: usize, d_ff: usize, vb: VarBuilder) -> Result<Self> {
-        Ok(Self { up: linear(d, d_ff, vb.pp("up"))?, down: linear(d_ff, d, vb.pp("down"))? })
+        Ok(Self {
+            up: linear(d, d_ff, vb.pp("up"))?,
+            down: linear(d_ff, d, vb.pp("down"))?,
+        })
     }
 }
 
@@ -193,14 +215,32 @@ impl RefineDecoder {
         let pose_in = linear(POSE_FEATURES, d, vb.pp("pose_in"))?;
         let residual_in = linear(RESIDUAL, d, vb.pp("residual_in"))?;
         let steps = embedding(2 * cfg.horizon, d, vb.pp("steps"))?;
-        let layers = (0..cfg.layers).map(|i| DecoderLayer::new(&cfg, vb.pp(format!("layers.{i}")))).collect::<Result<Vec<_>>>()?;
+        let layers = (0..cfg.layers)
+            .map(|i| DecoderLayer::new(&cfg, vb.pp(format!("layers.{i}"))))
+            .collect::<Result<Vec<_>>>()?;
         let norm = layer_norm(d, 1e-5, vb.pp("norm"))?;
         // Zero-initialised head: an untrained decoder returns the coarse poses unchanged.
-        let hw = vb.pp("head").get_with_hints((RESIDUAL, d), "weight", Init::Const(0.0))?;
-        let hb = vb.pp("head").get_with_hints(RESIDUAL, "bias", Init::Const(0.0))?;
+        let hw = vb
+            .pp("head")
+            .get_with_hints((RESIDUAL, d), "weight", Init::Const(0.0))?;
+        let hb = vb
+            .pp("head")
+            .get_with_hints(RESIDUAL, "bias", Init::Const(0.0))?;
         let head = Linear::new(hw, Some(hb));
         let mask = prefix_causal_mask(cfg.horizon, vb.device())?;
-        Ok(Self { cfg, text, image, flow_in, pose_in, residual_in, steps, layers, norm, head, mask })
+        Ok(Self {
+            cfg,
+            text,
+            image,
+            flow_in,
+            pose_in,
+            residual_in,
+            steps,
+            layers,
+            norm,
+            head,
+            mask,
+        })
     }
 
     pub fn config(&self) -> &RefineConfig {
@@ -209,10 +249,23 @@ impl RefineDecoder {
 
     /// `flow`: (b, H, F), `pose`: (b, H, P), `prev_residual`: (b, H, 6) (residual of step t−1 at t),
     /// `text_ids`: (b, L) u32, `patches`: (b, Np, patch_dim) → residuals (b, H, 6).
-    pub fn forward(&self, flow: &Tensor, pose: &Tensor, prev_residual: &Tensor, text_ids: &Tensor, patches: &Tensor) -> Result<Tensor> {
+    pub fn forward(
+        &self,
+        flow: &Tensor,
+        pose: &Tensor,
+        prev_residual: &Tensor,
+        text_ids: &Tensor,
+        patches: &Tensor,
+    ) -> Result<Tensor> {
         let h = self.cfg.horizon;
-        let memory = Tensor::cat(&[self.text.forward(text_ids)?, self.image.forward(patches)?], 1)?; // (b, M, d)
-        let steps = self.steps.forward(&Tensor::arange(0u32, 2 * h as u32, flow.device())?)?.unsqueeze(0)?; // (1, 2H, d)
+        let memory = Tensor::cat(
+            &[self.text.forward(text_ids)?, self.image.forward(patches)?],
+            1,
+        )?; // (b, M, d)
+        let steps = self
+            .steps
+            .forward(&Tensor::arange(0u32, 2 * h as u32, flow.device())?)?
+            .unsqueeze(0)?; // (1, 2H, d)
         let f = self.flow_in.forward(flow)?; // (b, H, d)
         let p = (self.pose_in.forward(pose)? + self.residual_in.forward(prev_residual)?)?; // (b, H, d)
         let mut x = Tensor::cat(&[f, p], 1)?.broadcast_add(&steps)?; // (b, 2H, d)
@@ -224,18 +277,29 @@ impl RefineDecoder {
     }
 
     /// Loads weights (safetensors bytes) and the JSON config; no filesystem access (wasm-safe).
-    pub fn from_bytes(safetensors: &[u8], config_json: &str) -> std::result::Result<Self, DetokError> {
+    pub fn from_bytes(
+        safetensors: &[u8],
+        config_json: &str,
+    ) -> std::result::Result<Self, DetokError> {
         let cfg: RefineConfig = serde_json::from_str(config_json)
             .map_err(|e| DetokError::Model(format!("refinement config is not valid JSON: {e}")))?;
         let device = Device::Cpu;
-        let tensors: HashMap<String, Tensor> = candle_core::safetensors::load_buffer(safetensors, &device)
-            .map_err(|e| DetokError::Model(format!("refinement weights are not valid safetensors: {e}")))?;
+        let tensors: HashMap<String, Tensor> =
+            candle_core::safetensors::load_buffer(safetensors, &device).map_err(|e| {
+                DetokError::Model(format!("refinement weights are not valid safetensors: {e}"))
+            })?;
         let vb = VarBuilder::from_tensors(tensors, DType::F32, &device);
-        RefineDecoder::new(cfg, vb).map_err(|e| DetokError::Model(format!("refinement weights do not match the config: {e}")))
+        RefineDecoder::new(cfg, vb).map_err(|e| {
+            DetokError::Model(format!("refinement weights do not match the config: {e}"))
+        })
     }
 
     /// Autoregressive refinement of one trajectory.
-    pub fn refine(&self, input: &RefineInput, coarse: &[EePose]) -> std::result::Result<Vec<EePose>, DetokError> {
+    pub fn refine(
+        &self,
+        input: &RefineInput,
+        coarse: &[EePose],
+    ) -> std::result::Result<Vec<EePose>, DetokError> {
         let h = self.cfg.horizon;
         if input.flow.len() != h || input.pose.len() != h || coarse.len() != h {
             return Err(DetokError::Shape(format!(
@@ -244,11 +308,23 @@ impl RefineDecoder {
             )));
         }
         let dev = Device::Cpu;
-        let flow = Tensor::from_vec(input.flow.iter().flatten().copied().collect::<Vec<f32>>(), (1, h, FLOW_FEATURES), &dev)?;
-        let pose = Tensor::from_vec(input.pose.iter().flatten().copied().collect::<Vec<f32>>(), (1, h, POSE_FEATURES), &dev)?;
+        let flow = Tensor::from_vec(
+            input.flow.iter().flatten().copied().collect::<Vec<f32>>(),
+            (1, h, FLOW_FEATURES),
+            &dev,
+        )?;
+        let pose = Tensor::from_vec(
+            input.pose.iter().flatten().copied().collect::<Vec<f32>>(),
+            (1, h, POSE_FEATURES),
+            &dev,
+        )?;
         let text = text_batch(&self.cfg.text, std::slice::from_ref(&input.text_ids), &dev)?;
         let np = self.cfg.image.num_patches();
-        let patches = Tensor::from_vec(input.patches.clone(), (1, np, self.cfg.image.patch_dim()), &dev)?;
+        let patches = Tensor::from_vec(
+            input.patches.clone(),
+            (1, np, self.cfg.image.patch_dim()),
+            &dev,
+        )?;
         let mut residuals = vec![[0f32; RESIDUAL]; h];
         for t in 0..h {
             // Pose token s carries the residual already chosen for step s−1 (none for step 0).
@@ -269,8 +345,14 @@ impl RefineDecoder {
 
 /// The shipped checkpoint (`assets/models/detok.safetensors` + `.json`, trained by `lilac train-detok`
 /// on the synthetic benchmark), embedded so the web build needs no filesystem.
-pub const DEFAULT_WEIGHTS: &[u8] = include_bytes!(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/models/detok.safetensors"));
-pub const DEFAULT_CONFIG: &str = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/models/detok.json"));
+pub const DEFAULT_WEIGHTS: &[u8] = include_bytes!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../assets/models/detok.safetensors"
+));
+pub const DEFAULT_CONFIG: &str = include_str!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../assets/models/detok.json"
+));
 
 /// The shipped refinement decoder.
 pub fn default_refiner() -> std::result::Result<RefineDecoder, DetokError> {
@@ -289,7 +371,14 @@ pub struct RefineInput {
 fn rot6(r: &UnitQuaternion<f64>) -> [f64; 6] {
     let m = r.to_rotation_matrix();
     let m = m.matrix();
-    [m[(0, 0)], m[(1, 0)], m[(2, 0)], m[(0, 1)], m[(1, 1)], m[(2, 1)]]
+    [
+        m[(0, 0)],
+        m[(1, 0)],
+        m[(2, 0)],
+        m[(0, 1)],
+        m[(1, 1)],
+        m[(2, 1)],
+    ]
 }
 
 /// Builds the decoder input from the coarse stage, the flow, the instruction and the image.
@@ -312,7 +401,11 @@ pub fn refine_input(
             let mut n = 0.0;
             let (mut sx, mut sy, mut sxx, mut syy, mut px, mut py) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
             for (k, (u, u0)) in step.iter().zip(&first).enumerate() {
-                let vis = visibility.and_then(|v| v.get(t)).and_then(|r| r.get(k)).copied().unwrap_or(true);
+                let vis = visibility
+                    .and_then(|v| v.get(t))
+                    .and_then(|r| r.get(k))
+                    .copied()
+                    .unwrap_or(true);
                 if !vis {
                     continue;
                 }
@@ -328,7 +421,9 @@ pub fn refine_input(
             let nn: f64 = if n > 0.0 { n } else { 1.0 };
             let (mx, my) = (sx / nn, sy / nn);
             let fit = coarse.fits.get(t);
-            let inl = fit.map_or(0.0, |f| f.inlier_count as f64 / f.usable_count.max(1) as f64);
+            let inl = fit.map_or(0.0, |f| {
+                f.inlier_count as f64 / f.usable_count.max(1) as f64
+            });
             let rms = fit.map_or(0.0, |f| f.rms_px / 5.0);
             [
                 (10.0 * mx) as f32,
@@ -344,7 +439,11 @@ pub fn refine_input(
             ]
         })
         .collect();
-    let p0 = coarse.poses.first().map(isometry_from_pose).unwrap_or_else(Isometry3::identity);
+    let p0 = coarse
+        .poses
+        .first()
+        .map(isometry_from_pose)
+        .unwrap_or_else(Isometry3::identity);
     let g0 = rot6(&p0.rotation);
     // Extent of the lifted points in the step-0 grasp frame (dm).
     let mut lo = [f64::INFINITY; 3];
@@ -356,7 +455,11 @@ pub fn refine_input(
             hi[k] = hi[k].max(v[k] * 10.0);
         }
     }
-    let ext: Vec<f64> = lo.iter().chain(&hi).map(|v| if v.is_finite() { *v } else { 0.0 }).collect();
+    let ext: Vec<f64> = lo
+        .iter()
+        .chain(&hi)
+        .map(|v| if v.is_finite() { *v } else { 0.0 })
+        .collect();
     let pose = coarse
         .poses
         .iter()
@@ -366,7 +469,11 @@ pub fn refine_input(
             let r = rot6(&(t.rotation * p0.rotation.inverse()));
             let a = t.translation.vector;
             let mut f = [0f32; POSE_FEATURES];
-            let vals = [a.x, a.y, a.z, d.x, d.y, d.z].into_iter().chain(r).chain(g0).chain(ext.iter().copied());
+            let vals = [a.x, a.y, a.z, d.x, d.y, d.z]
+                .into_iter()
+                .chain(r)
+                .chain(g0)
+                .chain(ext.iter().copied());
             for (slot, v) in f.iter_mut().zip(vals) {
                 *slot = v as f32;
             }
@@ -384,7 +491,9 @@ pub fn refine_input(
 /// Applies model-unit residuals to coarse poses: `p += R₀ Δp / 100` (R₀ the step-0 grasp rotation),
 /// `R = exp(δr / 10) · R`.
 pub fn apply_residuals(coarse: &[EePose], residuals: &[[f32; RESIDUAL]]) -> Vec<EePose> {
-    let r0 = coarse.first().map_or_else(UnitQuaternion::identity, |p| isometry_from_pose(p).rotation);
+    let r0 = coarse
+        .first()
+        .map_or_else(UnitQuaternion::identity, |p| isometry_from_pose(p).rotation);
     coarse
         .iter()
         .zip(residuals)
@@ -393,7 +502,10 @@ pub fn apply_residuals(coarse: &[EePose], residuals: &[[f32; RESIDUAL]]) -> Vec<
             let dp = r0 * Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64) / POSITION_SCALE;
             let dr = Vector3::new(r[3] as f64, r[4] as f64, r[5] as f64) / ROTATION_SCALE;
             let rot = UnitQuaternion::from_scaled_axis(dr) * t.rotation;
-            pose_from_isometry(&Isometry3::from_parts(Translation3::from(t.translation.vector + dp), rot))
+            pose_from_isometry(&Isometry3::from_parts(
+                Translation3::from(t.translation.vector + dp),
+                rot,
+            ))
         })
         .collect()
 }
@@ -401,16 +513,30 @@ pub fn apply_residuals(coarse: &[EePose], residuals: &[[f32; RESIDUAL]]) -> Vec<
 /// The residuals (model units) that turn `coarse` into `truth`: position in full, rotation as the
 /// difference of the motions since step 0 (the grasp's roll about the approach axis is a convention).
 pub fn target_residuals(coarse: &[EePose], truth: &[EePose]) -> Vec<[f32; RESIDUAL]> {
-    let (Some(c0), Some(g0)) = (coarse.first(), truth.first()) else { return Vec::new() };
-    let (c0, g0) = (isometry_from_pose(c0).rotation, isometry_from_pose(g0).rotation);
+    let (Some(c0), Some(g0)) = (coarse.first(), truth.first()) else {
+        return Vec::new();
+    };
+    let (c0, g0) = (
+        isometry_from_pose(c0).rotation,
+        isometry_from_pose(g0).rotation,
+    );
     coarse
         .iter()
         .zip(truth)
         .map(|(c, g)| {
             let (c, g) = (isometry_from_pose(c), isometry_from_pose(g));
             let dp = c0.inverse() * (g.translation.vector - c.translation.vector) * POSITION_SCALE;
-            let dr = ((g.rotation * g0.inverse()) * (c.rotation * c0.inverse()).inverse()).scaled_axis() * ROTATION_SCALE;
-            [dp.x as f32, dp.y as f32, dp.z as f32, dr.x as f32, dr.y as f32, dr.z as f32]
+            let dr = ((g.rotation * g0.inverse()) * (c.rotation * c0.inverse()).inverse())
+                .scaled_axis()
+                * ROTATION_SCALE;
+            [
+                dp.x as f32,
+                dp.y as f32,
+                dp.z as f32,
+                dr.x as f32,
+                dr.y as f32,
+                dr.z as f32,
+            ]
         })
         .collect()
 }
@@ -429,8 +555,12 @@ mod tests {
 
     #[test]
     fn residuals_round_trip_positions_and_motions() {
-        let coarse: Vec<EePose> = (0..8).map(|t| pose(0.01 * t as f64, 0.05 * t as f64)).collect();
-        let truth: Vec<EePose> = (0..8).map(|t| pose(0.012 * t as f64 + 0.003, 0.06 * t as f64 + 0.4)).collect();
+        let coarse: Vec<EePose> = (0..8)
+            .map(|t| pose(0.01 * t as f64, 0.05 * t as f64))
+            .collect();
+        let truth: Vec<EePose> = (0..8)
+            .map(|t| pose(0.012 * t as f64 + 0.003, 0.06 * t as f64 + 0.4))
+            .collect();
         let r = target_residuals(&coarse, &truth);
         let back = apply_residuals(&coarse, &r);
         for t in 0..8 {
@@ -458,13 +588,20 @@ mod tests {
         };
         let out = m.refine(&input, &coarse).unwrap();
         // A trained residual: small (centimetres), finite, not zero.
-        let moved: f64 = out.iter().zip(&coarse).map(|(a, b)| crate::detok::coarse::pose_error(a, b).0).sum();
+        let moved: f64 = out
+            .iter()
+            .zip(&coarse)
+            .map(|(a, b)| crate::detok::coarse::pose_error(a, b).0)
+            .sum();
         assert!(moved > 1e-5 && moved < 0.8, "{moved}");
     }
 
     #[test]
     fn prefix_causal_mask_lets_poses_see_flow_and_the_past_only() {
-        let m: Vec<Vec<f32>> = prefix_causal_mask(3, &Device::Cpu).unwrap().to_vec2().unwrap();
+        let m: Vec<Vec<f32>> = prefix_causal_mask(3, &Device::Cpu)
+            .unwrap()
+            .to_vec2()
+            .unwrap();
         assert_eq!(m[0][2], 0.0); // flow sees flow
         assert!(m[0][3] < -1e8); // flow does not see poses
         assert_eq!(m[4][0], 0.0); // pose 1 sees flow
@@ -474,9 +611,16 @@ mod tests {
 
     #[test]
     fn untrained_decoder_is_the_identity_and_checkpoints_load_from_bytes() {
-        let cfg = RefineConfig { layers: 1, ..Default::default() };
+        let cfg = RefineConfig {
+            layers: 1,
+            ..Default::default()
+        };
         let varmap = VarMap::new();
-        let model = RefineDecoder::new(cfg, VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu)).unwrap();
+        let model = RefineDecoder::new(
+            cfg,
+            VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu),
+        )
+        .unwrap();
         let coarse: Vec<EePose> = (0..8).map(|t| pose(0.01 * t as f64, 0.0)).collect();
         let rgb = RgbImage::from_pixel(40, 30, image::Rgb([120, 30, 200]));
         let input = RefineInput {

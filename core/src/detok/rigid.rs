@@ -9,7 +9,10 @@
 //! - Levenberg–Marquardt on SE(3) (left perturbation `exp(ξ) T`) over the inliers, inliers re-selected
 //!   and refined once more.
 
-use nalgebra::{DMatrix, Isometry3, Matrix3, Matrix6, Point3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3, Vector6};
+use nalgebra::{
+    DMatrix, Isometry3, Matrix3, Matrix6, Point3, Rotation3, Translation3, UnitQuaternion, Vector2,
+    Vector3, Vector6,
+};
 
 use crate::camera::PinholeCamera;
 use crate::rng::Rng;
@@ -31,7 +34,13 @@ pub struct RigidConfig {
 
 impl Default for RigidConfig {
     fn default() -> Self {
-        Self { ransac_iterations: 100, inlier_threshold_px: 3.0, lm_iterations: 25, min_points: 4, seed: 0x5EED }
+        Self {
+            ransac_iterations: 100,
+            inlier_threshold_px: 3.0,
+            lm_iterations: 25,
+            min_points: 4,
+            seed: 0x5EED,
+        }
     }
 }
 
@@ -84,8 +93,14 @@ fn small_motion_step(t: &Isometry3<f64>, corr: &[&Corr]) -> Option<Isometry3<f64
         let s = 1.0 / y.z;
         let (mx, my) = (c.m.x, c.m.y);
         let rows = [
-            (Vector6::new(-mx * y.y, y.z + mx * y.x, -y.y, 1.0, 0.0, -mx), -(y.x - mx * y.z)),
-            (Vector6::new(-y.z - my * y.y, my * y.x, y.x, 0.0, 1.0, -my), -(y.y - my * y.z)),
+            (
+                Vector6::new(-mx * y.y, y.z + mx * y.x, -y.y, 1.0, 0.0, -mx),
+                -(y.x - mx * y.z),
+            ),
+            (
+                Vector6::new(-y.z - my * y.y, my * y.x, y.x, 0.0, 1.0, -my),
+                -(y.y - my * y.z),
+            ),
         ];
         for (row, rhs) in rows {
             let row = row * s;
@@ -138,7 +153,11 @@ fn dlt(corr: &[&Corr]) -> Option<Isometry3<f64>> {
         }
     }
     let eig = ata.symmetric_eigen();
-    let (imin, _) = eig.eigenvalues.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1))?;
+    let (imin, _) = eig
+        .eigenvalues
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))?;
     let p = eig.eigenvectors.column(imin);
     // P' acting on normalised points: [A' | b']; P = P' S, S = [[I/s, −c/s], [0, 1]].
     let a_n = Matrix3::new(p[0], p[1], p[2], p[4], p[5], p[6], p[8], p[9], p[10]);
@@ -158,14 +177,25 @@ fn dlt(corr: &[&Corr]) -> Option<Isometry3<f64>> {
         sign = -1.0;
     }
     let t = b * (sign / scale);
-    let iso = Isometry3::from_parts(Translation3::from(t), UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)));
+    let iso = Isometry3::from_parts(
+        Translation3::from(t),
+        UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)),
+    );
     // Points must end up in front of the camera.
-    let front = corr.iter().filter(|k| (iso * Point3::from(k.x)).z > 0.0).count();
+    let front = corr
+        .iter()
+        .filter(|k| (iso * Point3::from(k.x)).z > 0.0)
+        .count();
     (front * 2 > n).then_some(iso)
 }
 
 /// Levenberg–Marquardt on the pixel reprojection error.
-fn levenberg_marquardt(cam: &PinholeCamera, t0: &Isometry3<f64>, corr: &[&Corr], iterations: usize) -> Isometry3<f64> {
+fn levenberg_marquardt(
+    cam: &PinholeCamera,
+    t0: &Isometry3<f64>,
+    corr: &[&Corr],
+    iterations: usize,
+) -> Isometry3<f64> {
     let cost = |t: &Isometry3<f64>| -> f64 {
         corr.iter()
             .map(|c| {
@@ -186,13 +216,24 @@ fn levenberg_marquardt(cam: &PinholeCamera, t0: &Isometry3<f64>, corr: &[&Corr],
                 continue;
             }
             let iz = 1.0 / p.z;
-            let r = Vector2::new(cam.fx * p.x * iz + cam.cx - c.u.x, cam.fy * p.y * iz + cam.cy - c.u.y);
+            let r = Vector2::new(
+                cam.fx * p.x * iz + cam.cx - c.u.x,
+                cam.fy * p.y * iz + cam.cy - c.u.y,
+            );
             // dπ/dP (2 × 3) times dP/dξ = [−[P]×, I] (3 × 6).
-            let jp = nalgebra::Matrix2x3::new(cam.fx * iz, 0.0, -cam.fx * p.x * iz * iz, 0.0, cam.fy * iz, -cam.fy * p.y * iz * iz);
+            let jp = nalgebra::Matrix2x3::new(
+                cam.fx * iz,
+                0.0,
+                -cam.fx * p.x * iz * iz,
+                0.0,
+                cam.fy * iz,
+                -cam.fy * p.y * iz * iz,
+            );
             let skew = Matrix3::new(0.0, p.z, -p.y, -p.z, 0.0, p.x, p.y, -p.x, 0.0); // −[P]×
             let mut jx = nalgebra::Matrix3x6::<f64>::zeros();
             jx.fixed_view_mut::<3, 3>(0, 0).copy_from(&skew);
-            jx.fixed_view_mut::<3, 3>(0, 3).copy_from(&Matrix3::identity());
+            jx.fixed_view_mut::<3, 3>(0, 3)
+                .copy_from(&Matrix3::identity());
             let j = jp * jx;
             h += j.transpose() * j;
             g += j.transpose() * r;
@@ -257,14 +298,21 @@ pub fn fit_step(
                 corr.push(Corr {
                     x: Vector3::new(p[0], p[1], p[2]),
                     u: Vector2::new(u[0], u[1]),
-                    m: Vector2::new((u[0] - camera.cx) / camera.fx, (u[1] - camera.cy) / camera.fy),
+                    m: Vector2::new(
+                        (u[0] - camera.cx) / camera.fx,
+                        (u[1] - camera.cy) / camera.fy,
+                    ),
                 });
             }
         }
     }
     let needed = cfg.min_points.max(3);
     if corr.len() < needed {
-        return Err(DetokError::TooFewPoints { step, usable: corr.len(), needed });
+        return Err(DetokError::TooFewPoints {
+            step,
+            usable: corr.len(),
+            needed,
+        });
     }
     let all: Vec<&Corr> = corr.iter().collect();
     let thr = cfg.inlier_threshold_px;
@@ -321,7 +369,11 @@ pub fn fit_step(
             }
         }
         let sub: Vec<&Corr> = sample.iter().map(|&j| all[j]).collect();
-        let hyp = if global { dlt(&sub).and_then(|t| small_motion(&t, &sub, 2)) } else { small_motion(&start, &sub, 4) };
+        let hyp = if global {
+            dlt(&sub).and_then(|t| small_motion(&t, &sub, 2))
+        } else {
+            small_motion(&start, &sub, 4)
+        };
         let Some(h) = hyp else { continue };
         let s = score(&h);
         if s.1 < best_score.1 {
@@ -339,7 +391,11 @@ pub fn fit_step(
     // Refine on inliers, re-select, refine again.
     let mut motion = best;
     for _ in 0..2 {
-        let inl: Vec<&Corr> = all.iter().copied().filter(|c| reproj_err(camera, &motion, c) < thr).collect();
+        let inl: Vec<&Corr> = all
+            .iter()
+            .copied()
+            .filter(|c| reproj_err(camera, &motion, c) < thr)
+            .collect();
         if inl.len() < 3 {
             break;
         }
@@ -357,9 +413,18 @@ pub fn fit_step(
         }
     }
     if count < 3 {
-        return Err(DetokError::NoConsensus { step, usable: all.len() });
+        return Err(DetokError::NoConsensus {
+            step,
+            usable: all.len(),
+        });
     }
-    Ok(RigidFit { motion, inliers, inlier_count: count, usable_count: all.len(), rms_px: (sq / count as f64).sqrt() })
+    Ok(RigidFit {
+        motion,
+        inliers,
+        inlier_count: count,
+        usable_count: all.len(),
+        rms_px: (sq / count as f64).sqrt(),
+    })
 }
 
 /// Fits every step of `tracks` (`tracks[t][n]`); step 0 is the identity by definition.
@@ -381,7 +446,10 @@ pub fn fit_tracks(
         if t == 0 {
             // Identity, but still validated so bad input fails early and clearly.
             let f = fit_step(camera, points0, step, vis, &prev, cfg, t, &mut rng)?;
-            out.push(RigidFit { motion: Isometry3::identity(), ..f });
+            out.push(RigidFit {
+                motion: Isometry3::identity(),
+                ..f
+            });
             continue;
         }
         let f = fit_step(camera, points0, step, vis, &prev, cfg, t, &mut rng)?;
@@ -396,7 +464,15 @@ mod tests {
     use super::*;
 
     fn scene(rng: &mut Rng, n: usize) -> Vec<[f64; 3]> {
-        (0..n).map(|_| [rng.range(-0.06, 0.06), rng.range(-0.05, 0.05), 0.7 + rng.range(-0.04, 0.04)]).collect()
+        (0..n)
+            .map(|_| {
+                [
+                    rng.range(-0.06, 0.06),
+                    rng.range(-0.05, 0.05),
+                    0.7 + rng.range(-0.04, 0.04),
+                ]
+            })
+            .collect()
     }
 
     fn known_motion() -> Isometry3<f64> {
@@ -406,7 +482,13 @@ mod tests {
         )
     }
 
-    fn observe(cam: &PinholeCamera, x0: &[[f64; 3]], truth: &Isometry3<f64>, noise_px: f64, rng: &mut Rng) -> Vec<[f64; 2]> {
+    fn observe(
+        cam: &PinholeCamera,
+        x0: &[[f64; 3]],
+        truth: &Isometry3<f64>,
+        noise_px: f64,
+        rng: &mut Rng,
+    ) -> Vec<[f64; 2]> {
         x0.iter()
             .enumerate()
             .map(|(i, p)| {
@@ -415,7 +497,10 @@ mod tests {
                 if i % 10 < 3 {
                     [rng.range(0.0, 255.0), rng.range(0.0, 255.0)]
                 } else {
-                    [u[0] + noise_px * rng.normal(), u[1] + noise_px * rng.normal()]
+                    [
+                        u[0] + noise_px * rng.normal(),
+                        u[1] + noise_px * rng.normal(),
+                    ]
                 }
             })
             .collect()
@@ -430,21 +515,61 @@ mod tests {
         let truth = known_motion();
         // Exact correspondences plus 30 % outliers: exact recovery.
         let obs = observe(&cam, &x0, &truth, 0.0, &mut rng);
-        let fit = fit_step(&cam, &pts, &obs, None, &Isometry3::identity(), &RigidConfig::default(), 1, &mut rng).unwrap();
+        let fit = fit_step(
+            &cam,
+            &pts,
+            &obs,
+            None,
+            &Isometry3::identity(),
+            &RigidConfig::default(),
+            1,
+            &mut rng,
+        )
+        .unwrap();
         assert!((fit.motion.translation.vector - truth.translation.vector).norm() < 1e-6);
         assert!(fit.motion.rotation.angle_to(&truth.rotation) < 1e-6);
         assert_eq!(fit.inlier_count, 56);
         // 0.5 px noise: error at the level the noise allows (depth is the weak direction).
         let obs = observe(&cam, &x0, &truth, 0.5, &mut rng);
-        let fit = fit_step(&cam, &pts, &obs, None, &Isometry3::identity(), &RigidConfig::default(), 1, &mut rng).unwrap();
+        let fit = fit_step(
+            &cam,
+            &pts,
+            &obs,
+            None,
+            &Isometry3::identity(),
+            &RigidConfig::default(),
+            1,
+            &mut rng,
+        )
+        .unwrap();
         let dt = (fit.motion.translation.vector - truth.translation.vector).norm();
         let dr = fit.motion.rotation.angle_to(&truth.rotation).to_degrees();
-        let cost = |t: &Isometry3<f64>| -> f64 { x0.iter().zip(&obs).enumerate().filter(|(i, _)| i % 10 >= 3).map(|(_, (p, u))| { let q = t * Point3::new(p[0], p[1], p[2]); let v = cam.project([q.x, q.y, q.z]).unwrap(); (v[0]-u[0]).powi(2) + (v[1]-u[1]).powi(2) }).sum() };
+        let cost = |t: &Isometry3<f64>| -> f64 {
+            x0.iter()
+                .zip(&obs)
+                .enumerate()
+                .filter(|(i, _)| i % 10 >= 3)
+                .map(|(_, (p, u))| {
+                    let q = t * Point3::new(p[0], p[1], p[2]);
+                    let v = cam.project([q.x, q.y, q.z]).unwrap();
+                    (v[0] - u[0]).powi(2) + (v[1] - u[1]).powi(2)
+                })
+                .sum()
+        };
         // The fit is the least-squares optimum (no worse than the truth on the inliers) and close to it.
-        assert!(cost(&fit.motion) <= cost(&truth), "{} > {}", cost(&fit.motion), cost(&truth));
+        assert!(
+            cost(&fit.motion) <= cost(&truth),
+            "{} > {}",
+            cost(&fit.motion),
+            cost(&truth)
+        );
         assert!(dt < 0.02, "translation error {dt} m");
         assert!(dr < 2.0, "rotation error {dr} deg");
-        assert!((54..=58).contains(&fit.inlier_count), "{}", fit.inlier_count);
+        assert!(
+            (54..=58).contains(&fit.inlier_count),
+            "{}",
+            fit.inlier_count
+        );
         assert!(fit.rms_px < 0.8, "{}", fit.rms_px);
     }
 
@@ -455,11 +580,19 @@ mod tests {
         let x0 = scene(&mut rng, 30);
         let pts: Vec<Option<[f64; 3]>> = x0.iter().map(|p| Some(*p)).collect();
         let truth = known_motion();
-        let steps: Vec<Isometry3<f64>> =
-            (0..8).map(|t| Isometry3::identity().lerp_slerp(&truth, t as f64 / 7.0)).collect();
+        let steps: Vec<Isometry3<f64>> = (0..8)
+            .map(|t| Isometry3::identity().lerp_slerp(&truth, t as f64 / 7.0))
+            .collect();
         let tracks: Vec<Vec<[f64; 2]>> = steps
             .iter()
-            .map(|m| x0.iter().map(|p| { let q = m * Point3::new(p[0], p[1], p[2]); cam.project([q.x, q.y, q.z]).unwrap() }).collect())
+            .map(|m| {
+                x0.iter()
+                    .map(|p| {
+                        let q = m * Point3::new(p[0], p[1], p[2]);
+                        cam.project([q.x, q.y, q.z]).unwrap()
+                    })
+                    .collect()
+            })
             .collect();
         let fits = fit_tracks(&cam, &pts, &tracks, None, &RigidConfig::default()).unwrap();
         for (f, m) in fits.iter().zip(&steps) {
@@ -474,12 +607,39 @@ mod tests {
         let pts = vec![Some([0.0, 0.0, 1.0]), None, Some([0.1, 0.0, 1.0]), None];
         let obs = vec![[31.5, 31.5]; 4];
         let mut rng = Rng::new(1);
-        let e = fit_step(&cam, &pts, &obs, None, &Isometry3::identity(), &RigidConfig::default(), 3, &mut rng).unwrap_err();
-        assert!(matches!(e, DetokError::TooFewPoints { step: 3, usable: 2, needed: 4 }));
+        let e = fit_step(
+            &cam,
+            &pts,
+            &obs,
+            None,
+            &Isometry3::identity(),
+            &RigidConfig::default(),
+            3,
+            &mut rng,
+        )
+        .unwrap_err();
+        assert!(matches!(
+            e,
+            DetokError::TooFewPoints {
+                step: 3,
+                usable: 2,
+                needed: 4
+            }
+        ));
         assert!(e.to_string().contains("step 3"), "{e}");
         let vis = [true, true, false, true];
         let all = vec![Some([0.0, 0.0, 1.0]); 4];
-        let e = fit_step(&cam, &all, &obs, Some(&vis), &Isometry3::identity(), &RigidConfig::default(), 2, &mut rng).unwrap_err();
+        let e = fit_step(
+            &cam,
+            &all,
+            &obs,
+            Some(&vis),
+            &Isometry3::identity(),
+            &RigidConfig::default(),
+            2,
+            &mut rng,
+        )
+        .unwrap_err();
         assert!(matches!(e, DetokError::TooFewPoints { usable: 3, .. }));
     }
 }

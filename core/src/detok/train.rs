@@ -8,9 +8,14 @@ use crate::format::{EePose, LoadedEpisode};
 use crate::hsr::isometry_from_pose;
 use crate::rng::Rng;
 
-use super::coarse::{coarse_trajectory, episode_up, pose_error, relative_rotation_error, DetokConfig, GraspKind};
+use super::coarse::{
+    coarse_trajectory, episode_up, pose_error, relative_rotation_error, DetokConfig, GraspKind,
+};
 use super::encoders::text_batch;
-use super::refine::{refine_input, target_residuals, RefineConfig, RefineDecoder, RefineInput, FLOW_FEATURES, POSE_FEATURES, RESIDUAL};
+use super::refine::{
+    refine_input, target_residuals, RefineConfig, RefineDecoder, RefineInput, FLOW_FEATURES,
+    POSE_FEATURES, RESIDUAL,
+};
 use super::DetokError;
 
 /// One episode prepared for training or evaluation.
@@ -46,15 +51,44 @@ pub fn prepare_sample(
     let vis = e.visibility.as_deref();
     let up = episode_up(e).unwrap_or(*fallback_up);
     let grasp = GraspKind::from_instruction(&e.instruction);
-    let coarse = coarse_trajectory(&e.camera, ep.scene.depth.as_ref(), tracks, vis, &up, grasp, dcfg)?;
-    let input = refine_input(rcfg, &coarse, tracks, vis, &e.camera, &e.instruction, &ep.scene.rgb);
+    let coarse = coarse_trajectory(
+        &e.camera,
+        ep.scene.depth.as_ref(),
+        tracks,
+        vis,
+        &up,
+        grasp,
+        dcfg,
+    )?;
+    let input = refine_input(
+        rcfg,
+        &coarse,
+        tracks,
+        vis,
+        &e.camera,
+        &e.instruction,
+        &ep.scene.rgb,
+    );
     let carried_truth = match truth.first() {
         Some(g0) => coarse.carry(&isometry_from_pose(g0)),
         None => Vec::new(),
     };
     let target = target_residuals(&coarse.poses, &truth);
-    let task = e.tags.as_ref().and_then(|t| t.get("task")).cloned().unwrap_or_default();
-    Ok(DetokSample { id: e.id.clone(), task, input, coarse: coarse.poses, carried_truth, truth, target })
+    let task = e
+        .tags
+        .as_ref()
+        .and_then(|t| t.get("task"))
+        .cloned()
+        .unwrap_or_default();
+    Ok(DetokSample {
+        id: e.id.clone(),
+        task,
+        input,
+        coarse: coarse.poses,
+        carried_truth,
+        truth,
+        target,
+    })
 }
 
 /// Optimiser settings.
@@ -70,7 +104,13 @@ pub struct TrainConfig {
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        Self { steps: 3000, batch: 64, learning_rate: 2e-3, seed: 7, residual_noise: 0.1 }
+        Self {
+            steps: 3000,
+            batch: 64,
+            learning_rate: 2e-3,
+            seed: 7,
+            residual_noise: 0.1,
+        }
     }
 }
 
@@ -83,14 +123,21 @@ struct Batch {
     target: Tensor,
 }
 
-fn make_batch(cfg: &RefineConfig, samples: &[&DetokSample], noise: f64, rng: &mut Rng, dev: &Device) -> candle_core::Result<Batch> {
+fn make_batch(
+    cfg: &RefineConfig,
+    samples: &[&DetokSample],
+    noise: f64,
+    rng: &mut Rng,
+    dev: &Device,
+) -> candle_core::Result<Batch> {
     let h = cfg.horizon;
     let b = samples.len();
     let mut flow: Vec<f32> = Vec::with_capacity(b * h * FLOW_FEATURES);
     let mut pose: Vec<f32> = Vec::with_capacity(b * h * POSE_FEATURES);
     let mut prev: Vec<f32> = Vec::with_capacity(b * h * RESIDUAL);
     let mut target: Vec<f32> = Vec::with_capacity(b * h * RESIDUAL);
-    let mut patches: Vec<f32> = Vec::with_capacity(b * cfg.image.num_patches() * cfg.image.patch_dim());
+    let mut patches: Vec<f32> =
+        Vec::with_capacity(b * cfg.image.num_patches() * cfg.image.patch_dim());
     let mut ids = Vec::with_capacity(b);
     for s in samples {
         flow.extend(s.input.flow.iter().flatten());
@@ -99,7 +146,11 @@ fn make_batch(cfg: &RefineConfig, samples: &[&DetokSample], noise: f64, rng: &mu
             if t == 0 {
                 prev.extend([0f32; RESIDUAL]);
             } else {
-                prev.extend(s.target[t - 1].iter().map(|v| v + (noise * rng.normal()) as f32));
+                prev.extend(
+                    s.target[t - 1]
+                        .iter()
+                        .map(|v| v + (noise * rng.normal()) as f32),
+                );
             }
         }
         target.extend(s.target.iter().flatten());
@@ -111,7 +162,11 @@ fn make_batch(cfg: &RefineConfig, samples: &[&DetokSample], noise: f64, rng: &mu
         pose: Tensor::from_vec(pose, (b, h, POSE_FEATURES), dev)?,
         prev: Tensor::from_vec(prev, (b, h, RESIDUAL), dev)?,
         text: text_batch(&cfg.text, &ids, dev)?,
-        patches: Tensor::from_vec(patches, (b, cfg.image.num_patches(), cfg.image.patch_dim()), dev)?,
+        patches: Tensor::from_vec(
+            patches,
+            (b, cfg.image.num_patches(), cfg.image.patch_dim()),
+            dev,
+        )?,
         target: Tensor::from_vec(target, (b, h, RESIDUAL), dev)?,
     })
 }
@@ -138,35 +193,63 @@ pub fn train(
         return Err(DetokError::Shape("no training samples".into()));
     }
     let h = rcfg.horizon;
-    if let Some(bad) = train_set.iter().chain(val_set).find(|s| s.target.len() != h) {
-        return Err(DetokError::Shape(format!("episode {} has {} steps, the decoder is configured for H = {h}", bad.id, bad.target.len())));
+    if let Some(bad) = train_set
+        .iter()
+        .chain(val_set)
+        .find(|s| s.target.len() != h)
+    {
+        return Err(DetokError::Shape(format!(
+            "episode {} has {} steps, the decoder is configured for H = {h}",
+            bad.id,
+            bad.target.len()
+        )));
     }
     let dev = Device::Cpu;
     let varmap = VarMap::new();
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
     let model = RefineDecoder::new(*rcfg, vb)?;
-    let params = ParamsAdamW { lr: tcfg.learning_rate, weight_decay: 1e-4, ..Default::default() };
+    let params = ParamsAdamW {
+        lr: tcfg.learning_rate,
+        weight_decay: 1e-4,
+        ..Default::default()
+    };
     let mut opt = AdamW::new(varmap.all_vars(), params)?;
     let mut rng = Rng::new(tcfg.seed);
     // Step 0: the untrained (identity) decoder, i.e. the coarse poses' own L1.
     if !val_set.is_empty() {
-        on_log(TrainLog { step: 0, train_l1: f64::NAN, val_l1: two_pass_val_l1(&model, rcfg, val_set)? });
+        on_log(TrainLog {
+            step: 0,
+            train_l1: f64::NAN,
+            val_l1: two_pass_val_l1(&model, rcfg, val_set)?,
+        });
     }
     let mut running = 0.0;
     let mut count = 0usize;
     for step in 1..=tcfg.steps {
         // Cosine decay of the learning rate.
-        let lr = tcfg.learning_rate * 0.5 * (1.0 + (std::f64::consts::PI * step as f64 / tcfg.steps as f64).cos());
+        let lr = tcfg.learning_rate
+            * 0.5
+            * (1.0 + (std::f64::consts::PI * step as f64 / tcfg.steps as f64).cos());
         opt.set_learning_rate(lr.max(tcfg.learning_rate * 0.02));
-        let picks: Vec<&DetokSample> = (0..tcfg.batch.min(train_set.len()).max(1)).map(|_| &train_set[rng.below(train_set.len())]).collect();
+        let picks: Vec<&DetokSample> = (0..tcfg.batch.min(train_set.len()).max(1))
+            .map(|_| &train_set[rng.below(train_set.len())])
+            .collect();
         let b = make_batch(rcfg, &picks, tcfg.residual_noise, &mut rng, &dev)?;
         let loss = two_pass_l1(&model, &b, tcfg.residual_noise, &mut rng)?;
         opt.backward_step(&loss)?;
         running += loss.to_scalar::<f32>()? as f64;
         count += 1;
         if step % log_every.max(1) == 0 || step == tcfg.steps {
-            let val_l1 = if val_set.is_empty() { f64::NAN } else { two_pass_val_l1(&model, rcfg, val_set)? };
-            on_log(TrainLog { step, train_l1: running / count as f64, val_l1 });
+            let val_l1 = if val_set.is_empty() {
+                f64::NAN
+            } else {
+                two_pass_val_l1(&model, rcfg, val_set)?
+            };
+            on_log(TrainLog {
+                step,
+                train_l1: running / count as f64,
+                val_l1,
+            });
             running = 0.0;
             count = 0;
         }
@@ -178,13 +261,23 @@ pub fn train(
 /// residuals; pass 2 sees pass 1's own (detached, jittered) predictions shifted by one step. Teacher
 /// forcing with the true previous residual would let the decoder copy it (residuals change slowly over
 /// t) and fail at inference, where it only has its own.
-fn two_pass_l1(model: &RefineDecoder, b: &Batch, noise: f64, rng: &mut Rng) -> candle_core::Result<Tensor> {
+fn two_pass_l1(
+    model: &RefineDecoder,
+    b: &Batch,
+    noise: f64,
+    rng: &mut Rng,
+) -> candle_core::Result<Tensor> {
     let zeros = b.prev.zeros_like()?;
     let pred1 = model.forward(&b.flow, &b.pose, &zeros, &b.text, &b.patches)?; // (b, H, 6)
     let (bs, h, r) = pred1.dims3()?;
-    let mut prev = Tensor::cat(&[zeros.narrow(1, 0, 1)?, pred1.detach().narrow(1, 0, h - 1)?], 1)?;
+    let mut prev = Tensor::cat(
+        &[zeros.narrow(1, 0, 1)?, pred1.detach().narrow(1, 0, h - 1)?],
+        1,
+    )?;
     if noise > 0.0 {
-        let jitter: Vec<f32> = (0..bs * h * r).map(|_| (noise * rng.normal()) as f32).collect();
+        let jitter: Vec<f32> = (0..bs * h * r)
+            .map(|_| (noise * rng.normal()) as f32)
+            .collect();
         prev = (prev + Tensor::from_vec(jitter, (bs, h, r), b.prev.device())?)?;
     }
     let pred2 = model.forward(&b.flow, &b.pose, &prev, &b.text, &b.patches)?;
@@ -194,7 +287,11 @@ fn two_pass_l1(model: &RefineDecoder, b: &Batch, noise: f64, rng: &mut Rng) -> c
 }
 
 /// Mean L1 (model units) of the two-pass objective over `samples` (no jitter).
-pub fn two_pass_val_l1(model: &RefineDecoder, rcfg: &RefineConfig, samples: &[DetokSample]) -> Result<f64, DetokError> {
+pub fn two_pass_val_l1(
+    model: &RefineDecoder,
+    rcfg: &RefineConfig,
+    samples: &[DetokSample],
+) -> Result<f64, DetokError> {
     let dev = Device::Cpu;
     let mut rng = Rng::new(0);
     let mut total = 0.0;
@@ -202,20 +299,30 @@ pub fn two_pass_val_l1(model: &RefineDecoder, rcfg: &RefineConfig, samples: &[De
     for chunk in samples.chunks(128) {
         let refs: Vec<&DetokSample> = chunk.iter().collect();
         let b = make_batch(rcfg, &refs, 0.0, &mut rng, &dev)?;
-        total += two_pass_l1(model, &b, 0.0, &mut rng)?.to_scalar::<f32>()? as f64 * chunk.len() as f64;
+        total +=
+            two_pass_l1(model, &b, 0.0, &mut rng)?.to_scalar::<f32>()? as f64 * chunk.len() as f64;
         n += chunk.len();
     }
     Ok(total / n.max(1) as f64)
 }
 
 /// Writes `weights.safetensors` and its config as `<same stem>.json`.
-pub fn save_checkpoint(varmap: &VarMap, rcfg: &RefineConfig, weights_path: &std::path::Path) -> Result<std::path::PathBuf, DetokError> {
-    varmap
-        .save(weights_path)
-        .map_err(|e| DetokError::Model(format!("{}: cannot write weights: {e}", weights_path.display())))?;
+pub fn save_checkpoint(
+    varmap: &VarMap,
+    rcfg: &RefineConfig,
+    weights_path: &std::path::Path,
+) -> Result<std::path::PathBuf, DetokError> {
+    varmap.save(weights_path).map_err(|e| {
+        DetokError::Model(format!(
+            "{}: cannot write weights: {e}",
+            weights_path.display()
+        ))
+    })?;
     let cfg_path = weights_path.with_extension("json");
     let text = serde_json::to_string_pretty(rcfg).map_err(|e| DetokError::Model(e.to_string()))?;
-    std::fs::write(&cfg_path, text).map_err(|e| DetokError::Model(format!("{}: cannot write config: {e}", cfg_path.display())))?;
+    std::fs::write(&cfg_path, text).map_err(|e| {
+        DetokError::Model(format!("{}: cannot write config: {e}", cfg_path.display()))
+    })?;
     Ok(cfg_path)
 }
 
@@ -246,7 +353,9 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 /// Summarises `(prediction, truth)` pairs.
-pub fn summarize<'a>(pairs: impl IntoIterator<Item = (&'a [EePose], &'a [EePose])>) -> ErrorSummary {
+pub fn summarize<'a>(
+    pairs: impl IntoIterator<Item = (&'a [EePose], &'a [EePose])>,
+) -> ErrorSummary {
     let (mut tr, mut rr, mut ra) = (Vec::new(), Vec::new(), Vec::new());
     let mut trajectories = 0;
     for (pred, truth) in pairs {
@@ -260,7 +369,11 @@ pub fn summarize<'a>(pairs: impl IntoIterator<Item = (&'a [EePose], &'a [EePose]
             }
         }
     }
-    let mean = if tr.is_empty() { f64::NAN } else { tr.iter().sum::<f64>() / tr.len() as f64 };
+    let mean = if tr.is_empty() {
+        f64::NAN
+    } else {
+        tr.iter().sum::<f64>() / tr.len() as f64
+    };
     ErrorSummary {
         trajectories,
         poses: tr.len(),

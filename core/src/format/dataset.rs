@@ -31,7 +31,9 @@ impl std::str::FromStr for Split {
             "train" => Ok(Split::Train),
             "val" => Ok(Split::Val),
             "test" => Ok(Split::Test),
-            other => Err(format!("unknown split {other:?} (expected train, val or test)")),
+            other => Err(format!(
+                "unknown split {other:?} (expected train, val or test)"
+            )),
         }
     }
 }
@@ -56,22 +58,39 @@ impl Dataset {
     /// Opens `root/dataset.json` and validates it.
     pub fn open(root: &Path) -> Result<Self, EpisodeError> {
         let path = root.join("dataset.json");
-        let text = std::fs::read_to_string(&path)
-            .map_err(|source| EpisodeError::Io { path: path.clone(), source })?;
-        let index: DatasetIndex = serde_json::from_str(&text)
-            .map_err(|source| EpisodeError::Json { path: path.clone(), source })?;
+        let text = std::fs::read_to_string(&path).map_err(|source| EpisodeError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let index: DatasetIndex =
+            serde_json::from_str(&text).map_err(|source| EpisodeError::Json {
+                path: path.clone(),
+                source,
+            })?;
         if index.format != "robot-flow" {
-            return Err(EpisodeError::WrongFormat { path, found: index.format });
+            return Err(EpisodeError::WrongFormat {
+                path,
+                found: index.format,
+            });
         }
         if index.version != FORMAT_VERSION {
-            return Err(EpisodeError::WrongVersion { path, found: index.version });
+            return Err(EpisodeError::WrongVersion {
+                path,
+                found: index.version,
+            });
         }
-        Ok(Self { root: root.to_path_buf(), index })
+        Ok(Self {
+            root: root.to_path_buf(),
+            index,
+        })
     }
 
     /// Episode ids of a split (empty when the set has no such split).
     pub fn ids(&self, split: Split) -> &[String] {
-        self.index.splits.get(split.as_str()).map_or(&[], |v| v.as_slice())
+        self.index
+            .splits
+            .get(split.as_str())
+            .map_or(&[], |v| v.as_slice())
     }
 
     /// All episode ids over all splits, in split order train, val, test, then any others.
@@ -108,8 +127,10 @@ impl Dataset {
     /// Writes `dataset.json` for `index` under `root`.
     pub fn write_index(root: &Path, index: &DatasetIndex) -> Result<(), EpisodeError> {
         let path = root.join("dataset.json");
-        let text = serde_json::to_string_pretty(index)
-            .map_err(|source| EpisodeError::Json { path: path.clone(), source })?;
+        let text = serde_json::to_string_pretty(index).map_err(|source| EpisodeError::Json {
+            path: path.clone(),
+            source,
+        })?;
         std::fs::write(&path, text).map_err(|source| EpisodeError::Io { path, source })
     }
 }

@@ -48,7 +48,10 @@ pub struct Episode {
     pub image: String,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub depth: Option<String>,
-    #[serde(default = "default_depth_scale", skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default = "default_depth_scale",
+        skip_serializing_if = "Option::is_none"
+    )]
     pub depth_scale: Option<f64>,
     pub camera: PinholeCamera,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -78,15 +81,26 @@ pub struct Episode {
 #[derive(Debug, thiserror::Error)]
 pub enum EpisodeError {
     #[error("{path}: cannot read: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: not valid episode JSON: {source}")]
-    Json { path: PathBuf, source: serde_json::Error },
+    Json {
+        path: PathBuf,
+        source: serde_json::Error,
+    },
     #[error("{path}: format is {found:?}, expected \"robot-flow-episode\"")]
     WrongFormat { path: PathBuf, found: String },
-    #[error("{path}: version {found} is not supported (this build reads version {FORMAT_VERSION})")]
+    #[error(
+        "{path}: version {found} is not supported (this build reads version {FORMAT_VERSION})"
+    )]
     WrongVersion { path: PathBuf, found: u32 },
     #[error("{path}: camera: {source}")]
-    Camera { path: PathBuf, source: IntrinsicsError },
+    Camera {
+        path: PathBuf,
+        source: IntrinsicsError,
+    },
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
     #[error(transparent)]
@@ -96,16 +110,20 @@ pub enum EpisodeError {
 impl Episode {
     /// Parses and validates `episode.json` text; `path` is only used in messages.
     pub fn from_json_str(text: &str, path: &Path) -> Result<Self, EpisodeError> {
-        let ep: Episode = serde_json::from_str(text)
-            .map_err(|source| EpisodeError::Json { path: path.to_path_buf(), source })?;
+        let ep: Episode = serde_json::from_str(text).map_err(|source| EpisodeError::Json {
+            path: path.to_path_buf(),
+            source,
+        })?;
         ep.validate(path)?;
         Ok(ep)
     }
 
     /// Reads and validates `episode.json` (the images are not read).
     pub fn read(path: &Path) -> Result<Self, EpisodeError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| EpisodeError::Io { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| EpisodeError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         Self::from_json_str(&text, path)
     }
 
@@ -126,7 +144,9 @@ impl Episode {
 
     /// The parsed error label (`None` when absent).
     pub fn prompt_error(&self) -> Option<PromptError> {
-        self.visual_prompt_error.as_deref().and_then(PromptError::parse)
+        self.visual_prompt_error
+            .as_deref()
+            .and_then(PromptError::parse)
     }
 
     /// Visibility of point `n` at step `t` (absent visibility means visible).
@@ -141,16 +161,28 @@ impl Episode {
 
     /// Checks every structural rule of the spec.
     pub fn validate(&self, path: &Path) -> Result<(), EpisodeError> {
-        let invalid = |message: String| EpisodeError::Invalid { path: path.to_path_buf(), message };
+        let invalid = |message: String| EpisodeError::Invalid {
+            path: path.to_path_buf(),
+            message,
+        };
         if self.format != "robot-flow-episode" {
-            return Err(EpisodeError::WrongFormat { path: path.to_path_buf(), found: self.format.clone() });
+            return Err(EpisodeError::WrongFormat {
+                path: path.to_path_buf(),
+                found: self.format.clone(),
+            });
         }
         if self.version != FORMAT_VERSION {
-            return Err(EpisodeError::WrongVersion { path: path.to_path_buf(), found: self.version });
+            return Err(EpisodeError::WrongVersion {
+                path: path.to_path_buf(),
+                found: self.version,
+            });
         }
         self.camera
             .validate()
-            .map_err(|source| EpisodeError::Camera { path: path.to_path_buf(), source })?;
+            .map_err(|source| EpisodeError::Camera {
+                path: path.to_path_buf(),
+                source,
+            })?;
         if let Some(s) = self.depth_scale {
             if !(s.is_finite() && s > 0.0) {
                 return Err(invalid(format!("depth_scale must be positive, got {s}")));
@@ -159,10 +191,14 @@ impl Episode {
         let (w, h) = (self.camera.width as f64, self.camera.height as f64);
         if let Some(b) = self.target_bbox {
             if b.iter().any(|v| !v.is_finite()) || b[0] > b[2] || b[1] > b[3] {
-                return Err(invalid(format!("target_bbox {b:?} is not [x_min, y_min, x_max, y_max]")));
+                return Err(invalid(format!(
+                    "target_bbox {b:?} is not [x_min, y_min, x_max, y_max]"
+                )));
             }
             if b[2] < -0.5 || b[3] < -0.5 || b[0] > w - 0.5 || b[1] > h - 0.5 {
-                return Err(invalid(format!("target_bbox {b:?} lies outside the {w}x{h} image")));
+                return Err(invalid(format!(
+                    "target_bbox {b:?} lies outside the {w}x{h} image"
+                )));
             }
         }
         let n = self.num_points();
@@ -173,8 +209,13 @@ impl Episode {
                     step.len()
                 )));
             }
-            if let Some(p) = step.iter().find(|p| !(p[0].is_finite() && p[1].is_finite())) {
-                return Err(invalid(format!("tracks[{t}] holds a non-finite point {p:?}")));
+            if let Some(p) = step
+                .iter()
+                .find(|p| !(p[0].is_finite() && p[1].is_finite()))
+            {
+                return Err(invalid(format!(
+                    "tracks[{t}] holds a non-finite point {p:?}"
+                )));
             }
         }
         if let Some(vis) = &self.visibility {
@@ -202,7 +243,9 @@ impl Episode {
         }
         if let Some(b) = self.mllm_bbox {
             if b.iter().any(|v| !v.is_finite()) || b[0] > b[2] || b[1] > b[3] {
-                return Err(invalid(format!("mllm_bbox {b:?} is not [x_min, y_min, x_max, y_max]")));
+                return Err(invalid(format!(
+                    "mllm_bbox {b:?} is not [x_min, y_min, x_max, y_max]"
+                )));
             }
         }
         if let Some(traj) = &self.ee_trajectory {
@@ -229,8 +272,10 @@ impl Episode {
     /// Writes `episode.json` into `dir` (pretty, stable field order).
     pub fn write(&self, dir: &Path) -> Result<(), EpisodeError> {
         let path = dir.join("episode.json");
-        let text = serde_json::to_string_pretty(self)
-            .map_err(|source| EpisodeError::Json { path: path.clone(), source })?;
+        let text = serde_json::to_string_pretty(self).map_err(|source| EpisodeError::Json {
+            path: path.clone(),
+            source,
+        })?;
         std::fs::write(&path, text).map_err(|source| EpisodeError::Io { path, source })
     }
 }
@@ -248,8 +293,10 @@ impl LoadedEpisode {
     /// Loads `dir/episode.json` and its images from disk.
     pub fn load(dir: &Path) -> Result<Self, EpisodeError> {
         let json = dir.join("episode.json");
-        let text = std::fs::read_to_string(&json)
-            .map_err(|source| EpisodeError::Io { path: json.clone(), source })?;
+        let text = std::fs::read_to_string(&json).map_err(|source| EpisodeError::Io {
+            path: json.clone(),
+            source,
+        })?;
         Self::from_parts(dir, &text, |name| {
             let path = dir.join(name);
             std::fs::read(&path).map_err(|source| SceneError::Io { path, source })
@@ -291,7 +338,16 @@ impl LoadedEpisode {
             }
             None => None,
         };
-        let scene = Scene { name: episode.id.clone(), rgb, depth, camera: cam };
-        Ok(Self { episode, dir: dir.to_path_buf(), scene })
+        let scene = Scene {
+            name: episode.id.clone(),
+            rgb,
+            depth,
+            camera: cam,
+        };
+        Ok(Self {
+            episode,
+            dir: dir.to_path_buf(),
+            scene,
+        })
     }
 }

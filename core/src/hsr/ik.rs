@@ -76,7 +76,12 @@ impl IkSolution {
 
     /// Names of the joints at a limit.
     pub fn limit_hit_names(&self) -> Vec<&'static str> {
-        WHOLE_BODY_JOINTS.iter().zip(self.limit_hits).filter(|(_, h)| *h).map(|(n, _)| *n).collect()
+        WHOLE_BODY_JOINTS
+            .iter()
+            .zip(self.limit_hits)
+            .filter(|(_, h)| *h)
+            .map(|(n, _)| *n)
+            .collect()
     }
 }
 
@@ -116,7 +121,8 @@ fn jacobian(q: &[f64; 8]) -> (SMatrix<f64, 6, 8>, Isometry3<f64>) {
             j.fixed_view_mut::<3, 1>(0, 3).copy_from(&a);
         } else {
             let o = frame.translation.vector;
-            j.fixed_view_mut::<3, 1>(0, 3 + k).copy_from(&a.cross(&(p - o)));
+            j.fixed_view_mut::<3, 1>(0, 3 + k)
+                .copy_from(&a.cross(&(p - o)));
             j.fixed_view_mut::<3, 1>(3, 3 + k).copy_from(&a);
         }
     }
@@ -138,20 +144,34 @@ fn limit_flags(q: &[f64; 8], tol: f64) -> ([bool; 8], [bool; 8]) {
 fn cost(q: &[f64; 8], reference: &[f64; 8], w: &[f64; 8]) -> f64 {
     (0..8)
         .map(|i| {
-            let d = if i == 2 { wrap_angle(reference[i] - q[i]) } else { reference[i] - q[i] };
+            let d = if i == 2 {
+                wrap_angle(reference[i] - q[i])
+            } else {
+                reference[i] - q[i]
+            };
             (w[i] * d).powi(2)
         })
         .sum()
 }
 
 /// One local solve from `start`, pulling toward `reference`.
-fn solve_from(goal: &Isometry3<f64>, reference: &[f64; 8], start: &[f64; 8], cfg: &IkConfig) -> IkSolution {
+fn solve_from(
+    goal: &Isometry3<f64>,
+    reference: &[f64; 8],
+    start: &[f64; 8],
+    cfg: &IkConfig,
+) -> IkSolution {
     solve_pulled(goal, reference, start, cfg, true)
 }
 
 /// A seeded solve: first reach the goal with minimal steps from `start` (no pull toward the
 /// reference, which may lie in another branch), then let the pull optimise from there.
-fn solve_seeded(goal: &Isometry3<f64>, reference: &[f64; 8], start: &[f64; 8], cfg: &IkConfig) -> IkSolution {
+fn solve_seeded(
+    goal: &Isometry3<f64>,
+    reference: &[f64; 8],
+    start: &[f64; 8],
+    cfg: &IkConfig,
+) -> IkSolution {
     let free = solve_pulled(goal, reference, start, cfg, false);
     if !free.reachable() {
         return free;
@@ -161,11 +181,20 @@ fn solve_seeded(goal: &Isometry3<f64>, reference: &[f64; 8], start: &[f64; 8], c
     if pulled.reachable() && pulled.cost <= free.cost {
         pulled
     } else {
-        IkSolution { iterations: pulled.iterations, ..free }
+        IkSolution {
+            iterations: pulled.iterations,
+            ..free
+        }
     }
 }
 
-fn solve_pulled(goal: &Isometry3<f64>, reference: &[f64; 8], start: &[f64; 8], cfg: &IkConfig, pull: bool) -> IkSolution {
+fn solve_pulled(
+    goal: &Isometry3<f64>,
+    reference: &[f64; 8],
+    start: &[f64; 8],
+    cfg: &IkConfig,
+    pull: bool,
+) -> IkSolution {
     let soft = solve_phase(goal, reference, start, cfg, cfg.limit_penalty, pull);
     if !soft.converged || !soft.limit_violations.iter().any(|v| *v) {
         return soft;
@@ -186,7 +215,14 @@ fn solve_pulled(goal: &Isometry3<f64>, reference: &[f64; 8], start: &[f64; 8], c
 /// Penalty that effectively fixes a joint at its limit.
 const HARD_PENALTY: f64 = 1e9;
 
-fn solve_phase(goal: &Isometry3<f64>, reference: &[f64; 8], start: &[f64; 8], cfg: &IkConfig, penalty: f64, pull: bool) -> IkSolution {
+fn solve_phase(
+    goal: &Isometry3<f64>,
+    reference: &[f64; 8],
+    start: &[f64; 8],
+    cfg: &IkConfig,
+    penalty: f64,
+    pull: bool,
+) -> IkSolution {
     let lim = whole_body_limits();
     let mut q = *start;
     let mut iterations = 0;
@@ -223,7 +259,11 @@ fn solve_phase(goal: &Isometry3<f64>, reference: &[f64; 8], start: &[f64; 8], cf
             for i in 0..8 {
                 if active[i] {
                     let (lo, hi) = lim[i];
-                    let target = if q[i] + d[i] < lo || q[i] < lo { lo - q[i] } else { hi - q[i] };
+                    let target = if q[i] + d[i] < lo || q[i] < lo {
+                        lo - q[i]
+                    } else {
+                        hi - q[i]
+                    };
                     mm[i] = m[i] + penalty;
                     rr[i] = (m[i] * r[i] + penalty * target) / mm[i];
                 }
@@ -308,7 +348,13 @@ pub fn solve(goal: &Isometry3<f64>, reference: &[f64; 8], cfg: &IkConfig) -> IkS
     // Seeds: base yaw offsets (facing the goal or turned) × arm_flex presets, from the reference.
     let to_goal = goal.translation.vector - Vector3::new(reference[0], reference[1], 0.0);
     let facing = to_goal.y.atan2(to_goal.x);
-    let yaws = [reference[2], facing, facing + std::f64::consts::FRAC_PI_2, facing - std::f64::consts::FRAC_PI_2, facing + std::f64::consts::PI];
+    let yaws = [
+        reference[2],
+        facing,
+        facing + std::f64::consts::FRAC_PI_2,
+        facing - std::f64::consts::FRAC_PI_2,
+        facing + std::f64::consts::PI,
+    ];
     let flexes = [-0.3, -1.2, -2.2];
     let mut starts: Vec<[f64; 8]> = Vec::with_capacity(yaws.len() * flexes.len() + RANDOM_SEEDS);
     for &yaw in &yaws {
@@ -339,7 +385,10 @@ pub fn solve(goal: &Isometry3<f64>, reference: &[f64; 8], cfg: &IkConfig) -> IkS
         let better = match (s.reachable(), best.reachable()) {
             (true, false) => true,
             (true, true) => s.cost < best.cost,
-            (false, false) => s.position_error_m + 0.1 * s.rotation_error_rad < best.position_error_m + 0.1 * best.rotation_error_rad,
+            (false, false) => {
+                s.position_error_m + 0.1 * s.rotation_error_rad
+                    < best.position_error_m + 0.1 * best.rotation_error_rad
+            }
             (false, true) => false,
         };
         if better {
@@ -360,12 +409,17 @@ pub fn forward(q: &[f64; 8]) -> Isometry3<f64> {
 
 /// A hand orientation whose approach axis (+z of `hand_palm_link`) points along `approach` and whose
 /// +x lies as close as possible to `hint_x` (both in the same frame).
-pub fn orientation_from_approach(approach: &Vector3<f64>, hint_x: &Vector3<f64>) -> Option<UnitQuaternion<f64>> {
+pub fn orientation_from_approach(
+    approach: &Vector3<f64>,
+    hint_x: &Vector3<f64>,
+) -> Option<UnitQuaternion<f64>> {
     let z = approach.try_normalize(1e-9)?;
     let x = (hint_x - z * z.dot(hint_x)).try_normalize(1e-9)?;
     let y = z.cross(&x);
     let m = nalgebra::Matrix3::from_columns(&[x, y, z]);
-    Some(UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(m)))
+    Some(UnitQuaternion::from_rotation_matrix(
+        &nalgebra::Rotation3::from_matrix_unchecked(m),
+    ))
 }
 
 #[cfg(test)]
@@ -427,6 +481,9 @@ mod tests {
         let s = solve(&goal, &reference, &IkConfig::default());
         assert!(!s.reachable());
         // Either the pose is missed or a joint had to leave its limits.
-        assert!(s.position_error_m > 0.5 || s.limit_violations.iter().any(|v| *v), "{s:?}");
+        assert!(
+            s.position_error_m > 0.5 || s.limit_violations.iter().any(|v| *v),
+            "{s:?}"
+        );
     }
 }

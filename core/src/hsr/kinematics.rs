@@ -33,7 +33,13 @@ pub struct JointSpec {
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
-const fn fixed(name: &'static str, parent: &'static str, child: &'static str, xyz: [f64; 3], rpy: [f64; 3]) -> JointSpec {
+const fn fixed(
+    name: &'static str,
+    parent: &'static str,
+    child: &'static str,
+    xyz: [f64; 3],
+    rpy: [f64; 3],
+) -> JointSpec {
     JointSpec {
         name,
         kind: JointKind::Fixed,
@@ -60,24 +66,143 @@ const fn moving(
     upper: f64,
     velocity: f64,
 ) -> JointSpec {
-    JointSpec { name, kind, parent, child, origin_xyz: xyz, origin_rpy: [0.0; 3], axis, lower, upper, velocity }
+    JointSpec {
+        name,
+        kind,
+        parent,
+        child,
+        origin_xyz: xyz,
+        origin_rpy: [0.0; 3],
+        axis,
+        lower,
+        upper,
+        velocity,
+    }
 }
 
 /// The joint table below `base_footprint`, parents before children (URDF `hsrb4s`).
 pub const JOINTS: [JointSpec; 13] = [
-    fixed("base_footprint_joint", "base_footprint", "base_link", [0.0; 3], [0.0; 3]),
-    moving("arm_lift_joint", JointKind::Prismatic, "base_link", "arm_lift_link", [0.0, 0.0, 0.340], [0.0, 0.0, 1.0], 0.0, 0.69, 0.2),
-    moving("arm_flex_joint", JointKind::Revolute, "arm_lift_link", "arm_flex_link", [0.141, 0.078, 0.0], [0.0, -1.0, 0.0], -2.62, 0.0, 1.2),
-    moving("arm_roll_joint", JointKind::Revolute, "arm_flex_link", "arm_roll_link", [0.005, 0.0, 0.345], [0.0, 0.0, 1.0], -2.09, 3.84, 2.0),
-    moving("wrist_flex_joint", JointKind::Revolute, "arm_roll_link", "wrist_flex_link", [0.0; 3], [0.0, -1.0, 0.0], -1.92, 1.22, 1.5),
-    moving("wrist_roll_joint", JointKind::Revolute, "wrist_flex_link", "wrist_ft_sensor_mount_link", [0.0; 3], [0.0, 0.0, 1.0], -1.92, 3.67, 1.5),
+    fixed(
+        "base_footprint_joint",
+        "base_footprint",
+        "base_link",
+        [0.0; 3],
+        [0.0; 3],
+    ),
+    moving(
+        "arm_lift_joint",
+        JointKind::Prismatic,
+        "base_link",
+        "arm_lift_link",
+        [0.0, 0.0, 0.340],
+        [0.0, 0.0, 1.0],
+        0.0,
+        0.69,
+        0.2,
+    ),
+    moving(
+        "arm_flex_joint",
+        JointKind::Revolute,
+        "arm_lift_link",
+        "arm_flex_link",
+        [0.141, 0.078, 0.0],
+        [0.0, -1.0, 0.0],
+        -2.62,
+        0.0,
+        1.2,
+    ),
+    moving(
+        "arm_roll_joint",
+        JointKind::Revolute,
+        "arm_flex_link",
+        "arm_roll_link",
+        [0.005, 0.0, 0.345],
+        [0.0, 0.0, 1.0],
+        -2.09,
+        3.84,
+        2.0,
+    ),
+    moving(
+        "wrist_flex_joint",
+        JointKind::Revolute,
+        "arm_roll_link",
+        "wrist_flex_link",
+        [0.0; 3],
+        [0.0, -1.0, 0.0],
+        -1.92,
+        1.22,
+        1.5,
+    ),
+    moving(
+        "wrist_roll_joint",
+        JointKind::Revolute,
+        "wrist_flex_link",
+        "wrist_ft_sensor_mount_link",
+        [0.0; 3],
+        [0.0, 0.0, 1.0],
+        -1.92,
+        3.67,
+        1.5,
+    ),
     // The two force-sensor joints (±0.0735 along z, rpy ±π about x) cancel exactly.
-    fixed("wrist_ft_sensor_joint", "wrist_ft_sensor_mount_link", "wrist_roll_link", [0.0; 3], [0.0; 3]),
-    fixed("hand_palm_joint", "wrist_roll_link", "hand_palm_link", [0.012, 0.0, 0.1405], [0.0, 0.0, PI]),
-    moving("hand_motor_joint", JointKind::Revolute, "hand_palm_link", "hand_motor_dummy_link", [0.0; 3], [1.0, 0.0, 0.0], -0.798, 1.24, 1.0),
-    moving("torso_lift_joint", JointKind::Prismatic, "base_link", "torso_lift_link", [0.0, 0.0, 0.752], [0.0, 0.0, 1.0], 0.0, 0.345, 0.1),
-    moving("head_pan_joint", JointKind::Revolute, "torso_lift_link", "head_pan_link", [0.0; 3], [0.0, 0.0, 1.0], -3.84, 1.75, 1.0),
-    moving("head_tilt_joint", JointKind::Revolute, "head_pan_link", "head_tilt_link", [0.02, 0.0, 0.0], [0.0, -1.0, 0.0], -1.57, 0.52, 1.0),
+    fixed(
+        "wrist_ft_sensor_joint",
+        "wrist_ft_sensor_mount_link",
+        "wrist_roll_link",
+        [0.0; 3],
+        [0.0; 3],
+    ),
+    fixed(
+        "hand_palm_joint",
+        "wrist_roll_link",
+        "hand_palm_link",
+        [0.012, 0.0, 0.1405],
+        [0.0, 0.0, PI],
+    ),
+    moving(
+        "hand_motor_joint",
+        JointKind::Revolute,
+        "hand_palm_link",
+        "hand_motor_dummy_link",
+        [0.0; 3],
+        [1.0, 0.0, 0.0],
+        -0.798,
+        1.24,
+        1.0,
+    ),
+    moving(
+        "torso_lift_joint",
+        JointKind::Prismatic,
+        "base_link",
+        "torso_lift_link",
+        [0.0, 0.0, 0.752],
+        [0.0, 0.0, 1.0],
+        0.0,
+        0.345,
+        0.1,
+    ),
+    moving(
+        "head_pan_joint",
+        JointKind::Revolute,
+        "torso_lift_link",
+        "head_pan_link",
+        [0.0; 3],
+        [0.0, 0.0, 1.0],
+        -3.84,
+        1.75,
+        1.0,
+    ),
+    moving(
+        "head_tilt_joint",
+        JointKind::Revolute,
+        "head_pan_link",
+        "head_tilt_link",
+        [0.02, 0.0, 0.0],
+        [0.0, -1.0, 0.0],
+        -1.57,
+        0.52,
+        1.0,
+    ),
     fixed(
         "head_rgbd_sensor_joint",
         "head_tilt_link",
@@ -102,7 +227,9 @@ pub fn joint(name: &str) -> Option<&'static JointSpec> {
 
 /// All link names, `base_footprint` first.
 pub fn link_names() -> Vec<&'static str> {
-    std::iter::once("base_footprint").chain(JOINTS.iter().map(|j| j.child)).collect()
+    std::iter::once("base_footprint")
+        .chain(JOINTS.iter().map(|j| j.child))
+        .collect()
 }
 
 /// A full robot configuration: base pose in `odom` and every actuated joint.
@@ -122,18 +249,38 @@ pub struct HsrConfiguration {
 }
 
 /// The eight whole-body IK joints, in this order.
-pub const WHOLE_BODY_JOINTS: [&str; 8] =
-    ["odom_x", "odom_y", "odom_t", "arm_lift_joint", "arm_flex_joint", "arm_roll_joint", "wrist_flex_joint", "wrist_roll_joint"];
+pub const WHOLE_BODY_JOINTS: [&str; 8] = [
+    "odom_x",
+    "odom_y",
+    "odom_t",
+    "arm_lift_joint",
+    "arm_flex_joint",
+    "arm_roll_joint",
+    "wrist_flex_joint",
+    "wrist_roll_joint",
+];
 
 impl HsrConfiguration {
     /// The robot's usual "go" pose: arm folded down, head level.
     pub fn neutral() -> Self {
-        Self { arm_flex: 0.0, ..Default::default() }
+        Self {
+            arm_flex: 0.0,
+            ..Default::default()
+        }
     }
 
     /// The eight whole-body joints `[x, y, yaw, lift, flex, roll, wrist_flex, wrist_roll]`.
     pub fn whole_body(&self) -> [f64; 8] {
-        [self.odom_x, self.odom_y, self.odom_t, self.arm_lift, self.arm_flex, self.arm_roll, self.wrist_flex, self.wrist_roll]
+        [
+            self.odom_x,
+            self.odom_y,
+            self.odom_t,
+            self.arm_lift,
+            self.arm_flex,
+            self.arm_roll,
+            self.wrist_flex,
+            self.wrist_roll,
+        ]
     }
 
     /// This configuration with the eight whole-body joints replaced.
@@ -178,21 +325,33 @@ impl HsrConfiguration {
 
 /// The planar pose `(x, y, yaw)` as an isometry.
 pub fn planar(x: f64, y: f64, yaw: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::new(x, y, 0.0), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw))
+    Isometry3::from_parts(
+        Translation3::new(x, y, 0.0),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+    )
 }
 
 /// `parent_from_child` of a joint at position `q`.
 pub fn joint_transform(j: &JointSpec, q: f64) -> Isometry3<f64> {
     let [x, y, z] = j.origin_xyz;
     let [r, p, yw] = j.origin_rpy;
-    let origin = Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(r, p, yw));
+    let origin = Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_euler_angles(r, p, yw),
+    );
     let axis = Vector3::new(j.axis[0], j.axis[1], j.axis[2]);
     match j.kind {
         JointKind::Fixed => origin,
         JointKind::Revolute => {
-            origin * Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_scaled_axis(axis * q))
+            origin
+                * Isometry3::from_parts(
+                    Translation3::identity(),
+                    UnitQuaternion::from_scaled_axis(axis * q),
+                )
         }
-        JointKind::Prismatic => origin * Isometry3::from_parts(Translation3::from(axis * q), UnitQuaternion::identity()),
+        JointKind::Prismatic => {
+            origin * Isometry3::from_parts(Translation3::from(axis * q), UnitQuaternion::identity())
+        }
     }
 }
 
@@ -210,10 +369,20 @@ impl HsrFk {
         let mut links: Vec<(&'static str, Isometry3<f64>)> = Vec::with_capacity(JOINTS.len() + 1);
         links.push(("base_footprint", Isometry3::identity()));
         for j in &JOINTS {
-            let parent = links.iter().find(|(n, _)| *n == j.parent).map(|(_, t)| *t).unwrap_or_else(Isometry3::identity);
-            links.push((j.child, parent * joint_transform(j, cfg.joint_position(j.name))));
+            let parent = links
+                .iter()
+                .find(|(n, _)| *n == j.parent)
+                .map(|(_, t)| *t)
+                .unwrap_or_else(Isometry3::identity);
+            links.push((
+                j.child,
+                parent * joint_transform(j, cfg.joint_position(j.name)),
+            ));
         }
-        Self { odom_from_base_footprint: cfg.odom_from_base_footprint(), links }
+        Self {
+            odom_from_base_footprint: cfg.odom_from_base_footprint(),
+            links,
+        }
     }
 
     /// `base_footprint_from_link` for the link called `name`.
@@ -223,7 +392,8 @@ impl HsrFk {
 
     /// `odom_from_link` for the link called `name`.
     pub fn odom_from_link(&self, name: &str) -> Option<Isometry3<f64>> {
-        self.base_footprint_from_link(name).map(|t| self.odom_from_base_footprint * t)
+        self.base_footprint_from_link(name)
+            .map(|t| self.odom_from_base_footprint * t)
     }
 
     /// All links with their `base_footprint_from_link`.
@@ -233,7 +403,8 @@ impl HsrFk {
 
     /// `base_footprint_from_camera` for the head RGB-D sensor (an optical frame: z forward, x right, y down).
     pub fn base_footprint_from_camera(&self) -> Isometry3<f64> {
-        self.base_footprint_from_link("head_rgbd_sensor_link").unwrap_or_else(Isometry3::identity)
+        self.base_footprint_from_link("head_rgbd_sensor_link")
+            .unwrap_or_else(Isometry3::identity)
     }
 
     /// `odom_from_camera` for the head RGB-D sensor.
@@ -274,13 +445,23 @@ pub fn hand_chain(q: &[f64; 8]) -> HandChain {
         joint_axes[k] = axis;
         let qk = q[3 + k];
         t *= match j.kind {
-            JointKind::Prismatic => Isometry3::from_parts(Translation3::from(axis * qk), UnitQuaternion::identity()),
-            _ => Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_scaled_axis(axis * qk)),
+            JointKind::Prismatic => {
+                Isometry3::from_parts(Translation3::from(axis * qk), UnitQuaternion::identity())
+            }
+            _ => Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_scaled_axis(axis * qk),
+            ),
         };
     }
     // wrist_ft_sensor (identity) and hand_palm_joint.
     let odom_from_hand = t * joint_transform(&JOINTS[7], 0.0);
-    HandChain { base, joint_frames, joint_axes, odom_from_hand }
+    HandChain {
+        base,
+        joint_frames,
+        joint_axes,
+        odom_from_hand,
+    }
 }
 
 /// Limits `(lower, upper)` of the eight whole-body joints as the IK uses them (Toyota's arm_roll limits;
@@ -288,7 +469,16 @@ pub fn hand_chain(q: &[f64; 8]) -> HandChain {
 pub fn whole_body_limits() -> [(f64, f64); 8] {
     let inf = f64::INFINITY;
     let lim = |i: usize| (JOINTS[i].lower, JOINTS[i].upper);
-    [(-inf, inf), (-inf, inf), (-inf, inf), lim(1), lim(2), IK_ARM_ROLL_LIMITS, lim(4), lim(5)]
+    [
+        (-inf, inf),
+        (-inf, inf),
+        (-inf, inf),
+        lim(1),
+        lim(2),
+        IK_ARM_ROLL_LIMITS,
+        lim(4),
+        lim(5),
+    ]
 }
 
 /// Velocity limits of the eight whole-body joints (m/s or rad/s).
@@ -317,7 +507,11 @@ mod tests {
     fn zero_pose_hand_palm_matches_spec() {
         let fk = HsrFk::new(&HsrConfiguration::default());
         let hand = fk.base_footprint_from_link("hand_palm_link").unwrap();
-        assert!(close(&hand.translation.vector, [0.158, 0.078, 0.8255], 1e-9), "{}", hand.translation.vector);
+        assert!(
+            close(&hand.translation.vector, [0.158, 0.078, 0.8255], 1e-9),
+            "{}",
+            hand.translation.vector
+        );
         // Turned 180° about z: x → −x, y → −y, z → z.
         let r = hand.rotation;
         assert!(close(&(r * Vector3::x()), [-1.0, 0.0, 0.0], 1e-9));
@@ -329,37 +523,67 @@ mod tests {
     fn zero_pose_head_camera_is_an_optical_frame_looking_forward() {
         let fk = HsrFk::new(&HsrConfiguration::default());
         let cam = fk.base_footprint_from_camera();
-        assert!(close(&cam.translation.vector, [-0.0598, 0.022, 0.9672], 1e-4), "{}", cam.translation.vector);
+        assert!(
+            close(&cam.translation.vector, [-0.0598, 0.022, 0.9672], 1e-4),
+            "{}",
+            cam.translation.vector
+        );
         let r = cam.rotation;
-        assert!(close(&(r * Vector3::z()), [1.0, 0.0, 0.0], 1e-9), "z forward");
-        assert!(close(&(r * Vector3::x()), [0.0, -1.0, 0.0], 1e-9), "x right");
+        assert!(
+            close(&(r * Vector3::z()), [1.0, 0.0, 0.0], 1e-9),
+            "z forward"
+        );
+        assert!(
+            close(&(r * Vector3::x()), [0.0, -1.0, 0.0], 1e-9),
+            "x right"
+        );
         assert!(close(&(r * Vector3::y()), [0.0, 0.0, -1.0], 1e-9), "y down");
     }
 
     #[test]
     fn arm_flex_minus_half_pi_points_the_arm_forward_and_tilt_up_looks_up() {
-        let cfg = HsrConfiguration { arm_flex: -FRAC_PI_2, ..Default::default() };
+        let cfg = HsrConfiguration {
+            arm_flex: -FRAC_PI_2,
+            ..Default::default()
+        };
         let fk = HsrFk::new(&cfg);
         let flex = fk.base_footprint_from_link("arm_flex_link").unwrap();
         let hand = fk.base_footprint_from_link("hand_palm_link").unwrap();
         let d = hand.translation.vector - flex.translation.vector;
         assert!(d.x > 0.45 && d.z.abs() < 0.02, "{d}");
         // The palm approaches forward.
-        assert!(close(&(hand.rotation * Vector3::z()), [1.0, 0.0, 0.0], 1e-9));
+        assert!(close(
+            &(hand.rotation * Vector3::z()),
+            [1.0, 0.0, 0.0],
+            1e-9
+        ));
 
-        let up = HsrFk::new(&HsrConfiguration { head_tilt: 0.3, ..Default::default() }).base_footprint_from_camera();
+        let up = HsrFk::new(&HsrConfiguration {
+            head_tilt: 0.3,
+            ..Default::default()
+        })
+        .base_footprint_from_camera();
         assert!((up.rotation * Vector3::z()).z > 0.25);
     }
 
     #[test]
     fn torso_mimics_half_the_lift_and_odom_moves_everything() {
-        let cfg = HsrConfiguration { arm_lift: 0.4, odom_x: 1.0, odom_t: FRAC_PI_2, ..Default::default() };
+        let cfg = HsrConfiguration {
+            arm_lift: 0.4,
+            odom_x: 1.0,
+            odom_t: FRAC_PI_2,
+            ..Default::default()
+        };
         let fk = HsrFk::new(&cfg);
         let torso = fk.base_footprint_from_link("torso_lift_link").unwrap();
         assert!((torso.translation.z - (0.752 + 0.2)).abs() < 1e-12);
         let hand_odom = fk.odom_from_link("hand_palm_link").unwrap();
         // Yaw 90°: the base's +x (0.158) becomes odom +y.
-        assert!(close(&hand_odom.translation.vector, [1.0 - 0.078, 0.158, 0.8255 + 0.4], 1e-9));
+        assert!(close(
+            &hand_odom.translation.vector,
+            [1.0 - 0.078, 0.158, 0.8255 + 0.4],
+            1e-9
+        ));
         assert_eq!(link_names().len(), JOINTS.len() + 1);
     }
 

@@ -27,7 +27,10 @@ pub fn isometry_from_pose(p: &EePose) -> Isometry3<f64> {
 /// An isometry as an [`EePose`] (quaternion `[x, y, z, w]`).
 pub fn pose_from_isometry(t: &Isometry3<f64>) -> EePose {
     let q = t.rotation.quaternion();
-    EePose { position: [t.translation.x, t.translation.y, t.translation.z], rotation: [q.i, q.j, q.k, q.w] }
+    EePose {
+        position: [t.translation.x, t.translation.y, t.translation.z],
+        rotation: [q.i, q.j, q.k, q.w],
+    }
 }
 
 /// Per-waypoint outcome of following a hand trajectory.
@@ -61,7 +64,11 @@ impl HsrPlan {
 
 /// Maps camera-frame hand poses into `odom` through the head camera of `start` and solves whole-body IK
 /// for each, each solve pulled toward the previous solution; then times the result.
-pub fn plan_from_camera_trajectory(camera_poses: &[EePose], start: &HsrConfiguration, ik: &IkConfig) -> HsrPlan {
+pub fn plan_from_camera_trajectory(
+    camera_poses: &[EePose],
+    start: &HsrConfiguration,
+    ik: &IkConfig,
+) -> HsrPlan {
     let odom_from_camera = HsrFk::new(start).odom_from_camera();
     let mut reference = start.whole_body();
     let mut q_list = Vec::with_capacity(camera_poses.len());
@@ -83,7 +90,11 @@ pub fn plan_from_camera_trajectory(camera_poses: &[EePose], start: &HsrConfigura
         });
     }
     let trajectory = timing::time_parameterize(&q_list, 0.1);
-    HsrPlan { odom_from_hand: odom_poses, trajectory, waypoints }
+    HsrPlan {
+        odom_from_hand: odom_poses,
+        trajectory,
+        waypoints,
+    }
 }
 
 #[cfg(test)]
@@ -92,12 +103,24 @@ mod tests {
 
     #[test]
     fn camera_frame_poses_map_through_the_head_and_are_reached() {
-        let start = HsrConfiguration { head_tilt: -0.6, ..Default::default() };
+        let start = HsrConfiguration {
+            head_tilt: -0.6,
+            ..Default::default()
+        };
         let cam = HsrFk::new(&start).odom_from_camera();
         // Hand poses from FK of nearby arm configurations, expressed in the head camera frame.
         let poses: Vec<EePose> = (0..5)
             .map(|k| {
-                let q = [0.05 * k as f64, 0.0, 0.0, 0.2, -1.5 - 0.1 * k as f64, 0.0, -0.3, 0.2];
+                let q = [
+                    0.05 * k as f64,
+                    0.0,
+                    0.0,
+                    0.2,
+                    -1.5 - 0.1 * k as f64,
+                    0.0,
+                    -0.3,
+                    0.2,
+                ];
                 pose_from_isometry(&(cam.inverse() * ik::forward(&q)))
             })
             .collect();
@@ -109,6 +132,10 @@ mod tests {
             let goal = isometry_from_pose(p);
             assert!((reached.translation.vector - goal.translation.vector).norm() < 2e-4);
         }
-        assert!(plan.trajectory.points.windows(2).all(|w| w[1].time_s > w[0].time_s));
+        assert!(plan
+            .trajectory
+            .points
+            .windows(2)
+            .all(|w| w[1].time_s > w[0].time_s));
     }
 }

@@ -17,7 +17,12 @@ pub enum Primitive {
     /// Axis-aligned box between two corners.
     Box { min: [f64; 3], max: [f64; 3] },
     /// Cylinder of `radius` around `axis` through `center`, `length` long.
-    Cylinder { center: [f64; 3], axis: Axis, radius: f64, length: f64 },
+    Cylinder {
+        center: [f64; 3],
+        axis: Axis,
+        radius: f64,
+        length: f64,
+    },
 }
 
 /// A primitive attached to a link, with a display colour (sRGB).
@@ -33,36 +38,185 @@ const WHITE: [u8; 3] = [230, 230, 228];
 const GREY: [u8; 3] = [70, 72, 78];
 const DARK: [u8; 3] = [35, 35, 40];
 
-const fn bx(part: &'static str, link: &'static str, min: [f64; 3], max: [f64; 3], color: [u8; 3]) -> LinkShape {
-    LinkShape { part, link, primitive: Primitive::Box { min, max }, color }
+const fn bx(
+    part: &'static str,
+    link: &'static str,
+    min: [f64; 3],
+    max: [f64; 3],
+    color: [u8; 3],
+) -> LinkShape {
+    LinkShape {
+        part,
+        link,
+        primitive: Primitive::Box { min, max },
+        color,
+    }
 }
 
-const fn cyl(part: &'static str, link: &'static str, center: [f64; 3], axis: Axis, radius: f64, length: f64, color: [u8; 3]) -> LinkShape {
-    LinkShape { part, link, primitive: Primitive::Cylinder { center, axis, radius, length }, color }
+const fn cyl(
+    part: &'static str,
+    link: &'static str,
+    center: [f64; 3],
+    axis: Axis,
+    radius: f64,
+    length: f64,
+    color: [u8; 3],
+) -> LinkShape {
+    LinkShape {
+        part,
+        link,
+        primitive: Primitive::Cylinder {
+            center,
+            axis,
+            radius,
+            length,
+        },
+        color,
+    }
 }
 
 /// The robot's primitives. Where the table gives only a cross-section (e.g. "0.076 × 0.115") the box is
 /// centred on the link's z axis; the column's taper is drawn as a narrower second box.
 pub const SHAPES: [LinkShape; 18] = [
-    cyl("base drum", "base_link", [0.0, 0.0, 0.077], Axis::Z, 0.218, 0.130, WHITE),
-    cyl("bumper", "base_link", [0.0, 0.0, 0.035], Axis::Z, 0.228, 0.040, GREY),
-    bx("body column", "base_link", [-0.187, -0.186, 0.142], [0.038, 0.186, 0.58], WHITE),
-    bx("body column top", "base_link", [-0.187, -0.12, 0.58], [0.0, 0.12, 0.705], WHITE),
-    bx("torso", "torso_lift_link", [-0.115, -0.069, -0.594], [0.038, 0.069, -0.039], WHITE),
-    bx("head", "head_tilt_link", [-0.150, -0.109, -0.026], [0.044, 0.109, 0.250], WHITE),
-    bx("rgbd sensor", "head_rgbd_sensor_link", [-0.0905, -0.021, -0.0185], [0.0905, 0.021, 0.0185], DARK),
-    bx("shoulder", "arm_lift_link", [0.047, -0.075, -0.140], [0.177, 0.143, 0.037], WHITE),
-    bx("upper arm", "arm_flex_link", [-0.038, -0.0575, -0.037], [0.038, 0.0575, 0.236], WHITE),
-    bx("forearm", "arm_roll_link", [-0.038, -0.0545, -0.108], [0.038, 0.0545, 0.028], WHITE),
-    cyl("wrist flex", "wrist_flex_link", [0.0, 0.0, 0.0], Axis::Y, 0.017, 0.04, GREY),
-    bx("wrist roll", "wrist_roll_link", [-0.0395, -0.0505, 0.048], [0.0395, 0.0505, 0.140], GREY),
-    bx("palm", "hand_palm_link", [-0.018, -0.030, -0.048], [0.018, 0.030, 0.0], GREY),
+    cyl(
+        "base drum",
+        "base_link",
+        [0.0, 0.0, 0.077],
+        Axis::Z,
+        0.218,
+        0.130,
+        WHITE,
+    ),
+    cyl(
+        "bumper",
+        "base_link",
+        [0.0, 0.0, 0.035],
+        Axis::Z,
+        0.228,
+        0.040,
+        GREY,
+    ),
+    bx(
+        "body column",
+        "base_link",
+        [-0.187, -0.186, 0.142],
+        [0.038, 0.186, 0.58],
+        WHITE,
+    ),
+    bx(
+        "body column top",
+        "base_link",
+        [-0.187, -0.12, 0.58],
+        [0.0, 0.12, 0.705],
+        WHITE,
+    ),
+    bx(
+        "torso",
+        "torso_lift_link",
+        [-0.115, -0.069, -0.594],
+        [0.038, 0.069, -0.039],
+        WHITE,
+    ),
+    bx(
+        "head",
+        "head_tilt_link",
+        [-0.150, -0.109, -0.026],
+        [0.044, 0.109, 0.250],
+        WHITE,
+    ),
+    bx(
+        "rgbd sensor",
+        "head_rgbd_sensor_link",
+        [-0.0905, -0.021, -0.0185],
+        [0.0905, 0.021, 0.0185],
+        DARK,
+    ),
+    bx(
+        "shoulder",
+        "arm_lift_link",
+        [0.047, -0.075, -0.140],
+        [0.177, 0.143, 0.037],
+        WHITE,
+    ),
+    bx(
+        "upper arm",
+        "arm_flex_link",
+        [-0.038, -0.0575, -0.037],
+        [0.038, 0.0575, 0.236],
+        WHITE,
+    ),
+    bx(
+        "forearm",
+        "arm_roll_link",
+        [-0.038, -0.0545, -0.108],
+        [0.038, 0.0545, 0.028],
+        WHITE,
+    ),
+    cyl(
+        "wrist flex",
+        "wrist_flex_link",
+        [0.0, 0.0, 0.0],
+        Axis::Y,
+        0.017,
+        0.04,
+        GREY,
+    ),
+    bx(
+        "wrist roll",
+        "wrist_roll_link",
+        [-0.0395, -0.0505, 0.048],
+        [0.0395, 0.0505, 0.140],
+        GREY,
+    ),
+    bx(
+        "palm",
+        "hand_palm_link",
+        [-0.018, -0.030, -0.048],
+        [0.018, 0.030, 0.0],
+        GREY,
+    ),
     // Fingers drawn nearly closed (hand_motor = 0: ≈ 4 mm gap), proximal then distal, along the palm's +z.
-    bx("left finger", "hand_palm_link", [-0.020, 0.002, 0.0], [0.020, 0.022, 0.085], DARK),
-    bx("right finger", "hand_palm_link", [-0.020, -0.022, 0.0], [0.020, -0.002, 0.085], DARK),
-    cyl("left drive wheel", "base_link", [-0.11, 0.133, 0.04], Axis::Y, 0.04, 0.03, DARK),
-    cyl("right drive wheel", "base_link", [-0.11, -0.133, 0.04], Axis::Y, 0.04, 0.03, DARK),
-    cyl("casters", "base_link", [0.1495, 0.0, 0.03], Axis::Y, 0.03, 0.14, DARK),
+    bx(
+        "left finger",
+        "hand_palm_link",
+        [-0.020, 0.002, 0.0],
+        [0.020, 0.022, 0.085],
+        DARK,
+    ),
+    bx(
+        "right finger",
+        "hand_palm_link",
+        [-0.020, -0.022, 0.0],
+        [0.020, -0.002, 0.085],
+        DARK,
+    ),
+    cyl(
+        "left drive wheel",
+        "base_link",
+        [-0.11, 0.133, 0.04],
+        Axis::Y,
+        0.04,
+        0.03,
+        DARK,
+    ),
+    cyl(
+        "right drive wheel",
+        "base_link",
+        [-0.11, -0.133, 0.04],
+        Axis::Y,
+        0.04,
+        0.03,
+        DARK,
+    ),
+    cyl(
+        "casters",
+        "base_link",
+        [0.1495, 0.0, 0.03],
+        Axis::Y,
+        0.03,
+        0.14,
+        DARK,
+    ),
 ];
 
 impl LinkShape {
@@ -70,14 +224,22 @@ impl LinkShape {
     pub fn corners(&self, frame_from_link: &Isometry3<f64>) -> [Point3<f64>; 8] {
         let (min, max) = match self.primitive {
             Primitive::Box { min, max } => (min, max),
-            Primitive::Cylinder { center, axis, radius, length } => {
+            Primitive::Cylinder {
+                center,
+                axis,
+                radius,
+                length,
+            } => {
                 let h = length / 2.0;
                 let e = match axis {
                     Axis::X => [h, radius, radius],
                     Axis::Y => [radius, h, radius],
                     Axis::Z => [radius, radius, h],
                 };
-                ([center[0] - e[0], center[1] - e[1], center[2] - e[2]], [center[0] + e[0], center[1] + e[1], center[2] + e[2]])
+                (
+                    [center[0] - e[0], center[1] - e[1], center[2] - e[2]],
+                    [center[0] + e[0], center[1] + e[1], center[2] + e[2]],
+                )
             }
         };
         let mut out = [Point3::origin(); 8];
@@ -114,7 +276,12 @@ mod tests {
         let mut top: f64 = 0.0;
         let mut bottom = f64::INFINITY;
         for s in &SHAPES {
-            assert!(names.contains(&s.link), "{} on unknown link {}", s.part, s.link);
+            assert!(
+                names.contains(&s.link),
+                "{} on unknown link {}",
+                s.part,
+                s.link
+            );
             let t = fk.base_footprint_from_link(s.link).unwrap();
             for c in s.corners(&t) {
                 top = top.max(c.z);

@@ -6,7 +6,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::kinematics::{whole_body_velocity_limits, BASE_LINEAR_ACCELERATION_M_S2, WHOLE_BODY_JOINTS};
+use super::kinematics::{
+    whole_body_velocity_limits, BASE_LINEAR_ACCELERATION_M_S2, WHOLE_BODY_JOINTS,
+};
 
 /// One time-stamped waypoint.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -51,7 +53,11 @@ pub fn segment_duration_s(a: &[f64; 8], b: &[f64; 8], min_segment_s: f64) -> f64
     let mut t = min_segment_s;
     for i in 0..8 {
         let d = (b[i] - a[i]).abs();
-        let ti = if i < 2 { trapezoid_time_s(d, v[i], BASE_LINEAR_ACCELERATION_M_S2) } else { d / v[i] };
+        let ti = if i < 2 {
+            trapezoid_time_s(d, v[i], BASE_LINEAR_ACCELERATION_M_S2)
+        } else {
+            d / v[i]
+        };
         t = t.max(ti);
     }
     t
@@ -79,10 +85,17 @@ pub fn time_parameterize(waypoints: &[[f64; 8]], min_segment_s: f64) -> JointTra
                     }
                 }
             }
-            TimedWaypoint { time_s: times[k], positions: waypoints[k], velocities: vel }
+            TimedWaypoint {
+                time_s: times[k],
+                positions: waypoints[k],
+                velocities: vel,
+            }
         })
         .collect();
-    JointTrajectory { joint_names: WHOLE_BODY_JOINTS.iter().map(|s| s.to_string()).collect(), points }
+    JointTrajectory {
+        joint_names: WHOLE_BODY_JOINTS.iter().map(|s| s.to_string()).collect(),
+        points,
+    }
 }
 
 #[cfg(test)]

@@ -25,7 +25,11 @@ pub struct MultiHeadAttention {
 impl MultiHeadAttention {
     pub fn new(cfg: Config, vb: VarBuilder) -> Result<Self> {
         if cfg.heads == 0 || !cfg.d_model.is_multiple_of(cfg.heads) {
-            candle_core::bail!("d_model {} is not divisible by {} heads", cfg.d_model, cfg.heads);
+            candle_core::bail!(
+                "d_model {} is not divisible by {} heads",
+                cfg.d_model,
+                cfg.heads
+            );
         }
         Ok(Self {
             q: linear(cfg.d_model, cfg.d_model, vb.pp("q"))?,
@@ -40,17 +44,28 @@ impl MultiHeadAttention {
     fn split_heads(&self, x: &Tensor) -> Result<Tensor> {
         let (b, n, _) = x.dims3()?;
         // (b, n, d) -> (b, heads, n, head_dim)
-        x.reshape((b, n, self.heads, self.head_dim))?.transpose(1, 2)?.contiguous()
+        x.reshape((b, n, self.heads, self.head_dim))?
+            .transpose(1, 2)?
+            .contiguous()
     }
 
     /// Projected keys and values of `x` (b, n, d), split into heads: two (b, heads, n, head_dim).
     pub fn keys_values(&self, x: &Tensor) -> Result<(Tensor, Tensor)> {
-        Ok((self.split_heads(&self.k.forward(x)?)?, self.split_heads(&self.v.forward(x)?)?))
+        Ok((
+            self.split_heads(&self.k.forward(x)?)?,
+            self.split_heads(&self.v.forward(x)?)?,
+        ))
     }
 
     /// `queries` (b, nq, d) attend to already projected `keys`, `values` (b, heads, nk, head_dim);
     /// `mask` as in [`Self::forward`]. Returns (b, nq, d).
-    pub fn attend(&self, queries: &Tensor, keys: &Tensor, values: &Tensor, mask: Option<&Tensor>) -> Result<Tensor> {
+    pub fn attend(
+        &self,
+        queries: &Tensor,
+        keys: &Tensor,
+        values: &Tensor,
+        mask: Option<&Tensor>,
+    ) -> Result<Tensor> {
         let (b, nq, d) = queries.dims3()?;
         let q = self.split_heads(&self.q.forward(queries)?)?; // (b, h, nq, hd)
         let scale = 1.0 / (self.head_dim as f64).sqrt();
@@ -66,7 +81,12 @@ impl MultiHeadAttention {
 
     /// `queries` (b, nq, d) attend to `keys_values` (b, nk, d); `mask` is additive and broadcasts to
     /// (b, heads, nq, nk) (0 = may attend, [`super::MASKED`] = may not). Returns (b, nq, d).
-    pub fn forward(&self, queries: &Tensor, keys_values: &Tensor, mask: Option<&Tensor>) -> Result<Tensor> {
+    pub fn forward(
+        &self,
+        queries: &Tensor,
+        keys_values: &Tensor,
+        mask: Option<&Tensor>,
+    ) -> Result<Tensor> {
         let (k, v) = self.keys_values(keys_values)?; // (b, h, nk, hd) each
         self.attend(queries, &k, &v, mask)
     }

@@ -24,17 +24,26 @@ pub struct InputFrame {
 
 impl InputFrame {
     pub fn new(width: u32, height: u32, input_size: usize) -> Self {
-        Self { scale_x: input_size as f64 / width.max(1) as f64, scale_y: input_size as f64 / height.max(1) as f64 }
+        Self {
+            scale_x: input_size as f64 / width.max(1) as f64,
+            scale_y: input_size as f64 / height.max(1) as f64,
+        }
     }
 
     /// Image pixel → input pixel.
     pub fn input_from_image(&self, p: [f64; 2]) -> [f64; 2] {
-        [(p[0] + 0.5) * self.scale_x - 0.5, (p[1] + 0.5) * self.scale_y - 0.5]
+        [
+            (p[0] + 0.5) * self.scale_x - 0.5,
+            (p[1] + 0.5) * self.scale_y - 0.5,
+        ]
     }
 
     /// Input pixel → image pixel.
     pub fn image_from_input(&self, p: [f64; 2]) -> [f64; 2] {
-        [(p[0] + 0.5) / self.scale_x - 0.5, (p[1] + 0.5) / self.scale_y - 0.5]
+        [
+            (p[0] + 0.5) / self.scale_x - 0.5,
+            (p[1] + 0.5) / self.scale_y - 0.5,
+        ]
     }
 
     /// An arrow in image pixels → input pixels.
@@ -106,8 +115,12 @@ impl Example {
             frame,
             text: tokenize(&cfg.text, instruction),
             instruction_index,
-            mllm_arrow: mllm_arrow.filter(Arrow::is_finite).map(|a| frame.arrow_to_input(&a)),
-            oracle_arrow: oracle_arrow.filter(Arrow::is_finite).map(|a| frame.arrow_to_input(&a)),
+            mllm_arrow: mllm_arrow
+                .filter(Arrow::is_finite)
+                .map(|a| frame.arrow_to_input(&a)),
+            oracle_arrow: oracle_arrow
+                .filter(Arrow::is_finite)
+                .map(|a| frame.arrow_to_input(&a)),
             tracks_in,
             visibility,
         }
@@ -134,11 +147,17 @@ pub fn model_arrow_thickness_px(input_size: usize) -> f64 {
 }
 
 /// The fused patches (P × patch_dim values) of an example shown with `arrow` (input pixels).
-pub fn example_patches(cfg: &image_encoder::Config, image: &RgbImage, arrow: Option<&Arrow>) -> Vec<f32> {
+pub fn example_patches(
+    cfg: &image_encoder::Config,
+    image: &RgbImage,
+    arrow: Option<&Arrow>,
+) -> Vec<f32> {
     match arrow {
-        Some(a) => {
-            patchify(cfg, image, &render_arrow_with_thickness(image, a, model_arrow_thickness_px(cfg.input_size)))
-        }
+        Some(a) => patchify(
+            cfg,
+            image,
+            &render_arrow_with_thickness(image, a, model_arrow_thickness_px(cfg.input_size)),
+        ),
         None => patchify(cfg, image, image),
     }
 }
@@ -198,7 +217,12 @@ pub fn make_batch(
     let patches = Tensor::from_vec(patches, (b, icfg.num_tokens(), icfg.patch_dim()), device)?;
     let texts: Vec<&TokenizedText> = examples.iter().map(|e| &e.text).collect();
     let text = TextBatch::new(&cfg.text, &texts, device)?;
-    let n = examples.iter().map(|e| e.num_points()).max().unwrap_or(0).max(1);
+    let n = examples
+        .iter()
+        .map(|e| e.num_points())
+        .max()
+        .unwrap_or(0)
+        .max(1);
     let mut mask = vec![0f32; b * n];
     let mut start_in = Vec::with_capacity(b);
     for (i, ex) in examples.iter().enumerate() {
@@ -222,16 +246,25 @@ pub fn make_batch(
         let mut w = vec![0f32; b * (h - 1) * n];
         for (i, ex) in examples.iter().enumerate() {
             if ex.tracks_in.len() != h {
-                candle_core::bail!("training example has {} steps, the model expects H = {h}", ex.tracks_in.len());
+                candle_core::bail!(
+                    "training example has {} steps, the model expects H = {h}",
+                    ex.tracks_in.len()
+                );
             }
             let real = ex.num_points();
             // Inputs: ground truth, steps ≥ 1 perturbed.
             let mut inp = vec![[0f32; 2]; h * n];
             for t in 0..h {
                 for k in 0..n {
-                    let src = ex.tracks_in[t].get(k.min(real.saturating_sub(1))).copied().unwrap_or([0.0; 2]);
+                    let src = ex.tracks_in[t]
+                        .get(k.min(real.saturating_sub(1)))
+                        .copied()
+                        .unwrap_or([0.0; 2]);
                     let noise = if t > 0 && point_noise_px > 0.0 {
-                        [rng.normal() as f32 * point_noise_px, rng.normal() as f32 * point_noise_px]
+                        [
+                            rng.normal() as f32 * point_noise_px,
+                            rng.normal() as f32 * point_noise_px,
+                        ]
                     } else {
                         [0.0, 0.0]
                     };
@@ -246,9 +279,22 @@ pub fn make_batch(
                     let next = ex.tracks_in[t + 1][k];
                     let cur = inp[t * n + k];
                     let row = (i * (h - 1) + t) * n + k;
-                    two_hot(next[0] - cur[0] + (bx / 2) as f32, bx, &mut tx[row * bx..(row + 1) * bx]);
-                    two_hot(next[1] - cur[1] + (by / 2) as f32, by, &mut ty[row * by..(row + 1) * by]);
-                    let visible = ex.visibility.get(t + 1).and_then(|v| v.get(k)).copied().unwrap_or(true);
+                    two_hot(
+                        next[0] - cur[0] + (bx / 2) as f32,
+                        bx,
+                        &mut tx[row * bx..(row + 1) * bx],
+                    );
+                    two_hot(
+                        next[1] - cur[1] + (by / 2) as f32,
+                        by,
+                        &mut ty[row * by..(row + 1) * by],
+                    );
+                    let visible = ex
+                        .visibility
+                        .get(t + 1)
+                        .and_then(|v| v.get(k))
+                        .copied()
+                        .unwrap_or(true);
                     w[row] = if visible { 1.0 } else { 0.0 };
                 }
             }

@@ -17,9 +17,15 @@ pub const CONFIG_TENSOR: &str = "lilac.config_json";
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     #[error("{path}: cannot read: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: {source}")]
-    File { path: PathBuf, source: Box<CheckpointError> },
+    File {
+        path: PathBuf,
+        source: Box<CheckpointError>,
+    },
     #[error("not a safetensors checkpoint (truncated or another format): {0}")]
     NotSafetensors(String),
     #[error("safetensors file has no `{CONFIG_TENSOR}` tensor: not a LILAC checkpoint")]
@@ -39,9 +45,18 @@ fn config_tensor(cfg: &LilacConfig) -> Result<Tensor, CheckpointError> {
 }
 
 /// The named tensors of a checkpoint: the weights of `varmap` plus the config.
-pub fn checkpoint_tensors(varmap: &VarMap, cfg: &LilacConfig) -> Result<HashMap<String, Tensor>, CheckpointError> {
-    let data = varmap.data().lock().map_err(|_| CheckpointError::Write("variable map is poisoned".into()))?;
-    let mut map: HashMap<String, Tensor> = data.iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect();
+pub fn checkpoint_tensors(
+    varmap: &VarMap,
+    cfg: &LilacConfig,
+) -> Result<HashMap<String, Tensor>, CheckpointError> {
+    let data = varmap
+        .data()
+        .lock()
+        .map_err(|_| CheckpointError::Write("variable map is poisoned".into()))?;
+    let mut map: HashMap<String, Tensor> = data
+        .iter()
+        .map(|(k, v)| (k.clone(), v.as_tensor().clone()))
+        .collect();
     drop(data);
     map.insert(CONFIG_TENSOR.to_string(), config_tensor(cfg)?);
     Ok(map)
@@ -51,40 +66,66 @@ pub fn checkpoint_tensors(varmap: &VarMap, cfg: &LilacConfig) -> Result<HashMap<
 pub fn save(varmap: &VarMap, cfg: &LilacConfig, path: &Path) -> Result<(), CheckpointError> {
     let map = checkpoint_tensors(varmap, cfg)?;
     let tmp = path.with_extension("safetensors.part");
-    candle_core::safetensors::save(&map, &tmp).map_err(|e| CheckpointError::Write(format!("{}: {e}", tmp.display())))?;
-    std::fs::rename(&tmp, path).map_err(|e| CheckpointError::Write(format!("{}: {e}", path.display())))?;
-    let json = serde_json::to_string_pretty(cfg).map_err(|e| CheckpointError::Write(e.to_string()))?;
+    candle_core::safetensors::save(&map, &tmp)
+        .map_err(|e| CheckpointError::Write(format!("{}: {e}", tmp.display())))?;
+    std::fs::rename(&tmp, path)
+        .map_err(|e| CheckpointError::Write(format!("{}: {e}", path.display())))?;
+    let json =
+        serde_json::to_string_pretty(cfg).map_err(|e| CheckpointError::Write(e.to_string()))?;
     let side = path.with_extension("json");
-    std::fs::write(&side, json).map_err(|e| CheckpointError::Write(format!("{}: {e}", side.display())))
+    std::fs::write(&side, json)
+        .map_err(|e| CheckpointError::Write(format!("{}: {e}", side.display())))
 }
 
 /// Rewrites the checkpoint `src` as `dst` with every weight stored as `dtype` (e.g. `F16` to halve a
 /// shipped file; loading converts back to f32). The config tensor is kept; the JSON sidecar is written.
 pub fn convert(src: &Path, dst: &Path, dtype: DType) -> Result<(), CheckpointError> {
-    let bytes = std::fs::read(src).map_err(|source| CheckpointError::Io { path: src.to_path_buf(), source })?;
-    let tensors = candle_core::safetensors::load_buffer(&bytes, &Device::Cpu)
-        .map_err(|e| CheckpointError::File { path: src.to_path_buf(), source: Box::new(CheckpointError::NotSafetensors(e.to_string())) })?;
-    let cfg = config_from_tensors(&tensors)
-        .map_err(|e| CheckpointError::File { path: src.to_path_buf(), source: Box::new(e) })?;
+    let bytes = std::fs::read(src).map_err(|source| CheckpointError::Io {
+        path: src.to_path_buf(),
+        source,
+    })?;
+    let tensors = candle_core::safetensors::load_buffer(&bytes, &Device::Cpu).map_err(|e| {
+        CheckpointError::File {
+            path: src.to_path_buf(),
+            source: Box::new(CheckpointError::NotSafetensors(e.to_string())),
+        }
+    })?;
+    let cfg = config_from_tensors(&tensors).map_err(|e| CheckpointError::File {
+        path: src.to_path_buf(),
+        source: Box::new(e),
+    })?;
     let mut out = HashMap::with_capacity(tensors.len());
     for (name, t) in tensors {
-        let t = if name == CONFIG_TENSOR { t } else { t.to_dtype(dtype).map_err(|e| CheckpointError::Write(e.to_string()))? };
+        let t = if name == CONFIG_TENSOR {
+            t
+        } else {
+            t.to_dtype(dtype)
+                .map_err(|e| CheckpointError::Write(e.to_string()))?
+        };
         out.insert(name, t);
     }
-    candle_core::safetensors::save(&out, dst).map_err(|e| CheckpointError::Write(format!("{}: {e}", dst.display())))?;
-    let json = serde_json::to_string_pretty(&cfg).map_err(|e| CheckpointError::Write(e.to_string()))?;
+    candle_core::safetensors::save(&out, dst)
+        .map_err(|e| CheckpointError::Write(format!("{}: {e}", dst.display())))?;
+    let json =
+        serde_json::to_string_pretty(&cfg).map_err(|e| CheckpointError::Write(e.to_string()))?;
     let side = dst.with_extension("json");
-    std::fs::write(&side, json).map_err(|e| CheckpointError::Write(format!("{}: {e}", side.display())))
+    std::fs::write(&side, json)
+        .map_err(|e| CheckpointError::Write(format!("{}: {e}", side.display())))
 }
 
 /// Reads the config stored in checkpoint tensors.
-pub fn config_from_tensors(tensors: &HashMap<String, Tensor>) -> Result<LilacConfig, CheckpointError> {
-    let t = tensors.get(CONFIG_TENSOR).ok_or(CheckpointError::MissingConfig)?;
+pub fn config_from_tensors(
+    tensors: &HashMap<String, Tensor>,
+) -> Result<LilacConfig, CheckpointError> {
+    let t = tensors
+        .get(CONFIG_TENSOR)
+        .ok_or(CheckpointError::MissingConfig)?;
     let bytes: Vec<u8> = t
         .to_dtype(DType::U8)
         .and_then(|t| t.to_vec1::<u8>())
         .map_err(|e| CheckpointError::BadConfig(e.to_string()))?;
-    let cfg: LilacConfig = serde_json::from_slice(&bytes).map_err(|e| CheckpointError::BadConfig(e.to_string()))?;
+    let cfg: LilacConfig =
+        serde_json::from_slice(&bytes).map_err(|e| CheckpointError::BadConfig(e.to_string()))?;
     cfg.validate().map_err(CheckpointError::BadConfig)?;
     Ok(cfg)
 }
@@ -103,7 +144,13 @@ impl LilacModel {
 
     /// Loads a checkpoint file; errors name the file.
     pub fn load(path: &Path) -> Result<Self, CheckpointError> {
-        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.to_path_buf(), source })?;
-        Self::from_bytes(&bytes).map_err(|e| CheckpointError::File { path: path.to_path_buf(), source: Box::new(e) })
+        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_bytes(&bytes).map_err(|e| CheckpointError::File {
+            path: path.to_path_buf(),
+            source: Box::new(e),
+        })
     }
 }

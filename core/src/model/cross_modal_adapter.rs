@@ -18,14 +18,39 @@ pub const PROMPT_FEATURES: usize = 15;
 
 /// Features of an arrow in input pixels (`None`: no arrow, all zero): presence, start, end and
 /// displacement in `[-1, 1]` units, the displacement ×4, and sines/cosines of the direction.
-pub fn prompt_features(arrow: Option<&crate::visual_prompt::Arrow>, input_size: usize) -> [f32; PROMPT_FEATURES] {
-    let Some(a) = arrow.filter(|a| a.is_finite()) else { return [0f32; PROMPT_FEATURES] };
+pub fn prompt_features(
+    arrow: Option<&crate::visual_prompt::Arrow>,
+    input_size: usize,
+) -> [f32; PROMPT_FEATURES] {
+    let Some(a) = arrow.filter(|a| a.is_finite()) else {
+        return [0f32; PROMPT_FEATURES];
+    };
     let n = |v: f64| (v / (input_size.max(2) - 1) as f64 * 2.0 - 1.0) as f32;
     let (sx, sy, ex, ey) = (n(a.start[0]), n(a.start[1]), n(a.end[0]), n(a.end[1]));
     let (dx, dy) = (ex - sx, ey - sy);
     let len = (dx * dx + dy * dy).sqrt();
-    let (c, s) = if len > 1e-6 { (dx / len, dy / len) } else { (0.0, 0.0) };
-    [1.0, sx, sy, ex, ey, dx, dy, 4.0 * dx, 4.0 * dy, len, c, s, 2.0 * c * s, c * c - s * s, 4.0 * len]
+    let (c, s) = if len > 1e-6 {
+        (dx / len, dy / len)
+    } else {
+        (0.0, 0.0)
+    };
+    [
+        1.0,
+        sx,
+        sy,
+        ex,
+        ey,
+        dx,
+        dy,
+        4.0 * dx,
+        4.0 * dy,
+        len,
+        c,
+        s,
+        2.0 * c * s,
+        c * c - s * s,
+        4.0 * len,
+    ]
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -48,12 +73,23 @@ pub struct CrossModalAdapter {
 
 impl CrossModalAdapter {
     pub fn new(cfg: Config, vb: VarBuilder) -> Result<Self> {
-        let layer_cfg = encoder_layer::Config { d_model: cfg.d_model, heads: cfg.heads, d_ff: cfg.d_ff };
+        let layer_cfg = encoder_layer::Config {
+            d_model: cfg.d_model,
+            heads: cfg.heads,
+            d_ff: cfg.d_ff,
+        };
         let layers = (0..cfg.layers)
             .map(|i| EncoderLayer::new(layer_cfg, vb.pp(format!("layer{i}"))))
             .collect::<Result<Vec<_>>>()?;
         Ok(Self {
-            modality: vb.get_with_hints((3, cfg.d_model), "modality", candle_nn::Init::Randn { mean: 0.0, stdev: 0.02 })?,
+            modality: vb.get_with_hints(
+                (3, cfg.d_model),
+                "modality",
+                candle_nn::Init::Randn {
+                    mean: 0.0,
+                    stdev: 0.02,
+                },
+            )?,
             prompt_in: linear(PROMPT_FEATURES, cfg.d_model, vb.pp("prompt_in"))?,
             prompt_out: linear(cfg.d_model, cfg.d_model, vb.pp("prompt_out"))?,
             layers,
@@ -64,10 +100,18 @@ impl CrossModalAdapter {
     /// `visual` (b, P, d), `prompt` (b, PROMPT_FEATURES) from [`prompt_features`], `text` (b, L, d),
     /// `text_mask` (b, L) with 1 for real tokens. Returns `h_mm` (b, P + 1 + L, d) and its 0/1 key mask
     /// (b, P + 1 + L) for the decoder's cross-attention.
-    pub fn forward(&self, visual: &Tensor, prompt: &Tensor, text: &Tensor, text_mask: &Tensor) -> Result<(Tensor, Tensor)> {
+    pub fn forward(
+        &self,
+        visual: &Tensor,
+        prompt: &Tensor,
+        text: &Tensor,
+        text_mask: &Tensor,
+    ) -> Result<(Tensor, Tensor)> {
         let (b, p, _) = visual.dims3()?;
         let visual = visual.broadcast_add(&self.modality.get(0)?)?; // (b, P, d)
-        let prompt = self.prompt_out.forward(&self.prompt_in.forward(prompt)?.gelu()?)?; // (b, d)
+        let prompt = self
+            .prompt_out
+            .forward(&self.prompt_in.forward(prompt)?.gelu()?)?; // (b, d)
         let prompt = prompt.unsqueeze(1)?.broadcast_add(&self.modality.get(2)?)?; // (b, 1, d)
         let text = text.broadcast_add(&self.modality.get(1)?)?; // (b, L, d)
         let mut x = Tensor::cat(&[&visual, &prompt, &text], 1)?; // (b, P+1+L, d)

@@ -28,9 +28,21 @@ impl EncoderLayer {
     pub fn new(cfg: Config, vb: VarBuilder) -> Result<Self> {
         Ok(Self {
             ln_attn: layer_norm(cfg.d_model, 1e-5, vb.pp("ln_attn"))?,
-            attn: MultiHeadAttention::new(attention::Config { d_model: cfg.d_model, heads: cfg.heads }, vb.pp("attn"))?,
+            attn: MultiHeadAttention::new(
+                attention::Config {
+                    d_model: cfg.d_model,
+                    heads: cfg.heads,
+                },
+                vb.pp("attn"),
+            )?,
             ln_ff: layer_norm(cfg.d_model, 1e-5, vb.pp("ln_ff"))?,
-            ff: FeedForward::new(feed_forward::Config { d_model: cfg.d_model, d_ff: cfg.d_ff }, vb.pp("ff"))?,
+            ff: FeedForward::new(
+                feed_forward::Config {
+                    d_model: cfg.d_model,
+                    d_ff: cfg.d_ff,
+                },
+                vb.pp("ff"),
+            )?,
         })
     }
 

@@ -19,7 +19,10 @@ pub struct FeedForward {
 
 impl FeedForward {
     pub fn new(cfg: Config, vb: VarBuilder) -> Result<Self> {
-        Ok(Self { up: linear(cfg.d_model, cfg.d_ff, vb.pp("up"))?, down: linear(cfg.d_ff, cfg.d_model, vb.pp("down"))? })
+        Ok(Self {
+            up: linear(cfg.d_model, cfg.d_ff, vb.pp("up"))?,
+            down: linear(cfg.d_ff, cfg.d_model, vb.pp("down"))?,
+        })
     }
 }
 

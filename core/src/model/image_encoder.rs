@@ -75,8 +75,20 @@ fn patch_coordinates(cfg: &Config, device: &candle_core::Device) -> Result<Tenso
             let c = |i: usize| ((i as f64 + 0.5) / g as f64 * 2.0 - 1.0) as f32;
             let (x, y) = (c(gx), c(gy));
             let pi = std::f32::consts::PI;
-            v.extend([x, y, (pi * x).sin(), (pi * x).cos(), (pi * y).sin(), (pi * y).cos()]);
-            v.extend([(2.0 * pi * x).sin(), (2.0 * pi * x).cos(), (2.0 * pi * y).sin(), (2.0 * pi * y).cos()]);
+            v.extend([
+                x,
+                y,
+                (pi * x).sin(),
+                (pi * x).cos(),
+                (pi * y).sin(),
+                (pi * y).cos(),
+            ]);
+            v.extend([
+                (2.0 * pi * x).sin(),
+                (2.0 * pi * x).cos(),
+                (2.0 * pi * y).sin(),
+                (2.0 * pi * y).cos(),
+            ]);
         }
     }
     Tensor::from_vec(v, (g * g, COORD_FEATURES), device)
@@ -95,12 +107,19 @@ pub struct ImageEncoder {
 impl ImageEncoder {
     pub fn new(cfg: Config, vb: VarBuilder) -> Result<Self> {
         if cfg.patch == 0 || !cfg.input_size.is_multiple_of(cfg.patch) {
-            candle_core::bail!("input_size {} is not a multiple of patch {}", cfg.input_size, cfg.patch);
+            candle_core::bail!(
+                "input_size {} is not a multiple of patch {}",
+                cfg.input_size,
+                cfg.patch
+            );
         }
         let pos = vb.get_with_hints(
             (cfg.num_tokens(), cfg.d_model),
             "pos",
-            candle_nn::Init::Randn { mean: 0.0, stdev: 0.02 },
+            candle_nn::Init::Randn {
+                mean: 0.0,
+                stdev: 0.02,
+            },
         )?;
         Ok(Self {
             proj: linear(cfg.patch_dim(), cfg.d_model, vb.pp("proj"))?,

@@ -80,7 +80,11 @@ impl LilacConfig {
         let teacher_dim = 384;
         Self {
             name: name.to_string(),
-            image: image_encoder::Config { input_size, patch, d_model: d },
+            image: image_encoder::Config {
+                input_size,
+                patch,
+                d_model: d,
+            },
             text: text_encoder::Config {
                 word_vocab: 1024,
                 trigram_vocab: 2048,
@@ -92,7 +96,12 @@ impl LilacConfig {
                 d_ff: 2 * d,
                 sentence_dim: teacher_dim,
             },
-            adapter: cross_modal_adapter::Config { d_model: d, layers: enc_layers, heads, d_ff: 4 * d },
+            adapter: cross_modal_adapter::Config {
+                d_model: d,
+                layers: enc_layers,
+                heads,
+                d_ff: 4 * d,
+            },
             decoder: semantic_alignment_decoder::Config {
                 d_model: d,
                 layers: dec_layers,
@@ -116,17 +125,29 @@ impl LilacConfig {
             return Err("all components must share one d_model".into());
         }
         if self.image.patch == 0 || !self.image.input_size.is_multiple_of(self.image.patch) {
-            return Err(format!("input_size {} is not a multiple of patch {}", self.image.input_size, self.image.patch));
+            return Err(format!(
+                "input_size {} is not a multiple of patch {}",
+                self.image.input_size, self.image.patch
+            ));
         }
         if self.decoder.horizon < 2 {
-            return Err(format!("horizon must be at least 2, got {}", self.decoder.horizon));
+            return Err(format!(
+                "horizon must be at least 2, got {}",
+                self.decoder.horizon
+            ));
         }
         if self.decoder.bins_x < 2 || self.decoder.bins_y < 2 || self.text.max_tokens == 0 {
             return Err("bins and max_tokens must be positive".into());
         }
-        for (what, heads) in [("text", self.text.heads), ("adapter", self.adapter.heads), ("decoder", self.decoder.heads)] {
+        for (what, heads) in [
+            ("text", self.text.heads),
+            ("adapter", self.adapter.heads),
+            ("decoder", self.decoder.heads),
+        ] {
             if heads == 0 || !d.is_multiple_of(heads) {
-                return Err(format!("{what}: d_model {d} is not divisible by {heads} heads"));
+                return Err(format!(
+                    "{what}: d_model {d} is not divisible by {heads} heads"
+                ));
             }
         }
         Ok(())
@@ -164,7 +185,10 @@ impl LilacModel {
             image_encoder: ImageEncoder::new(cfg.image, vb.pp("image_encoder"))?,
             text_encoder: TextEncoder::new(cfg.text, vb.pp("text_encoder"))?,
             adapter: CrossModalAdapter::new(cfg.adapter, vb.pp("cross_modal_adapter"))?,
-            decoder: SemanticAlignmentDecoder::new(cfg.decoder, vb.pp("semantic_alignment_decoder"))?,
+            decoder: SemanticAlignmentDecoder::new(
+                cfg.decoder,
+                vb.pp("semantic_alignment_decoder"),
+            )?,
             device: vb.device().clone(),
             cfg,
         })
@@ -173,7 +197,10 @@ impl LilacModel {
     /// A freshly initialised (untrained) model on the CPU, e.g. for benchmarks.
     pub fn fresh(cfg: LilacConfig) -> Result<Self> {
         let varmap = candle_nn::VarMap::new();
-        Self::new(cfg, VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu))
+        Self::new(
+            cfg,
+            VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu),
+        )
     }
 
     pub fn config(&self) -> &LilacConfig {
@@ -193,27 +220,51 @@ impl LilacModel {
     pub fn encode(&self, batch: &Batch) -> Result<(Tensor, Tensor, Tensor)> {
         let visual = self.image_encoder.forward(&batch.patches)?; // (b, P, d)
         let (text, sentence) = self.text_encoder.forward(&batch.text)?; // (b, L, d), (b, 384)
-        let (h_mm, mask) = self.adapter.forward(&visual, &batch.prompt, &text, &batch.text.mask)?;
+        let (h_mm, mask) = self
+            .adapter
+            .forward(&visual, &batch.prompt, &text, &batch.text.mask)?;
         Ok((h_mm, mask, sentence))
     }
 
     /// Teacher-forced forward over a training batch (needs `batch.points`).
     pub fn forward_train(&self, batch: &Batch) -> Result<TrainOutputs> {
-        let points = batch.points.as_ref().ok_or_else(|| candle_core::Error::Msg("batch has no points".into()))?;
+        let points = batch
+            .points
+            .as_ref()
+            .ok_or_else(|| candle_core::Error::Msg("batch has no points".into()))?;
         let (_, h, _, _) = points.dims4()?;
         let (h_mm, mem_mask, text_sentence) = self.encode(batch)?;
         let feats = point_features(points, &batch.point_mask)?; // (b, H, N, 6)
-        let out = self.decoder.forward(&feats, &batch.point_mask, &h_mm, &mem_mask, &batch.prompt, true)?; // (b, H+1, d)
+        let out = self.decoder.forward(
+            &feats,
+            &batch.point_mask,
+            &h_mm,
+            &mem_mask,
+            &batch.prompt,
+            true,
+        )?; // (b, H+1, d)
         let steps = out.narrow(1, 0, h - 1)?; // (b, H-1, d)
-        let logits = self.decoder.point_logits(&steps, &feats.narrow(1, 0, h - 1)?)?; // (b, H-1, N, K)
+        let logits = self
+            .decoder
+            .point_logits(&steps, &feats.narrow(1, 0, h - 1)?)?; // (b, H-1, N, K)
         let (logits_x, logits_y) = self.decoder.split_logits(&logits)?;
         let cls = out.narrow(1, h, 1)?.squeeze(1)?; // (b, d)
-        Ok(TrainOutputs { logits_x, logits_y, cls_sentence: self.decoder.sentence(&cls)?, text_sentence })
+        Ok(TrainOutputs {
+            logits_x,
+            logits_y,
+            cls_sentence: self.decoder.sentence(&cls)?,
+            text_sentence,
+        })
     }
 
     /// Autoregressive inference for a batch: `steps` steps (including step 0) per example, input pixels,
     /// b × steps × N (padded points included).
-    pub fn predict_batch(&self, batch: &Batch, steps: usize, mode: DecodeMode) -> Result<Vec<Vec<Vec<[f32; 2]>>>> {
+    pub fn predict_batch(
+        &self,
+        batch: &Batch,
+        steps: usize,
+        mode: DecodeMode,
+    ) -> Result<Vec<Vec<Vec<[f32; 2]>>>> {
         let h = self.cfg.decoder.horizon;
         if steps < 1 || steps > h {
             candle_core::bail!("this model predicts up to H = {h} steps, asked for {steps}");
@@ -223,11 +274,15 @@ impl LilacModel {
         let b = batch.start_in.len();
         let n = batch.start_in.first().map_or(0, Vec::len);
         let (h_mm, mem_mask, _) = self.encode(batch)?;
-        let mut tracks: Vec<Vec<Vec<[f32; 2]>>> = batch.start_in.iter().map(|s| vec![s.clone()]).collect();
+        let mut tracks: Vec<Vec<Vec<[f32; 2]>>> =
+            batch.start_in.iter().map(|s| vec![s.clone()]).collect();
         let to_tensor = |rows: &[&Vec<[f32; 2]>]| {
             let flat: Vec<f32> = rows
                 .iter()
-                .flat_map(|r| r.iter().flat_map(|p| [normalize_coord(p[0], size), normalize_coord(p[1], size)]))
+                .flat_map(|r| {
+                    r.iter()
+                        .flat_map(|p| [normalize_coord(p[0], size), normalize_coord(p[1], size)])
+                })
                 .collect();
             Tensor::from_vec(flat, (b, 1, n, 2), &self.device)
         };
@@ -237,7 +292,9 @@ impl LilacModel {
             let current = to_tensor(&tracks.iter().map(|ex| &ex[t]).collect::<Vec<_>>())?; // (b, 1, N, 2)
             let pair = Tensor::cat(&[&start, &current], 1)?; // (b, 2, N, 2): features need step 0
             let feats = point_features(&pair, &batch.point_mask)?.narrow(1, 1, 1)?; // (b, 1, N, 6)
-            let out = self.decoder.step(&feats, &batch.point_mask, &batch.prompt, &mut cache)?; // (b, 1, d)
+            let out = self
+                .decoder
+                .step(&feats, &batch.point_mask, &batch.prompt, &mut cache)?; // (b, 1, d)
             let logits = self.decoder.point_logits(&out, &feats)?; // (b, 1, N, K)
             let (lx, ly) = self.decoder.split_logits(&logits)?;
             let dx = decode_classes(&lx.squeeze(1)?, mode)?; // b × N
@@ -246,7 +303,12 @@ impl LilacModel {
                 let next = ex[t]
                     .iter()
                     .enumerate()
-                    .map(|(k, p)| [p[0] + dx[i][k] - (bx / 2) as f32, p[1] + dy[i][k] - (by / 2) as f32])
+                    .map(|(k, p)| {
+                        [
+                            p[0] + dx[i][k] - (bx / 2) as f32,
+                            p[1] + dy[i][k] - (by / 2) as f32,
+                        ]
+                    })
                     .collect();
                 ex.push(next);
             }
@@ -284,18 +346,45 @@ pub struct InferenceProfile {
 }
 
 impl LilacModel {
-    fn query_batch(&self, query: &FlowQuery<'_>) -> std::result::Result<(Example, Batch), FlowError> {
+    fn query_batch(
+        &self,
+        query: &FlowQuery<'_>,
+    ) -> std::result::Result<(Example, Batch), FlowError> {
         let start: Vec<Vec<[f64; 2]>> = vec![query.query_points.to_vec()];
-        let ex = Example::new(&self.cfg, query.rgb, query.instruction, 0, query.arrow, query.arrow, &start, None);
-        let choice = if query.arrow.is_some() { ArrowChoice::Mllm } else { ArrowChoice::None };
+        let ex = Example::new(
+            &self.cfg,
+            query.rgb,
+            query.instruction,
+            0,
+            query.arrow,
+            query.arrow,
+            &start,
+            None,
+        );
+        let choice = if query.arrow.is_some() {
+            ArrowChoice::Mllm
+        } else {
+            ArrowChoice::None
+        };
         let mut rng = Rng::new(0);
-        let batch = make_batch(&self.cfg, &[&ex], &[choice], false, 0.0, &mut rng, &self.device)
-            .map_err(|e| FlowError::Model(e.to_string()))?;
+        let batch = make_batch(
+            &self.cfg,
+            &[&ex],
+            &[choice],
+            false,
+            0.0,
+            &mut rng,
+            &self.device,
+        )
+        .map_err(|e| FlowError::Model(e.to_string()))?;
         Ok((ex, batch))
     }
 
     /// Times the parts of one query (for `lilac bench infer`).
-    pub fn profile(&self, query: &FlowQuery<'_>) -> std::result::Result<InferenceProfile, FlowError> {
+    pub fn profile(
+        &self,
+        query: &FlowQuery<'_>,
+    ) -> std::result::Result<InferenceProfile, FlowError> {
         check_query(query)?;
         let model_err = |e: candle_core::Error| FlowError::Model(e.to_string());
         let t0 = web_time::Instant::now();
@@ -303,12 +392,20 @@ impl LilacModel {
         let prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
         let t1 = web_time::Instant::now();
         let (h_mm, _, _) = self.encode(&batch).map_err(model_err)?;
-        h_mm.flatten_all().and_then(|t| t.sum_all()).and_then(|t| t.to_scalar::<f32>()).map_err(model_err)?;
+        h_mm.flatten_all()
+            .and_then(|t| t.sum_all())
+            .and_then(|t| t.to_scalar::<f32>())
+            .map_err(model_err)?;
         let encode_ms = t1.elapsed().as_secs_f64() * 1e3;
         let t2 = web_time::Instant::now();
-        self.predict_batch(&batch, query.horizon, self.cfg.decode).map_err(model_err)?;
+        self.predict_batch(&batch, query.horizon, self.cfg.decode)
+            .map_err(model_err)?;
         let total_model_ms = t2.elapsed().as_secs_f64() * 1e3;
-        Ok(InferenceProfile { prepare_ms, encode_ms, total_model_ms })
+        Ok(InferenceProfile {
+            prepare_ms,
+            encode_ms,
+            total_model_ms,
+        })
     }
 }
 
@@ -321,7 +418,9 @@ impl FlowPredictor for LilacModel {
         check_query(query)?;
         let model_err = |e: candle_core::Error| FlowError::Model(e.to_string());
         let (ex, batch) = self.query_batch(query)?;
-        let pred = self.predict_batch(&batch, query.horizon, self.cfg.decode).map_err(model_err)?;
+        let pred = self
+            .predict_batch(&batch, query.horizon, self.cfg.decode)
+            .map_err(model_err)?;
         let n = query.query_points.len();
         let tracks = pred
             .into_iter()
@@ -333,7 +432,10 @@ impl FlowPredictor for LilacModel {
                 if t == 0 {
                     return query.query_points.to_vec();
                 }
-                step.into_iter().take(n).map(|p| ex.frame.image_from_input([p[0] as f64, p[1] as f64])).collect()
+                step.into_iter()
+                    .take(n)
+                    .map(|p| ex.frame.image_from_input([p[0] as f64, p[1] as f64]))
+                    .collect()
             })
             .collect();
         Ok(tracks)

@@ -21,7 +21,8 @@ pub fn flow_loss(
     targets_y: &Tensor,
     weights: &Tensor,
 ) -> Result<Tensor> {
-    flow_cross_entropy(logits_x, targets_x, weights)? + flow_cross_entropy(logits_y, targets_y, weights)?
+    flow_cross_entropy(logits_x, targets_x, weights)?
+        + flow_cross_entropy(logits_y, targets_y, weights)?
 }
 
 /// `L_sem`: mean absolute difference between the CLS projection (b, D) and the teacher embedding (b, D).
@@ -31,7 +32,11 @@ pub fn semantic_loss(cls_sentence: &Tensor, teacher: &Tensor) -> Result<Tensor> 
 
 /// Rows scaled to unit L2 norm: (b, D) -> (b, D).
 pub fn l2_normalize(x: &Tensor) -> Result<Tensor> {
-    let norm = x.sqr()?.sum_keepdim(D::Minus1)?.sqrt()?.clamp(1e-8, f64::MAX)?;
+    let norm = x
+        .sqr()?
+        .sum_keepdim(D::Minus1)?
+        .sqrt()?
+        .clamp(1e-8, f64::MAX)?;
     x.broadcast_div(&norm)
 }
 
@@ -51,7 +56,11 @@ pub fn two_hot(c: f32, bins: usize, out: &mut [f32]) {
     if bins == 0 {
         return;
     }
-    let c = if c.is_finite() { c.clamp(0.0, (bins - 1) as f32) } else { (bins / 2) as f32 };
+    let c = if c.is_finite() {
+        c.clamp(0.0, (bins - 1) as f32)
+    } else {
+        (bins / 2) as f32
+    };
     let lo = c.floor() as usize;
     let frac = c - lo as f32;
     out[lo] += 1.0 - frac;
@@ -87,9 +96,17 @@ mod tests {
         let lb = flow_cross_entropy(&bad, &target, &w)?.to_scalar::<f32>()?;
         assert!(lg < 0.05 && lb > 4.0, "{lg} {lb}");
         let zero = Tensor::new(&[[[0f32]]], &dev)?;
-        assert_eq!(flow_cross_entropy(&bad, &target, &zero)?.to_scalar::<f32>()?, 0.0);
+        assert_eq!(
+            flow_cross_entropy(&bad, &target, &zero)?.to_scalar::<f32>()?,
+            0.0
+        );
         let t = l2_normalize(&Tensor::new(&[[3f32, 4.0]], &dev)?)?;
-        assert!(distillation_loss(&Tensor::new(&[[6f32, 8.0]], &dev)?, &t)?.to_scalar::<f32>()?.abs() < 1e-6);
+        assert!(
+            distillation_loss(&Tensor::new(&[[6f32, 8.0]], &dev)?, &t)?
+                .to_scalar::<f32>()?
+                .abs()
+                < 1e-6
+        );
         Ok(())
     }
 }

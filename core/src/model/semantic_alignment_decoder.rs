@@ -51,19 +51,34 @@ pub struct DecoderLayer {
 
 impl DecoderLayer {
     pub fn new(cfg: Config, vb: VarBuilder) -> Result<Self> {
-        let a = attention::Config { d_model: cfg.d_model, heads: cfg.heads };
+        let a = attention::Config {
+            d_model: cfg.d_model,
+            heads: cfg.heads,
+        };
         Ok(Self {
             ln_self: layer_norm(cfg.d_model, 1e-5, vb.pp("ln_self"))?,
             self_attn: MultiHeadAttention::new(a, vb.pp("self_attn"))?,
             ln_cross: layer_norm(cfg.d_model, 1e-5, vb.pp("ln_cross"))?,
             cross_attn: MultiHeadAttention::new(a, vb.pp("cross_attn"))?,
             ln_ff: layer_norm(cfg.d_model, 1e-5, vb.pp("ln_ff"))?,
-            ff: FeedForward::new(feed_forward::Config { d_model: cfg.d_model, d_ff: cfg.d_ff }, vb.pp("ff"))?,
+            ff: FeedForward::new(
+                feed_forward::Config {
+                    d_model: cfg.d_model,
+                    d_ff: cfg.d_ff,
+                },
+                vb.pp("ff"),
+            )?,
         })
     }
 
     /// `xs` (b, T, d), `causal` (T, T) additive, `memory` (b, M, d), `memory_mask` additive (b, 1, 1, M).
-    pub fn forward(&self, xs: &Tensor, causal: &Tensor, memory: &Tensor, memory_mask: &Tensor) -> Result<Tensor> {
+    pub fn forward(
+        &self,
+        xs: &Tensor,
+        causal: &Tensor,
+        memory: &Tensor,
+        memory_mask: &Tensor,
+    ) -> Result<Tensor> {
         let h = self.ln_self.forward(xs)?;
         let xs = (xs + self.self_attn.forward(&h, &h, Some(causal))?)?;
         let h = self.ln_cross.forward(&xs)?;
@@ -113,7 +128,9 @@ pub struct DecoderCache {
 
 /// Additive causal mask (n, n): position i may attend to j ≤ i.
 pub fn causal_mask(n: usize, device: &candle_core::Device) -> Result<Tensor> {
-    let v: Vec<f32> = (0..n).flat_map(|i| (0..n).map(move |j| if j <= i { 0.0 } else { super::MASKED })).collect();
+    let v: Vec<f32> = (0..n)
+        .flat_map(|i| (0..n).map(move |j| if j <= i { 0.0 } else { super::MASKED }))
+        .collect();
     Tensor::from_vec(v, (n, n), device)
 }
 
@@ -123,7 +140,11 @@ pub fn point_features(points: &Tensor, point_mask: &Tensor) -> Result<Tensor> {
     let (b, t, n, _) = points.dims4()?;
     let m = point_mask.reshape((b, 1, n, 1))?; // (b, 1, N, 1)
     let count = m.sum(2)?.clamp(1.0, f64::MAX)?; // (b, 1, 1)
-    let centroid = points.broadcast_mul(&m)?.sum(2)?.broadcast_div(&count)?.unsqueeze(2)?; // (b, T, 1, 2)
+    let centroid = points
+        .broadcast_mul(&m)?
+        .sum(2)?
+        .broadcast_div(&count)?
+        .unsqueeze(2)?; // (b, T, 1, 2)
     let start = points.narrow(1, 0, 1)?; // (b, 1, N, 2)
     let from_start = (points.broadcast_sub(&start)? * 4.0)?; // (b, T, N, 2)
     let from_centroid = (points.broadcast_sub(&centroid)? * 4.0)?; // (b, T, N, 2)
@@ -155,12 +176,19 @@ impl SemanticAlignmentDecoder {
         let layers = (0..cfg.layers)
             .map(|i| DecoderLayer::new(cfg, vb.pp(format!("layer{i}"))))
             .collect::<Result<Vec<_>>>()?;
-        let init = candle_nn::Init::Randn { mean: 0.0, stdev: 0.02 };
+        let init = candle_nn::Init::Randn {
+            mean: 0.0,
+            stdev: 0.02,
+        };
         Ok(Self {
             cfg,
             set_in: linear(POINT_FEATURES, d, vb.pp("set_in"))?,
             set_out: linear(d, d, vb.pp("set_out"))?,
-            prompt: if cfg.prompt_features > 0 { Some(linear(cfg.prompt_features, d, vb.pp("prompt"))?) } else { None },
+            prompt: if cfg.prompt_features > 0 {
+                Some(linear(cfg.prompt_features, d, vb.pp("prompt"))?)
+            } else {
+                None
+            },
             pos: vb.get_with_hints((cfg.horizon + 1, d), "pos", init)?,
             cls: vb.get_with_hints((1, 1, d), "cls", init)?,
             layers,
@@ -193,17 +221,29 @@ impl SemanticAlignmentDecoder {
         let features = &features.contiguous()?;
         let (b, t, n, _) = features.dims4()?;
         if t > self.cfg.horizon {
-            candle_core::bail!("decoder got {t} steps but was built for H = {}", self.cfg.horizon);
+            candle_core::bail!(
+                "decoder got {t} steps but was built for H = {}",
+                self.cfg.horizon
+            );
         }
         let m = point_mask.reshape((b, 1, n, 1))?; // (b, 1, N, 1)
         let per_point = self.set_in.forward(features)?.gelu()?; // (b, T, N, d)
-        let pooled = per_point.broadcast_mul(&m)?.sum(2)?.broadcast_div(&m.sum(2)?.clamp(1.0, f64::MAX)?)?; // (b, T, d)
-        let mut x = self.set_out.forward(&pooled)?.broadcast_add(&self.pos.narrow(0, 0, t)?)?; // (b, T, d)
+        let pooled = per_point
+            .broadcast_mul(&m)?
+            .sum(2)?
+            .broadcast_div(&m.sum(2)?.clamp(1.0, f64::MAX)?)?; // (b, T, d)
+        let mut x = self
+            .set_out
+            .forward(&pooled)?
+            .broadcast_add(&self.pos.narrow(0, 0, t)?)?; // (b, T, d)
         x = self.add_prompt(x, prompt)?;
         if with_cls {
-            let cls = self.cls.broadcast_add(&self.pos.narrow(0, self.cfg.horizon, 1)?)?; // (1, 1, d)
+            let cls = self
+                .cls
+                .broadcast_add(&self.pos.narrow(0, self.cfg.horizon, 1)?)?; // (1, 1, d)
             let d = self.cfg.d_model;
-            x = Tensor::cat(&[&x, &cls.broadcast_as((b, 1, d))?.contiguous()?], 1)?; // (b, T+1, d)
+            x = Tensor::cat(&[&x, &cls.broadcast_as((b, 1, d))?.contiguous()?], 1)?;
+            // (b, T+1, d)
         }
         let len = x.dim(1)?;
         let causal = causal_mask(len, x.device())?; // (T', T')
@@ -220,14 +260,29 @@ impl SemanticAlignmentDecoder {
         let layers = self
             .layers
             .iter()
-            .map(|l| Ok(LayerCache { self_kv: None, memory_kv: l.cross_attn.keys_values(memory)? }))
+            .map(|l| {
+                Ok(LayerCache {
+                    self_kv: None,
+                    memory_kv: l.cross_attn.keys_values(memory)?,
+                })
+            })
             .collect::<Result<Vec<_>>>()?;
-        Ok(DecoderCache { layers, memory_mask: super::text_encoder::key_mask(memory_mask)?, len: 0 })
+        Ok(DecoderCache {
+            layers,
+            memory_mask: super::text_encoder::key_mask(memory_mask)?,
+            len: 0,
+        })
     }
 
     /// Decodes the next point-set token incrementally: `features` (b, 1, N, 6) of step `cache.len`,
     /// `point_mask` (b, N). Returns its output token (b, 1, d), equal to [`Self::forward`]'s.
-    pub fn step(&self, features: &Tensor, point_mask: &Tensor, prompt: &Tensor, cache: &mut DecoderCache) -> Result<Tensor> {
+    pub fn step(
+        &self,
+        features: &Tensor,
+        point_mask: &Tensor,
+        prompt: &Tensor,
+        cache: &mut DecoderCache,
+    ) -> Result<Tensor> {
         let features = &features.contiguous()?;
         let (b, _, n, _) = features.dims4()?;
         let t = cache.len;
@@ -236,8 +291,14 @@ impl SemanticAlignmentDecoder {
         }
         let m = point_mask.reshape((b, 1, n, 1))?; // (b, 1, N, 1)
         let per_point = self.set_in.forward(features)?.gelu()?; // (b, 1, N, d)
-        let pooled = per_point.broadcast_mul(&m)?.sum(2)?.broadcast_div(&m.sum(2)?.clamp(1.0, f64::MAX)?)?; // (b, 1, d)
-        let mut x = self.set_out.forward(&pooled)?.broadcast_add(&self.pos.narrow(0, t, 1)?)?; // (b, 1, d)
+        let pooled = per_point
+            .broadcast_mul(&m)?
+            .sum(2)?
+            .broadcast_div(&m.sum(2)?.clamp(1.0, f64::MAX)?)?; // (b, 1, d)
+        let mut x = self
+            .set_out
+            .forward(&pooled)?
+            .broadcast_add(&self.pos.narrow(0, t, 1)?)?; // (b, 1, d)
         x = self.add_prompt(x, prompt)?;
         for (layer, lc) in self.layers.iter().zip(cache.layers.iter_mut()) {
             x = layer.step(&x, lc, &cache.memory_mask)?;
@@ -272,7 +333,9 @@ impl SemanticAlignmentDecoder {
     /// Splits logits (..., bins_x + bins_y) into (horizontal, vertical).
     pub fn split_logits(&self, logits: &Tensor) -> Result<(Tensor, Tensor)> {
         let x = logits.narrow(D::Minus1, 0, self.cfg.bins_x)?.contiguous()?;
-        let y = logits.narrow(D::Minus1, self.cfg.bins_x, self.cfg.bins_y)?.contiguous()?;
+        let y = logits
+            .narrow(D::Minus1, self.cfg.bins_x, self.cfg.bins_y)?
+            .contiguous()?;
         Ok((x, y))
     }
 }

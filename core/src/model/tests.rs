@@ -41,9 +41,18 @@ fn tiny_episode(i: usize) -> (RgbImage, Vec<Vec<[f64; 2]>>, String) {
     let step = if right { 1.5 } else { -1.5 };
     let offsets = [[-1.0, -1.0], [1.0, -1.0], [-1.0, 1.0], [1.0, 1.0]];
     let tracks = (0..8)
-        .map(|t| offsets.iter().map(|o| [cx + o[0] + step * t as f64, cy + o[1]]).collect())
+        .map(|t| {
+            offsets
+                .iter()
+                .map(|o| [cx + o[0] + step * t as f64, cy + o[1]])
+                .collect()
+        })
         .collect();
-    let instruction = if right { "move the red block right" } else { "push the red block to the left" };
+    let instruction = if right {
+        "move the red block right"
+    } else {
+        "push the red block to the left"
+    };
     (img, tracks, instruction.to_string())
 }
 
@@ -73,11 +82,20 @@ fn write_tiny_dataset(root: &Path, n_train: usize, n_val: usize) {
         }))
         .unwrap();
         ep.write(&dir).unwrap();
-        if i < n_train { ids_train.push(id) } else { ids_val.push(id) }
+        if i < n_train {
+            ids_train.push(id)
+        } else {
+            ids_val.push(id)
+        }
     }
     splits.insert("train".to_string(), ids_train);
     splits.insert("val".to_string(), ids_val);
-    let index = DatasetIndex { format: "robot-flow".into(), version: 1, horizon: 8, splits };
+    let index = DatasetIndex {
+        format: "robot-flow".into(),
+        version: 1,
+        horizon: 8,
+        splits,
+    };
     crate::format::Dataset::write_index(root, &index).unwrap();
 }
 
@@ -117,7 +135,16 @@ fn forward_train_shapes() {
     let exs = tiny_examples(&cfg, 3);
     let refs: Vec<&Example> = exs.iter().collect();
     let mut rng = Rng::new(1);
-    let batch = make_batch(&cfg, &refs, &[ArrowChoice::Oracle; 3], true, 0.5, &mut rng, &Device::Cpu).unwrap();
+    let batch = make_batch(
+        &cfg,
+        &refs,
+        &[ArrowChoice::Oracle; 3],
+        true,
+        0.5,
+        &mut rng,
+        &Device::Cpu,
+    )
+    .unwrap();
     assert_eq!(batch.patches.dims3().unwrap(), (3, 16, 8 * 8 * 6));
     let out = model.forward_train(&batch).unwrap();
     assert_eq!(out.logits_x.dims4().unwrap(), (3, 7, 4, 32));
@@ -126,9 +153,18 @@ fn forward_train_shapes() {
     assert_eq!(out.text_sentence.dims2().unwrap(), (3, 384));
     let (tx, _, w) = batch.targets.as_ref().unwrap();
     assert_eq!(tx.dims4().unwrap(), (3, 7, 4, 32));
-    let sums = tx.sum(3).unwrap().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    let sums = tx
+        .sum(3)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
     assert!(sums.iter().all(|s| (s - 1.0).abs() < 1e-5));
-    assert_eq!(w.sum_all().unwrap().to_scalar::<f32>().unwrap(), 3.0 * 7.0 * 4.0);
+    assert_eq!(
+        w.sum_all().unwrap().to_scalar::<f32>().unwrap(),
+        3.0 * 7.0 * 4.0
+    );
 }
 
 #[test]
@@ -145,17 +181,40 @@ fn decoder_is_causal() {
     let prompt = Tensor::randn(0f32, 1.0, (2, cfg.prompt_features), &dev).unwrap();
     let run = |p: &Tensor| {
         let f = point_features(p, &mask).unwrap();
-        dec.forward(&f, &mask, &memory, &mem_mask, &prompt, true).unwrap()
+        dec.forward(&f, &mask, &memory, &mem_mask, &prompt, true)
+            .unwrap()
     };
     let a = run(&points);
     // Change only the last step's points (step 0 stays, so displacement features of earlier steps stay).
-    let changed = Tensor::cat(&[&points.narrow(1, 0, 4).unwrap(), &(points.narrow(1, 4, 1).unwrap() + 0.7).unwrap()], 1).unwrap();
+    let changed = Tensor::cat(
+        &[
+            &points.narrow(1, 0, 4).unwrap(),
+            &(points.narrow(1, 4, 1).unwrap() + 0.7).unwrap(),
+        ],
+        1,
+    )
+    .unwrap();
     let b = run(&changed);
     let diff = (&a - &b).unwrap().abs().unwrap();
-    let early = diff.narrow(1, 0, 4).unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
-    let late = diff.narrow(1, 4, 2).unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+    let early = diff
+        .narrow(1, 0, 4)
+        .unwrap()
+        .max_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
+    let late = diff
+        .narrow(1, 4, 2)
+        .unwrap()
+        .max_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
     assert!(early < 1e-5, "earlier outputs changed by {early}");
-    assert!(late > 1e-3, "the changed token (and the CLS after it) must change, got {late}");
+    assert!(
+        late > 1e-3,
+        "the changed token (and the CLS after it) must change, got {late}"
+    );
 }
 
 #[test]
@@ -197,7 +256,10 @@ fn training_reduces_loss_resumes_and_checkpoints_round_trip() {
     assert_eq!(losses.len(), 20);
     let head: f64 = losses[..2].iter().sum::<f64>() / 2.0;
     let tail: f64 = losses[18..].iter().sum::<f64>() / 2.0;
-    assert!(tail < 0.7 * head, "flow loss did not fall: {head} -> {tail}");
+    assert!(
+        tail < 0.7 * head,
+        "flow loss did not fall: {head} -> {tail}"
+    );
     assert!(train::state_dir(&out).join("teacher_cache.json").is_file());
 
     // The best checkpoint loads, from a path and from bytes, and predicts identically.
@@ -218,7 +280,10 @@ fn training_reduces_loss_resumes_and_checkpoints_round_trip() {
     assert_eq!(pa, pb);
     assert_eq!(pa.len(), 8);
     assert_eq!(pa[0], tracks[0]);
-    assert!(pa.iter().flatten().all(|p| p[0].is_finite() && p[1].is_finite()));
+    assert!(pa
+        .iter()
+        .flatten()
+        .all(|p| p[0].is_finite() && p[1].is_finite()));
     let _ = std::fs::remove_dir_all(&root);
 }
 
@@ -235,7 +300,14 @@ fn checkpoint_round_trip_gives_identical_predictions_at_any_image_size() {
     let cam = PinholeCamera::centred(64, 48, 50.0);
     let pts = [[10.0, 10.0], [40.0, 30.0], [63.0, 47.0]];
     for arrow in [None, Some(Arrow::new([10.0, 10.0], [40.0, 20.0]))] {
-        let q = FlowQuery { rgb: &img, camera: &cam, instruction: "move it", arrow, query_points: &pts, horizon: 5 };
+        let q = FlowQuery {
+            rgb: &img,
+            camera: &cam,
+            instruction: "move it",
+            arrow,
+            query_points: &pts,
+            horizon: 5,
+        };
         let a = model.predict(&q).unwrap();
         let b = loaded.predict(&q).unwrap();
         assert_eq!(a, b);
@@ -244,7 +316,14 @@ fn checkpoint_round_trip_gives_identical_predictions_at_any_image_size() {
     }
     let mut m2 = loaded.clone();
     m2.set_decode(DecodeMode::Argmax);
-    let q = FlowQuery { rgb: &img, camera: &cam, instruction: "", arrow: None, query_points: &pts, horizon: 8 };
+    let q = FlowQuery {
+        rgb: &img,
+        camera: &cam,
+        instruction: "",
+        arrow: None,
+        query_points: &pts,
+        horizon: 8,
+    };
     assert_eq!(m2.predict(&q).unwrap().len(), 8);
     let too_long = FlowQuery { horizon: 9, ..q };
     assert!(m2.predict(&too_long).is_err());
@@ -260,16 +339,30 @@ fn wrong_or_truncated_checkpoints_give_clear_errors() {
     let bytes = std::fs::read(&path).unwrap();
 
     let truncated = LilacModel::from_bytes(&bytes[..bytes.len() / 2]).unwrap_err();
-    assert!(matches!(truncated, CheckpointError::NotSafetensors(_)), "{truncated}");
+    assert!(
+        matches!(truncated, CheckpointError::NotSafetensors(_)),
+        "{truncated}"
+    );
     let garbage = LilacModel::from_bytes(b"definitely not a checkpoint").unwrap_err();
-    assert!(matches!(garbage, CheckpointError::NotSafetensors(_)), "{garbage}");
+    assert!(
+        matches!(garbage, CheckpointError::NotSafetensors(_)),
+        "{garbage}"
+    );
 
     // A safetensors file that is not a LILAC checkpoint.
     let other = root.join("other.safetensors");
     let t = Tensor::zeros((2, 2), DType::F32, &Device::Cpu).unwrap();
-    candle_core::safetensors::save(&std::collections::HashMap::from([("x".to_string(), t)]), &other).unwrap();
+    candle_core::safetensors::save(
+        &std::collections::HashMap::from([("x".to_string(), t)]),
+        &other,
+    )
+    .unwrap();
     let e = LilacModel::load(&other).unwrap_err();
-    assert!(e.to_string().contains("other.safetensors") && e.to_string().contains("not a LILAC checkpoint"), "{e}");
+    assert!(
+        e.to_string().contains("other.safetensors")
+            && e.to_string().contains("not a LILAC checkpoint"),
+        "{e}"
+    );
 
     // Weights that do not fit the config (a bigger preset's config with tiny weights).
     let mut tensors = checkpoint::checkpoint_tensors(&varmap, model.config()).unwrap();
@@ -280,14 +373,20 @@ fn wrong_or_truncated_checkpoints_give_clear_errors() {
     cfg.decoder.d_model = 32;
     let json = serde_json::to_vec(&cfg).unwrap();
     let n = json.len();
-    tensors.insert(checkpoint::CONFIG_TENSOR.into(), Tensor::from_vec(json, n, &Device::Cpu).unwrap());
+    tensors.insert(
+        checkpoint::CONFIG_TENSOR.into(),
+        Tensor::from_vec(json, n, &Device::Cpu).unwrap(),
+    );
     let wrong = root.join("wrong.safetensors");
     candle_core::safetensors::save(&tensors, &wrong).unwrap();
     let e = LilacModel::load(&wrong).unwrap_err();
     assert!(e.to_string().contains("do not fit its config"), "{e}");
 
     let missing = LilacModel::load(&root.join("nope.safetensors")).unwrap_err();
-    assert!(missing.to_string().contains("nope.safetensors"), "{missing}");
+    assert!(
+        missing.to_string().contains("nope.safetensors"),
+        "{missing}"
+    );
     let _ = std::fs::remove_dir_all(&root);
 }
 
@@ -304,11 +403,20 @@ fn incremental_decoding_equals_the_full_decoder() {
     let mem_mask = Tensor::new(&[[1f32, 1.0, 1.0, 1.0, 0.0, 0.0], [1.0; 6]], &dev).unwrap();
     let prompt = Tensor::randn(0f32, 1.0, (2, cfg.prompt_features), &dev).unwrap();
     let feats = point_features(&points, &mask).unwrap();
-    let full = dec.forward(&feats, &mask, &memory, &mem_mask, &prompt, false).unwrap(); // (2, 5, d)
+    let full = dec
+        .forward(&feats, &mask, &memory, &mem_mask, &prompt, false)
+        .unwrap(); // (2, 5, d)
     let mut cache = dec.start_incremental(&memory, &mem_mask).unwrap();
     for t in 0..5 {
-        let out = dec.step(&feats.narrow(1, t, 1).unwrap(), &mask, &prompt, &mut cache).unwrap();
-        let diff = (out - full.narrow(1, t, 1).unwrap()).unwrap().abs().unwrap().max_all().unwrap();
+        let out = dec
+            .step(&feats.narrow(1, t, 1).unwrap(), &mask, &prompt, &mut cache)
+            .unwrap();
+        let diff = (out - full.narrow(1, t, 1).unwrap())
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap();
         let diff = diff.to_scalar::<f32>().unwrap();
         assert!(diff < 1e-4, "step {t}: incremental differs by {diff}");
     }
@@ -322,14 +430,29 @@ fn f16_conversion_halves_the_file_and_predicts_nearly_the_same() {
     checkpoint::save(&varmap, model.config(), &path).unwrap();
     let half = root.join("m-f16.safetensors");
     checkpoint::convert(&path, &half, DType::F16).unwrap();
-    let (full_len, half_len) = (std::fs::metadata(&path).unwrap().len(), std::fs::metadata(&half).unwrap().len());
+    let (full_len, half_len) = (
+        std::fs::metadata(&path).unwrap().len(),
+        std::fs::metadata(&half).unwrap().len(),
+    );
     assert!(half_len * 10 < full_len * 6, "{full_len} -> {half_len}");
     let loaded = LilacModel::load(&half).unwrap();
     let (img, tracks, instr) = tiny_episode(3);
     let cam = PinholeCamera::centred(32, 32, 30.0);
-    let q = FlowQuery { rgb: &img, camera: &cam, instruction: &instr, arrow: oracle_arrow(&tracks), query_points: &tracks[0], horizon: 8 };
+    let q = FlowQuery {
+        rgb: &img,
+        camera: &cam,
+        instruction: &instr,
+        arrow: oracle_arrow(&tracks),
+        query_points: &tracks[0],
+        horizon: 8,
+    };
     let (a, b) = (model.predict(&q).unwrap(), loaded.predict(&q).unwrap());
-    let max_diff = a.iter().flatten().zip(b.iter().flatten()).map(|(p, q)| (p[0] - q[0]).abs().max((p[1] - q[1]).abs())).fold(0.0, f64::max);
+    let max_diff = a
+        .iter()
+        .flatten()
+        .zip(b.iter().flatten())
+        .map(|(p, q)| (p[0] - q[0]).abs().max((p[1] - q[1]).abs()))
+        .fold(0.0, f64::max);
     assert!(max_diff < 0.5, "f16 predictions differ by {max_diff} px");
     let _ = std::fs::remove_dir_all(&root);
 }

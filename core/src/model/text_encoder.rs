@@ -80,11 +80,19 @@ pub fn tokenize(cfg: &Config, text: &str) -> TokenizedText {
     for (i, w) in ws.iter().take(l).enumerate() {
         out.word_ids[i] = 1 + (fnv1a(w.as_bytes()) % (cfg.word_vocab.max(2) as u64 - 1)) as u32;
         out.mask[i] = 1.0;
-        let chars: Vec<char> = std::iter::once('<').chain(w.chars()).chain(std::iter::once('>')).collect();
-        let tris: Vec<String> = chars.windows(3).map(|c| c.iter().collect()).take(k).collect();
+        let chars: Vec<char> = std::iter::once('<')
+            .chain(w.chars())
+            .chain(std::iter::once('>'))
+            .collect();
+        let tris: Vec<String> = chars
+            .windows(3)
+            .map(|c| c.iter().collect())
+            .take(k)
+            .collect();
         let n = tris.len().max(1) as f32;
         for (j, t) in tris.iter().enumerate() {
-            out.trigram_ids[i * k + j] = 1 + (fnv1a(t.as_bytes()) % (cfg.trigram_vocab.max(2) as u64 - 1)) as u32;
+            out.trigram_ids[i * k + j] =
+                1 + (fnv1a(t.as_bytes()) % (cfg.trigram_vocab.max(2) as u64 - 1)) as u32;
             out.trigram_weights[i * k + j] = 1.0 / n;
         }
     }
@@ -105,15 +113,33 @@ pub struct TextBatch {
 }
 
 impl TextBatch {
-    pub fn new(cfg: &Config, texts: &[&TokenizedText], device: &candle_core::Device) -> Result<Self> {
+    pub fn new(
+        cfg: &Config,
+        texts: &[&TokenizedText],
+        device: &candle_core::Device,
+    ) -> Result<Self> {
         let b = texts.len();
         let (l, k) = (cfg.max_tokens, cfg.trigrams_per_word);
-        let cat_u = |f: &dyn Fn(&TokenizedText) -> &Vec<u32>| texts.iter().flat_map(|t| f(t).iter().copied()).collect::<Vec<u32>>();
-        let cat_f = |f: &dyn Fn(&TokenizedText) -> &Vec<f32>| texts.iter().flat_map(|t| f(t).iter().copied()).collect::<Vec<f32>>();
+        let cat_u = |f: &dyn Fn(&TokenizedText) -> &Vec<u32>| {
+            texts
+                .iter()
+                .flat_map(|t| f(t).iter().copied())
+                .collect::<Vec<u32>>()
+        };
+        let cat_f = |f: &dyn Fn(&TokenizedText) -> &Vec<f32>| {
+            texts
+                .iter()
+                .flat_map(|t| f(t).iter().copied())
+                .collect::<Vec<f32>>()
+        };
         Ok(Self {
             word_ids: Tensor::from_vec(cat_u(&|t| &t.word_ids), (b, l), device)?,
             trigram_ids: Tensor::from_vec(cat_u(&|t| &t.trigram_ids), (b, l * k), device)?,
-            trigram_weights: Tensor::from_vec(cat_f(&|t| &t.trigram_weights), (b, l, k, 1), device)?,
+            trigram_weights: Tensor::from_vec(
+                cat_f(&|t| &t.trigram_weights),
+                (b, l, k, 1),
+                device,
+            )?,
             mask: Tensor::from_vec(cat_f(&|t| &t.mask), (b, l), device)?,
         })
     }
@@ -140,7 +166,11 @@ pub struct TextEncoder {
 
 impl TextEncoder {
     pub fn new(cfg: Config, vb: VarBuilder) -> Result<Self> {
-        let layer_cfg = encoder_layer::Config { d_model: cfg.d_model, heads: cfg.heads, d_ff: cfg.d_ff };
+        let layer_cfg = encoder_layer::Config {
+            d_model: cfg.d_model,
+            heads: cfg.heads,
+            d_ff: cfg.d_ff,
+        };
         let layers = (0..cfg.layers)
             .map(|i| EncoderLayer::new(layer_cfg, vb.pp(format!("layer{i}"))))
             .collect::<Result<Vec<_>>>()?;
@@ -148,7 +178,14 @@ impl TextEncoder {
             cfg,
             words: embedding(cfg.word_vocab, cfg.d_model, vb.pp("words"))?,
             trigrams: embedding(cfg.trigram_vocab, cfg.d_model, vb.pp("trigrams"))?,
-            pos: vb.get_with_hints((cfg.max_tokens, cfg.d_model), "pos", candle_nn::Init::Randn { mean: 0.0, stdev: 0.02 })?,
+            pos: vb.get_with_hints(
+                (cfg.max_tokens, cfg.d_model),
+                "pos",
+                candle_nn::Init::Randn {
+                    mean: 0.0,
+                    stdev: 0.02,
+                },
+            )?,
             layers,
             ln: layer_norm(cfg.d_model, 1e-5, vb.pp("ln"))?,
             sentence: linear(cfg.d_model, cfg.sentence_dim, vb.pp("sentence"))?,
@@ -165,7 +202,10 @@ impl TextEncoder {
         let (b, l) = text.word_ids.dims2()?;
         let (k, d) = (self.cfg.trigrams_per_word, self.cfg.d_model);
         let w = self.words.forward(&text.word_ids)?; // (b, L, d)
-        let t = self.trigrams.forward(&text.trigram_ids)?.reshape((b, l, k, d))?; // (b, L, K, d)
+        let t = self
+            .trigrams
+            .forward(&text.trigram_ids)?
+            .reshape((b, l, k, d))?; // (b, L, K, d)
         let t = t.broadcast_mul(&text.trigram_weights)?.sum(2)?; // (b, L, d)
         let mut x = (w + t)?.broadcast_add(&self.pos)?; // (b, L, d)
         let km = key_mask(&text.mask)?; // (b, 1, 1, L)
@@ -174,7 +214,10 @@ impl TextEncoder {
         }
         let x = self.ln.forward(&x)?; // (b, L, d)
         let m = text.mask.unsqueeze(2)?; // (b, L, 1)
-        let pooled = x.broadcast_mul(&m)?.sum(1)?.broadcast_div(&m.sum(1)?.clamp(1.0, f64::MAX)?)?; // (b, d)
+        let pooled = x
+            .broadcast_mul(&m)?
+            .sum(1)?
+            .broadcast_div(&m.sum(1)?.clamp(1.0, f64::MAX)?)?; // (b, d)
         let sentence = self.sentence.forward(&pooled)?; // (b, 384)
         Ok((x, sentence))
     }
@@ -185,7 +228,17 @@ mod tests {
     use super::*;
 
     fn cfg() -> Config {
-        Config { word_vocab: 64, trigram_vocab: 64, max_tokens: 4, trigrams_per_word: 3, d_model: 8, layers: 1, heads: 2, d_ff: 16, sentence_dim: 5 }
+        Config {
+            word_vocab: 64,
+            trigram_vocab: 64,
+            max_tokens: 4,
+            trigrams_per_word: 3,
+            d_model: 8,
+            layers: 1,
+            heads: 2,
+            d_ff: 16,
+            sentence_dim: 5,
+        }
     }
 
     #[test]

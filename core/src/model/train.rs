@@ -118,8 +118,20 @@ pub struct EpochRecord {
 /// What a progress callback is told.
 #[derive(Debug)]
 pub enum TrainEvent<'a> {
-    Started { train_episodes: usize, val_episodes: usize, steps_per_epoch: usize, start_epoch: usize, epochs: usize },
-    Step { epoch: usize, step: usize, steps_per_epoch: usize, losses: Losses, samples_per_s: f64 },
+    Started {
+        train_episodes: usize,
+        val_episodes: usize,
+        steps_per_epoch: usize,
+        start_epoch: usize,
+        epochs: usize,
+    },
+    Step {
+        epoch: usize,
+        step: usize,
+        steps_per_epoch: usize,
+        losses: Losses,
+        samples_per_s: f64,
+    },
     Epoch(&'a EpochRecord),
 }
 
@@ -144,7 +156,10 @@ pub type TrainReport = TrainState;
 
 /// The state folder of a checkpoint path: `<dir>/<stem>.train/`.
 pub fn state_dir(out: &Path) -> PathBuf {
-    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "lilac".into());
+    let stem = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "lilac".into());
     out.with_file_name(format!("{stem}.train"))
 }
 
@@ -163,16 +178,31 @@ struct AdamW {
 
 impl AdamW {
     fn new(vars: Vec<(String, Var)>, weight_decay: f64) -> candle_core::Result<Self> {
-        let m = vars.iter().map(|(_, v)| v.as_tensor().zeros_like()).collect::<candle_core::Result<Vec<_>>>()?;
+        let m = vars
+            .iter()
+            .map(|(_, v)| v.as_tensor().zeros_like())
+            .collect::<candle_core::Result<Vec<_>>>()?;
         let v = m.clone();
         let decay = vars
             .iter()
             .map(|(name, var)| {
                 var.as_tensor().rank() >= 2
-                    && !["pos", "cls", "modality", "words", "trigrams"].iter().any(|k| name.ends_with(k) || name.contains(&format!("{k}.")))
+                    && !["pos", "cls", "modality", "words", "trigrams"]
+                        .iter()
+                        .any(|k| name.ends_with(k) || name.contains(&format!("{k}.")))
             })
             .collect();
-        Ok(Self { vars, m, v, decay, step: 0, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay })
+        Ok(Self {
+            vars,
+            m,
+            v,
+            decay,
+            step: 0,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay,
+        })
     }
 
     fn step(&mut self, grads: &GradStore, lr: f64, clip: f64) -> candle_core::Result<()> {
@@ -183,12 +213,18 @@ impl AdamW {
             }
         }
         let norm = sq.sqrt();
-        let scale = if clip > 0.0 && norm > clip { clip / norm } else { 1.0 };
+        let scale = if clip > 0.0 && norm > clip {
+            clip / norm
+        } else {
+            1.0
+        };
         self.step += 1;
         let t = self.step as i32;
         let (bc1, bc2) = (1.0 - self.beta1.powi(t), 1.0 - self.beta2.powi(t));
         for (i, (_, var)) in self.vars.iter().enumerate() {
-            let Some(g) = grads.get(var.as_tensor()) else { continue };
+            let Some(g) = grads.get(var.as_tensor()) else {
+                continue;
+            };
             let g = (g * scale)?;
             let m = ((&self.m[i] * self.beta1)? + (&g * (1.0 - self.beta1))?)?;
             let v = ((&self.v[i] * self.beta2)? + (g.sqr()? * (1.0 - self.beta2))?)?;
@@ -224,7 +260,12 @@ fn seeded_init(vars: &[(String, Var)], seed: u64) -> candle_core::Result<()> {
         let values = t.flatten_all()?.to_vec1::<f32>()?;
         let n = values.len().max(1) as f64;
         let mean = values.iter().map(|v| *v as f64).sum::<f64>() / n;
-        let std = (values.iter().map(|v| (*v as f64 - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let std = (values
+            .iter()
+            .map(|v| (*v as f64 - mean).powi(2))
+            .sum::<f64>()
+            / n)
+            .sqrt();
         if std < 1e-12 {
             continue;
         }
@@ -266,8 +307,9 @@ fn load_split(
             instructions.push(e.instruction.clone());
             instructions.len() - 1
         });
-        let visibility: Vec<Vec<bool>> =
-            (0..e.horizon()).map(|t| (0..e.num_points()).map(|n| e.visible(t, n)).collect()).collect();
+        let visibility: Vec<Vec<bool>> = (0..e.horizon())
+            .map(|t| (0..e.num_points()).map(|n| e.visible(t, n)).collect())
+            .collect();
         let example = Example::new(
             cfg,
             &ep.scene.rgb,
@@ -278,7 +320,11 @@ fn load_split(
             &e.tracks,
             Some(&visibility),
         );
-        out.push(ValExample { example, tracks: e.tracks.clone(), visibility });
+        out.push(ValExample {
+            example,
+            tracks: e.tracks.clone(),
+            visibility,
+        });
     }
     Ok((out, skipped))
 }
@@ -290,22 +336,37 @@ fn teacher_embeddings(
     embed: &mut TeacherFn<'_>,
 ) -> Result<Vec<Vec<f32>>, TrainError> {
     let mut cache: BTreeMap<String, Vec<f32>> = match std::fs::read_to_string(cache_path) {
-        Ok(text) => serde_json::from_str(&text)
-            .map_err(|e| TrainError::State { path: cache_path.to_path_buf(), message: format!("bad cache: {e}") })?,
+        Ok(text) => serde_json::from_str(&text).map_err(|e| TrainError::State {
+            path: cache_path.to_path_buf(),
+            message: format!("bad cache: {e}"),
+        })?,
         Err(_) => BTreeMap::new(),
     };
-    let missing: Vec<String> = instructions.iter().filter(|s| !cache.contains_key(*s)).cloned().collect();
+    let missing: Vec<String> = instructions
+        .iter()
+        .filter(|s| !cache.contains_key(*s))
+        .cloned()
+        .collect();
     if !missing.is_empty() {
         let got = embed(&missing).map_err(TrainError::Teacher)?;
         if got.len() != missing.len() {
-            return Err(TrainError::Teacher(format!("asked for {} embeddings, got {}", missing.len(), got.len())));
+            return Err(TrainError::Teacher(format!(
+                "asked for {} embeddings, got {}",
+                missing.len(),
+                got.len()
+            )));
         }
         cache.extend(missing.into_iter().zip(got));
         let text = serde_json::to_string(&cache).map_err(|e| TrainError::Invalid(e.to_string()))?;
-        std::fs::write(cache_path, text)
-            .map_err(|e| TrainError::State { path: cache_path.to_path_buf(), message: e.to_string() })?;
+        std::fs::write(cache_path, text).map_err(|e| TrainError::State {
+            path: cache_path.to_path_buf(),
+            message: e.to_string(),
+        })?;
     }
-    Ok(instructions.iter().map(|s| cache.get(s).cloned().unwrap_or_default()).collect())
+    Ok(instructions
+        .iter()
+        .map(|s| cache.get(s).cloned().unwrap_or_default())
+        .collect())
 }
 
 fn lr_at(cfg: &TrainConfig, step: usize, total: usize) -> f64 {
@@ -319,7 +380,11 @@ fn lr_at(cfg: &TrainConfig, step: usize, total: usize) -> f64 {
 }
 
 /// Validation ADE with both decodings.
-fn validate(model: &LilacModel, val: &[ValExample], batch_size: usize) -> Result<(f64, f64), TrainError> {
+fn validate(
+    model: &LilacModel,
+    val: &[ValExample],
+    batch_size: usize,
+) -> Result<(f64, f64), TrainError> {
     let cfg = model.config();
     let mut rng = Rng::new(0);
     let mut acc = [MetricsAccumulator::new(), MetricsAccumulator::new()];
@@ -327,14 +392,20 @@ fn validate(model: &LilacModel, val: &[ValExample], batch_size: usize) -> Result
         let exs: Vec<&Example> = chunk.iter().map(|v| &v.example).collect();
         let arrows = vec![ArrowChoice::Mllm; exs.len()];
         let batch = make_batch(cfg, &exs, &arrows, false, 0.0, &mut rng, model.device())?;
-        for (m, mode) in [DecodeMode::Argmax, DecodeMode::Expected].into_iter().enumerate() {
+        for (m, mode) in [DecodeMode::Argmax, DecodeMode::Expected]
+            .into_iter()
+            .enumerate()
+        {
             let pred = model.predict_batch(&batch, cfg.decoder.horizon, mode)?;
             for (v, p) in chunk.iter().zip(pred) {
                 let n = v.tracks.first().map_or(0, Vec::len);
                 let p: Vec<Vec<[f64; 2]>> = p
                     .iter()
                     .map(|s| {
-                        s.iter().take(n).map(|q| v.example.frame.image_from_input([q[0] as f64, q[1] as f64])).collect()
+                        s.iter()
+                            .take(n)
+                            .map(|q| v.example.frame.image_from_input([q[0] as f64, q[1] as f64]))
+                            .collect()
                     })
                     .collect();
                 acc[m]
@@ -347,7 +418,10 @@ fn validate(model: &LilacModel, val: &[ValExample], batch_size: usize) -> Result
 }
 
 fn state_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
-    TrainError::State { path: path.to_path_buf(), message: e.to_string() }
+    TrainError::State {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
 }
 
 /// Trains on `data` (its train split; val split for validation) and writes the best checkpoint to `out`.
@@ -361,7 +435,9 @@ pub fn train(
 ) -> Result<TrainReport, TrainError> {
     cfg.model.validate().map_err(TrainError::Invalid)?;
     if cfg.batch_size == 0 || cfg.epochs == 0 {
-        return Err(TrainError::Invalid("batch size and epochs must be positive".into()));
+        return Err(TrainError::Invalid(
+            "batch size and epochs must be positive".into(),
+        ));
     }
     let device = Device::Cpu;
     let dataset = Dataset::open(data)?;
@@ -372,9 +448,22 @@ pub fn train(
 
     let mut instructions = Vec::new();
     let mut index = HashMap::new();
-    let (train_set, skipped_train) =
-        load_split(&dataset, Split::Train, &cfg.model, cfg.max_train_episodes, &mut instructions, &mut index)?;
-    let (val_set, _) = load_split(&dataset, Split::Val, &cfg.model, Some(cfg.val_max_episodes), &mut instructions, &mut index)?;
+    let (train_set, skipped_train) = load_split(
+        &dataset,
+        Split::Train,
+        &cfg.model,
+        cfg.max_train_episodes,
+        &mut instructions,
+        &mut index,
+    )?;
+    let (val_set, _) = load_split(
+        &dataset,
+        Split::Val,
+        &cfg.model,
+        Some(cfg.val_max_episodes),
+        &mut instructions,
+        &mut index,
+    )?;
     if train_set.is_empty() {
         return Err(TrainError::Invalid(format!(
             "{}: no training episode with {}-step tracks ({skipped_train} skipped)",
@@ -385,7 +474,10 @@ pub fn train(
     let teacher = teacher_embeddings(&instructions, &dir.join("teacher_cache.json"), embed)?;
     let dim = cfg.model.decoder.sentence_dim;
     if let Some(bad) = teacher.iter().find(|e| e.len() != dim) {
-        return Err(TrainError::Teacher(format!("teacher embedding has {} values, the model expects {dim}", bad.len())));
+        return Err(TrainError::Teacher(format!(
+            "teacher embedding has {} values, the model expects {dim}",
+            bad.len()
+        )));
     }
 
     let varmap = VarMap::new();
@@ -422,15 +514,24 @@ pub fn train(
                 "this state was made with other settings; use another --out or delete the folder to start afresh",
             ));
         }
-        let tensors = candle_core::safetensors::load(&state_weights, &device).map_err(|e| state_err(&state_weights, e))?;
+        let tensors = candle_core::safetensors::load(&state_weights, &device)
+            .map_err(|e| state_err(&state_weights, e))?;
         for (i, (name, var)) in opt.vars.iter().enumerate() {
-            let get = |k: String| tensors.get(&k).cloned().ok_or_else(|| state_err(&state_weights, format!("missing {k}")));
+            let get = |k: String| {
+                tensors
+                    .get(&k)
+                    .cloned()
+                    .ok_or_else(|| state_err(&state_weights, format!("missing {k}")))
+            };
             var.set(&get(format!("w/{name}"))?)?;
             opt.m[i] = get(format!("m/{name}"))?;
             opt.v[i] = get(format!("v/{name}"))?;
         }
         opt.step = old.optimizer_step;
-        state = TrainState { config: cfg.clone(), ..old };
+        state = TrainState {
+            config: cfg.clone(),
+            ..old
+        };
         if let Some(mode) = state.best_decode {
             model.set_decode(mode);
         }
@@ -459,13 +560,34 @@ pub fn train(
             let exs: Vec<&Example> = idx.iter().map(|&i| &train_set[i].example).collect();
             let arrows: Vec<ArrowChoice> = exs
                 .iter()
-                .map(|_| if rng.chance(cfg.oracle_arrow_prob) { ArrowChoice::Oracle } else { ArrowChoice::Mllm })
+                .map(|_| {
+                    if rng.chance(cfg.oracle_arrow_prob) {
+                        ArrowChoice::Oracle
+                    } else {
+                        ArrowChoice::Mllm
+                    }
+                })
                 .collect();
-            let batch = make_batch(&cfg.model, &exs, &arrows, true, cfg.point_noise_px, &mut rng, &device)?;
+            let batch = make_batch(
+                &cfg.model,
+                &exs,
+                &arrows,
+                true,
+                cfg.point_noise_px,
+                &mut rng,
+                &device,
+            )?;
             let outs = model.forward_train(&batch)?;
-            let (tx, ty, w) = batch.targets.as_ref().ok_or_else(|| TrainError::Invalid("no targets".into()))?;
+            let (tx, ty, w) = batch
+                .targets
+                .as_ref()
+                .ok_or_else(|| TrainError::Invalid("no targets".into()))?;
             let flow = loss::flow_loss(&outs.logits_x, &outs.logits_y, tx, ty, w)?;
-            let t_flat: Vec<f32> = batch.instruction_indices.iter().flat_map(|&i| teacher[i].iter().copied()).collect();
+            let t_flat: Vec<f32> = batch
+                .instruction_indices
+                .iter()
+                .flat_map(|&i| teacher[i].iter().copied())
+                .collect();
             let t_emb = Tensor::from_vec(t_flat, (exs.len(), dim), &device)?;
             let distill = loss::distillation_loss(&outs.text_sentence, &t_emb)?;
             let mut total = (&flow + (&distill * cfg.distill_weight)?)?;
@@ -490,13 +612,27 @@ pub fn train(
             sums.distill += l.distill;
             seen += exs.len();
             let sps = seen as f64 / epoch_start.elapsed().as_secs_f64().max(1e-9);
-            progress(TrainEvent::Step { epoch, step, steps_per_epoch, losses: l, samples_per_s: sps });
+            progress(TrainEvent::Step {
+                epoch,
+                step,
+                steps_per_epoch,
+                losses: l,
+                samples_per_s: sps,
+            });
         }
         let samples_per_s = seen as f64 / epoch_start.elapsed().as_secs_f64().max(1e-9);
         let k = steps_per_epoch.max(1) as f64;
-        let mean = Losses { total: sums.total / k, flow: sums.flow / k, sem: sums.sem / k, distill: sums.distill / k };
-        let (ade_argmax, ade_expected) =
-            if val_set.is_empty() { (f64::NAN, f64::NAN) } else { validate(&model, &val_set, 64)? };
+        let mean = Losses {
+            total: sums.total / k,
+            flow: sums.flow / k,
+            sem: sums.sem / k,
+            distill: sums.distill / k,
+        };
+        let (ade_argmax, ade_expected) = if val_set.is_empty() {
+            (f64::NAN, f64::NAN)
+        } else {
+            validate(&model, &val_set, 64)?
+        };
         let (ade, mode) = if ade_argmax < ade_expected {
             (ade_argmax, DecodeMode::Argmax)
         } else {
@@ -528,7 +664,12 @@ pub fn train(
     Ok(state)
 }
 
-fn save_state(opt: &AdamW, state: &TrainState, weights: &Path, json: &Path) -> Result<(), TrainError> {
+fn save_state(
+    opt: &AdamW,
+    state: &TrainState,
+    weights: &Path,
+    json: &Path,
+) -> Result<(), TrainError> {
     let mut map: HashMap<String, Tensor> = HashMap::new();
     for (i, (name, var)) in opt.vars.iter().enumerate() {
         map.insert(format!("w/{name}"), var.as_tensor().clone());

@@ -27,7 +27,11 @@ pub enum ExampleError {
     #[error("varint longer than 10 bytes in {0}")]
     BadVarint(&'static str),
     #[error("unsupported protobuf wire type {wire} (field {field}) in {within}")]
-    WireType { wire: u64, field: u64, within: &'static str },
+    WireType {
+        wire: u64,
+        field: u64,
+        within: &'static str,
+    },
     #[error("feature name is not UTF-8")]
     BadKey,
 }
@@ -50,7 +54,10 @@ impl<'a> Cursor<'a> {
     fn varint(&mut self) -> Result<u64, ExampleError> {
         let mut v = 0u64;
         for i in 0..10 {
-            let b = *self.buf.get(self.pos).ok_or(ExampleError::Truncated(self.what))?;
+            let b = *self
+                .buf
+                .get(self.pos)
+                .ok_or(ExampleError::Truncated(self.what))?;
             self.pos += 1;
             v |= ((b & 0x7F) as u64) << (7 * i);
             if b & 0x80 == 0 {
@@ -61,8 +68,14 @@ impl<'a> Cursor<'a> {
     }
 
     fn take(&mut self, n: usize) -> Result<&'a [u8], ExampleError> {
-        let end = self.pos.checked_add(n).ok_or(ExampleError::Truncated(self.what))?;
-        let s = self.buf.get(self.pos..end).ok_or(ExampleError::Truncated(self.what))?;
+        let end = self
+            .pos
+            .checked_add(n)
+            .ok_or(ExampleError::Truncated(self.what))?;
+        let s = self
+            .buf
+            .get(self.pos..end)
+            .ok_or(ExampleError::Truncated(self.what))?;
         self.pos = end;
         Ok(s)
     }
@@ -84,7 +97,11 @@ impl<'a> Cursor<'a> {
             1 => self.take(8).map(|_| ()),
             2 => self.len_delimited().map(|_| ()),
             5 => self.take(4).map(|_| ()),
-            _ => Err(ExampleError::WireType { wire, field, within: self.what }),
+            _ => Err(ExampleError::WireType {
+                wire,
+                field,
+                within: self.what,
+            }),
         }
     }
 }
@@ -111,7 +128,11 @@ fn decode_float_list(buf: &[u8]) -> Result<Vec<f32>, ExampleError> {
                 if packed.len() % 4 != 0 {
                     return Err(ExampleError::Truncated("packed FloatList"));
                 }
-                out.extend(packed.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])));
+                out.extend(
+                    packed
+                        .chunks_exact(4)
+                        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
+                );
             }
             (1, 5) => {
                 let b = c.take(4)?;
@@ -166,7 +187,10 @@ fn decode_features(buf: &[u8], out: &mut BTreeMap<String, Feature>) -> Result<()
                 let mut value = Feature::Bytes(Vec::new());
                 while !e.done() {
                     match e.key()? {
-                        (1, 2) => key = String::from_utf8(e.len_delimited()?.to_vec()).map_err(|_| ExampleError::BadKey)?,
+                        (1, 2) => {
+                            key = String::from_utf8(e.len_delimited()?.to_vec())
+                                .map_err(|_| ExampleError::BadKey)?
+                        }
                         (2, 2) => value = decode_feature(e.len_delimited()?)?,
                         (f, w) => e.skip(f, w)?,
                     }
@@ -288,7 +312,10 @@ mod tests {
 
     fn sample() -> Example {
         let mut features = BTreeMap::new();
-        features.insert("steps/language_instruction".into(), Feature::Bytes(vec![b"put carrot on plate".to_vec(), vec![]]));
+        features.insert(
+            "steps/language_instruction".into(),
+            Feature::Bytes(vec![b"put carrot on plate".to_vec(), vec![]]),
+        );
         features.insert("steps/action".into(), Feature::Float(vec![0.5, -1.25, 3.0]));
         features.insert("steps/is_first".into(), Feature::Int64(vec![1, 0, -7, 300]));
         Example { features }
@@ -309,7 +336,9 @@ mod tests {
     fn hand_written_bytes_decode() {
         // Example{features{feature{key:"a" value{int64_list{value:[150]}}}}} written out by hand,
         // with the int64 unpacked (field 1, varint 150 = 0x96 0x01).
-        let bytes = [0x0A, 0x0C, 0x0A, 0x0A, 0x0A, 0x01, b'a', 0x12, 0x05, 0x1A, 0x03, 0x08, 0x96, 0x01];
+        let bytes = [
+            0x0A, 0x0C, 0x0A, 0x0A, 0x0A, 0x01, b'a', 0x12, 0x05, 0x1A, 0x03, 0x08, 0x96, 0x01,
+        ];
         let ex = Example::decode(&bytes).unwrap();
         assert_eq!(ex.int64s("a"), Some(&[150i64][..]));
     }
@@ -317,6 +346,9 @@ mod tests {
     #[test]
     fn truncated_input_is_an_error() {
         let bytes = sample().encode(true);
-        assert!(matches!(Example::decode(&bytes[..bytes.len() - 2]), Err(ExampleError::Truncated(_))));
+        assert!(matches!(
+            Example::decode(&bytes[..bytes.len() - 2]),
+            Err(ExampleError::Truncated(_))
+        ));
     }
 }

@@ -7,13 +7,31 @@ use std::io::{Read, Write};
 #[derive(Debug, thiserror::Error)]
 pub enum TfRecordError {
     #[error("record {index} at byte {offset}: cannot read: {source}")]
-    Io { index: usize, offset: u64, source: std::io::Error },
+    Io {
+        index: usize,
+        offset: u64,
+        source: std::io::Error,
+    },
     #[error("record {index} at byte {offset}: file ends inside the record ({what})")]
-    Truncated { index: usize, offset: u64, what: &'static str },
+    Truncated {
+        index: usize,
+        offset: u64,
+        what: &'static str,
+    },
     #[error("record {index} at byte {offset}: {what} checksum mismatch (stored {stored:#010x}, computed {computed:#010x}); the file is corrupt or not a TFRecord")]
-    Checksum { index: usize, offset: u64, what: &'static str, stored: u32, computed: u32 },
+    Checksum {
+        index: usize,
+        offset: u64,
+        what: &'static str,
+        stored: u32,
+        computed: u32,
+    },
     #[error("record {index} at byte {offset}: length {length} is implausibly large")]
-    TooLong { index: usize, offset: u64, length: u64 },
+    TooLong {
+        index: usize,
+        offset: u64,
+        length: u64,
+    },
 }
 
 const CASTAGNOLI_REFLECTED: u32 = 0x82F6_3B78;
@@ -25,7 +43,11 @@ const fn make_table() -> [u32; 256] {
         let mut c = i as u32;
         let mut k = 0;
         while k < 8 {
-            c = if c & 1 != 0 { (c >> 1) ^ CASTAGNOLI_REFLECTED } else { c >> 1 };
+            c = if c & 1 != 0 {
+                (c >> 1) ^ CASTAGNOLI_REFLECTED
+            } else {
+                c >> 1
+            };
             k += 1;
         }
         table[i] = c;
@@ -64,11 +86,21 @@ pub struct TfRecordReader<R: Read> {
 
 impl<R: Read> TfRecordReader<R> {
     pub fn new(reader: R) -> Self {
-        Self { reader, index: 0, offset: 0, failed: false }
+        Self {
+            reader,
+            index: 0,
+            offset: 0,
+            failed: false,
+        }
     }
 
     /// Fills `buf`; `Ok(false)` on a clean end of file before the first byte.
-    fn read_exact_or_eof(&mut self, buf: &mut [u8], what: &'static str, eof_ok: bool) -> Result<bool, TfRecordError> {
+    fn read_exact_or_eof(
+        &mut self,
+        buf: &mut [u8],
+        what: &'static str,
+        eof_ok: bool,
+    ) -> Result<bool, TfRecordError> {
         let mut filled = 0;
         while filled < buf.len() {
             match self.reader.read(&mut buf[filled..]) {
@@ -76,11 +108,21 @@ impl<R: Read> TfRecordReader<R> {
                     if filled == 0 && eof_ok {
                         return Ok(false);
                     }
-                    return Err(TfRecordError::Truncated { index: self.index, offset: self.offset, what });
+                    return Err(TfRecordError::Truncated {
+                        index: self.index,
+                        offset: self.offset,
+                        what,
+                    });
                 }
                 Ok(n) => filled += n,
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                Err(source) => return Err(TfRecordError::Io { index: self.index, offset: self.offset, source }),
+                Err(source) => {
+                    return Err(TfRecordError::Io {
+                        index: self.index,
+                        offset: self.offset,
+                        source,
+                    })
+                }
             }
         }
         Ok(true)
@@ -97,10 +139,20 @@ impl<R: Read> TfRecordReader<R> {
         let stored = u32::from_le_bytes(crc_bytes.try_into().unwrap_or([0; 4]));
         let computed = masked_crc32c(len_bytes);
         if stored != computed {
-            return Err(TfRecordError::Checksum { index: self.index, offset: self.offset, what: "length", stored, computed });
+            return Err(TfRecordError::Checksum {
+                index: self.index,
+                offset: self.offset,
+                what: "length",
+                stored,
+                computed,
+            });
         }
         if length > MAX_RECORD_BYTES {
-            return Err(TfRecordError::TooLong { index: self.index, offset: self.offset, length });
+            return Err(TfRecordError::TooLong {
+                index: self.index,
+                offset: self.offset,
+                length,
+            });
         }
         let mut payload = vec![0u8; length as usize];
         self.read_exact_or_eof(&mut payload, "payload", false)?;
@@ -109,7 +161,13 @@ impl<R: Read> TfRecordReader<R> {
         let stored = u32::from_le_bytes(footer);
         let computed = masked_crc32c(&payload);
         if stored != computed {
-            return Err(TfRecordError::Checksum { index: self.index, offset: self.offset, what: "payload", stored, computed });
+            return Err(TfRecordError::Checksum {
+                index: self.index,
+                offset: self.offset,
+                what: "payload",
+                stored,
+                computed,
+            });
         }
         self.index += 1;
         self.offset += 16 + length;
@@ -159,21 +217,39 @@ mod tests {
         write_record(&mut buf, b"hello").unwrap();
         write_record(&mut buf, b"").unwrap();
         write_record(&mut buf, &[7u8; 1000]).unwrap();
-        let recs: Vec<Vec<u8>> = TfRecordReader::new(&buf[..]).collect::<Result<_, _>>().unwrap();
+        let recs: Vec<Vec<u8>> = TfRecordReader::new(&buf[..])
+            .collect::<Result<_, _>>()
+            .unwrap();
         assert_eq!(recs, vec![b"hello".to_vec(), vec![], vec![7u8; 1000]]);
 
         let mut bad = buf.clone();
         bad[14] ^= 1; // inside the first payload
         let err = TfRecordReader::new(&bad[..]).next().unwrap().unwrap_err();
-        assert!(matches!(err, TfRecordError::Checksum { what: "payload", index: 0, .. }), "{err}");
+        assert!(
+            matches!(
+                err,
+                TfRecordError::Checksum {
+                    what: "payload",
+                    index: 0,
+                    ..
+                }
+            ),
+            "{err}"
+        );
 
         let mut bad = buf.clone();
         bad[0] ^= 1; // the length
-        assert!(matches!(TfRecordReader::new(&bad[..]).next().unwrap(), Err(TfRecordError::Checksum { what: "length", .. })));
+        assert!(matches!(
+            TfRecordReader::new(&bad[..]).next().unwrap(),
+            Err(TfRecordError::Checksum { what: "length", .. })
+        ));
 
         let truncated = &buf[..buf.len() - 3];
         let results: Vec<_> = TfRecordReader::new(truncated).collect();
         assert_eq!(results.len(), 3);
-        assert!(matches!(results[2], Err(TfRecordError::Truncated { index: 2, .. })));
+        assert!(matches!(
+            results[2],
+            Err(TfRecordError::Truncated { index: 2, .. })
+        ));
     }
 }

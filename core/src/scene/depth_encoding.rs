@@ -122,7 +122,10 @@ fn invalid(path: &Path, message: impl Into<String>) -> SceneError {
 /// Decodes a 16-bit greyscale PNG into its raw samples, with a clear message for every other kind of file.
 pub fn decode_png16_raw(bytes: &[u8], path: &Path) -> Result<(u32, u32, Vec<u16>), SceneError> {
     if bytes.is_empty() {
-        return Err(invalid(path, "file is empty, expected a 16-bit greyscale depth PNG"));
+        return Err(invalid(
+            path,
+            "file is empty, expected a 16-bit greyscale depth PNG",
+        ));
     }
     if !bytes.starts_with(&PNG_SIGNATURE) {
         let hint = if bytes.starts_with(b"P5") {
@@ -142,9 +145,11 @@ pub fn decode_png16_raw(bytes: &[u8], path: &Path) -> Result<(u32, u32, Vec<u16>
             message: hint.into(),
         });
     }
-    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Png).map_err(|e| SceneError::Decode {
-        path: path.to_path_buf(),
-        message: e.to_string(),
+    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Png).map_err(|e| {
+        SceneError::Decode {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        }
     })?;
     let color = img.color();
     let luma16 = match img {
@@ -186,7 +191,11 @@ pub fn decode_png16_depth(bytes: &[u8], scale: f64, path: &Path) -> Result<Depth
     DepthEncoding::Png16 { scale }.validate()?;
     let (width, height, raw) = decode_png16_raw(bytes, path)?;
     let depth_m = raw.iter().map(|&r| (r as f64 * scale) as f32).collect();
-    Ok(DepthMap { width, height, depth_m })
+    Ok(DepthMap {
+        width,
+        height,
+        depth_m,
+    })
 }
 
 /// Undoes SUN RGB-D's bit rotation: millimetres = `(raw >> 3) | (raw << 13)` as u16.
@@ -197,8 +206,15 @@ pub fn sun_raw_to_mm(raw: u16) -> u16 {
 /// SUN RGB-D bit-rotated depth PNG, metres = rotated millimetres / 1000, 0 = no reading.
 pub fn decode_sun_depth(bytes: &[u8], path: &Path) -> Result<DepthMap, SceneError> {
     let (width, height, raw) = decode_png16_raw(bytes, path)?;
-    let depth_m = raw.iter().map(|&r| sun_raw_to_mm(r) as f32 / 1000.0).collect();
-    Ok(DepthMap { width, height, depth_m })
+    let depth_m = raw
+        .iter()
+        .map(|&r| sun_raw_to_mm(r) as f32 / 1000.0)
+        .collect();
+    Ok(DepthMap {
+        width,
+        height,
+        depth_m,
+    })
 }
 
 /// NYU raw disparity to metres; `None` for the invalid marker, non-positive or absurd (> 10 m) results.
@@ -308,7 +324,10 @@ pub fn decode_nyu_disparity(bytes: &[u8], path: &Path) -> Result<DepthMap, Scene
     }
     let (width, height) = (header.width, header.height);
     if width == 0 || height == 0 {
-        return Err(invalid(path, format!("depth image is empty ({width}x{height})")));
+        return Err(invalid(
+            path,
+            format!("depth image is empty ({width}x{height})"),
+        ));
     }
     let expected = (width as usize)
         .checked_mul(height as usize)
@@ -328,5 +347,9 @@ pub fn decode_nyu_disparity(bytes: &[u8], path: &Path) -> Result<DepthMap, Scene
         .chunks_exact(2)
         .map(|c| nyu_disparity_to_m(u16::from_le_bytes([c[0], c[1]])).unwrap_or(0.0))
         .collect();
-    Ok(DepthMap { width, height, depth_m })
+    Ok(DepthMap {
+        width,
+        height,
+        depth_m,
+    })
 }

@@ -111,13 +111,18 @@ impl Intrinsics {
             path: path.to_path_buf(),
             message: format!("intrinsics: {message}"),
         };
-        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| bad(format!("not valid JSON: {e}")))?;
+        let value: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| bad(format!("not valid JSON: {e}")))?;
         let top = value
             .as_object()
             .ok_or_else(|| bad("expected a JSON object with fx, fy, cx, cy".into()))?;
         let obj = match top.get("camera") {
             Some(serde_json::Value::Object(c)) => c,
-            Some(_) => return Err(bad("\"camera\" must be an object with fx, fy, cx, cy".into())),
+            Some(_) => {
+                return Err(bad(
+                    "\"camera\" must be an object with fx, fy, cx, cy".into()
+                ))
+            }
             None => top,
         };
         let number = |name: &str| -> Result<f64, SceneError> {
@@ -135,7 +140,9 @@ impl Intrinsics {
                 let int = |name: &str, v: &serde_json::Value| -> Result<u32, SceneError> {
                     v.as_u64()
                         .and_then(|n| u32::try_from(n).ok())
-                        .ok_or_else(|| bad(format!("{name} must be a non-negative integer, got {v}")))
+                        .ok_or_else(|| {
+                            bad(format!("{name} must be a non-negative integer, got {v}"))
+                        })
                 };
                 Some([int("width", w)?, int("height", h)?])
             }
@@ -183,7 +190,9 @@ impl Intrinsics {
         self.validate()?;
         if let Some([w, h]) = self.size {
             if (w, h) != (width, height) {
-                return Err(self.error(format!("written for a {w}x{h} image but the image is {width}x{height}")));
+                return Err(self.error(format!(
+                    "written for a {w}x{h} image but the image is {width}x{height}"
+                )));
             }
         }
         let (wf, hf) = (width as f64, height as f64);

@@ -9,7 +9,9 @@ use std::path::Path;
 
 use crate::camera::PinholeCamera;
 
-use super::{check_same_size, decode_rgb, read_bytes, DepthEncoding, Intrinsics, Scene, SceneError};
+use super::{
+    check_same_size, decode_rgb, read_bytes, DepthEncoding, Intrinsics, Scene, SceneError,
+};
 
 /// Horizontal field of view assumed when no intrinsics are given, degrees.
 pub const DEFAULT_HFOV_DEG: f64 = 60.0;

@@ -9,9 +9,9 @@ mod intrinsics;
 mod loose;
 
 pub use depth_encoding::{
-    decode_nyu_disparity, decode_png16_depth, decode_png16_raw, decode_sun_depth, nyu_disparity_to_m,
-    parse_pgm_header, sun_raw_to_mm, DepthEncoding, PgmHeader, DEFAULT_DEPTH_SCALE, NYU_INVALID_DISPARITY,
-    NYU_MAX_DEPTH_M, TUM_DEPTH_SCALE,
+    decode_nyu_disparity, decode_png16_depth, decode_png16_raw, decode_sun_depth,
+    nyu_disparity_to_m, parse_pgm_header, sun_raw_to_mm, DepthEncoding, PgmHeader,
+    DEFAULT_DEPTH_SCALE, NYU_INVALID_DISPARITY, NYU_MAX_DEPTH_M, TUM_DEPTH_SCALE,
 };
 pub use image::RgbImage;
 pub use intrinsics::Intrinsics;
@@ -38,12 +38,20 @@ impl DepthMap {
 
     /// Number of pixels with a valid reading.
     pub fn valid_count(&self) -> usize {
-        self.depth_m.iter().filter(|d| d.is_finite() && **d > 0.0).count()
+        self.depth_m
+            .iter()
+            .filter(|d| d.is_finite() && **d > 0.0)
+            .count()
     }
 
     /// Count, min, median and max of the valid readings; `None` when there are none.
     pub fn stats(&self) -> Option<DepthStats> {
-        let mut valid: Vec<f32> = self.depth_m.iter().copied().filter(|d| d.is_finite() && *d > 0.0).collect();
+        let mut valid: Vec<f32> = self
+            .depth_m
+            .iter()
+            .copied()
+            .filter(|d| d.is_finite() && *d > 0.0)
+            .collect();
         if valid.is_empty() {
             return None;
         }
@@ -87,13 +95,23 @@ pub struct Scene {
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
     #[error("{path}: cannot read: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: not a readable image: {message}")]
     Decode { path: PathBuf, message: String },
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
     #[error("colour {rgb} is {rgb_w}x{rgb_h} but depth {depth} is {depth_w}x{depth_h}: they must be aligned")]
-    SizeMismatch { rgb: PathBuf, rgb_w: u32, rgb_h: u32, depth: PathBuf, depth_w: u32, depth_h: u32 },
+    SizeMismatch {
+        rgb: PathBuf,
+        rgb_w: u32,
+        rgb_h: u32,
+        depth: PathBuf,
+        depth_w: u32,
+        depth_h: u32,
+    },
     #[error("intrinsics: {0}")]
     Intrinsics(String),
     /// A bad option that names no file (e.g. a non-positive depth scale or an unknown depth format).
@@ -102,21 +120,35 @@ pub enum SceneError {
 }
 
 pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>, SceneError> {
-    std::fs::read(path).map_err(|source| SceneError::Io { path: path.to_path_buf(), source })
+    std::fs::read(path).map_err(|source| SceneError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Decodes a colour image (PNG, JPEG, PPM/PNM) from bytes; `path` is only used in messages.
 /// A 16-bit greyscale image is refused: it is almost certainly a depth map given as colour.
 pub fn decode_rgb(bytes: &[u8], path: &Path) -> Result<RgbImage, SceneError> {
     if bytes.is_empty() {
-        return Err(SceneError::Invalid { path: path.to_path_buf(), message: "file is empty, expected a colour image".into() });
+        return Err(SceneError::Invalid {
+            path: path.to_path_buf(),
+            message: "file is empty, expected a colour image".into(),
+        });
     }
-    let img = image::load_from_memory(bytes)
-        .map_err(|e| SceneError::Decode { path: path.to_path_buf(), message: e.to_string() })?;
+    let img = image::load_from_memory(bytes).map_err(|e| SceneError::Decode {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
     if img.width() == 0 || img.height() == 0 {
-        return Err(SceneError::Invalid { path: path.to_path_buf(), message: "image is empty (0 pixels)".into() });
+        return Err(SceneError::Invalid {
+            path: path.to_path_buf(),
+            message: "image is empty (0 pixels)".into(),
+        });
     }
-    if matches!(img, image::DynamicImage::ImageLuma16(_) | image::DynamicImage::ImageLumaA16(_)) {
+    if matches!(
+        img,
+        image::DynamicImage::ImageLuma16(_) | image::DynamicImage::ImageLumaA16(_)
+    ) {
         return Err(SceneError::Invalid {
             path: path.to_path_buf(),
             message: "this is a 16-bit greyscale image, which looks like a depth map, not a colour image \
@@ -144,7 +176,12 @@ pub fn load_depth_png(path: &Path, scale: f64) -> Result<DepthMap, SceneError> {
 }
 
 /// Errors unless colour and depth have the same size.
-pub fn check_same_size(rgb: &RgbImage, depth: &DepthMap, rgb_path: &Path, depth_path: &Path) -> Result<(), SceneError> {
+pub fn check_same_size(
+    rgb: &RgbImage,
+    depth: &DepthMap,
+    rgb_path: &Path,
+    depth_path: &Path,
+) -> Result<(), SceneError> {
     if rgb.width() != depth.width || rgb.height() != depth.height {
         return Err(SceneError::SizeMismatch {
             rgb: rgb_path.to_path_buf(),

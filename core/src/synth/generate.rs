@@ -12,7 +12,9 @@ use super::mllm::SimulatedMllm;
 use super::raycast::{self, point_visible, prepare, rest_poses};
 use super::scene::sample_scene;
 use super::tasks::{self, TaskKind};
-use crate::format::{Dataset, DatasetIndex, EePose, Episode, EpisodeError, PromptRecord, FORMAT_VERSION};
+use crate::format::{
+    Dataset, DatasetIndex, EePose, Episode, EpisodeError, PromptRecord, FORMAT_VERSION,
+};
 use crate::rng::Rng;
 use crate::scene::RgbImage;
 
@@ -33,7 +35,13 @@ pub struct SynthConfig {
 
 impl Default for SynthConfig {
     fn default() -> Self {
-        Self { size_px: 128, horizon: crate::DEFAULT_HORIZON, points: 32, oracle_prompts: false, depth_noise: true }
+        Self {
+            size_px: 128,
+            horizon: crate::DEFAULT_HORIZON,
+            points: 32,
+            oracle_prompts: false,
+            depth_noise: true,
+        }
     }
 }
 
@@ -47,7 +55,10 @@ pub enum SynthError {
     #[error("{path}: cannot encode PNG: {message}")]
     Encode { path: PathBuf, message: String },
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path} is not empty and is not a Robot Flow set (no dataset.json with format \"robot-flow\"); refusing to write into it")]
     NotASet { path: PathBuf },
     #[error(transparent)]
@@ -82,19 +93,32 @@ fn round2(p: [f64; 2]) -> [f64; 2] {
 
 fn check_config(cfg: &SynthConfig) -> Result<(), SynthError> {
     if !(16..=2048).contains(&cfg.size_px) {
-        return Err(SynthError::BadConfig(format!("image size must be 16..=2048 px, got {}", cfg.size_px)));
+        return Err(SynthError::BadConfig(format!(
+            "image size must be 16..=2048 px, got {}",
+            cfg.size_px
+        )));
     }
     if !(2..=64).contains(&cfg.horizon) {
-        return Err(SynthError::BadConfig(format!("horizon must be 2..=64 steps, got {}", cfg.horizon)));
+        return Err(SynthError::BadConfig(format!(
+            "horizon must be 2..=64 steps, got {}",
+            cfg.horizon
+        )));
     }
     if !(1..=4096).contains(&cfg.points) {
-        return Err(SynthError::BadConfig(format!("points must be 1..=4096, got {}", cfg.points)));
+        return Err(SynthError::BadConfig(format!(
+            "points must be 1..=4096, got {}",
+            cfg.points
+        )));
     }
     Ok(())
 }
 
 /// Generates episode `index` of the set with `seed`.
-pub fn generate_episode(seed: u64, index: u64, cfg: &SynthConfig) -> Result<SynthEpisode, SynthError> {
+pub fn generate_episode(
+    seed: u64,
+    index: u64,
+    cfg: &SynthConfig,
+) -> Result<SynthEpisode, SynthError> {
     check_config(cfg)?;
     let mut rng = Rng::derived(seed, index);
     for _attempt in 0..MAX_ATTEMPTS {
@@ -102,7 +126,10 @@ pub fn generate_episode(seed: u64, index: u64, cfg: &SynthConfig) -> Result<Synt
             return Ok(ep);
         }
     }
-    Err(SynthError::NoScene { index, attempts: MAX_ATTEMPTS })
+    Err(SynthError::NoScene {
+        index,
+        attempts: MAX_ATTEMPTS,
+    })
 }
 
 fn try_episode(rng: &mut Rng, index: u64, cfg: &SynthConfig) -> Option<SynthEpisode> {
@@ -119,7 +146,9 @@ fn try_episode(rng: &mut Rng, index: u64, cfg: &SynthConfig) -> Option<SynthEpis
 
     // The target's visible pixels at step 0.
     let target_id = plan.target as i16;
-    let pixels: Vec<usize> = (0..w * h).filter(|&i| render.object_id[i] == target_id).collect();
+    let pixels: Vec<usize> = (0..w * h)
+        .filter(|&i| render.object_id[i] == target_id)
+        .collect();
     let min_pixels = ((w * h) as f64 * 0.002).max(12.0) as usize;
     if pixels.len() < min_pixels {
         return None;
@@ -132,7 +161,12 @@ fn try_episode(rng: &mut Rng, index: u64, cfg: &SynthConfig) -> Option<SynthEpis
         x1 = x1.max(x);
         y1 = y1.max(y);
     }
-    let bbox = [x0 as f64 - 0.5, y0 as f64 - 0.5, x1 as f64 + 0.5, y1 as f64 + 0.5];
+    let bbox = [
+        x0 as f64 - 0.5,
+        y0 as f64 - 0.5,
+        x1 as f64 + 0.5,
+        y1 as f64 + 0.5,
+    ];
 
     // Query points: N visible surface points of the target (sub-pixel), in the object frame.
     let cam_origin = Point3::from(scene.world_from_camera.translation.vector);
@@ -165,7 +199,11 @@ fn try_episode(rng: &mut Rng, index: u64, cfg: &SynthConfig) -> Option<SynthEpis
     let mut poses = rest.clone();
     for (t, world_from_object) in plan.target_poses.iter().enumerate() {
         poses[plan.target] = *world_from_object;
-        let prims_t = if t == 0 { prims0.clone() } else { prepare(&scene, &poses) };
+        let prims_t = if t == 0 {
+            prims0.clone()
+        } else {
+            prepare(&scene, &poses)
+        };
         let mut row = Vec::with_capacity(cfg.points);
         let mut vis = Vec::with_capacity(cfg.points);
         for p in &points_in_object {
@@ -181,7 +219,10 @@ fn try_episode(rng: &mut Rng, index: u64, cfg: &SynthConfig) -> Option<SynthEpis
     }
     // The object must stay mostly in view and visibly move.
     let last = tracks.last()?;
-    let in_view = last.iter().filter(|p| p[0] >= 0.0 && p[1] >= 0.0 && p[0] <= wf - 1.0 && p[1] <= hf - 1.0).count();
+    let in_view = last
+        .iter()
+        .filter(|p| p[0] >= 0.0 && p[1] >= 0.0 && p[0] <= wf - 1.0 && p[1] <= hf - 1.0)
+        .count();
     if in_view * 2 < last.len() {
         return None;
     }
@@ -202,7 +243,8 @@ fn try_episode(rng: &mut Rng, index: u64, cfg: &SynthConfig) -> Option<SynthEpis
         .target_poses
         .iter()
         .map(|world_from_object| {
-            let world_from_grasp: Isometry3<f64> = world_from_object * object0_from_world * plan.world_from_grasp;
+            let world_from_grasp: Isometry3<f64> =
+                world_from_object * object0_from_world * plan.world_from_grasp;
             let camera_from_grasp = camera_from_world * world_from_grasp;
             let t = camera_from_grasp.translation.vector;
             let q = camera_from_grasp.rotation.into_inner().coords; // [x, y, z, w]
@@ -214,10 +256,21 @@ fn try_episode(rng: &mut Rng, index: u64, cfg: &SynthConfig) -> Option<SynthEpis
         .collect();
 
     // The simulated MLLM's arrow.
-    let mllm = SimulatedMllm { inject_errors: !cfg.oracle_prompts, ..Default::default() };
+    let mllm = SimulatedMllm {
+        inject_errors: !cfg.oracle_prompts,
+        ..Default::default()
+    };
     let answer = mllm.answer(&tracks, bbox, (size, size), rng)?;
-    let source = if cfg.oracle_prompts { "oracle" } else { "simulated-mllm" };
-    let visual_prompt = answer.arrow.map(|a| PromptRecord { start: round2(a.start), end: round2(a.end), source: source.into() });
+    let source = if cfg.oracle_prompts {
+        "oracle"
+    } else {
+        "simulated-mllm"
+    };
+    let visual_prompt = answer.arrow.map(|a| PromptRecord {
+        start: round2(a.start),
+        end: round2(a.end),
+        source: source.into(),
+    });
 
     let depth_mm = raycast::sensor_depth_mm(&render, w, h, cfg.depth_noise, rng);
 
@@ -230,7 +283,10 @@ fn try_episode(rng: &mut Rng, index: u64, cfg: &SynthConfig) -> Option<SynthEpis
     }
     let mut tags = BTreeMap::new();
     tags.insert("task".to_string(), kind.as_str().to_string());
-    tags.insert("object".to_string(), scene.objects[plan.target].name.clone());
+    tags.insert(
+        "object".to_string(),
+        scene.objects[plan.target].name.clone(),
+    );
     if let Some(r) = plan.reference.and_then(|r| scene.objects.get(r)) {
         tags.insert("reference".to_string(), r.name.clone());
     }
@@ -254,7 +310,11 @@ fn try_episode(rng: &mut Rng, index: u64, cfg: &SynthConfig) -> Option<SynthEpis
         ee_trajectory: Some(ee_trajectory),
         tags: Some(tags),
     };
-    Some(SynthEpisode { episode, rgb: render.rgb, depth_mm })
+    Some(SynthEpisode {
+        episode,
+        rgb: render.rgb,
+        depth_mm,
+    })
 }
 
 /// An episode encoded as the files of its folder.
@@ -290,7 +350,11 @@ pub fn compact_leaf_arrays(pretty: &str) -> String {
             let rest = &pretty[next..];
             if let Some(end) = rest.find(['[', ']', '{', '"']) {
                 if rest.as_bytes()[end] == b']' {
-                    let items: Vec<&str> = rest[..end].split(',').map(str::trim).filter(|s| !s.is_empty()).collect();
+                    let items: Vec<&str> = rest[..end]
+                        .split(',')
+                        .map(str::trim)
+                        .filter(|s| !s.is_empty())
+                        .collect();
                     out.push('[');
                     out.push_str(&items.join(", "));
                     out.push(']');
@@ -305,7 +369,13 @@ pub fn compact_leaf_arrays(pretty: &str) -> String {
     out
 }
 
-fn encode_png(bytes: &[u8], w: u32, h: u32, colour: image::ExtendedColorType, name: &str) -> Result<Vec<u8>, SynthError> {
+fn encode_png(
+    bytes: &[u8],
+    w: u32,
+    h: u32,
+    colour: image::ExtendedColorType,
+    name: &str,
+) -> Result<Vec<u8>, SynthError> {
     use image::ImageEncoder;
     let mut out = Vec::new();
     let enc = image::codecs::png::PngEncoder::new_with_quality(
@@ -314,7 +384,10 @@ fn encode_png(bytes: &[u8], w: u32, h: u32, colour: image::ExtendedColorType, na
         image::codecs::png::FilterType::Adaptive,
     );
     enc.write_image(bytes, w, h, colour)
-        .map_err(|e| SynthError::Encode { path: PathBuf::from(name), message: e.to_string() })?;
+        .map_err(|e| SynthError::Encode {
+            path: PathBuf::from(name),
+            message: e.to_string(),
+        })?;
     Ok(out)
 }
 
@@ -322,34 +395,67 @@ fn encode_png(bytes: &[u8], w: u32, h: u32, colour: image::ExtendedColorType, na
 pub fn encode_episode(ep: &SynthEpisode) -> Result<EncodedEpisode, SynthError> {
     let id = ep.episode.id.clone();
     let json_name = format!("{id}/episode.json");
-    let episode_json = compact_leaf_arrays(
-        &serde_json::to_string_pretty(&ep.episode)
-            .map_err(|source| EpisodeError::Json { path: PathBuf::from(&json_name), source })?,
-    );
+    let episode_json = compact_leaf_arrays(&serde_json::to_string_pretty(&ep.episode).map_err(
+        |source| EpisodeError::Json {
+            path: PathBuf::from(&json_name),
+            source,
+        },
+    )?);
     let (w, h) = ep.rgb.dimensions();
-    let rgb_png = encode_png(ep.rgb.as_raw(), w, h, image::ExtendedColorType::Rgb8, &format!("{id}/rgb.png"))?;
+    let rgb_png = encode_png(
+        ep.rgb.as_raw(),
+        w,
+        h,
+        image::ExtendedColorType::Rgb8,
+        &format!("{id}/rgb.png"),
+    )?;
     // The encoder takes 16-bit samples in native byte order (it writes PNG's big-endian itself).
     let depth_bytes: Vec<u8> = ep.depth_mm.iter().flat_map(|v| v.to_ne_bytes()).collect();
-    let depth_png = encode_png(&depth_bytes, w, h, image::ExtendedColorType::L16, &format!("{id}/depth.png"))?;
-    Ok(EncodedEpisode { id, episode_json, rgb_png, depth_png })
+    let depth_png = encode_png(
+        &depth_bytes,
+        w,
+        h,
+        image::ExtendedColorType::L16,
+        &format!("{id}/depth.png"),
+    )?;
+    Ok(EncodedEpisode {
+        id,
+        episode_json,
+        rgb_png,
+        depth_png,
+    })
 }
 
 fn write_file(path: &Path, bytes: &[u8]) -> Result<(), SynthError> {
-    std::fs::write(path, bytes).map_err(|source| SynthError::Io { path: path.to_path_buf(), source })
+    std::fs::write(path, bytes).map_err(|source| SynthError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Writes `root/episodes/<id>/{episode.json, rgb.png, depth.png}`.
 pub fn write_episode(root: &Path, enc: &EncodedEpisode) -> Result<(), SynthError> {
     let dir = root.join("episodes").join(&enc.id);
-    std::fs::create_dir_all(&dir).map_err(|source| SynthError::Io { path: dir.clone(), source })?;
+    std::fs::create_dir_all(&dir).map_err(|source| SynthError::Io {
+        path: dir.clone(),
+        source,
+    })?;
     write_file(&dir.join("episode.json"), enc.episode_json.as_bytes())?;
     write_file(&dir.join("rgb.png"), &enc.rgb_png)?;
     write_file(&dir.join("depth.png"), &enc.depth_png)
 }
 
 /// Deterministic train/val/test split of `n` episodes: a seeded shuffle cut into test, val, train.
-pub fn make_splits(n: u64, seed: u64, val_frac: f64, test_frac: f64) -> Result<BTreeMap<String, Vec<String>>, SynthError> {
-    if !(0.0..=1.0).contains(&val_frac) || !(0.0..=1.0).contains(&test_frac) || val_frac + test_frac > 1.0 {
+pub fn make_splits(
+    n: u64,
+    seed: u64,
+    val_frac: f64,
+    test_frac: f64,
+) -> Result<BTreeMap<String, Vec<String>>, SynthError> {
+    if !(0.0..=1.0).contains(&val_frac)
+        || !(0.0..=1.0).contains(&test_frac)
+        || val_frac + test_frac > 1.0
+    {
         return Err(SynthError::BadConfig(format!(
             "val fraction {val_frac} and test fraction {test_frac} must be in 0..1 and sum to at most 1"
         )));
@@ -390,7 +496,9 @@ pub fn prepare_output_dir(root: &Path) -> Result<(), SynthError> {
         return Ok(());
     }
     if Dataset::open(root).is_err() {
-        return Err(SynthError::NotASet { path: root.to_path_buf() });
+        return Err(SynthError::NotASet {
+            path: root.to_path_buf(),
+        });
     }
     let episodes = root.join("episodes");
     if episodes.is_dir() {
@@ -406,8 +514,17 @@ pub fn prepare_output_dir(root: &Path) -> Result<(), SynthError> {
 }
 
 /// Writes `dataset.json` for a set of `n` episodes.
-pub fn write_index(root: &Path, horizon: usize, splits: BTreeMap<String, Vec<String>>) -> Result<(), SynthError> {
-    let index = DatasetIndex { format: "robot-flow".into(), version: FORMAT_VERSION, horizon, splits };
+pub fn write_index(
+    root: &Path,
+    horizon: usize,
+    splits: BTreeMap<String, Vec<String>>,
+) -> Result<(), SynthError> {
+    let index = DatasetIndex {
+        format: "robot-flow".into(),
+        version: FORMAT_VERSION,
+        horizon,
+        splits,
+    };
     Ok(Dataset::write_index(root, &index)?)
 }
 

@@ -50,21 +50,35 @@ pub struct SimulatedMllm {
 
 impl Default for SimulatedMllm {
     fn default() -> Self {
-        Self { inject_errors: true, noise_frac: 0.015 }
+        Self {
+            inject_errors: true,
+            noise_frac: 0.015,
+        }
     }
 }
 
 impl SimulatedMllm {
     /// Draws the arrow for ground-truth `tracks` (H × N) of the target in box `bbox`.
     /// Returns `None` when the tracks are empty (no arrow can be derived).
-    pub fn answer(&self, tracks: &[Vec<[f64; 2]>], bbox: [f64; 4], image_size: (u32, u32), rng: &mut Rng) -> Option<MllmAnswer> {
+    pub fn answer(
+        &self,
+        tracks: &[Vec<[f64; 2]>],
+        bbox: [f64; 4],
+        image_size: (u32, u32),
+        rng: &mut Rng,
+    ) -> Option<MllmAnswer> {
         let truth = oracle_arrow(tracks)?;
         let (w, h) = (image_size.0 as f64, image_size.1 as f64);
         if !self.inject_errors {
-            return Some(MllmAnswer { arrow: Some(truth), label: PromptError::Ok, bbox });
+            return Some(MllmAnswer {
+                arrow: Some(truth),
+                label: PromptError::Ok,
+                bbox,
+            });
         }
         let sigma = self.noise_frac * w;
-        let jitter = |p: [f64; 2], rng: &mut Rng| [p[0] + sigma * rng.normal(), p[1] + sigma * rng.normal()];
+        let jitter =
+            |p: [f64; 2], rng: &mut Rng| [p[0] + sigma * rng.normal(), p[1] + sigma * rng.normal()];
         let start = jitter(truth.start, rng);
         let end = jitter(truth.end, rng);
         let v = [end[0] - start[0], end[1] - start[1]];
@@ -77,8 +91,19 @@ impl SimulatedMllm {
             let a = rng.range(0.0, std::f64::consts::TAU);
             let q = [p[0] + r * a.cos(), p[1] + r * a.sin()];
             // Reflect into the image so the point stays plausible but wrong.
-            let fold = |v: f64, hi: f64| if v < 0.0 { -v } else if v > hi { 2.0 * hi - v } else { v };
-            [fold(q[0], w - 1.0).clamp(0.0, w - 1.0), fold(q[1], h - 1.0).clamp(0.0, h - 1.0)]
+            let fold = |v: f64, hi: f64| {
+                if v < 0.0 {
+                    -v
+                } else if v > hi {
+                    2.0 * hi - v
+                } else {
+                    v
+                }
+            };
+            [
+                fold(q[0], w - 1.0).clamp(0.0, w - 1.0),
+                fold(q[1], h - 1.0).clamp(0.0, h - 1.0),
+            ]
         };
         let arrow = match label {
             PromptError::Ok => Some(Arrow::new(start, end)),
@@ -88,7 +113,10 @@ impl SimulatedMllm {
             }
             PromptError::OverlyShort => {
                 let f = rng.range(0.08, 0.3);
-                Some(Arrow::new(start, [start[0] + f * v[0], start[1] + f * v[1]]))
+                Some(Arrow::new(
+                    start,
+                    [start[0] + f * v[0], start[1] + f * v[1]],
+                ))
             }
             PromptError::IncorrectStartPoint => {
                 let wrong = far_from(start, diag.max(0.15 * w), rng);
@@ -100,7 +128,13 @@ impl SimulatedMllm {
                 // Outside the image.
                 1 => {
                     let s = [w * rng.range(1.1, 1.6), h * rng.range(-0.6, -0.1)];
-                    Some(Arrow::new(s, [s[0] + rng.range(-0.3, 0.3) * w, s[1] + rng.range(-0.3, 0.3) * h]))
+                    Some(Arrow::new(
+                        s,
+                        [
+                            s[0] + rng.range(-0.3, 0.3) * w,
+                            s[1] + rng.range(-0.3, 0.3) * h,
+                        ],
+                    ))
                 }
                 // Unrelated to the scene: corner to corner.
                 _ => {
@@ -108,7 +142,9 @@ impl SimulatedMllm {
                     Some(Arrow::new(s, [w - 1.0 - s[0], h - 1.0 - s[1]]))
                 }
             },
-            PromptError::ReversedDirection => Some(Arrow::new(start, [start[0] - v[0], start[1] - v[1]])),
+            PromptError::ReversedDirection => {
+                Some(Arrow::new(start, [start[0] - v[0], start[1] - v[1]]))
+            }
             PromptError::NoVisualPrompt => None,
         };
         Some(MllmAnswer { arrow, label, bbox })
@@ -120,13 +156,27 @@ mod tests {
     use super::*;
 
     fn tracks() -> Vec<Vec<[f64; 2]>> {
-        vec![vec![[40.0, 60.0], [44.0, 62.0]], vec![[60.0, 50.0], [64.0, 52.0]], vec![[90.0, 40.0], [94.0, 42.0]]]
+        vec![
+            vec![[40.0, 60.0], [44.0, 62.0]],
+            vec![[60.0, 50.0], [64.0, 52.0]],
+            vec![[90.0, 40.0], [94.0, 42.0]],
+        ]
     }
 
     #[test]
     fn oracle_mode_returns_the_true_arrow() {
-        let mllm = SimulatedMllm { inject_errors: false, ..Default::default() };
-        let a = mllm.answer(&tracks(), [38.0, 58.0, 46.0, 64.0], (128, 128), &mut Rng::new(1)).unwrap();
+        let mllm = SimulatedMllm {
+            inject_errors: false,
+            ..Default::default()
+        };
+        let a = mllm
+            .answer(
+                &tracks(),
+                [38.0, 58.0, 46.0, 64.0],
+                (128, 128),
+                &mut Rng::new(1),
+            )
+            .unwrap();
         assert_eq!(a.label, PromptError::Ok);
         assert_eq!(a.arrow, oracle_arrow(&tracks()));
     }
@@ -138,11 +188,15 @@ mod tests {
         let mut rng = Rng::new(9);
         let mut seen = std::collections::BTreeSet::new();
         for _ in 0..400 {
-            let a = mllm.answer(&tracks(), [38.0, 58.0, 46.0, 64.0], (128, 128), &mut rng).unwrap();
+            let a = mllm
+                .answer(&tracks(), [38.0, 58.0, 46.0, 64.0], (128, 128), &mut rng)
+                .unwrap();
             seen.insert(a.label);
             match a.label {
                 PromptError::NoVisualPrompt => assert!(a.arrow.is_none()),
-                PromptError::OverlyShort => assert!(a.arrow.unwrap().length_px() < 0.5 * truth.length_px()),
+                PromptError::OverlyShort => {
+                    assert!(a.arrow.unwrap().length_px() < 0.5 * truth.length_px())
+                }
                 PromptError::ReversedDirection => {
                     let arrow = a.arrow.unwrap();
                     let dot = (arrow.end[0] - arrow.start[0]) * (truth.end[0] - truth.start[0])

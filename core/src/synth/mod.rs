@@ -16,5 +16,8 @@ pub mod raycast;
 pub mod scene;
 pub mod tasks;
 
-pub use generate::{encode_episode, episode_id, generate_episode, write_set, EncodedEpisode, SynthConfig, SynthEpisode, SynthError};
+pub use generate::{
+    encode_episode, episode_id, generate_episode, write_set, EncodedEpisode, SynthConfig,
+    SynthEpisode, SynthError,
+};
 pub use mllm::SimulatedMllm;

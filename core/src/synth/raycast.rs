@@ -28,8 +28,16 @@ pub struct Prim {
 pub fn prepare(scene: &SynthScene, world_from_objects: &[Isometry3<f64>]) -> Vec<Prim> {
     let mut prims = Vec::new();
     for (i, obj) in scene.objects.iter().enumerate() {
-        let world_from_object = world_from_objects.get(i).copied().unwrap_or(obj.world_from_object);
-        for Part { object_from_part, shape, albedo } in &obj.parts {
+        let world_from_object = world_from_objects
+            .get(i)
+            .copied()
+            .unwrap_or(obj.world_from_object);
+        for Part {
+            object_from_part,
+            shape,
+            albedo,
+        } in &obj.parts
+        {
             let world_from_part = world_from_object * object_from_part;
             prims.push(Prim {
                 part_from_world: world_from_part.inverse(),
@@ -62,7 +70,11 @@ fn quadratic(a: f64, b: f64, c: f64) -> Option<(f64, f64)> {
 }
 
 /// Nearest hit of a ray with a shape in its part frame: `(t, outward normal)`.
-pub fn intersect_shape(shape: &Shape, o: &Point3<f64>, d: &Vector3<f64>) -> Option<(f64, Vector3<f64>)> {
+pub fn intersect_shape(
+    shape: &Shape,
+    o: &Point3<f64>,
+    d: &Vector3<f64>,
+) -> Option<(f64, Vector3<f64>)> {
     let mut best: Option<(f64, Vector3<f64>)> = None;
     let mut consider = |t: f64, n: Vector3<f64>| {
         if t > T_MIN && best.is_none_or(|(bt, _)| t < bt) {
@@ -84,7 +96,11 @@ pub fn intersect_shape(shape: &Shape, o: &Point3<f64>, d: &Vector3<f64>) -> Opti
                 }
                 let t1 = (-half_m[k] - o[k]) / d[k];
                 let t2 = (half_m[k] - o[k]) / d[k];
-                let (lo, hi, s) = if t1 < t2 { (t1, t2, -1.0) } else { (t2, t1, 1.0) };
+                let (lo, hi, s) = if t1 < t2 {
+                    (t1, t2, -1.0)
+                } else {
+                    (t2, t1, 1.0)
+                };
                 if lo > t_near {
                     t_near = lo;
                     axis = k;
@@ -100,12 +116,21 @@ pub fn intersect_shape(shape: &Shape, o: &Point3<f64>, d: &Vector3<f64>) -> Opti
         }
         Shape::Sphere { radius_m } => {
             let oc = o.coords;
-            if let Some((t0, t1)) = quadratic(d.dot(d), 2.0 * oc.dot(d), oc.dot(&oc) - radius_m * radius_m) {
+            if let Some((t0, t1)) =
+                quadratic(d.dot(d), 2.0 * oc.dot(d), oc.dot(&oc) - radius_m * radius_m)
+            {
                 let t = if t0 > T_MIN { t0 } else { t1 };
                 consider(t, (oc + d * t) / radius_m);
             }
         }
-        Shape::Cylinder { radius_m, half_height_m } | Shape::Cup { radius_m, half_height_m } => {
+        Shape::Cylinder {
+            radius_m,
+            half_height_m,
+        }
+        | Shape::Cup {
+            radius_m,
+            half_height_m,
+        } => {
             let open_top = matches!(shape, Shape::Cup { .. });
             let a = d.x * d.x + d.y * d.y;
             let b = 2.0 * (o.x * d.x + o.y * d.y);
@@ -113,17 +138,27 @@ pub fn intersect_shape(shape: &Shape, o: &Point3<f64>, d: &Vector3<f64>) -> Opti
             if let Some((t0, t1)) = quadratic(a, b, c) {
                 let z0 = o.z + d.z * t0;
                 if z0.abs() <= half_height_m {
-                    consider(t0, Vector3::new(o.x + d.x * t0, o.y + d.y * t0, 0.0) / radius_m);
+                    consider(
+                        t0,
+                        Vector3::new(o.x + d.x * t0, o.y + d.y * t0, 0.0) / radius_m,
+                    );
                 }
                 if open_top {
                     let z1 = o.z + d.z * t1;
                     if z1.abs() <= half_height_m {
-                        consider(t1, -Vector3::new(o.x + d.x * t1, o.y + d.y * t1, 0.0) / radius_m);
+                        consider(
+                            t1,
+                            -Vector3::new(o.x + d.x * t1, o.y + d.y * t1, 0.0) / radius_m,
+                        );
                     }
                 }
             }
             if d.z.abs() > 1e-15 {
-                let caps: &[(f64, f64)] = if open_top { &[(-1.0, 1.0)] } else { &[(-1.0, -1.0), (1.0, 1.0)] };
+                let caps: &[(f64, f64)] = if open_top {
+                    &[(-1.0, 1.0)]
+                } else {
+                    &[(-1.0, -1.0), (1.0, 1.0)]
+                };
                 for &(zs, ns) in caps {
                     let t = (zs * half_height_m - o.z) / d.z;
                     let (x, y) = (o.x + d.x * t, o.y + d.y * t);
@@ -140,7 +175,11 @@ pub fn intersect_shape(shape: &Shape, o: &Point3<f64>, d: &Vector3<f64>) -> Opti
             let s = depth_m / radius_m;
             let os = Vector3::new(o.x, o.y, o.z / s);
             let ds = Vector3::new(d.x, d.y, d.z / s);
-            if let Some((t0, t1)) = quadratic(ds.dot(&ds), 2.0 * os.dot(&ds), os.dot(&os) - radius_m * radius_m) {
+            if let Some((t0, t1)) = quadratic(
+                ds.dot(&ds),
+                2.0 * os.dot(&ds),
+                os.dot(&os) - radius_m * radius_m,
+            ) {
                 for (t, sign) in [(t0, 1.0), (t1, -1.0)] {
                     let p = o.coords + d * t;
                     if p.z <= 0.0 {
@@ -177,7 +216,12 @@ fn misses_sphere(p: &Prim, o: &Point3<f64>, d: &Vector3<f64>, t_max: f64) -> boo
 }
 
 /// Nearest hit of a world ray with the objects, up to `t_max`.
-pub fn intersect_prims(prims: &[Prim], o: &Point3<f64>, d: &Vector3<f64>, t_max: f64) -> Option<Hit> {
+pub fn intersect_prims(
+    prims: &[Prim],
+    o: &Point3<f64>,
+    d: &Vector3<f64>,
+    t_max: f64,
+) -> Option<Hit> {
     let mut best: Option<Hit> = None;
     for (i, p) in prims.iter().enumerate() {
         let limit = best.map_or(t_max, |b| b.t);
@@ -188,7 +232,11 @@ pub fn intersect_prims(prims: &[Prim], o: &Point3<f64>, d: &Vector3<f64>, t_max:
         let dl = p.part_from_world.rotation * d;
         if let Some((t, n)) = intersect_shape(&p.shape, &ol, &dl) {
             if t < limit {
-                best = Some(Hit { t, normal_world: p.world_from_part_rotation * n, prim: i });
+                best = Some(Hit {
+                    t,
+                    normal_world: p.world_from_part_rotation * n,
+                    prim: i,
+                });
             }
         }
     }
@@ -209,7 +257,9 @@ pub fn blocked(prims: &[Prim], o: &Point3<f64>, d: &Vector3<f64>, t_max: f64) ->
 
 /// A cheap deterministic hash of a lattice cell to [0, 1).
 fn hash01(i: i64, j: i64, salt: u64) -> f64 {
-    let mut z = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (j as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ salt;
+    let mut z = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (j as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+        ^ salt;
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
@@ -218,13 +268,18 @@ fn hash01(i: i64, j: i64, salt: u64) -> f64 {
 fn table_albedo(texture: &TableTexture, x: f64, y: f64) -> [f64; 3] {
     let grain = hash01((x * 400.0).floor() as i64, (y * 400.0).floor() as i64, 17);
     match *texture {
-        TableTexture::Wood { light, dark, stripes_per_m } => {
+        TableTexture::Wood {
+            light,
+            dark,
+            stripes_per_m,
+        } => {
             let v = 0.5 + 0.5 * (y * stripes_per_m + 1.5 * (x * 4.0 + y * 2.0).sin()).sin();
             let g = 0.92 + 0.08 * grain;
             [0, 1, 2].map(|k| (light[k] * v + dark[k] * (1.0 - v)) * g)
         }
         TableTexture::Checker { a, b, cell_m } => {
-            let parity = ((x / cell_m).floor() as i64 + (y / cell_m).floor() as i64).rem_euclid(2) == 0;
+            let parity =
+                ((x / cell_m).floor() as i64 + (y / cell_m).floor() as i64).rem_euclid(2) == 0;
             let c = if parity { a } else { b };
             let g = 0.95 + 0.05 * grain;
             c.map(|v| v * g)
@@ -237,13 +292,25 @@ fn table_albedo(texture: &TableTexture, x: f64, y: f64) -> [f64; 3] {
 }
 
 /// What a camera ray hits among the table, the floor and the wall: `(t, normal, albedo)`.
-fn hit_background(scene: &SynthScene, o: &Point3<f64>, d: &Vector3<f64>) -> Option<(f64, Vector3<f64>, [f64; 3])> {
+fn hit_background(
+    scene: &SynthScene,
+    o: &Point3<f64>,
+    d: &Vector3<f64>,
+) -> Option<(f64, Vector3<f64>, [f64; 3])> {
     let mut best: Option<(f64, Vector3<f64>, [f64; 3])> = None;
     if d.z.abs() > 1e-12 {
         let t = -o.z / d.z;
         let p = o + d * t;
-        if t > T_MIN && p.x.abs() <= scene.table.half_x_m && p.y.abs() <= scene.table.half_y_m && o.z > 0.0 {
-            best = Some((t, Vector3::z(), table_albedo(&scene.table.texture, p.x, p.y)));
+        if t > T_MIN
+            && p.x.abs() <= scene.table.half_x_m
+            && p.y.abs() <= scene.table.half_y_m
+            && o.z > 0.0
+        {
+            best = Some((
+                t,
+                Vector3::z(),
+                table_albedo(&scene.table.texture, p.x, p.y),
+            ));
         }
         let t = (FLOOR_Z_M - o.z) / d.z;
         if t > T_MIN && best.is_none_or(|b| t < b.0) {
@@ -277,7 +344,11 @@ pub struct Render {
 
 fn linear_to_srgb8(v: f64) -> u8 {
     let v = v.clamp(0.0, 1.0);
-    let s = if v <= 0.003_130_8 { 12.92 * v } else { 1.055 * v.powf(1.0 / 2.4) - 0.055 };
+    let s = if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    };
     (s * 255.0 + 0.5) as u8
 }
 
@@ -313,7 +384,11 @@ pub fn render(scene: &SynthScene, prims: &[Prim], rng: &mut Rng) -> Render {
                 (None, None) => (0.0, Vector3::z(), [0.1, 0.1, 0.12], 0.0, -1),
             };
             let i = y * w + x;
-            let mut colour = [albedo[0] * light.ambient, albedo[1] * light.ambient, albedo[2] * light.ambient];
+            let mut colour = [
+                albedo[0] * light.ambient,
+                albedo[1] * light.ambient,
+                albedo[2] * light.ambient,
+            ];
             if t > 0.0 {
                 let p = o + d * t;
                 let view = -d.normalize();
@@ -342,13 +417,24 @@ pub fn render(scene: &SynthScene, prims: &[Prim], rng: &mut Rng) -> Render {
             }
         }
     }
-    Render { rgb, depth_m, object_id, cos_view }
+    Render {
+        rgb,
+        depth_m,
+        object_id,
+        cos_view,
+    }
 }
 
 /// Simulates a structured-light / ToF sensor on the exact depth: noise growing with distance,
 /// millimetre quantisation, dropouts at depth edges and grazing angles, and a few random holes.
 /// Returns raw millimetres (0 = no reading).
-pub fn sensor_depth_mm(render: &Render, width: usize, height: usize, noisy: bool, rng: &mut Rng) -> Vec<u16> {
+pub fn sensor_depth_mm(
+    render: &Render,
+    width: usize,
+    height: usize,
+    noisy: bool,
+    rng: &mut Rng,
+) -> Vec<u16> {
     let to_mm = |z: f32| -> u16 { (z as f64 * 1000.0).round().clamp(0.0, 65535.0) as u16 };
     if !noisy {
         return render.depth_m.iter().map(|&z| to_mm(z)).collect();
@@ -389,8 +475,14 @@ pub fn sensor_depth_mm(render: &Render, width: usize, height: usize, noisy: bool
         let cx = rng.range(0.0, width as f64);
         let cy = rng.range(0.0, height as f64);
         let r = rng.range(1.5, 5.0) * scale;
-        let (x0, x1) = ((cx - r).floor().max(0.0) as usize, ((cx + r).ceil() as usize).min(width));
-        let (y0, y1) = ((cy - r).floor().max(0.0) as usize, ((cy + r).ceil() as usize).min(height));
+        let (x0, x1) = (
+            (cx - r).floor().max(0.0) as usize,
+            ((cx + r).ceil() as usize).min(width),
+        );
+        let (y0, y1) = (
+            (cy - r).floor().max(0.0) as usize,
+            ((cy + r).ceil() as usize).min(height),
+        );
         for y in y0..y1 {
             for x in x0..x1 {
                 if (x as f64 - cx).powi(2) + (y as f64 - cy).powi(2) <= r * r {
@@ -423,26 +515,65 @@ mod tests {
     fn shapes_are_hit_where_expected() {
         let o = Point3::new(0.0, 0.0, 1.0);
         let d = Vector3::new(0.0, 0.0, -2.0);
-        let (t, n) = intersect_shape(&Shape::Cuboid { half_m: [0.1, 0.1, 0.2] }, &o, &d).unwrap();
+        let (t, n) = intersect_shape(
+            &Shape::Cuboid {
+                half_m: [0.1, 0.1, 0.2],
+            },
+            &o,
+            &d,
+        )
+        .unwrap();
         assert!((t - 0.4).abs() < 1e-12 && n.z == 1.0);
         let (t, _) = intersect_shape(&Shape::Sphere { radius_m: 0.5 }, &o, &d).unwrap();
         assert!((t - 0.25).abs() < 1e-12);
-        let (t, n) = intersect_shape(&Shape::Cylinder { radius_m: 0.1, half_height_m: 0.3 }, &o, &d).unwrap();
+        let (t, n) = intersect_shape(
+            &Shape::Cylinder {
+                radius_m: 0.1,
+                half_height_m: 0.3,
+            },
+            &o,
+            &d,
+        )
+        .unwrap();
         assert!((t - 0.35).abs() < 1e-12 && n.z == 1.0);
         // Looking into an open cup from above reaches its floor.
-        let (t, _) = intersect_shape(&Shape::Cup { radius_m: 0.1, half_height_m: 0.3 }, &o, &d).unwrap();
+        let (t, _) = intersect_shape(
+            &Shape::Cup {
+                radius_m: 0.1,
+                half_height_m: 0.3,
+            },
+            &o,
+            &d,
+        )
+        .unwrap();
         assert!((t - 0.65).abs() < 1e-12);
         // A bowl (rim at z=0) is hit at its inner bottom, z = -depth.
-        let (t, _) = intersect_shape(&Shape::Bowl { radius_m: 0.2, depth_m: 0.1 }, &o, &d).unwrap();
+        let (t, _) = intersect_shape(
+            &Shape::Bowl {
+                radius_m: 0.2,
+                depth_m: 0.1,
+            },
+            &o,
+            &d,
+        )
+        .unwrap();
         assert!((t - 0.55).abs() < 1e-9, "{t}");
         // Side hit on a cylinder.
         let (t, n) = intersect_shape(
-            &Shape::Cylinder { radius_m: 0.1, half_height_m: 0.3 },
+            &Shape::Cylinder {
+                radius_m: 0.1,
+                half_height_m: 0.3,
+            },
             &Point3::new(-1.0, 0.0, 0.0),
             &Vector3::new(1.0, 0.0, 0.0),
         )
         .unwrap();
         assert!((t - 0.9).abs() < 1e-12 && (n.x + 1.0).abs() < 1e-12);
-        assert!(intersect_shape(&Shape::Sphere { radius_m: 0.1 }, &o, &Vector3::new(1.0, 0.0, 0.0)).is_none());
+        assert!(intersect_shape(
+            &Shape::Sphere { radius_m: 0.1 },
+            &o,
+            &Vector3::new(1.0, 0.0, 0.0)
+        )
+        .is_none());
     }
 }

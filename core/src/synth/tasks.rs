@@ -77,22 +77,54 @@ impl TaskKind {
 
     /// The scene this task needs. The target is always the first requested object (or a drawer).
     pub fn needs(self, rng: &mut Rng) -> SceneNeeds {
-        let graspable = [ObjectKind::Block, ObjectKind::Can, ObjectKind::Bottle, ObjectKind::Ball, ObjectKind::Cup];
+        let graspable = [
+            ObjectKind::Block,
+            ObjectKind::Can,
+            ObjectKind::Bottle,
+            ObjectKind::Ball,
+            ObjectKind::Cup,
+        ];
         let small = [ObjectKind::Block, ObjectKind::Ball, ObjectKind::Can];
-        let pick = |rng: &mut Rng, from: &[ObjectKind]| from.get(rng.below(from.len())).copied().unwrap_or(ObjectKind::Block);
+        let pick = |rng: &mut Rng, from: &[ObjectKind]| {
+            from.get(rng.below(from.len()))
+                .copied()
+                .unwrap_or(ObjectKind::Block)
+        };
         let num_objects = 2 + rng.below(3);
         match self {
-            TaskKind::Pick | TaskKind::PushLeft | TaskKind::PushRight => {
-                SceneNeeds { kinds: vec![pick(rng, &graspable)], cabinet: false, num_objects }
-            }
+            TaskKind::Pick | TaskKind::PushLeft | TaskKind::PushRight => SceneNeeds {
+                kinds: vec![pick(rng, &graspable)],
+                cabinet: false,
+                num_objects,
+            },
             TaskKind::MoveNear => {
                 let reference = pick(rng, &super::objects::TABLETOP_KINDS);
-                SceneNeeds { kinds: vec![pick(rng, &graspable), reference], cabinet: false, num_objects }
+                SceneNeeds {
+                    kinds: vec![pick(rng, &graspable), reference],
+                    cabinet: false,
+                    num_objects,
+                }
             }
-            TaskKind::PlaceOn => SceneNeeds { kinds: vec![pick(rng, &small), ObjectKind::Block], cabinet: false, num_objects },
-            TaskKind::PlaceIn => SceneNeeds { kinds: vec![pick(rng, &small), ObjectKind::Bowl], cabinet: false, num_objects },
-            TaskKind::Rotate => SceneNeeds { kinds: vec![ObjectKind::Block], cabinet: false, num_objects },
-            TaskKind::OpenDrawer | TaskKind::CloseDrawer => SceneNeeds { kinds: vec![], cabinet: true, num_objects: rng.below(3) },
+            TaskKind::PlaceOn => SceneNeeds {
+                kinds: vec![pick(rng, &small), ObjectKind::Block],
+                cabinet: false,
+                num_objects,
+            },
+            TaskKind::PlaceIn => SceneNeeds {
+                kinds: vec![pick(rng, &small), ObjectKind::Bowl],
+                cabinet: false,
+                num_objects,
+            },
+            TaskKind::Rotate => SceneNeeds {
+                kinds: vec![ObjectKind::Block],
+                cabinet: false,
+                num_objects,
+            },
+            TaskKind::OpenDrawer | TaskKind::CloseDrawer => SceneNeeds {
+                kinds: vec![],
+                cabinet: true,
+                num_objects: rng.below(3),
+            },
         }
     }
 }
@@ -129,7 +161,9 @@ fn frame_from_z(z: Vector3<f64>, x_hint: Vector3<f64>) -> UnitQuaternion<f64> {
     }
     let x = x.normalize();
     let y = z.cross(&x);
-    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z])))
+    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(
+        &[x, y, z],
+    )))
 }
 
 /// The table-plane direction that appears as image-left (−x of the camera), normalised.
@@ -144,7 +178,10 @@ fn image_left_on_table(scene: &SynthScene) -> Vector3<f64> {
 }
 
 fn pick_template<'a>(rng: &mut Rng, templates: &[&'a str]) -> &'a str {
-    templates.get(rng.below(templates.len())).copied().unwrap_or("")
+    templates
+        .get(rng.below(templates.len()))
+        .copied()
+        .unwrap_or("")
 }
 
 /// How an object is called in one instruction: its name, an alias, or just the noun when unique.
@@ -162,7 +199,12 @@ fn refer(obj: &SceneObject, scene: &SynthScene, rng: &mut Rng) -> String {
     }
     if u < 0.4 {
         let noun = obj.name.split(' ').next_back().unwrap_or(&obj.name);
-        let unique = scene.objects.iter().filter(|o| o.kind == obj.kind || o.name.ends_with(noun)).count() == 1;
+        let unique = scene
+            .objects
+            .iter()
+            .filter(|o| o.kind == obj.kind || o.name.ends_with(noun))
+            .count()
+            == 1;
         if unique && obj.kind != ObjectKind::Drawer {
             return noun.to_string();
         }
@@ -194,9 +236,23 @@ fn realise(template: &str, x: &str, y: &str, rng: &mut Rng) -> String {
 }
 
 /// The instruction for a task, in one of many phrasings.
-pub fn instruction(kind: TaskKind, scene: &SynthScene, target: usize, reference: Option<usize>, extra: &str, rng: &mut Rng) -> String {
-    let x = scene.objects.get(target).map(|o| refer(o, scene, rng)).unwrap_or_default();
-    let y = reference.and_then(|r| scene.objects.get(r)).map(|o| refer(o, scene, rng)).unwrap_or_default();
+pub fn instruction(
+    kind: TaskKind,
+    scene: &SynthScene,
+    target: usize,
+    reference: Option<usize>,
+    extra: &str,
+    rng: &mut Rng,
+) -> String {
+    let x = scene
+        .objects
+        .get(target)
+        .map(|o| refer(o, scene, rng))
+        .unwrap_or_default();
+    let y = reference
+        .and_then(|r| scene.objects.get(r))
+        .map(|o| refer(o, scene, rng))
+        .unwrap_or_default();
     let templates: &[&str] = match kind {
         TaskKind::Pick => &[
             "pick up the {x}",
@@ -249,13 +305,35 @@ pub fn instruction(kind: TaskKind, scene: &SynthScene, target: usize, reference:
         ],
         TaskKind::Rotate => {
             if extra == "clockwise" {
-                &["rotate the {x} clockwise", "turn the {x} clockwise", "twist the {x} to the right", "spin {x} clockwise"]
+                &[
+                    "rotate the {x} clockwise",
+                    "turn the {x} clockwise",
+                    "twist the {x} to the right",
+                    "spin {x} clockwise",
+                ]
             } else {
-                &["rotate the {x} counterclockwise", "turn the {x} anticlockwise", "twist the {x} to the left", "spin {x} counterclockwise"]
+                &[
+                    "rotate the {x} counterclockwise",
+                    "turn the {x} anticlockwise",
+                    "twist the {x} to the left",
+                    "spin {x} counterclockwise",
+                ]
             }
         }
-        TaskKind::OpenDrawer => &["open the {x}", "pull the {x} open", "open {x}", "Could you open the {x}?", "pull out the {x}"],
-        TaskKind::CloseDrawer => &["close the {x}", "push the {x} shut", "close {x}", "Could you close the {x}?", "shut the {x}"],
+        TaskKind::OpenDrawer => &[
+            "open the {x}",
+            "pull the {x} open",
+            "open {x}",
+            "Could you open the {x}?",
+            "pull out the {x}",
+        ],
+        TaskKind::CloseDrawer => &[
+            "close the {x}",
+            "push the {x} shut",
+            "close {x}",
+            "Could you close the {x}?",
+            "shut the {x}",
+        ],
     };
     let t = pick_template(rng, templates);
     realise(t, &x, &y, rng)
@@ -263,33 +341,69 @@ pub fn instruction(kind: TaskKind, scene: &SynthScene, target: usize, reference:
 
 /// Plans a task in a scene built from `kind.needs()`: picks target/reference and the motion.
 /// For drawer tasks the scene's drawer is opened first when it must start open. `None` if infeasible.
-pub fn plan(kind: TaskKind, scene: &mut SynthScene, horizon: usize, rng: &mut Rng) -> Option<TaskPlan> {
+pub fn plan(
+    kind: TaskKind,
+    scene: &mut SynthScene,
+    horizon: usize,
+    rng: &mut Rng,
+) -> Option<TaskPlan> {
     let h = horizon.max(2);
     let steps: Vec<f64> = (0..h).map(|t| t as f64 / (h - 1) as f64).collect();
-    let first_tabletop = scene.objects.iter().position(|o| !matches!(o.kind, ObjectKind::Cabinet | ObjectKind::Drawer));
+    let first_tabletop = scene
+        .objects
+        .iter()
+        .position(|o| !matches!(o.kind, ObjectKind::Cabinet | ObjectKind::Drawer));
     let up = Vector3::z();
     match kind {
         TaskKind::OpenDrawer | TaskKind::CloseDrawer => {
-            let drawers: Vec<usize> = scene.objects.iter().enumerate().filter(|(_, o)| o.kind == ObjectKind::Drawer).map(|(i, _)| i).collect();
+            let drawers: Vec<usize> = scene
+                .objects
+                .iter()
+                .enumerate()
+                .filter(|(_, o)| o.kind == ObjectKind::Drawer)
+                .map(|(i, _)| i)
+                .collect();
             let target = *rng.pick(&drawers)?;
             let cabinet_depth = scene.objects.first().map_or(0.1, |c| c.footprint_m * 0.5);
             let travel = rng.range(0.08, cabinet_depth.clamp(0.09, 0.16));
             let closed = scene.objects[target].world_from_object;
             let outward = closed.rotation * -Vector3::y();
-            let open = Isometry3::from_parts(Translation3::from(closed.translation.vector + outward * travel), closed.rotation);
-            let (from, to) = if kind == TaskKind::OpenDrawer { (closed, open) } else { (open, closed) };
+            let open = Isometry3::from_parts(
+                Translation3::from(closed.translation.vector + outward * travel),
+                closed.rotation,
+            );
+            let (from, to) = if kind == TaskKind::OpenDrawer {
+                (closed, open)
+            } else {
+                (open, closed)
+            };
             scene.objects[target].world_from_object = from;
             let target_poses = steps
                 .iter()
                 .map(|&s| {
                     let a = smoothstep(s);
-                    Isometry3::from_parts(Translation3::from(from.translation.vector * (1.0 - a) + to.translation.vector * a), from.rotation)
+                    Isometry3::from_parts(
+                        Translation3::from(
+                            from.translation.vector * (1.0 - a) + to.translation.vector * a,
+                        ),
+                        from.rotation,
+                    )
                 })
                 .collect();
             let handle = from * Point3::from(drawer_handle_in_drawer());
-            let world_from_grasp = Isometry3::from_parts(Translation3::from(handle.coords), frame_from_z(-outward, up));
+            let world_from_grasp = Isometry3::from_parts(
+                Translation3::from(handle.coords),
+                frame_from_z(-outward, up),
+            );
             let instruction = instruction(kind, scene, target, None, "", rng);
-            Some(TaskPlan { kind, target, reference: None, instruction, target_poses, world_from_grasp })
+            Some(TaskPlan {
+                kind,
+                target,
+                reference: None,
+                instruction,
+                target_poses,
+                world_from_grasp,
+            })
         }
         _ => {
             let target = first_tabletop?;
@@ -307,7 +421,8 @@ pub fn plan(kind: TaskKind, scene: &mut SynthScene, horizon: usize, rng: &mut Rn
                 frame_from_z(-up, start.rotation * Vector3::x()),
             );
             let mut extra = "";
-            let (target_poses, world_from_grasp): (Vec<Isometry3<f64>>, Isometry3<f64>) = match kind {
+            let (target_poses, world_from_grasp): (Vec<Isometry3<f64>>, Isometry3<f64>) = match kind
+            {
                 TaskKind::Pick => {
                     let lift = rng.range(0.08, 0.18);
                     let drift = Vector3::new(rng.range(-0.03, 0.03), rng.range(-0.03, 0.03), 0.0);
@@ -316,8 +431,12 @@ pub fn plan(kind: TaskKind, scene: &mut SynthScene, horizon: usize, rng: &mut Rn
                         .iter()
                         .map(|&s| {
                             let a = smoothstep(s);
-                            let rot = UnitQuaternion::from_euler_angles(tilt * a, 0.0, 0.0) * start.rotation;
-                            Isometry3::from_parts(Translation3::from(p0 + up * (lift * a) + drift * a), rot)
+                            let rot = UnitQuaternion::from_euler_angles(tilt * a, 0.0, 0.0)
+                                * start.rotation;
+                            Isometry3::from_parts(
+                                Translation3::from(p0 + up * (lift * a) + drift * a),
+                                rot,
+                            )
                         })
                         .collect();
                     (poses, top_grasp)
@@ -331,7 +450,11 @@ pub fn plan(kind: TaskKind, scene: &mut SynthScene, horizon: usize, rng: &mut Rn
                             // Come to rest on a random side, mostly the side facing the start.
                             let angle = rng.range(-1.0, 1.0);
                             dir = UnitQuaternion::from_euler_angles(0.0, 0.0, angle) * dir;
-                            let dir = if dir.norm() < 1e-9 { Vector3::x() } else { dir.normalize() };
+                            let dir = if dir.norm() < 1e-9 {
+                                Vector3::x()
+                            } else {
+                                dir.normalize()
+                            };
                             let gap = obj.footprint_m + r.footprint_m + rng.range(0.01, 0.04);
                             (Vector3::new(q.x, q.y, 0.0) + dir * gap, 0.0)
                         }
@@ -346,7 +469,8 @@ pub fn plan(kind: TaskKind, scene: &mut SynthScene, horizon: usize, rng: &mut Rn
                             let a = smoothstep(s);
                             let xy = p0 * (1.0 - a) + goal * a;
                             let z = final_z * a + arc * (std::f64::consts::PI * s).sin();
-                            let rot = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw * a) * start.rotation;
+                            let rot = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw * a)
+                                * start.rotation;
                             Isometry3::from_parts(Translation3::new(xy.x, xy.y, z), rot)
                         })
                         .collect();
@@ -354,24 +478,36 @@ pub fn plan(kind: TaskKind, scene: &mut SynthScene, horizon: usize, rng: &mut Rn
                 }
                 TaskKind::PushLeft | TaskKind::PushRight => {
                     let left = image_left_on_table(scene);
-                    let dir = if kind == TaskKind::PushLeft { left } else { -left };
+                    let dir = if kind == TaskKind::PushLeft {
+                        left
+                    } else {
+                        -left
+                    };
                     let dist = rng.range(0.08, 0.18);
                     let spin = rng.range(-0.3, 0.3);
                     let poses = steps
                         .iter()
                         .map(|&s| {
                             let a = smoothstep(s);
-                            let rot = UnitQuaternion::from_euler_angles(0.0, 0.0, spin * a) * start.rotation;
+                            let rot = UnitQuaternion::from_euler_angles(0.0, 0.0, spin * a)
+                                * start.rotation;
                             Isometry3::from_parts(Translation3::from(p0 + dir * (dist * a)), rot)
                         })
                         .collect();
                     // Push from behind at mid height, approaching along the push direction.
                     let contact = p0 + up * (obj.height_m * 0.5) - dir * obj.footprint_m;
-                    (poses, Isometry3::from_parts(Translation3::from(contact), frame_from_z(dir, up)))
+                    (
+                        poses,
+                        Isometry3::from_parts(Translation3::from(contact), frame_from_z(dir, up)),
+                    )
                 }
                 TaskKind::Rotate => {
                     let clockwise = rng.chance(0.5);
-                    extra = if clockwise { "clockwise" } else { "counterclockwise" };
+                    extra = if clockwise {
+                        "clockwise"
+                    } else {
+                        "counterclockwise"
+                    };
                     // Clockwise seen from above is a negative turn about world z.
                     let angle = rng.range(0.8, 1.8) * if clockwise { -1.0 } else { 1.0 };
                     let lift = rng.range(0.0, 0.03);
@@ -379,8 +515,14 @@ pub fn plan(kind: TaskKind, scene: &mut SynthScene, horizon: usize, rng: &mut Rn
                         .iter()
                         .map(|&s| {
                             let a = smoothstep(s);
-                            let rot = UnitQuaternion::from_euler_angles(0.0, 0.0, angle * a) * start.rotation;
-                            Isometry3::from_parts(Translation3::from(p0 + up * (lift * (std::f64::consts::PI * s).sin())), rot)
+                            let rot = UnitQuaternion::from_euler_angles(0.0, 0.0, angle * a)
+                                * start.rotation;
+                            Isometry3::from_parts(
+                                Translation3::from(
+                                    p0 + up * (lift * (std::f64::consts::PI * s).sin()),
+                                ),
+                                rot,
+                            )
                         })
                         .collect();
                     (poses, top_grasp)
@@ -388,7 +530,14 @@ pub fn plan(kind: TaskKind, scene: &mut SynthScene, horizon: usize, rng: &mut Rn
                 TaskKind::OpenDrawer | TaskKind::CloseDrawer => return None,
             };
             let instruction = instruction(kind, scene, target, reference, extra, rng);
-            Some(TaskPlan { kind, target, reference, instruction, target_poses, world_from_grasp })
+            Some(TaskPlan {
+                kind,
+                target,
+                reference,
+                instruction,
+                target_poses,
+                world_from_grasp,
+            })
         }
     }
 }
@@ -420,7 +569,12 @@ mod tests {
     fn realise_fills_slots() {
         let mut rng = Rng::new(1);
         for _ in 0..20 {
-            let s = realise("move the {x} near the {y}", "red block", "blue cup", &mut rng);
+            let s = realise(
+                "move the {x} near the {y}",
+                "red block",
+                "blue cup",
+                &mut rng,
+            );
             assert!(s.contains("red block") && s.contains("blue cup"), "{s}");
         }
     }
