@@ -289,7 +289,7 @@ mod tests {
             }
         }
         // Floor to the top of the head (≈ 1.0 m at zero pose), nothing below the floor.
-        assert!(bottom >= -1e-9 && bottom < 0.02, "{bottom}");
+        assert!((-1e-9..0.02).contains(&bottom), "{bottom}");
         assert!(top > 0.95 && top < 1.1, "{top}");
     }
 }
