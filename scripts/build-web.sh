@@ -7,7 +7,7 @@ rustup target add wasm32-unknown-unknown >/dev/null 2>&1 || true
 version=$(grep -A1 '^name = "wasm-bindgen"$' Cargo.lock | sed -n 's/^version = "\(.*\)"/\1/p')
 if ! wasm-bindgen --version 2>/dev/null | grep -q "$version"; then
   echo "installing wasm-bindgen-cli $version (once)"
-  cargo install --locked wasm-bindgen-cli --version "$version"
+  cargo install wasm-bindgen-cli --version "$version"
 fi
 profile=${PROFILE:-release}
 flag=$([ "$profile" = release ] && echo --release || echo "")

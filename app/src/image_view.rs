@@ -237,7 +237,9 @@ pub fn image_view_ui(
 
     // Start or continue a drag.
     if response.drag_started_by(egui::PointerButton::Primary) {
-        if let Some(p) = pointer {
+        // Hit-test where the button went down, not where the pointer is once the drag is recognised.
+        let origin = ui.input(|i| i.pointer.press_origin()).or(pointer);
+        if let Some(p) = origin {
             let hit = editor.edited.and_then(|a| {
                 let ds = m.to_screen(a.start).distance(p);
                 let de = m.to_screen(a.end).distance(p);
