@@ -137,7 +137,8 @@ fn whole_window_on_bundled_scene() {
         .wgpu()
         .build_eframe(|cc| lilac_studio::StudioApp::new(cc, None));
     harness.state_mut().state.show_timings = false;
-    harness.run();
+    // Not `run()`: the busy spinner keeps requesting repaints until the worker is done.
+    harness.run_steps(3);
     // Wait for the flow worker (predictions arrive asynchronously), so the snapshot is deterministic.
     let start = std::time::Instant::now();
     while harness

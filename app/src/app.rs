@@ -657,7 +657,8 @@ impl StudioApp {
                     String::new()
                 };
                 ui.small(format!(
-                    "{} waypoints · {:.0} % reachable · {:.1} s · grasp {:?}{timing}",
+                    "{} trajectory · {} waypoints · {:.0} % reachable · {:.1} s · grasp {:?}{timing}",
+                    if traj.refined { "refined" } else { "coarse" },
                     plan.waypoints.len(),
                     100.0 * plan.reachable_fraction(),
                     plan.trajectory.duration_s(),

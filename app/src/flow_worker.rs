@@ -5,6 +5,7 @@
 use std::sync::Arc;
 
 use lilac_core::camera::PinholeCamera;
+use lilac_core::detok::refine::{default_refiner, RefineDecoder};
 use lilac_core::flow::{FlowPredictor, FlowQuery, Tracks};
 use lilac_core::pipeline::{
     default_hsr_start, trajectory_from_flow, TrajectoryInput, TrajectoryOutput,
@@ -69,7 +70,11 @@ pub struct FlowResult {
     pub trajectory_ms: f64,
 }
 
-fn run_job(predictor: &dyn FlowPredictor, job: FlowJob) -> FlowResult {
+fn run_job(
+    predictor: &dyn FlowPredictor,
+    refiner: Option<&RefineDecoder>,
+    job: FlowJob,
+) -> FlowResult {
     let start = web_time::Instant::now();
     let query = FlowQuery {
         rgb: &job.rgb,
@@ -92,6 +97,7 @@ fn run_job(predictor: &dyn FlowPredictor, job: FlowJob) -> FlowResult {
                 instruction: &job.instruction,
                 world_from_camera: job.world_from_camera.as_ref(),
                 start: default_hsr_start(),
+                refiner: refiner.map(|r| (r, job.rgb.as_ref())),
             })
             .map(Arc::new)
             .map_err(|e| e.to_string()),
@@ -124,6 +130,19 @@ fn newest_per_slot(jobs: Vec<FlowJob>) -> Vec<FlowJob> {
     out
 }
 
+/// The bundled refinement decoder of the action de-tokenizer (coarse trajectories only if it fails).
+fn load_refiner() -> Option<RefineDecoder> {
+    match default_refiner() {
+        Ok(r) => Some(r),
+        Err(e) => {
+            log::error!(
+                "the bundled trajectory refiner cannot be loaded ({e}); using coarse trajectories"
+            );
+            None
+        }
+    }
+}
+
 /// A predictor that can be moved to the worker thread.
 pub type BoxedPredictor = Box<dyn FlowPredictor + Send>;
 
@@ -138,6 +157,8 @@ pub struct FlowWorker {
     predictor: BoxedPredictor,
     #[cfg(target_arch = "wasm32")]
     pending: Vec<FlowJob>,
+    #[cfg(target_arch = "wasm32")]
+    refiner: Option<RefineDecoder>,
     /// Newest generation submitted and received per slot; busy while they differ.
     submitted: std::collections::BTreeMap<FlowSlot, u64>,
     received: std::collections::BTreeMap<FlowSlot, u64>,
@@ -154,11 +175,15 @@ impl FlowWorker {
             let spawned = std::thread::Builder::new()
                 .name("flow-worker".into())
                 .spawn(move || {
+                    let refiner = load_refiner();
                     while let Ok(first) = job_rx.recv() {
                         let mut jobs = vec![first];
                         jobs.extend(job_rx.try_iter());
                         for job in newest_per_slot(jobs) {
-                            if result_tx.send(run_job(predictor.as_ref(), job)).is_err() {
+                            if result_tx
+                                .send(run_job(predictor.as_ref(), refiner.as_ref(), job))
+                                .is_err()
+                            {
                                 return;
                             }
                             repaint();
@@ -183,6 +208,7 @@ impl FlowWorker {
                 name,
                 predictor,
                 pending: Vec::new(),
+                refiner: load_refiner(),
                 submitted: Default::default(),
                 received: Default::default(),
             }

@@ -7,10 +7,11 @@ use crate::camera::PinholeCamera;
 use crate::detok::coarse::{
     coarse_trajectory, up_from_world_from_camera, CoarseTrajectory, DetokConfig, GraspKind,
 };
+use crate::detok::refine::{refine_input, RefineDecoder};
 use crate::detok::DetokError;
 use crate::format::EePose;
 use crate::hsr::{plan_from_camera_trajectory, HsrConfiguration, HsrFk, HsrPlan, IkConfig};
-use crate::scene::DepthMap;
+use crate::scene::{DepthMap, RgbImage};
 
 /// The HSR's default start for previews: head tilted down to look at a table, arm folded.
 pub fn default_hsr_start() -> HsrConfiguration {
@@ -41,6 +42,8 @@ pub struct TrajectoryInput<'a> {
     /// The episode's `world_from_camera`, if known (gives "up"); else the HSR head camera's up is used.
     pub world_from_camera: Option<&'a [[f64; 4]; 4]>,
     pub start: HsrConfiguration,
+    /// The refinement stage (with the image it reads); `None` keeps the coarse trajectory.
+    pub refiner: Option<(&'a RefineDecoder, &'a RgbImage)>,
 }
 
 /// Flow lifted to 3D, the end-effector trajectory and the robot's plan.
@@ -49,8 +52,10 @@ pub struct TrajectoryOutput {
     pub coarse: CoarseTrajectory,
     /// `points_in_camera[t][n]`: step-0 points carried by each step's rigid motion (None without depth).
     pub points_in_camera: Vec<Vec<Option<[f64; 3]>>>,
-    /// End-effector poses, camera frame.
+    /// End-effector poses, camera frame (refined when a refiner was given and fits the horizon).
     pub ee_poses: Vec<EePose>,
+    /// Whether `ee_poses` went through the refinement decoder (else they are `coarse.poses`).
+    pub refined: bool,
     pub plan: HsrPlan,
     /// Maps the robot's `odom` frame into the camera frame of the image (for drawing the robot).
     pub camera_from_odom: Isometry3<f64>,
@@ -91,13 +96,28 @@ pub fn trajectory_from_flow(input: &TrajectoryInput<'_>) -> Result<TrajectoryOut
                 .collect()
         })
         .collect();
-    let ee_poses = coarse.poses.clone();
+    let (ee_poses, refined) = match input.refiner {
+        Some((model, rgb)) if model.config().horizon == input.tracks.len() => {
+            let refine_in = refine_input(
+                model.config(),
+                &coarse,
+                input.tracks,
+                input.visibility,
+                input.camera,
+                input.instruction,
+                rgb,
+            );
+            (model.refine(&refine_in, &coarse.poses)?, true)
+        }
+        _ => (coarse.poses.clone(), false),
+    };
     let plan = plan_from_camera_trajectory(&ee_poses, &input.start, &IkConfig::default());
     let camera_from_odom = HsrFk::new(&input.start).odom_from_camera().inverse();
     Ok(TrajectoryOutput {
         coarse,
         points_in_camera,
         ee_poses,
+        refined,
         plan,
         camera_from_odom,
         start: input.start,
