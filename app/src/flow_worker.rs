@@ -253,7 +253,7 @@ impl FlowWorker {
         let results: Vec<FlowResult> = {
             let jobs = newest_per_slot(std::mem::take(&mut self.pending));
             jobs.into_iter()
-                .map(|j| run_job(self.predictor.as_ref(), j))
+                .map(|j| run_job(self.predictor.as_ref(), self.refiner.as_ref(), j))
                 .collect()
         };
         self.mark_received(&results);
