@@ -12,6 +12,8 @@ use lilac_core::detok::coarse::{
 use lilac_core::detok::refine::{refine_input, RefineConfig, RefineDecoder};
 use lilac_core::detok::rigid::{fit_step, RigidConfig};
 use lilac_core::detok::train::{self, summarize, DetokSample, ErrorSummary, TrainConfig};
+use lilac_core::eval::{arrow_for, PromptMode};
+use lilac_core::flow::{FlowPredictor, FlowQuery};
 use lilac_core::format::{Dataset, EePose, LoadedEpisode, Split};
 use lilac_core::hsr::ik::{self, IkConfig};
 use lilac_core::hsr::kinematics::{whole_body_limits, HsrConfiguration, HsrFk, WHOLE_BODY_JOINTS};
@@ -63,6 +65,12 @@ pub struct TrajectoryArgs {
     /// With --data: add Gaussian noise (px) to the tracks of steps ≥ 1, to mimic predicted flow.
     #[arg(long, default_value_t = 0.0)]
     flow_noise_px: f64,
+    /// With --data: convert the flow this model predicts (a flow checkpoint) instead of the ground-truth tracks.
+    #[arg(long)]
+    flow_model: Option<PathBuf>,
+    /// With --flow-model: the arrow it gets: mllm (the episode's), oracle or none.
+    #[arg(long, default_value = "mllm")]
+    prompt: String,
 }
 
 #[derive(Args)]
@@ -408,6 +416,7 @@ fn prepare_split(
     noise_px: f64,
     seed: u64,
     what: &str,
+    flow_model: Option<(&dyn FlowPredictor, PromptMode)>,
 ) -> anyhow::Result<(Vec<DetokSample>, Vec<String>)> {
     let ids: Vec<String> = ds
         .ids(split)
@@ -432,7 +441,30 @@ fn prepare_split(
         let ep = ds
             .load_episode(id)
             .with_context(|| format!("loading {id}"))?;
-        let noisy = (noise_px > 0.0).then(|| add_noise(&ep.episode.tracks, noise_px, &mut rng));
+        let noisy = match flow_model {
+            Some((model, prompt)) => {
+                let Some(query_points) = ep.episode.tracks.first() else {
+                    failed.push(format!("{id}: no tracks"));
+                    continue;
+                };
+                let query = FlowQuery {
+                    rgb: &ep.scene.rgb,
+                    camera: &ep.scene.camera,
+                    instruction: &ep.episode.instruction,
+                    arrow: arrow_for(&ep, prompt),
+                    query_points,
+                    horizon: ep.episode.tracks.len(),
+                };
+                match model.predict(&query) {
+                    Ok(t) => Some(t),
+                    Err(e) => {
+                        failed.push(format!("{id}: flow: {e}"));
+                        continue;
+                    }
+                }
+            }
+            None => (noise_px > 0.0).then(|| add_noise(&ep.episode.tracks, noise_px, &mut rng)),
+        };
         match train::prepare_sample(&ep, noisy.as_deref(), rcfg, &dcfg, &fallback_up) {
             Ok(s) => out.push(s),
             Err(e) => failed.push(format!("{id}: {e}")),
@@ -457,8 +489,27 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
         .as_ref()
         .map_or_else(RefineConfig::default, |m| *m.config());
     let t0 = Instant::now();
-    let (samples, failed) =
-        prepare_split(&ds, split, a.limit, &rcfg, a.flow_noise_px, 99, "detok")?;
+    let (samples, failed) = {
+        let model = match &a.flow_model {
+            Some(p) => Some(
+                lilac_core::model::LilacModel::load(p)
+                    .with_context(|| format!("{}", p.display()))?,
+            ),
+            None => None,
+        };
+        let prompt: PromptMode = a.prompt.parse().map_err(anyhow::Error::msg)?;
+        let flow = model.as_ref().map(|m| (m as &dyn FlowPredictor, prompt));
+        prepare_split(
+            &ds,
+            split,
+            a.limit,
+            &rcfg,
+            a.flow_noise_px,
+            99,
+            "detok",
+            flow,
+        )?
+    };
     let stage1_s = t0.elapsed().as_secs_f64();
     let mut refined: Vec<Vec<EePose>> = Vec::new();
     if let Some(m) = &refiner {
@@ -494,12 +545,16 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
         }
     }
     println!(
-        "{} split {}: {} episodes de-tokenized, {} rejected; GT tracks{}; depth from the set; steps t >= 1",
+        "{} split {}: {} episodes de-tokenized, {} rejected; {}; depth from the set; steps t >= 1",
         data.display(),
         split.as_str(),
         samples.len(),
         failed.len(),
-        if a.flow_noise_px > 0.0 { format!(" + {:.1} px noise", a.flow_noise_px) } else { String::new() }
+        match &a.flow_model {
+            Some(p) => format!("flow predicted by {} ({} arrows)", p.display(), a.prompt),
+            None if a.flow_noise_px > 0.0 => format!("GT tracks + {:.1} px noise", a.flow_noise_px),
+            None => "GT tracks".to_string(),
+        }
     );
     for f in failed.iter().take(5) {
         println!("  rejected {f}");
@@ -582,8 +637,16 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
 pub fn run_train_detok(a: TrainDetokArgs) -> anyhow::Result<()> {
     let ds = Dataset::open(&a.data)?;
     let rcfg = RefineConfig::default();
-    let (mut train_set, failed) =
-        prepare_split(&ds, Split::Train, a.limit, &rcfg, 0.0, a.seed, "train")?;
+    let (mut train_set, failed) = prepare_split(
+        &ds,
+        Split::Train,
+        a.limit,
+        &rcfg,
+        0.0,
+        a.seed,
+        "train",
+        None,
+    )?;
     if a.flow_noise_px > 0.0 {
         let (noisy, _) = prepare_split(
             &ds,
@@ -593,10 +656,11 @@ pub fn run_train_detok(a: TrainDetokArgs) -> anyhow::Result<()> {
             a.flow_noise_px,
             a.seed + 1,
             "train+noise",
+            None,
         )?;
         train_set.extend(noisy);
     }
-    let (val_set, _) = prepare_split(&ds, Split::Val, Some(500), &rcfg, 0.0, a.seed, "val")?;
+    let (val_set, _) = prepare_split(&ds, Split::Val, Some(500), &rcfg, 0.0, a.seed, "val", None)?;
     println!(
         "train-detok: {} training samples ({} episodes rejected), {} val samples",
         train_set.len(),
