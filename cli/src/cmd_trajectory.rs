@@ -407,16 +407,24 @@ pub fn run(a: TrajectoryArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Which tracks the de-tokenizer reads for each episode.
+#[derive(Clone, Copy)]
+enum TrackSource<'a> {
+    /// The ground truth, with Gaussian noise of this many pixels on steps ≥ 1 (0 = none).
+    GroundTruth { noise_px: f64 },
+    /// The flow a model predicts with the given arrow.
+    Model(&'a dyn FlowPredictor, PromptMode),
+}
+
 /// Prepares samples of a split, skipping (and counting) episodes the de-tokenizer rejects.
 fn prepare_split(
     ds: &Dataset,
     split: Split,
     limit: Option<usize>,
     rcfg: &RefineConfig,
-    noise_px: f64,
+    tracks: TrackSource<'_>,
     seed: u64,
     what: &str,
-    flow_model: Option<(&dyn FlowPredictor, PromptMode)>,
 ) -> anyhow::Result<(Vec<DetokSample>, Vec<String>)> {
     let ids: Vec<String> = ds
         .ids(split)
@@ -429,10 +437,7 @@ fn prepare_split(
     }
     let bar = crate::progress::bar(ids.len() as u64, what);
     let dcfg = DetokConfig::default();
-    let fallback_up = hsr_up_in_camera(&HsrConfiguration {
-        head_tilt: -0.6,
-        ..Default::default()
-    });
+    let fallback_up = hsr_up_in_camera(&lilac_core::pipeline::default_hsr_start());
     let mut rng = Rng::new(seed);
     let mut out = Vec::with_capacity(ids.len());
     let mut failed = Vec::new();
@@ -441,8 +446,8 @@ fn prepare_split(
         let ep = ds
             .load_episode(id)
             .with_context(|| format!("loading {id}"))?;
-        let noisy = match flow_model {
-            Some((model, prompt)) => {
+        let noisy = match tracks {
+            TrackSource::Model(model, prompt) => {
                 let Some(query_points) = ep.episode.tracks.first() else {
                     failed.push(format!("{id}: no tracks"));
                     continue;
@@ -463,7 +468,9 @@ fn prepare_split(
                     }
                 }
             }
-            None => (noise_px > 0.0).then(|| add_noise(&ep.episode.tracks, noise_px, &mut rng)),
+            TrackSource::GroundTruth { noise_px } => {
+                (noise_px > 0.0).then(|| add_noise(&ep.episode.tracks, noise_px, &mut rng))
+            }
         };
         match train::prepare_sample(&ep, noisy.as_deref(), rcfg, &dcfg, &fallback_up) {
             Ok(s) => out.push(s),
@@ -498,17 +505,13 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
             None => None,
         };
         let prompt: PromptMode = a.prompt.parse().map_err(anyhow::Error::msg)?;
-        let flow = model.as_ref().map(|m| (m as &dyn FlowPredictor, prompt));
-        prepare_split(
-            &ds,
-            split,
-            a.limit,
-            &rcfg,
-            a.flow_noise_px,
-            99,
-            "detok",
-            flow,
-        )?
+        let tracks = match &model {
+            Some(m) => TrackSource::Model(m, prompt),
+            None => TrackSource::GroundTruth {
+                noise_px: a.flow_noise_px,
+            },
+        };
+        prepare_split(&ds, split, a.limit, &rcfg, tracks, 99, "detok")?
     };
     let stage1_s = t0.elapsed().as_secs_f64();
     let mut refined: Vec<Vec<EePose>> = Vec::new();
@@ -642,10 +645,9 @@ pub fn run_train_detok(a: TrainDetokArgs) -> anyhow::Result<()> {
         Split::Train,
         a.limit,
         &rcfg,
-        0.0,
+        TrackSource::GroundTruth { noise_px: 0.0 },
         a.seed,
         "train",
-        None,
     )?;
     if a.flow_noise_px > 0.0 {
         let (noisy, _) = prepare_split(
@@ -653,14 +655,23 @@ pub fn run_train_detok(a: TrainDetokArgs) -> anyhow::Result<()> {
             Split::Train,
             a.limit,
             &rcfg,
-            a.flow_noise_px,
+            TrackSource::GroundTruth {
+                noise_px: a.flow_noise_px,
+            },
             a.seed + 1,
             "train+noise",
-            None,
         )?;
         train_set.extend(noisy);
     }
-    let (val_set, _) = prepare_split(&ds, Split::Val, Some(500), &rcfg, 0.0, a.seed, "val", None)?;
+    let (val_set, _) = prepare_split(
+        &ds,
+        Split::Val,
+        Some(500),
+        &rcfg,
+        TrackSource::GroundTruth { noise_px: 0.0 },
+        a.seed,
+        "val",
+    )?;
     println!(
         "train-detok: {} training samples ({} episodes rejected), {} val samples",
         train_set.len(),

@@ -93,12 +93,11 @@ impl CoarseTrajectory {
     }
 }
 
-/// The top-down grasp on the lifted points, `camera_from_grasp`.
-pub fn top_down_grasp(
+/// The normalised up direction and the lifted points with depth, shared by the grasp estimates.
+fn unit_up_and_points(
     lifted: &LiftedPoints,
     up_in_camera: &Vector3<f64>,
-    top_band_m: f64,
-) -> Result<Isometry3<f64>, DetokError> {
+) -> Result<(Vector3<f64>, Vec<Vector3<f64>>), DetokError> {
     let up = up_in_camera
         .try_normalize(1e-9)
         .ok_or_else(|| DetokError::Shape("the up direction is zero".into()))?;
@@ -113,6 +112,16 @@ pub fn top_down_grasp(
             points: lifted.points_in_camera.len(),
         });
     }
+    Ok((up, pts))
+}
+
+/// The top-down grasp on the lifted points, `camera_from_grasp`.
+pub fn top_down_grasp(
+    lifted: &LiftedPoints,
+    up_in_camera: &Vector3<f64>,
+    top_band_m: f64,
+) -> Result<Isometry3<f64>, DetokError> {
+    let (up, pts) = unit_up_and_points(lifted, up_in_camera)?;
     let top_h = pts
         .iter()
         .map(|p| p.dot(&up))
@@ -180,20 +189,7 @@ pub fn side_grasp(
     kind: GraspKind,
     top_band_m: f64,
 ) -> Result<Isometry3<f64>, DetokError> {
-    let up = up_in_camera
-        .try_normalize(1e-9)
-        .ok_or_else(|| DetokError::Shape("the up direction is zero".into()))?;
-    let pts: Vec<Vector3<f64>> = lifted
-        .points_in_camera
-        .iter()
-        .flatten()
-        .map(|p| Vector3::new(p[0], p[1], p[2]))
-        .collect();
-    if pts.is_empty() {
-        return Err(DetokError::NoValidDepth {
-            points: lifted.points_in_camera.len(),
-        });
-    }
+    let (up, pts) = unit_up_and_points(lifted, up_in_camera)?;
     let n = pts.len() as f64;
     let mean: Vector3<f64> = pts.iter().sum::<Vector3<f64>>() / n;
     let flat = |v: Vector3<f64>| v - up * up.dot(&v);
