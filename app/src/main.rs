@@ -4,6 +4,8 @@
 
 #[cfg(not(target_arch = "wasm32"))]
 fn main() -> anyhow::Result<()> {
+    // Before any thread exists: the flow model's batch-1 kernels run fastest on one thread.
+    lilac_core::compute::single_thread_kernels_by_default();
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     let args = lilac_studio::cli::StudioArgs::from_env()?;
     if let Some(points) = args.bench_view_points {

@@ -245,7 +245,7 @@ pub fn bench_infer(a: BenchInferArgs) -> anyhow::Result<()> {
         median(&mut total)
     );
     println!(
-        "  threads: RAYON_NUM_THREADS={} (unset = all cores)",
+        "  kernel threads: RAYON_NUM_THREADS={} (lilac sets 1 for inference unless the variable is given)",
         std::env::var("RAYON_NUM_THREADS").unwrap_or_default()
     );
     Ok(())

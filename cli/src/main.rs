@@ -44,6 +44,10 @@ enum Command {
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
+    // Batch-1 inference is fastest on one thread; training keeps candle's default (all cores).
+    if !matches!(cli.command, Command::Train(_) | Command::TrainDetok(_)) {
+        lilac_core::compute::single_thread_kernels_by_default();
+    }
     match cli.command {
         Command::Scene(c) => cmd_scene::run(c),
         Command::Synth(a) => cmd_synth::run(a),

@@ -10,6 +10,7 @@
 
 pub mod baselines;
 pub mod camera;
+pub mod compute;
 pub mod detok;
 pub mod eval;
 pub mod flow;

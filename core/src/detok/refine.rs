@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 use crate::camera::PinholeCamera;
 use crate::format::EePose;
 use crate::hsr::{isometry_from_pose, pose_from_isometry};
+use crate::model::activation::gelu;
 use crate::scene::RgbImage;
 
 use super::coarse::CoarseTrajectory;
@@ -135,7 +136,7 @@ impl FeedForward {
 
 impl Module for FeedForward {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        self.down.forward(&self.up.forward(x)?.gelu()?)
+        self.down.forward(&gelu(&self.up.forward(x)?)?)
     }
 }
 
@@ -325,6 +326,21 @@ impl RefineDecoder {
             (1, np, self.cfg.image.patch_dim()),
             &dev,
         )?;
+        let residuals =
+            crate::compute::run_inline(|| self.decode_residuals(&flow, &pose, &text, &patches))?;
+        Ok(apply_residuals(coarse, &residuals))
+    }
+
+    /// The autoregressive loop of [`Self::refine`]: one residual per step.
+    fn decode_residuals(
+        &self,
+        flow: &Tensor,
+        pose: &Tensor,
+        text: &Tensor,
+        patches: &Tensor,
+    ) -> Result<Vec<[f32; RESIDUAL]>> {
+        let h = self.cfg.horizon;
+        let dev = Device::Cpu;
         let mut residuals = vec![[0f32; RESIDUAL]; h];
         for t in 0..h {
             // Pose token s carries the residual already chosen for step s−1 (none for step 0).
@@ -333,13 +349,13 @@ impl RefineDecoder {
                 prev[s * RESIDUAL..(s + 1) * RESIDUAL].copy_from_slice(&residuals[s - 1]);
             }
             let prev = Tensor::from_vec(prev, (1, h, RESIDUAL), &dev)?;
-            let out = self.forward(&flow, &pose, &prev, &text, &patches)?; // (1, H, 6)
+            let out = self.forward(flow, pose, &prev, text, patches)?; // (1, H, 6)
             let row: Vec<f32> = out.narrow(1, t, 1)?.flatten_all()?.to_vec1()?;
             for (k, v) in row.iter().enumerate().take(RESIDUAL) {
                 residuals[t][k] = *v;
             }
         }
-        Ok(apply_residuals(coarse, &residuals))
+        Ok(residuals)
     }
 }
 

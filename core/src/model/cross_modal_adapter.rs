@@ -11,6 +11,7 @@ use candle_core::{Result, Tensor};
 use candle_nn::{layer_norm, linear, LayerNorm, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
+use super::activation::gelu;
 use super::encoder_layer::{self, EncoderLayer};
 
 /// Values in a prompt token's features.
@@ -111,7 +112,7 @@ impl CrossModalAdapter {
         let visual = visual.broadcast_add(&self.modality.get(0)?)?; // (b, P, d)
         let prompt = self
             .prompt_out
-            .forward(&self.prompt_in.forward(prompt)?.gelu()?)?; // (b, d)
+            .forward(&gelu(&self.prompt_in.forward(prompt)?)?)?; // (b, d)
         let prompt = prompt.unsqueeze(1)?.broadcast_add(&self.modality.get(2)?)?; // (b, 1, d)
         let text = text.broadcast_add(&self.modality.get(1)?)?; // (b, L, d)
         let mut x = Tensor::cat(&[&visual, &prompt, &text], 1)?; // (b, P+1+L, d)

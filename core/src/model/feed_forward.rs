@@ -4,6 +4,8 @@ use candle_core::{Result, Tensor};
 use candle_nn::{linear, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
+use super::activation::gelu;
+
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Config {
     pub d_model: usize,
@@ -29,6 +31,6 @@ impl FeedForward {
 impl Module for FeedForward {
     /// (..., d) -> (..., d)
     fn forward(&self, xs: &Tensor) -> Result<Tensor> {
-        self.down.forward(&self.up.forward(xs)?.gelu()?)
+        self.down.forward(&gelu(&self.up.forward(xs)?)?)
     }
 }

@@ -386,6 +386,13 @@ impl LilacModel {
         query: &FlowQuery<'_>,
     ) -> std::result::Result<InferenceProfile, FlowError> {
         check_query(query)?;
+        crate::compute::run_inline(|| self.profile_inline(query))
+    }
+
+    fn profile_inline(
+        &self,
+        query: &FlowQuery<'_>,
+    ) -> std::result::Result<InferenceProfile, FlowError> {
         let model_err = |e: candle_core::Error| FlowError::Model(e.to_string());
         let t0 = web_time::Instant::now();
         let (_, batch) = self.query_batch(query)?;
@@ -418,9 +425,10 @@ impl FlowPredictor for LilacModel {
         check_query(query)?;
         let model_err = |e: candle_core::Error| FlowError::Model(e.to_string());
         let (ex, batch) = self.query_batch(query)?;
-        let pred = self
-            .predict_batch(&batch, query.horizon, self.cfg.decode)
-            .map_err(model_err)?;
+        let pred = crate::compute::run_inline(|| {
+            self.predict_batch(&batch, query.horizon, self.cfg.decode)
+        })
+        .map_err(model_err)?;
         let n = query.query_points.len();
         let tracks = pred
             .into_iter()

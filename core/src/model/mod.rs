@@ -4,6 +4,7 @@
 //! [`semantic_alignment_decoder`] (autoregressive point-set tokens + the CLS token), [`loss`],
 //! [`lilac`] (the whole model and its [`crate::flow::FlowPredictor`]), [`checkpoint`] and [`train`].
 
+pub mod activation;
 pub mod attention;
 pub mod batch;
 pub mod checkpoint;

@@ -12,6 +12,7 @@ use candle_core::{Result, Tensor, D};
 use candle_nn::{layer_norm, linear, LayerNorm, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
+use super::activation::gelu;
 use super::attention::{self, MultiHeadAttention};
 use super::feed_forward::{self, FeedForward};
 
@@ -227,7 +228,7 @@ impl SemanticAlignmentDecoder {
             );
         }
         let m = point_mask.reshape((b, 1, n, 1))?; // (b, 1, N, 1)
-        let per_point = self.set_in.forward(features)?.gelu()?; // (b, T, N, d)
+        let per_point = gelu(&self.set_in.forward(features)?)?; // (b, T, N, d)
         let pooled = per_point
             .broadcast_mul(&m)?
             .sum(2)?
@@ -290,7 +291,7 @@ impl SemanticAlignmentDecoder {
             candle_core::bail!("decoder was built for H = {} steps", self.cfg.horizon);
         }
         let m = point_mask.reshape((b, 1, n, 1))?; // (b, 1, N, 1)
-        let per_point = self.set_in.forward(features)?.gelu()?; // (b, 1, N, d)
+        let per_point = gelu(&self.set_in.forward(features)?)?; // (b, 1, N, d)
         let pooled = per_point
             .broadcast_mul(&m)?
             .sum(2)?
@@ -321,7 +322,7 @@ impl SemanticAlignmentDecoder {
         let (tokens, features) = (&tokens.contiguous()?, &features.contiguous()?);
         let tok = self.head_token.forward(tokens)?.unsqueeze(2)?; // (b, T, 1, d)
         let pt = self.head_point.forward(features)?; // (b, T, N, d)
-        let z = pt.broadcast_add(&tok)?.gelu()?; // (b, T, N, d)
+        let z = gelu(&pt.broadcast_add(&tok)?)?; // (b, T, N, d)
         self.head_out.forward(&z)
     }
 
