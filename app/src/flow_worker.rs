@@ -97,7 +97,8 @@ fn run_job(
                 instruction: &job.instruction,
                 world_from_camera: job.world_from_camera.as_ref(),
                 start: default_hsr_start(),
-                refiner: refiner.map(|r| (r, job.rgb.as_ref())),
+                rgb: Some(job.rgb.as_ref()),
+                refiner,
             })
             .map(Arc::new)
             .map_err(|e| e.to_string()),

@@ -8,6 +8,7 @@ use anyhow::{bail, Context};
 use clap::Args;
 use lilac_core::detok::coarse::{
     coarse_trajectory, episode_up, pose_error, relative_rotation_error, DetokConfig, GraspKind,
+    Observation,
 };
 use lilac_core::detok::refine::{refine_input, RefineConfig, RefineDecoder};
 use lilac_core::detok::rigid::{fit_step, RigidConfig};
@@ -241,8 +242,11 @@ pub fn run(a: TrajectoryArgs) -> anyhow::Result<()> {
     let dcfg = DetokConfig::default();
     let grasp = GraspKind::from_instruction(&e.instruction);
     let coarse = coarse_trajectory(
-        &e.camera,
-        ep.scene.depth.as_ref(),
+        Observation {
+            camera: &e.camera,
+            depth: ep.scene.depth.as_ref(),
+            rgb: Some(&ep.scene.rgb),
+        },
         &tracks,
         vis,
         &up,

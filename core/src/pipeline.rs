@@ -6,6 +6,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use crate::camera::PinholeCamera;
 use crate::detok::coarse::{
     coarse_trajectory, up_from_world_from_camera, CoarseTrajectory, DetokConfig, GraspKind,
+    Observation,
 };
 use crate::detok::refine::{refine_input, RefineDecoder};
 use crate::detok::DetokError;
@@ -42,8 +43,11 @@ pub struct TrajectoryInput<'a> {
     /// The episode's `world_from_camera`, if known (gives "up"); else the HSR head camera's up is used.
     pub world_from_camera: Option<&'a [[f64; 4]; 4]>,
     pub start: HsrConfiguration,
-    /// The refinement stage (with the image it reads); `None` keeps the coarse trajectory.
-    pub refiner: Option<(&'a RefineDecoder, &'a RgbImage)>,
+    /// The colour image: the refinement stage reads it, and it fills depth holes at the object's
+    /// rim for the grasp estimate.
+    pub rgb: Option<&'a RgbImage>,
+    /// The refinement stage (it needs `rgb`); `None` keeps the coarse trajectory.
+    pub refiner: Option<&'a RefineDecoder>,
 }
 
 /// Flow lifted to 3D, the end-effector trajectory and the robot's plan.
@@ -71,8 +75,11 @@ pub fn trajectory_from_flow(input: &TrajectoryInput<'_>) -> Result<TrajectoryOut
     };
     let grasp = GraspKind::from_instruction(input.instruction);
     let coarse = coarse_trajectory(
-        input.camera,
-        input.depth,
+        Observation {
+            camera: input.camera,
+            depth: input.depth,
+            rgb: input.rgb,
+        },
         input.tracks,
         input.visibility,
         &up,
@@ -96,8 +103,8 @@ pub fn trajectory_from_flow(input: &TrajectoryInput<'_>) -> Result<TrajectoryOut
                 .collect()
         })
         .collect();
-    let (ee_poses, refined) = match input.refiner {
-        Some((model, rgb)) if model.config().horizon == input.tracks.len() => {
+    let (ee_poses, refined) = match (input.refiner, input.rgb) {
+        (Some(model), Some(rgb)) if model.config().horizon == input.tracks.len() => {
             let refine_in = refine_input(
                 model.config(),
                 &coarse,

@@ -11,10 +11,11 @@ use nalgebra::{Isometry3, Matrix2, Point3, Translation3, Vector3};
 use crate::camera::PinholeCamera;
 use crate::format::EePose;
 use crate::hsr::pose_from_isometry;
-use crate::scene::DepthMap;
+use crate::scene::{DepthMap, RgbImage};
 
 use super::lift::{lift_step0, LiftConfig, LiftedPoints};
 use super::rigid::{fit_tracks, RigidConfig, RigidFit};
+use super::surface::ObjectSurface;
 use super::DetokError;
 
 /// Settings of the whole first stage.
@@ -24,6 +25,9 @@ pub struct DetokConfig {
     pub rigid: RigidConfig,
     /// Points within this height of the top count as the object's top.
     pub top_band_m: f64,
+    /// Estimate the grasp on every depth pixel of the object ([`ObjectSurface::dense`]) rather than
+    /// on the tracked points alone.
+    pub dense_surface: bool,
 }
 
 impl Default for DetokConfig {
@@ -32,6 +36,7 @@ impl Default for DetokConfig {
             lift: LiftConfig::default(),
             rigid: RigidConfig::default(),
             top_band_m: 0.012,
+            dense_surface: true,
         }
     }
 }
@@ -93,44 +98,83 @@ impl CoarseTrajectory {
     }
 }
 
-/// The normalised up direction and the lifted points with depth, shared by the grasp estimates.
-fn unit_up_and_points(
-    lifted: &LiftedPoints,
+/// The normalised up direction and the surface points, shared by the grasp estimates.
+fn unit_up_and_points<'a>(
+    surface: &'a ObjectSurface,
     up_in_camera: &Vector3<f64>,
-) -> Result<(Vector3<f64>, Vec<Vector3<f64>>), DetokError> {
+) -> Result<(Vector3<f64>, &'a [Vector3<f64>]), DetokError> {
     let up = up_in_camera
         .try_normalize(1e-9)
         .ok_or_else(|| DetokError::Shape("the up direction is zero".into()))?;
-    let pts: Vec<Vector3<f64>> = lifted
-        .points_in_camera
-        .iter()
-        .flatten()
-        .map(|p| Vector3::new(p[0], p[1], p[2]))
-        .collect();
-    if pts.is_empty() {
-        return Err(DetokError::NoValidDepth {
-            points: lifted.points_in_camera.len(),
-        });
+    if surface.points_in_camera.is_empty() {
+        return Err(DetokError::NoValidDepth { points: 0 });
     }
-    Ok((up, pts))
+    Ok((up, &surface.points_in_camera))
 }
 
-/// The top-down grasp on the lifted points, `camera_from_grasp`.
+/// Height of the object's top along `up`: the median of the points within 6 mm of the 98th
+/// percentile, robust to depth noise (a flat top reads as its plane, a dome as just below its apex).
+fn top_height(pts: &[Vector3<f64>], up: &Vector3<f64>) -> f64 {
+    let mut h: Vec<f64> = pts.iter().map(|p| p.dot(up)).collect();
+    h.sort_by(f64::total_cmp);
+    let hi = h[((h.len() - 1) as f64 * 0.98).round() as usize];
+    let band: Vec<f64> = h.iter().copied().filter(|v| *v >= hi - 0.006).collect();
+    band[band.len() / 2]
+}
+
+/// The points of the object's top that fix its horizontal centre: the points within `band_m` of
+/// `top_h`. On a dense surface, the points on the top face itself (within 3.5 mm) are replaced by
+/// the corners of their pixels cast onto the plane at `top_h`: the extent of the area the pixels
+/// cover is unbiased, while pixel centres fall short of an occluding edge by half a pixel on average
+/// (about 5 mm on a table seen at 35° from 0.7 m with 6 mm pixels) and depth noise spreads them.
+fn top_face(
+    surface: &ObjectSurface,
+    up: &Vector3<f64>,
+    top_h: f64,
+    band_m: f64,
+) -> Vec<Vector3<f64>> {
+    let pts = &surface.points_in_camera;
+    let corners = &surface.pixel_corner_rays;
+    if corners.len() != pts.len() {
+        return pts
+            .iter()
+            .filter(|p| p.dot(up) >= top_h - band_m)
+            .copied()
+            .collect();
+    }
+    let face_band = band_m.min(0.0035);
+    let mut out = Vec::new();
+    for (p, rays) in pts.iter().zip(corners) {
+        let h = p.dot(up);
+        if (h - top_h).abs() <= face_band {
+            for r in rays {
+                let rh = r.dot(up);
+                if rh.abs() > 1e-9 && top_h / rh > 0.0 {
+                    out.push(r * (top_h / rh));
+                }
+            }
+        }
+    }
+    if out.len() < 3 {
+        return pts
+            .iter()
+            .filter(|p| p.dot(up) >= top_h - band_m)
+            .copied()
+            .collect();
+    }
+    out
+}
+
+/// The top-down grasp on the object's surface, `camera_from_grasp`.
 pub fn top_down_grasp(
-    lifted: &LiftedPoints,
+    surface: &ObjectSurface,
     up_in_camera: &Vector3<f64>,
     top_band_m: f64,
 ) -> Result<Isometry3<f64>, DetokError> {
-    let (up, pts) = unit_up_and_points(lifted, up_in_camera)?;
-    let top_h = pts
-        .iter()
-        .map(|p| p.dot(&up))
-        .fold(f64::NEG_INFINITY, f64::max);
-    let top: Vec<&Vector3<f64>> = pts
-        .iter()
-        .filter(|p| p.dot(&up) >= top_h - top_band_m)
-        .collect();
-    let mean: Vector3<f64> = top.iter().copied().sum::<Vector3<f64>>() / top.len() as f64;
+    let (up, pts) = unit_up_and_points(surface, up_in_camera)?;
+    let top_h = top_height(pts, &up);
+    let top = top_face(surface, &up, top_h, top_band_m);
+    let mean: Vector3<f64> = top.iter().sum::<Vector3<f64>>() / top.len() as f64;
     // In-plane basis (e1 ≈ camera x projected, e2 = up × e1).
     let cam_x = Vector3::x();
     let e1 = (cam_x - up * up.dot(&cam_x))
@@ -139,12 +183,7 @@ pub fn top_down_grasp(
     let e2 = up.cross(&e1);
     // Horizontal centre = middle of the top's extent along e1 and e2 (robust percentiles), which,
     // unlike the mean, is not pulled toward the camera by the denser near side or the front face.
-    let mid = |axis: &Vector3<f64>| -> f64 {
-        let mut v: Vec<f64> = top.iter().map(|p| p.dot(axis)).collect();
-        v.sort_by(|a, b| a.total_cmp(b));
-        let k = ((v.len() as f64) * 0.02).floor() as usize;
-        0.5 * (v[k] + v[v.len() - 1 - k])
-    };
+    let mid = |axis: &Vector3<f64>| robust_mid(top.iter().map(|p| p.dot(axis)).collect());
     let centre = e1 * mid(&e1) + e2 * mid(&e2) + up * top_h;
     let mut cov = Matrix2::zeros();
     for p in &top {
@@ -173,6 +212,30 @@ pub fn top_down_grasp(
     Ok(Isometry3::from_parts(Translation3::from(centre), rot))
 }
 
+/// The value with the most others within `±half_width`, refined to the median of that window.
+fn densest_level(values: &[f64], half_width: f64) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let (mut best, mut best_count, mut j0, mut j1) = (0usize, 0usize, 0usize, 0usize);
+    for i in 0..v.len() {
+        while v[j0] < v[i] - half_width {
+            j0 += 1;
+        }
+        while j1 < v.len() && v[j1] <= v[i] + half_width {
+            j1 += 1;
+        }
+        if j1 - j0 > best_count {
+            (best, best_count) = (i, j1 - j0);
+        }
+    }
+    let window: Vec<f64> = v
+        .iter()
+        .copied()
+        .filter(|x| (x - v[best]).abs() <= half_width)
+        .collect();
+    window[window.len() / 2]
+}
+
 /// Robust middle (2nd/98th percentiles) of values.
 fn robust_mid(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
@@ -183,13 +246,13 @@ fn robust_mid(mut v: Vec<f64>) -> f64 {
 /// Push-from-behind and drawer-handle grasps, `camera_from_grasp`. The horizontal motion direction
 /// comes from the fitted motion of the last step (`motion`).
 pub fn side_grasp(
-    lifted: &LiftedPoints,
+    surface: &ObjectSurface,
     up_in_camera: &Vector3<f64>,
     motion: &Isometry3<f64>,
     kind: GraspKind,
     top_band_m: f64,
 ) -> Result<Isometry3<f64>, DetokError> {
-    let (up, pts) = unit_up_and_points(lifted, up_in_camera)?;
+    let (up, pts) = unit_up_and_points(surface, up_in_camera)?;
     let n = pts.len() as f64;
     let mean: Vector3<f64> = pts.iter().sum::<Vector3<f64>>() / n;
     let flat = |v: Vector3<f64>| v - up * up.dot(&v);
@@ -200,8 +263,10 @@ pub fn side_grasp(
         .unwrap_or_else(|| up.cross(&Vector3::x()));
     let dir = flat(moved).try_normalize(1e-4).unwrap_or(toward_camera);
     let heights: Vec<f64> = pts.iter().map(|p| p.dot(&up)).collect();
-    let top_h = heights.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let bottom_h = heights.iter().copied().fold(f64::INFINITY, f64::min);
+    let top_h = top_height(pts, &up);
+    let bottom_h = surface
+        .support_height_m
+        .unwrap_or_else(|| heights.iter().copied().fold(f64::INFINITY, f64::min));
     let side = up.cross(&dir);
     let (position, approach) = match kind {
         GraspKind::DrawerHandle => {
@@ -211,21 +276,32 @@ pub fn side_grasp(
             } else {
                 -dir
             };
-            let s_mid = robust_mid(pts.iter().map(|p| p.dot(&side)).collect());
-            let h_mid = robust_mid(heights.clone());
-            let front = pts
+            // The front plane: the densest level along outward (the handle stands out of it, an
+            // open drawer's sides and inside spread behind it), not the maximum.
+            let along: Vec<f64> = pts.iter().map(|p| p.dot(&outward)).collect();
+            let front = densest_level(&along, 0.004);
+            // Only the front of this drawer: the front of a closed drawer above or below is
+            // coplanar, so the face is also kept within the tracked points' heights (plus 6 mm,
+            // less than the gap between drawers).
+            let heights = surface.tracked_in_camera.iter().map(|p| p.dot(&up));
+            let h_lo = heights.clone().fold(f64::INFINITY, f64::min) - 0.006;
+            let h_hi = heights.fold(f64::NEG_INFINITY, f64::max) + 0.006;
+            let face: Vec<&Vector3<f64>> = pts
                 .iter()
-                .map(|p| p.dot(&outward))
-                .fold(f64::NEG_INFINITY, f64::max);
+                .filter(|p| (p.dot(&outward) - front).abs() <= 0.003)
+                .filter(|p| (h_lo..=h_hi).contains(&p.dot(&up)))
+                .collect();
+            if face.is_empty() {
+                return Err(DetokError::Shape("no points on the drawer's front".into()));
+            }
+            let s_mid = robust_mid(face.iter().map(|p| p.dot(&side)).collect());
+            let h_mid = robust_mid(face.iter().map(|p| p.dot(&up)).collect());
             let c = side * s_mid + up * h_mid + outward * (front + DRAWER_HANDLE_OFFSET_M);
             (c, -outward)
         }
         _ => {
             // Centre of the top, then behind the object by its footprint radius, at mid height.
-            let top: Vec<&Vector3<f64>> = pts
-                .iter()
-                .filter(|p| p.dot(&up) >= top_h - top_band_m)
-                .collect();
+            let top = top_face(surface, &up, top_h, top_band_m);
             let c_side = robust_mid(top.iter().map(|p| p.dot(&side)).collect());
             let c_dir = robust_mid(top.iter().map(|p| p.dot(&dir)).collect());
             let centre = side * c_side + dir * c_dir;
@@ -241,16 +317,37 @@ pub fn side_grasp(
     Ok(Isometry3::from_parts(Translation3::from(position), rot))
 }
 
+/// The step-0 images the de-tokenizer reads.
+#[derive(Clone, Copy, Debug)]
+pub struct Observation<'a> {
+    pub camera: &'a PinholeCamera,
+    /// Needed: the flow is lifted to 3D with it.
+    pub depth: Option<&'a DepthMap>,
+    /// Optional: fills depth holes at the object's rim for the grasp estimate.
+    pub rgb: Option<&'a RgbImage>,
+}
+
+impl<'a> Observation<'a> {
+    /// Camera and depth only.
+    pub fn depth_only(camera: &'a PinholeCamera, depth: Option<&'a DepthMap>) -> Self {
+        Self {
+            camera,
+            depth,
+            rgb: None,
+        }
+    }
+}
+
 /// Stage 1: lift, fit the motion per step, carry the grasp. `tracks[t][n]` in pixels, step 0 first.
 pub fn coarse_trajectory(
-    camera: &PinholeCamera,
-    depth: Option<&DepthMap>,
+    obs: Observation<'_>,
     tracks: &[Vec<[f64; 2]>],
     visibility: Option<&[Vec<bool>]>,
     up_in_camera: &Vector3<f64>,
     grasp: GraspKind,
     cfg: &DetokConfig,
 ) -> Result<CoarseTrajectory, DetokError> {
+    let (camera, depth) = (obs.camera, obs.depth);
     let first = tracks.first().ok_or(DetokError::NoPoints)?;
     let vis0 = visibility.and_then(|v| v.first()).map(|v| v.as_slice());
     let lifted = lift_step0(depth, camera, first, vis0, &cfg.lift)?;
@@ -261,11 +358,17 @@ pub fn coarse_trajectory(
         visibility,
         &cfg.rigid,
     )?;
+    let surface = match (depth, up_in_camera.try_normalize(1e-9)) {
+        (Some(depth), Some(up)) if cfg.dense_surface => {
+            ObjectSurface::dense(depth, obs.rgb, camera, first, &lifted, &up)
+        }
+        _ => ObjectSurface::from_lifted(&lifted),
+    };
     let camera_from_grasp = match grasp {
-        GraspKind::TopDown => top_down_grasp(&lifted, up_in_camera, cfg.top_band_m)?,
+        GraspKind::TopDown => top_down_grasp(&surface, up_in_camera, cfg.top_band_m)?,
         GraspKind::PushBehind | GraspKind::DrawerHandle => {
             let motion = fits.last().map_or_else(Isometry3::identity, |f| f.motion);
-            side_grasp(&lifted, up_in_camera, &motion, grasp, cfg.top_band_m)?
+            side_grasp(&surface, up_in_camera, &motion, grasp, cfg.top_band_m)?
         }
     };
     let poses = fits
@@ -391,8 +494,7 @@ mod tests {
             })
             .collect();
         let c = coarse_trajectory(
-            &cam,
-            Some(&depth),
+            Observation::depth_only(&cam, Some(&depth)),
             &tracks,
             None,
             &up,
@@ -430,8 +532,7 @@ mod tests {
             3
         ];
         let e = coarse_trajectory(
-            &cam,
-            None,
+            Observation::depth_only(&cam, None),
             &tracks,
             None,
             &up,
@@ -446,8 +547,7 @@ mod tests {
             depth_m: vec![0.0; 256 * 256],
         };
         let e = coarse_trajectory(
-            &cam,
-            Some(&empty),
+            Observation::depth_only(&cam, Some(&empty)),
             &tracks,
             None,
             &up,
@@ -458,8 +558,7 @@ mod tests {
         assert!(matches!(e, DetokError::NoValidDepth { .. }), "{e}");
         let two: Vec<Vec<[f64; 2]>> = tracks.iter().map(|s| s[..2].to_vec()).collect();
         let e = coarse_trajectory(
-            &cam,
-            Some(&depth),
+            Observation::depth_only(&cam, Some(&depth)),
             &two,
             None,
             &up,
@@ -472,8 +571,7 @@ mod tests {
             "{e}"
         );
         let e = coarse_trajectory(
-            &cam,
-            Some(&depth),
+            Observation::depth_only(&cam, Some(&depth)),
             &[],
             None,
             &up,
@@ -525,7 +623,14 @@ mod grasp_kind_tests {
             points_in_camera: pts,
         };
         let motion = Isometry3::translation(0.1, 0.0, 0.0); // pushed to +x
-        let g = side_grasp(&lifted, &up, &motion, GraspKind::PushBehind, 0.012).unwrap();
+        let g = side_grasp(
+            &ObjectSurface::from_lifted(&lifted),
+            &up,
+            &motion,
+            GraspKind::PushBehind,
+            0.012,
+        )
+        .unwrap();
         let p = g.translation.vector;
         assert!(
             (p.x + 0.03).abs() < 0.004 && (p.z - 0.6).abs() < 0.004,

@@ -10,6 +10,7 @@ pub mod encoders;
 pub mod lift;
 pub mod refine;
 pub mod rigid;
+pub mod surface;
 pub mod train;
 
 pub use coarse::{coarse_trajectory, CoarseTrajectory, DetokConfig};

@@ -10,6 +10,7 @@ use crate::rng::Rng;
 
 use super::coarse::{
     coarse_trajectory, episode_up, pose_error, relative_rotation_error, DetokConfig, GraspKind,
+    Observation,
 };
 use super::encoders::text_batch;
 use super::refine::{
@@ -52,8 +53,11 @@ pub fn prepare_sample(
     let up = episode_up(e).unwrap_or(*fallback_up);
     let grasp = GraspKind::from_instruction(&e.instruction);
     let coarse = coarse_trajectory(
-        &e.camera,
-        ep.scene.depth.as_ref(),
+        Observation {
+            camera: &e.camera,
+            depth: ep.scene.depth.as_ref(),
+            rgb: Some(&ep.scene.rgb),
+        },
         tracks,
         vis,
         &up,

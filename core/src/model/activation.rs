@@ -144,8 +144,12 @@ mod tests {
             let x = *x as f64;
             let c = (2.0 / std::f64::consts::PI).sqrt();
             let t = (c * (x + 0.044715 * x * x * x)).tanh();
-            let exact = 0.5 * (1.0 + t) + 0.5 * x * (1.0 - t * t) * c * (1.0 + 3.0 * 0.044715 * x * x);
-            assert!((g as f64 - exact).abs() < 1e-5, "d gelu({x}): {g} vs {exact}");
+            let exact =
+                0.5 * (1.0 + t) + 0.5 * x * (1.0 - t * t) * c * (1.0 + 3.0 * 0.044715 * x * x);
+            assert!(
+                (g as f64 - exact).abs() < 1e-5,
+                "d gelu({x}): {g} vs {exact}"
+            );
         }
         Ok(())
     }
