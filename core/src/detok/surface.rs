@@ -274,7 +274,7 @@ fn fill_holes(
 mod tests {
     use super::*;
 
-    /// A 4 cm cube on a plane 0.5 m below... seen straight down: camera looks along +z, up = −z.
+    /// A 4 cm cube standing on a plane 0.6 m away, seen straight down (camera along +z, up = −z).
     #[test]
     fn dense_surface_covers_the_object_and_reads_the_support() {
         let cam = PinholeCamera::centred(64, 64, 80.0);
@@ -296,7 +296,12 @@ mod tests {
                 }
             }
         }
-        let seeds: Vec<[f64; 2]> = object_pixels.iter().step_by(7).copied().collect();
+        // Tracked points on a checkerboard of the object's pixels (they span its extent).
+        let seeds: Vec<[f64; 2]> = object_pixels
+            .iter()
+            .filter(|p| (p[0] + p[1]) as i64 % 2 == 0)
+            .copied()
+            .collect();
         let lifted = LiftedPoints {
             points_in_camera: seeds
                 .iter()
@@ -309,6 +314,35 @@ mod tests {
         assert_eq!(s.points_in_camera.len(), object_pixels.len());
         let support = s.support_height_m.unwrap();
         assert!((support + table_m).abs() < 1e-6, "{support}");
+        // Holes at the object's rim are filled when the colour image says they are object.
+        let mut holed = depth.clone();
+        let mut rgb = RgbImage::from_pixel(64, 64, image::Rgb([120, 120, 120]));
+        for p in &object_pixels {
+            rgb.put_pixel(p[0] as u32, p[1] as u32, image::Rgb([200, 30, 30]));
+        }
+        let top_row = object_pixels.iter().map(|p| p[1]).fold(f64::MAX, f64::min);
+        let rim: Vec<&[f64; 2]> = object_pixels.iter().filter(|p| p[1] == top_row).collect();
+        for p in &rim {
+            holed.depth_m[p[1] as usize * 64 + p[0] as usize] = 0.0;
+        }
+        // The background just beyond the rim is missing too (a shadowed edge).
+        for p in &rim {
+            holed.depth_m[(p[1] as usize - 1) * 64 + p[0] as usize] = 0.0;
+        }
+        let seeds_left: Vec<[f64; 2]> = seeds.iter().filter(|p| p[1] != top_row).copied().collect();
+        let lifted_left = LiftedPoints {
+            points_in_camera: seeds_left
+                .iter()
+                .map(|p| Some(cam.unproject(*p, top_m)))
+                .collect(),
+        };
+        let without = ObjectSurface::dense(&holed, None, &cam, &seeds_left, &lifted_left, &up);
+        let with = ObjectSurface::dense(&holed, Some(&rgb), &cam, &seeds_left, &lifted_left, &up);
+        // One pixel row of rim restored, none of the shadowed background.
+        assert_eq!(
+            with.points_in_camera.len(),
+            without.points_in_camera.len() + rim.len()
+        );
         // Too few tracked points: the sparse fallback.
         let two = LiftedPoints {
             points_in_camera: lifted.points_in_camera[..2].to_vec(),
