@@ -2,7 +2,7 @@
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
-use nalgebra::Vector3;
+use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::format::{EePose, LoadedEpisode};
 use crate::hsr::isometry_from_pose;
@@ -341,6 +341,11 @@ pub struct ErrorSummary {
     pub median_rotation_deg: f64,
     /// Absolute rotation error, including the grasp's roll about the approach axis.
     pub median_absolute_rotation_deg: f64,
+    /// Absolute rotation error modulo the parallel gripper's half-turn symmetry about its approach
+    /// axis (a grasp and the same grasp rolled by 180° hold the object alike).
+    pub median_symmetric_rotation_deg: f64,
+    /// Angle between the predicted and true approach (+z) axes.
+    pub median_approach_deg: f64,
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -361,6 +366,7 @@ pub fn summarize<'a>(
     pairs: impl IntoIterator<Item = (&'a [EePose], &'a [EePose])>,
 ) -> ErrorSummary {
     let (mut tr, mut rr, mut ra) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut rs, mut ap) = (Vec::new(), Vec::new());
     let mut trajectories = 0;
     for (pred, truth) in pairs {
         trajectories += 1;
@@ -368,6 +374,18 @@ pub fn summarize<'a>(
             let (et, er) = pose_error(&pred[t], &truth[t]);
             tr.push(et * 1000.0);
             ra.push(er.to_degrees());
+            let (rp, rt) = (
+                isometry_from_pose(&pred[t]).rotation,
+                isometry_from_pose(&truth[t]).rotation,
+            );
+            let half_turn =
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
+            rs.push(
+                rp.angle_to(&rt)
+                    .min(rp.angle_to(&(rt * half_turn)))
+                    .to_degrees(),
+            );
+            ap.push((rp * Vector3::z()).angle(&(rt * Vector3::z())).to_degrees());
             if let Some(e) = relative_rotation_error(pred, truth, t) {
                 rr.push(e.to_degrees());
             }
@@ -385,5 +403,7 @@ pub fn summarize<'a>(
         mean_translation_mm: mean,
         median_rotation_deg: median(&mut rr),
         median_absolute_rotation_deg: median(&mut ra),
+        median_symmetric_rotation_deg: median(&mut rs),
+        median_approach_deg: median(&mut ap),
     }
 }
