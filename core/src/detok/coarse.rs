@@ -2,9 +2,11 @@
 //!
 //! The grasp matches the synthetic benchmark's definition (`synth::tasks`): a top-down grasp at the
 //! top centre of the object, the palm's +z (approach) pointing down. "Up" comes from the caller (the
-//! episode's `world_from_camera`, or the robot's head kinematics). The top centre is estimated as the
-//! highest lifted point's height and the horizontal centroid of the points near that height; the
-//! closing direction (+x) is the main horizontal axis of those points.
+//! episode's `world_from_camera`, or the robot's head kinematics). Pushes are grasped from behind at
+//! mid height, drawers at the handle. The grasps are estimated on the object's surface
+//! ([`ObjectSurface`]: all its depth pixels around the tracked points, or the tracked points alone):
+//! the top's height as the robust top of the heights, its horizontal centre as the middle of the top
+//! face's extent, the closing direction (+x) as the top's main horizontal axis.
 
 use nalgebra::{Isometry3, Matrix2, Point3, Translation3, Vector3};
 
