@@ -6,11 +6,8 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use clap::Args;
-use lilac_core::detok::coarse::{
-    coarse_trajectory, episode_up, pose_error, relative_rotation_error, DetokConfig, GraspKind,
-    Observation,
-};
-use lilac_core::detok::refine::{refine_input, RefineConfig, RefineDecoder};
+use lilac_core::detok::coarse::{episode_up, pose_error, relative_rotation_error, DetokConfig};
+use lilac_core::detok::refine::{RefineConfig, RefineDecoder};
 use lilac_core::detok::rigid::{fit_step, RigidConfig};
 use lilac_core::detok::train::{self, summarize, DetokSample, ErrorSummary, TrainConfig};
 use lilac_core::eval::{arrow_for, PromptMode};
@@ -18,11 +15,9 @@ use lilac_core::flow::{FlowPredictor, FlowQuery};
 use lilac_core::format::{Dataset, EePose, LoadedEpisode, Split};
 use lilac_core::hsr::ik::{self, IkConfig};
 use lilac_core::hsr::kinematics::{whole_body_limits, HsrConfiguration, HsrFk, WHOLE_BODY_JOINTS};
-use lilac_core::hsr::{
-    isometry_from_pose, plan_from_camera_trajectory, pose_from_isometry, HsrPlan,
-};
+use lilac_core::hsr::{isometry_from_pose, plan_from_camera_trajectory, pose_from_isometry};
 use lilac_core::nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use lilac_core::pipeline::hsr_up_in_camera;
+use lilac_core::pipeline::{hsr_up_in_camera, trajectory_from_flow, TrajectoryInput};
 use lilac_core::rng::Rng;
 
 #[derive(Args)]
@@ -239,47 +234,37 @@ pub fn run(a: TrajectoryArgs) -> anyhow::Result<()> {
     };
     let start = start_config(&a);
     let up = episode_up(e).unwrap_or_else(|| hsr_up_in_camera(&start));
-    let dcfg = DetokConfig::default();
-    let grasp = GraspKind::from_instruction(&e.instruction);
-    let coarse = coarse_trajectory(
-        Observation {
-            camera: &e.camera,
-            depth: ep.scene.depth.as_ref(),
-            rgb: Some(&ep.scene.rgb),
-        },
-        &tracks,
-        vis,
-        &up,
-        grasp,
-        &dcfg,
-    )
-    .with_context(|| format!("episode {}", dir.display()))?;
     let refiner = load_refiner(a.checkpoint.as_deref(), a.no_refine)?;
-    let poses = match &refiner {
-        Some(m) if m.config().horizon == tracks.len() => {
-            let input = refine_input(
-                m.config(),
-                &coarse,
-                &tracks,
-                vis,
-                &e.camera,
-                &e.instruction,
-                &ep.scene.rgb,
-            );
-            m.refine(&input, &coarse.poses)?
-        }
-        Some(m) => {
-            eprintln!(
-                "note: the checkpoint is for H = {}, the flow has {} steps; coarse only",
-                m.config().horizon,
-                tracks.len()
-            );
-            coarse.poses.clone()
-        }
-        None => coarse.poses.clone(),
-    };
-    let refined = refiner.is_some() && poses != coarse.poses;
-    let plan: HsrPlan = plan_from_camera_trajectory(&poses, &start, &IkConfig::default());
+    if let Some(m) = refiner
+        .as_ref()
+        .filter(|m| m.config().horizon != tracks.len())
+    {
+        eprintln!(
+            "note: the checkpoint is for H = {}, the flow has {} steps; coarse only",
+            m.config().horizon,
+            tracks.len()
+        );
+    }
+    // The same flow → 3D → trajectory → robot pipeline as the app.
+    let out = trajectory_from_flow(&TrajectoryInput {
+        camera: &e.camera,
+        depth: ep.scene.depth.as_ref(),
+        tracks: &tracks,
+        visibility: vis,
+        instruction: &e.instruction,
+        world_from_camera: e.world_from_camera.as_ref(),
+        start,
+        rgb: Some(&ep.scene.rgb),
+        refiner: refiner.as_ref(),
+    })
+    .with_context(|| format!("episode {}", dir.display()))?;
+    let (coarse, poses, refined, plan, grasp) = (
+        &out.coarse,
+        &out.ee_poses,
+        out.refined,
+        &out.plan,
+        out.grasp,
+    );
     let base_from_camera = HsrFk::new(&start).base_footprint_from_camera();
     let truth = e.ee_trajectory.as_ref();
     let mut steps = Vec::new();
@@ -296,7 +281,7 @@ pub fn run(a: TrajectoryArgs) -> anyhow::Result<()> {
                 None => (None, None),
             }
         };
-        let (et, er) = err(&poses);
+        let (et, er) = err(poses);
         let (cet, cer) = err(&coarse.poses);
         let fit = &coarse.fits[t];
         let wp = &plan.trajectory.points[t];
