@@ -145,10 +145,29 @@ fn top_face(
             .collect();
     }
     let face_band = band_m.min(0.0035);
+    // The top row of a side face lies within the band too; cast onto the top plane it would pull
+    // the top's edge toward the camera. It is recognised by a neighbouring pixel well below it and
+    // nearly straight under it (a vertical surface), which a top-face pixel next to the edge rarely has.
+    let by_pixel: std::collections::HashMap<[i64; 2], &Vector3<f64>> =
+        surface.pixels.iter().copied().zip(pts.iter()).collect();
+    let on_side_face = |p: &Vector3<f64>, px: &[i64; 2]| {
+        [[1, 0], [-1, 0], [0, 1], [0, -1]].iter().any(|d| {
+            by_pixel
+                .get(&[px[0] + d[0], px[1] + d[1]])
+                .is_some_and(|q| {
+                    let diff = p - *q;
+                    let drop = diff.dot(up);
+                    let sideways = (diff - up * drop).norm();
+                    drop > face_band && sideways * 3.0 < drop
+                })
+        })
+    };
+    let with_pixels = surface.pixels.len() == pts.len();
     let mut out = Vec::new();
-    for (p, rays) in pts.iter().zip(corners) {
+    for (k, (p, rays)) in pts.iter().zip(corners).enumerate() {
         let h = p.dot(up);
-        if (h - top_h).abs() <= face_band {
+        let side = with_pixels && on_side_face(p, &surface.pixels[k]);
+        if (h - top_h).abs() <= face_band && !side {
             for r in rays {
                 let rh = r.dot(up);
                 if rh.abs() > 1e-9 && top_h / rh > 0.0 {
@@ -505,7 +524,7 @@ mod tests {
         )
         .unwrap();
         let dp = (c.camera_from_grasp.translation.vector - truth_grasp.translation.vector).norm();
-        assert!(dp < 0.006, "grasp point off by {dp} m");
+        assert!(dp < 0.004, "grasp point off by {dp} m");
         let approach = c.camera_from_grasp.rotation * Vector3::z();
         assert!(approach.dot(&-up) > 0.999, "approach {approach}");
         // Closing direction along the box's long (x) side, up to the gripper's symmetry.

@@ -27,6 +27,8 @@ pub struct ObjectSurface {
     /// a surface can be measured by the area its pixels cover rather than by their centres; empty for
     /// the sparse tracked points.
     pub pixel_corner_rays: Vec<[Vector3<f64>; 4]>,
+    /// For dense points, their pixel (integer coordinates); empty for the sparse tracked points.
+    pub pixels: Vec<[i64; 2]>,
     /// The tracked points the surface was grown from (equal to `points_in_camera` when sparse).
     pub tracked_in_camera: Vec<Vector3<f64>>,
     /// Height (along up, camera frame) of the surface the object stands on, when it could be read.
@@ -48,6 +50,7 @@ impl ObjectSurface {
             points_in_camera: tracked.clone(),
             tracked_in_camera: tracked,
             pixel_corner_rays: Vec::new(),
+            pixels: Vec::new(),
             support_height_m: None,
             dense: false,
         }
@@ -192,6 +195,10 @@ impl ObjectSurface {
                         ray(u + 0.5, v + 0.5),
                     ]
                 })
+                .collect(),
+            pixels: object
+                .iter()
+                .map(|(_, [u, v])| [u.round() as i64, v.round() as i64])
                 .collect(),
             points_in_camera: object.into_iter().map(|(p, _)| p).collect(),
             tracked_in_camera: sparse.tracked_in_camera,
