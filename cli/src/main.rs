@@ -4,6 +4,8 @@
 
 mod cmd_bench;
 mod cmd_eval;
+#[cfg(feature = "rerun")]
+mod cmd_export_rrd;
 mod cmd_import;
 mod cmd_scene;
 mod cmd_synth;
@@ -40,6 +42,9 @@ enum Command {
     Trajectory(cmd_trajectory::TrajectoryArgs),
     /// Run the benchmarks and print figures.
     Bench(cmd_bench::BenchArgs),
+    /// Write an episode, its flow and trajectory as a Rerun recording (.rrd; feature `rerun`).
+    #[cfg(feature = "rerun")]
+    ExportRrd(cmd_export_rrd::ExportRrdArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -57,5 +62,7 @@ fn main() -> anyhow::Result<()> {
         Command::TrainDetok(a) => cmd_trajectory::run_train_detok(a),
         Command::Trajectory(a) => cmd_trajectory::run(a),
         Command::Bench(a) => cmd_bench::run(a),
+        #[cfg(feature = "rerun")]
+        Command::ExportRrd(a) => cmd_export_rrd::run(a),
     }
 }
