@@ -125,11 +125,9 @@ fn view3d_point_cloud() {
 
 #[test]
 fn whole_window_on_bundled_scene() {
-    // A fresh session file, so earlier runs do not change what the window shows.
-    let session = std::env::temp_dir().join(format!(
-        "lilac-snapshot-session-{}.json",
-        std::process::id()
-    ));
+    // A fresh session file, so earlier runs do not change what the window shows. A fixed name: the
+    // path is shown in the window (a process id in it made the snapshot differ from run to run).
+    let session = std::env::temp_dir().join("lilac-snapshot-session.json");
     let _ = std::fs::remove_file(&session);
     std::env::set_var("LILAC_SESSION", &session);
     let mut harness = Harness::builder()
