@@ -113,34 +113,52 @@ pub struct TextBatch {
 }
 
 impl TextBatch {
+    /// The batch, cut after its longest instruction: padding is masked everywhere it is read, so the
+    /// positions after the last real token of every text change nothing and are not computed (an
+    /// instruction is usually 5–10 of the 16 tokens, and the token count is what a forward costs).
     pub fn new(
         cfg: &Config,
         texts: &[&TokenizedText],
         device: &candle_core::Device,
     ) -> Result<Self> {
+        let real = |t: &TokenizedText| t.mask.iter().rposition(|m| *m > 0.0).map_or(1, |i| i + 1);
+        let l = texts.iter().map(|t| real(t)).max().unwrap_or(1);
+        Self::with_length(cfg, texts, l.clamp(1, cfg.max_tokens), device)
+    }
+
+    /// The batch with the first `l` token positions of each text (`cfg.max_tokens`: all of them).
+    pub fn with_length(
+        cfg: &Config,
+        texts: &[&TokenizedText],
+        l: usize,
+        device: &candle_core::Device,
+    ) -> Result<Self> {
         let b = texts.len();
-        let (l, k) = (cfg.max_tokens, cfg.trigrams_per_word);
-        let cat_u = |f: &dyn Fn(&TokenizedText) -> &Vec<u32>| {
+        let k = cfg.trigrams_per_word;
+        if l == 0 || l > cfg.max_tokens {
+            candle_core::bail!("text length {l} outside 1..={}", cfg.max_tokens);
+        }
+        let cat_u = |f: &dyn Fn(&TokenizedText) -> &[u32]| {
             texts
                 .iter()
                 .flat_map(|t| f(t).iter().copied())
                 .collect::<Vec<u32>>()
         };
-        let cat_f = |f: &dyn Fn(&TokenizedText) -> &Vec<f32>| {
+        let cat_f = |f: &dyn Fn(&TokenizedText) -> &[f32]| {
             texts
                 .iter()
                 .flat_map(|t| f(t).iter().copied())
                 .collect::<Vec<f32>>()
         };
         Ok(Self {
-            word_ids: Tensor::from_vec(cat_u(&|t| &t.word_ids), (b, l), device)?,
-            trigram_ids: Tensor::from_vec(cat_u(&|t| &t.trigram_ids), (b, l * k), device)?,
+            word_ids: Tensor::from_vec(cat_u(&|t| &t.word_ids[..l]), (b, l), device)?,
+            trigram_ids: Tensor::from_vec(cat_u(&|t| &t.trigram_ids[..l * k]), (b, l * k), device)?,
             trigram_weights: Tensor::from_vec(
-                cat_f(&|t| &t.trigram_weights),
+                cat_f(&|t| &t.trigram_weights[..l * k]),
                 (b, l, k, 1),
                 device,
             )?,
-            mask: Tensor::from_vec(cat_f(&|t| &t.mask), (b, l), device)?,
+            mask: Tensor::from_vec(cat_f(&|t| &t.mask[..l]), (b, l), device)?,
         })
     }
 }
@@ -207,7 +225,7 @@ impl TextEncoder {
             .forward(&text.trigram_ids)?
             .reshape((b, l, k, d))?; // (b, L, K, d)
         let t = t.broadcast_mul(&text.trigram_weights)?.sum(2)?; // (b, L, d)
-        let mut x = (w + t)?.broadcast_add(&self.pos)?; // (b, L, d)
+        let mut x = (w + t)?.broadcast_add(&self.pos.narrow(0, 0, l)?)?; // (b, L, d)
         let km = key_mask(&text.mask)?; // (b, 1, 1, L)
         for layer in &self.layers {
             x = layer.forward(&x, Some(&km))?;
@@ -239,6 +257,34 @@ mod tests {
             d_ff: 16,
             sentence_dim: 5,
         }
+    }
+
+    #[test]
+    fn cutting_the_padding_changes_nothing() -> Result<()> {
+        let c = Config {
+            max_tokens: 8,
+            ..cfg()
+        };
+        let varmap = candle_nn::VarMap::new();
+        let vb =
+            VarBuilder::from_varmap(&varmap, candle_core::DType::F32, &candle_core::Device::Cpu);
+        let enc = TextEncoder::new(c, vb)?;
+        let (a, b) = (tokenize(&c, "pick up the cup"), tokenize(&c, "push it"));
+        let dev = candle_core::Device::Cpu;
+        let cut = TextBatch::new(&c, &[&a, &b], &dev)?;
+        let full = TextBatch::with_length(&c, &[&a, &b], 8, &dev)?;
+        assert_eq!(cut.word_ids.dims2()?, (2, 4));
+        let (xc, sc) = enc.forward(&cut)?;
+        let (xf, sf) = enc.forward(&full)?;
+        let d = (sc - sf)?.abs()?.max_all()?.to_scalar::<f32>()?;
+        assert!(d < 1e-5, "sentence differs by {d}");
+        let d = (xc - xf.narrow(1, 0, 4)?)?
+            .abs()?
+            .broadcast_mul(&cut.mask.unsqueeze(2)?)?
+            .max_all()?
+            .to_scalar::<f32>()?;
+        assert!(d < 1e-5, "tokens differ by {d}");
+        Ok(())
     }
 
     #[test]
