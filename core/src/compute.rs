@@ -43,3 +43,24 @@ pub fn single_thread_kernels_by_default() -> bool {
     }
     false
 }
+
+#[cfg(all(test, not(target_arch = "wasm32")))]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_inline_runs_nested_rayon_work_on_one_thread() {
+        use rayon::prelude::*;
+        let (threads, sum, same_thread) = run_inline(|| {
+            let me = std::thread::current().id();
+            let sum: u64 = (0..10_000u64).into_par_iter().sum();
+            let same = (0..64)
+                .into_par_iter()
+                .all(|_| std::thread::current().id() == me);
+            (rayon::current_num_threads(), sum, same)
+        });
+        assert_eq!(threads, 1);
+        assert_eq!(sum, 49_995_000);
+        assert!(same_thread, "nested rayon work left the inference thread");
+    }
+}
