@@ -34,6 +34,10 @@ pub struct TrainArgs {
     /// Ablation: no semantic alignment loss L_sem.
     #[arg(long)]
     no_sem: bool,
+    /// Classify displacements relative to the arrow baseline's step (corrections to "follow the
+    /// arrow") instead of relative to zero.
+    #[arg(long)]
+    arrow_residual: bool,
     /// Seed of initialisation, shuffling and augmentation.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -62,6 +66,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     let mut model_cfg = LilacConfig::by_name(&a.config)
         .with_context(|| format!("unknown --config {:?} (expected small or tiny)", a.config))?;
     model_cfg.use_vp = !a.no_vp;
+    model_cfg.arrow_residual = a.arrow_residual;
     let mut cfg = TrainConfig::new(model_cfg);
     cfg.epochs = a.epochs;
     cfg.use_sem = !a.no_sem;

@@ -180,6 +180,9 @@ pub struct Batch {
     pub targets: Option<(Tensor, Tensor, Tensor)>,
     /// Instruction indices, for teacher embeddings.
     pub instruction_indices: Vec<usize>,
+    /// Per example, the displacement (input pixels) the classes are relative to: the arrow's vector
+    /// over H − 1 steps with `arrow_residual`, else zero.
+    pub step_offset_in: Vec<[f32; 2]>,
 }
 
 /// Input pixels → `[-1, 1]`.
@@ -204,6 +207,8 @@ pub fn make_batch(
     let size = icfg.input_size;
     let mut patches = Vec::with_capacity(b * icfg.num_tokens() * icfg.patch_dim());
     let mut prompt = Vec::with_capacity(b * PROMPT_FEATURES);
+    let mut step_offset_in = Vec::with_capacity(b);
+    let steps = cfg.decoder.horizon.saturating_sub(1).max(1) as f64;
     for (ex, choice) in examples.iter().zip(arrows) {
         let arrow = match (cfg.use_vp, choice) {
             (false, _) | (_, ArrowChoice::None) => None,
@@ -212,6 +217,15 @@ pub fn make_batch(
         };
         patches.extend(example_patches(icfg, &ex.image, arrow));
         prompt.extend(prompt_features(arrow, size));
+        step_offset_in.push(
+            match arrow.filter(|a| cfg.arrow_residual && a.is_finite()) {
+                Some(a) => [
+                    ((a.end[0] - a.start[0]) / steps) as f32,
+                    ((a.end[1] - a.start[1]) / steps) as f32,
+                ],
+                None => [0.0, 0.0],
+            },
+        );
     }
     let prompt = Tensor::from_vec(prompt, (b, PROMPT_FEATURES), device)?;
     let patches = Tensor::from_vec(patches, (b, icfg.num_tokens(), icfg.patch_dim()), device)?;
@@ -245,6 +259,7 @@ pub fn make_batch(
         let mut ty = vec![0f32; b * (h - 1) * n * by];
         let mut w = vec![0f32; b * (h - 1) * n];
         for (i, ex) in examples.iter().enumerate() {
+            let offset = step_offset_in[i];
             if ex.tracks_in.len() != h {
                 candle_core::bail!(
                     "training example has {} steps, the model expects H = {h}",
@@ -280,12 +295,12 @@ pub fn make_batch(
                     let cur = inp[t * n + k];
                     let row = (i * (h - 1) + t) * n + k;
                     two_hot(
-                        next[0] - cur[0] + (bx / 2) as f32,
+                        next[0] - cur[0] - offset[0] + (bx / 2) as f32,
                         bx,
                         &mut tx[row * bx..(row + 1) * bx],
                     );
                     two_hot(
-                        next[1] - cur[1] + (by / 2) as f32,
+                        next[1] - cur[1] - offset[1] + (by / 2) as f32,
                         by,
                         &mut ty[row * by..(row + 1) * by],
                     );
@@ -315,5 +330,6 @@ pub fn make_batch(
         points,
         targets,
         instruction_indices: examples.iter().map(|e| e.instruction_index).collect(),
+        step_offset_in,
     })
 }

@@ -40,6 +40,11 @@ pub struct LilacConfig {
     pub use_vp: bool,
     /// Decoding chosen by validation ADE.
     pub decode: DecodeMode,
+    /// Classify each step's displacement relative to the arrow baseline's step (the arrow's vector over
+    /// H − 1 steps) instead of relative to zero, so "follow the arrow" is the zero-residual default
+    /// and the model learns corrections to it. Off in checkpoints that predate it.
+    #[serde(default)]
+    pub arrow_residual: bool,
 }
 
 impl LilacConfig {
@@ -115,6 +120,7 @@ impl LilacConfig {
             },
             use_vp: true,
             decode: DecodeMode::Expected,
+            arrow_residual: false,
         }
     }
 
@@ -300,13 +306,14 @@ impl LilacModel {
             let dx = decode_classes(&lx.squeeze(1)?, mode)?; // b × N
             let dy = decode_classes(&ly.squeeze(1)?, mode)?;
             for (i, ex) in tracks.iter_mut().enumerate() {
+                let offset = batch.step_offset_in.get(i).copied().unwrap_or([0.0; 2]);
                 let next = ex[t]
                     .iter()
                     .enumerate()
                     .map(|(k, p)| {
                         [
-                            p[0] + dx[i][k] - (bx / 2) as f32,
-                            p[1] + dy[i][k] - (by / 2) as f32,
+                            p[0] + offset[0] + dx[i][k] - (bx / 2) as f32,
+                            p[1] + offset[1] + dy[i][k] - (by / 2) as f32,
                         ]
                     })
                     .collect();

@@ -456,3 +456,87 @@ fn f16_conversion_halves_the_file_and_predicts_nearly_the_same() {
     assert!(max_diff < 0.5, "f16 predictions differ by {max_diff} px");
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// Targets of a batch, as the expected class (the coordinate) per step and point: (b, H-1, N) each.
+fn target_classes(batch: &super::batch::Batch) -> (Vec<f32>, Vec<f32>) {
+    let (tx, ty, _) = batch.targets.as_ref().unwrap();
+    let expect = |t: &Tensor| {
+        let k = t.dim(3).unwrap();
+        let classes = Tensor::arange(0f32, k as f32, &Device::Cpu).unwrap();
+        t.broadcast_mul(&classes)
+            .unwrap()
+            .sum(3)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap()
+    };
+    (expect(tx), expect(ty))
+}
+
+#[test]
+fn arrow_residual_targets_are_zero_when_the_tracks_follow_the_arrow() {
+    let mut cfg = LilacConfig::tiny();
+    let size = cfg.image.input_size;
+    let h = cfg.decoder.horizon;
+    let (bx, by) = (cfg.decoder.bins_x as f32, cfg.decoder.bins_y as f32);
+    // Image = model input size, so pixels need no scaling; every point moves (0.5, -0.25) px a step.
+    let img = RgbImage::new(size as u32, size as u32);
+    let start: Vec<[f64; 2]> = (0..5).map(|k| [8.0 + k as f64, 12.0]).collect();
+    let tracks: Vec<Vec<[f64; 2]>> = (0..h)
+        .map(|t| {
+            start
+                .iter()
+                .map(|p| [p[0] + 0.5 * t as f64, p[1] - 0.25 * t as f64])
+                .collect()
+        })
+        .collect();
+    let arrow = Arrow::new(
+        [10.0, 12.0],
+        [10.0 + 0.5 * (h - 1) as f64, 12.0 - 0.25 * (h - 1) as f64],
+    );
+    for residual in [false, true] {
+        cfg.arrow_residual = residual;
+        let ex = Example::new(
+            &cfg,
+            &img,
+            "push",
+            0,
+            Some(arrow),
+            Some(arrow),
+            &tracks,
+            None,
+        );
+        let mut rng = Rng::new(0);
+        let batch = make_batch(
+            &cfg,
+            &[&ex],
+            &[ArrowChoice::Oracle],
+            true,
+            0.0,
+            &mut rng,
+            &Device::Cpu,
+        )
+        .unwrap();
+        let (cx, cy) = target_classes(&batch);
+        let (want_x, want_y) = if residual {
+            (bx / 2.0, by / 2.0)
+        } else {
+            (bx / 2.0 + 0.5, by / 2.0 - 0.25)
+        };
+        assert!(
+            cx.iter().all(|c| (c - want_x).abs() < 1e-4),
+            "{residual}: {cx:?}"
+        );
+        assert!(
+            cy.iter().all(|c| (c - want_y).abs() < 1e-4),
+            "{residual}: {cy:?}"
+        );
+        // Inference adds the same offset back to the decoded classes.
+        assert_eq!(
+            batch.step_offset_in[0],
+            if residual { [0.5, -0.25] } else { [0.0, 0.0] }
+        );
+    }
+}
