@@ -136,13 +136,14 @@ fn top_face(
     band_m: f64,
 ) -> Vec<Vector3<f64>> {
     let pts = &surface.points_in_camera;
-    let corners = &surface.pixel_corner_rays;
-    if corners.len() != pts.len() {
-        return pts
-            .iter()
+    let band = || -> Vec<Vector3<f64>> {
+        pts.iter()
             .filter(|p| p.dot(up) >= top_h - band_m)
             .copied()
-            .collect();
+            .collect()
+    };
+    if !surface.is_dense() {
+        return band();
     }
     let face_band = band_m.min(0.0035);
     // The top row of a side face lies within the band too; cast onto the top plane it would pull
@@ -162,26 +163,20 @@ fn top_face(
                 })
         })
     };
-    let with_pixels = surface.pixels.len() == pts.len();
     let mut out = Vec::new();
-    for (k, (p, rays)) in pts.iter().zip(corners).enumerate() {
-        let h = p.dot(up);
-        let side = with_pixels && on_side_face(p, &surface.pixels[k]);
-        if (h - top_h).abs() <= face_band && !side {
-            for r in rays {
-                let rh = r.dot(up);
-                if rh.abs() > 1e-9 && top_h / rh > 0.0 {
-                    out.push(r * (top_h / rh));
-                }
+    for (k, (p, px)) in pts.iter().zip(&surface.pixels).enumerate() {
+        if (p.dot(up) - top_h).abs() > face_band || on_side_face(p, px) {
+            continue;
+        }
+        for r in surface.pixel_corner_rays(k).into_iter().flatten() {
+            let rh = r.dot(up);
+            if rh.abs() > 1e-9 && top_h / rh > 0.0 {
+                out.push(r * (top_h / rh));
             }
         }
     }
     if out.len() < 3 {
-        return pts
-            .iter()
-            .filter(|p| p.dot(up) >= top_h - band_m)
-            .copied()
-            .collect();
+        return band();
     }
     out
 }

@@ -23,21 +23,42 @@ const MAX_PIXELS: usize = 40_000;
 #[derive(Clone, Debug, PartialEq)]
 pub struct ObjectSurface {
     pub points_in_camera: Vec<Vector3<f64>>,
-    /// For dense points, the camera rays (z = 1) through the four corners of each point's pixel, so
-    /// a surface can be measured by the area its pixels cover rather than by their centres; empty for
-    /// the sparse tracked points.
-    pub pixel_corner_rays: Vec<[Vector3<f64>; 4]>,
-    /// For dense points, their pixel (integer coordinates); empty for the sparse tracked points.
+    /// For dense points, each point's pixel; empty for the sparse tracked points.
     pub pixels: Vec<[i64; 2]>,
+    /// The camera of `pixels` (dense surfaces only).
+    pub camera: Option<PinholeCamera>,
     /// The tracked points the surface was grown from (equal to `points_in_camera` when sparse).
     pub tracked_in_camera: Vec<Vector3<f64>>,
     /// Height (along up, camera frame) of the surface the object stands on, when it could be read.
     pub support_height_m: Option<f64>,
-    /// Whether the points came from the depth map (true) or are the tracked points alone (false).
-    pub dense: bool,
 }
 
 impl ObjectSurface {
+    /// Whether the points came from the depth map, each with its pixel (else they are the tracked
+    /// points alone).
+    pub fn is_dense(&self) -> bool {
+        self.camera.is_some() && self.pixels.len() == self.points_in_camera.len()
+    }
+
+    /// The camera rays (z = 1) through the four corners of point `k`'s pixel, so a surface can be
+    /// measured by the area its pixels cover rather than by their centres (dense surfaces only).
+    pub fn pixel_corner_rays(&self, k: usize) -> Option<[Vector3<f64>; 4]> {
+        let (cam, [u, v]) = (self.camera.as_ref()?, *self.pixels.get(k)?);
+        let ray = |du: f64, dv: f64| {
+            Vector3::new(
+                (u as f64 + du - cam.cx) / cam.fx,
+                (v as f64 + dv - cam.cy) / cam.fy,
+                1.0,
+            )
+        };
+        Some([
+            ray(-0.5, -0.5),
+            ray(0.5, -0.5),
+            ray(-0.5, 0.5),
+            ray(0.5, 0.5),
+        ])
+    }
+
     /// The tracked points alone.
     pub fn from_lifted(lifted: &LiftedPoints) -> Self {
         let tracked: Vec<Vector3<f64>> = lifted
@@ -49,10 +70,9 @@ impl ObjectSurface {
         Self {
             points_in_camera: tracked.clone(),
             tracked_in_camera: tracked,
-            pixel_corner_rays: Vec::new(),
             pixels: Vec::new(),
+            camera: None,
             support_height_m: None,
-            dense: false,
         }
     }
 
@@ -120,7 +140,7 @@ impl ObjectSurface {
         );
         let mut class = vec![Class::Hole; gw * gh];
         let mut object_depth = vec![0f32; gw * gh];
-        let mut object: Vec<(Vector3<f64>, [f64; 2])> = Vec::new();
+        let mut object: Vec<(Vector3<f64>, [i64; 2])> = Vec::new();
         let mut support = Vec::new();
         for gy in 0..gh {
             for gx in 0..gw {
@@ -136,7 +156,7 @@ impl ObjectSurface {
                 let inside = u >= x0 && u <= x1 && v >= y0 && v <= y1;
                 let k = gy * gw + gx;
                 if inside && near <= reach {
-                    object.push((p, [u, v]));
+                    object.push((p, [x, y]));
                     class[k] = Class::Object;
                     object_depth[k] = d;
                 } else {
@@ -177,33 +197,13 @@ impl ObjectSurface {
                 ..sparse
             };
         }
-        let ray = |u: f64, v: f64| {
-            Vector3::new(
-                (u - camera.cx) / camera.fx,
-                (v - camera.cy) / camera.fy,
-                1.0,
-            )
-        };
+        let (points_in_camera, pixels) = object.into_iter().unzip();
         Self {
-            pixel_corner_rays: object
-                .iter()
-                .map(|(_, [u, v])| {
-                    [
-                        ray(u - 0.5, v - 0.5),
-                        ray(u + 0.5, v - 0.5),
-                        ray(u - 0.5, v + 0.5),
-                        ray(u + 0.5, v + 0.5),
-                    ]
-                })
-                .collect(),
-            pixels: object
-                .iter()
-                .map(|(_, [u, v])| [u.round() as i64, v.round() as i64])
-                .collect(),
-            points_in_camera: object.into_iter().map(|(p, _)| p).collect(),
+            points_in_camera,
+            pixels,
+            camera: Some(*camera),
             tracked_in_camera: sparse.tracked_in_camera,
             support_height_m,
-            dense: true,
         }
     }
 }
@@ -225,7 +225,7 @@ fn fill_holes(
     object_depth: &[f32],
     (gw, gh): (usize, usize),
     (ox, oy): (i64, i64),
-) -> Vec<(Vector3<f64>, [f64; 2])> {
+) -> Vec<(Vector3<f64>, [i64; 2])> {
     let colour = |gx: usize, gy: usize| -> Option<[f64; 3]> {
         let (x, y) = (ox + gx as i64, oy + gy as i64);
         if x < 0 || y < 0 || x >= rgb.width() as i64 || y >= rgb.height() as i64 {
@@ -268,9 +268,9 @@ fn fill_holes(
                 d_obj < 40.0
             };
             if looks_like_object {
-                let (u, v) = ((ox + gx as i64) as f64, (oy + gy as i64) as f64);
-                let p = camera.unproject([u, v], depth_m as f64);
-                out.push((Vector3::new(p[0], p[1], p[2]), [u, v]));
+                let (x, y) = (ox + gx as i64, oy + gy as i64);
+                let p = camera.unproject([x as f64, y as f64], depth_m as f64);
+                out.push((Vector3::new(p[0], p[1], p[2]), [x, y]));
             }
         }
     }
@@ -317,7 +317,7 @@ mod tests {
         };
         let up = Vector3::new(0.0, 0.0, -1.0);
         let s = ObjectSurface::dense(&depth, None, &cam, &seeds, &lifted, &up);
-        assert!(s.dense);
+        assert!(s.is_dense());
         assert_eq!(s.points_in_camera.len(), object_pixels.len());
         let support = s.support_height_m.unwrap();
         assert!((support + table_m).abs() < 1e-6, "{support}");
@@ -355,6 +355,6 @@ mod tests {
             points_in_camera: lifted.points_in_camera[..2].to_vec(),
         };
         let s = ObjectSurface::dense(&depth, None, &cam, &seeds[..2], &two, &up);
-        assert!(!s.dense && s.points_in_camera.len() == 2);
+        assert!(!s.is_dense() && s.points_in_camera.len() == 2);
     }
 }
