@@ -9,8 +9,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use lilac_core::eval::{arrow_for, PromptMode};
-use lilac_core::flow::{FlowPredictor, FlowQuery};
+use lilac_core::eval::{episode_query, PromptMode};
+use lilac_core::flow::FlowPredictor;
 use lilac_core::format::LoadedEpisode;
 use lilac_core::hsr::isometry_from_pose;
 use lilac_core::hsr::kinematics::WHOLE_BODY_JOINTS;
@@ -31,7 +31,7 @@ pub struct ExportRrdArgs {
     /// Arrow given to the flow model: mllm, oracle or none.
     #[arg(long, default_value = "mllm")]
     pub prompt: String,
-    /// Keep every n-th depth pixel in the point cloud.
+    /// Keep every n-th valid depth pixel in the point cloud.
     #[arg(long, default_value_t = 1)]
     pub cloud_stride: usize,
 }
@@ -53,18 +53,9 @@ pub fn run(a: ExportRrdArgs) -> anyhow::Result<()> {
             let model = lilac_core::model::LilacModel::load(p)
                 .with_context(|| format!("{}", p.display()))?;
             let prompt: PromptMode = a.prompt.parse().map_err(anyhow::Error::msg)?;
-            let query_points = e
-                .tracks
-                .first()
-                .context("the episode has no step-0 points to track")?;
-            model.predict(&FlowQuery {
-                rgb: &ep.scene.rgb,
-                camera: &ep.scene.camera,
-                instruction: &e.instruction,
-                arrow: arrow_for(&ep, prompt),
-                query_points,
-                horizon: e.tracks.len(),
-            })?
+            let query =
+                episode_query(&ep, prompt).context("the episode has no step-0 points to track")?;
+            model.predict(&query)?
         }
         None if e.tracks.is_empty() => anyhow::bail!(
             "{}: the episode has no tracks; give --flow-model CKPT",
@@ -124,17 +115,20 @@ pub fn run(a: ExportRrdArgs) -> anyhow::Result<()> {
             )
             .with_meter(1.0),
         )?;
+        let cloud = lilac_core::geometry::unproject(depth, &ep.scene.rgb, cam);
         let stride = a.cloud_stride.max(1);
-        let (mut points, mut colours) = (Vec::new(), Vec::new());
-        for y in (0..h).step_by(stride) {
-            for x in (0..w).step_by(stride) {
-                if let Some(d) = depth.get(x as i64, y as i64) {
-                    points.push(f32x3(&cam.unproject([x as f64, y as f64], d as f64)));
-                    let c = ep.scene.rgb.get_pixel(x, y).0;
-                    colours.push(rerun::Color::from_rgb(c[0], c[1], c[2]));
-                }
-            }
-        }
+        let points: Vec<[f32; 3]> = cloud
+            .positions_in_camera
+            .iter()
+            .step_by(stride)
+            .copied()
+            .collect();
+        let colours: Vec<rerun::Color> = cloud
+            .colors
+            .iter()
+            .step_by(stride)
+            .map(|c| rerun::Color::from_rgb(c[0], c[1], c[2]))
+            .collect();
         rec.log_static(
             "world/cloud",
             &rerun::Points3D::new(points)

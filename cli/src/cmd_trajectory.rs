@@ -10,8 +10,8 @@ use lilac_core::detok::coarse::{episode_up, pose_error, relative_rotation_error,
 use lilac_core::detok::refine::{RefineConfig, RefineDecoder};
 use lilac_core::detok::rigid::{fit_step, RigidConfig};
 use lilac_core::detok::train::{self, summarize, DetokSample, ErrorSummary, TrainConfig};
-use lilac_core::eval::{arrow_for, PromptMode};
-use lilac_core::flow::{FlowPredictor, FlowQuery};
+use lilac_core::eval::{episode_query, PromptMode};
+use lilac_core::flow::FlowPredictor;
 use lilac_core::format::{Dataset, EePose, LoadedEpisode, Split};
 use lilac_core::hsr::ik::{self, IkConfig};
 use lilac_core::hsr::kinematics::{whole_body_limits, HsrConfiguration, HsrFk, WHOLE_BODY_JOINTS};
@@ -437,17 +437,9 @@ fn prepare_split(
             .with_context(|| format!("loading {id}"))?;
         let noisy = match tracks {
             TrackSource::Model(model, prompt) => {
-                let Some(query_points) = ep.episode.tracks.first() else {
+                let Some(query) = episode_query(&ep, prompt) else {
                     failed.push(format!("{id}: no tracks"));
                     continue;
-                };
-                let query = FlowQuery {
-                    rgb: &ep.scene.rgb,
-                    camera: &ep.scene.camera,
-                    instruction: &ep.episode.instruction,
-                    arrow: arrow_for(&ep, prompt),
-                    query_points,
-                    horizon: ep.episode.tracks.len(),
                 };
                 match model.predict(&query) {
                     Ok(t) => Some(t),

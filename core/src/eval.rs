@@ -114,6 +114,20 @@ pub fn arrow_for(loaded: &LoadedEpisode, mode: PromptMode) -> Option<Arrow> {
     }
 }
 
+/// The query that asks a predictor for an episode's flow: its image, instruction and step-0 track
+/// points over its horizon, with the arrow `mode` gives. `None` when the episode has no tracks.
+pub fn episode_query(loaded: &LoadedEpisode, mode: PromptMode) -> Option<FlowQuery<'_>> {
+    let ep = &loaded.episode;
+    Some(FlowQuery {
+        rgb: &loaded.scene.rgb,
+        camera: &loaded.scene.camera,
+        instruction: &ep.instruction,
+        arrow: arrow_for(loaded, mode),
+        query_points: ep.tracks.first()?,
+        horizon: ep.tracks.len(),
+    })
+}
+
 /// Scores one loaded episode into `sums`; returns |M| of the episode. Episodes without tracks give 0.
 pub fn evaluate_episode(
     loaded: &LoadedEpisode,
@@ -123,16 +137,8 @@ pub fn evaluate_episode(
 ) -> Result<u64, EvalError> {
     let ep = &loaded.episode;
     let id = ep.id.clone();
-    let Some(query_points) = ep.tracks.first() else {
+    let Some(query) = episode_query(loaded, cfg.prompt) else {
         return Ok(0);
-    };
-    let query = FlowQuery {
-        rgb: &loaded.scene.rgb,
-        camera: &loaded.scene.camera,
-        instruction: &ep.instruction,
-        arrow: arrow_for(loaded, cfg.prompt),
-        query_points,
-        horizon: ep.tracks.len(),
     };
     let pred = predictor
         .predict(&query)
