@@ -79,9 +79,7 @@ impl CrossModalAdapter {
             heads: cfg.heads,
             d_ff: cfg.d_ff,
         };
-        let layers = (0..cfg.layers)
-            .map(|i| EncoderLayer::new(layer_cfg, vb.pp(format!("layer{i}"))))
-            .collect::<Result<Vec<_>>>()?;
+        let layers = EncoderLayer::stack(layer_cfg, cfg.layers, &vb)?;
         Ok(Self {
             modality: vb.get_with_hints(
                 (3, cfg.d_model),

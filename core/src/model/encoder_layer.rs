@@ -46,6 +46,13 @@ impl EncoderLayer {
         })
     }
 
+    /// `layers` layers named `layer0`, `layer1`, … under `vb`.
+    pub fn stack(cfg: Config, layers: usize, vb: &VarBuilder) -> Result<Vec<Self>> {
+        (0..layers)
+            .map(|i| Self::new(cfg, vb.pp(format!("layer{i}"))))
+            .collect()
+    }
+
     /// `xs` (b, n, d), `key_mask` additive, broadcasting to (b, heads, n, n). Returns (b, n, d).
     pub fn forward(&self, xs: &Tensor, key_mask: Option<&Tensor>) -> Result<Tensor> {
         let h = self.ln_attn.forward(xs)?;

@@ -189,9 +189,7 @@ impl TextEncoder {
             heads: cfg.heads,
             d_ff: cfg.d_ff,
         };
-        let layers = (0..cfg.layers)
-            .map(|i| EncoderLayer::new(layer_cfg, vb.pp(format!("layer{i}"))))
-            .collect::<Result<Vec<_>>>()?;
+        let layers = EncoderLayer::stack(layer_cfg, cfg.layers, &vb)?;
         Ok(Self {
             cfg,
             words: embedding(cfg.word_vocab, cfg.d_model, vb.pp("words"))?,
