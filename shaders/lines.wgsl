@@ -2,21 +2,7 @@
 // Segments are clipped against the near plane in clip space; ends get square caps
 // of half the width so consecutive segments of a strip join without gaps.
 
-struct FrameUniforms {
-    clip_from_world: mat4x4<f32>,
-    camera_right_world: vec4<f32>,
-    camera_down_world: vec4<f32>,
-    light_dir_world: vec4<f32>,
-    viewport_size_px: vec2<f32>,
-    focal_length_px: f32,
-    near_plane_m: f32,
-    pixels_per_point: f32,
-    point_min_radius_px: f32,
-    point_radius_scale: f32,
-    _padding: f32,
-};
-
-@group(0) @binding(0) var<uniform> frame: FrameUniforms;
+// `FrameUniforms` and `frame` (group 0, binding 0) come from frame.wgsl, prepended by the renderer.
 
 struct SegmentInstance {
     @location(0) start_world: vec3<f32>,

@@ -1,6 +1,7 @@
-//! Parses and validates every WGSL shader in `shaders/` with naga, and checks the
-//! WebGL2 constraints the web build relies on: no compute stages and no storage
-//! buffers reachable from vertex entry points.
+//! Parses and validates every WGSL shader in `shaders/` with naga, as the renderers compile it
+//! (`lilac_studio::render::shader`: the 3D shaders with `frame.wgsl` prepended), and checks the
+//! WebGL2 constraints the web build relies on: no compute stages and no storage buffers reachable
+//! from vertex entry points.
 
 use std::path::{Path, PathBuf};
 
@@ -18,13 +19,11 @@ fn wgsl_files() -> Vec<PathBuf> {
     files
 }
 
-fn parse_and_validate(path: &Path) -> (naga::Module, naga::valid::ModuleInfo) {
-    let source = std::fs::read_to_string(path).expect("shader is readable");
-    let module = naga::front::wgsl::parse_str(&source).unwrap_or_else(|err| {
+fn parse_and_validate(name: &str, source: &str) -> (naga::Module, naga::valid::ModuleInfo) {
+    let module = naga::front::wgsl::parse_str(source).unwrap_or_else(|err| {
         panic!(
-            "{}: WGSL parse error:\n{}",
-            path.display(),
-            err.emit_to_string_with_path(&source, &path.display().to_string())
+            "{name}: WGSL parse error:\n{}",
+            err.emit_to_string_with_path(source, name)
         )
     });
     let info = naga::valid::Validator::new(
@@ -32,8 +31,13 @@ fn parse_and_validate(path: &Path) -> (naga::Module, naga::valid::ModuleInfo) {
         naga::valid::Capabilities::default(),
     )
     .validate(&module)
-    .unwrap_or_else(|err| panic!("{}: validation error: {err:?}", path.display()));
+    .unwrap_or_else(|err| panic!("{name}: validation error: {err:?}"));
     (module, info)
+}
+
+/// The sources the pipelines compile.
+fn compiled_sources() -> &'static [(&'static str, &'static str)] {
+    &lilac_studio::render::shader::ALL
 }
 
 #[test]
@@ -56,7 +60,7 @@ fn shader_folder_holds_the_renderer_shaders() {
 }
 
 #[test]
-fn every_shader_parses_and_validates() {
+fn every_shader_file_is_compiled_by_a_pipeline() {
     let files = wgsl_files();
     assert!(
         !files.is_empty(),
@@ -64,30 +68,51 @@ fn every_shader_parses_and_validates() {
         shader_dir().display()
     );
     for path in &files {
-        let (module, _info) = parse_and_validate(path);
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+        let name = name.as_deref().unwrap_or("?");
+        let source = std::fs::read_to_string(path).expect("shader is readable");
+        if name == "frame.wgsl" {
+            assert_eq!(source, lilac_studio::render::shader::FRAME);
+            // The shared block alone is a valid module too.
+            parse_and_validate(name, &source);
+            continue;
+        }
+        let compiled = compiled_sources()
+            .iter()
+            .find(|(n, _)| *n == name)
+            .unwrap_or_else(|| panic!("shaders/{name} is not compiled by any pipeline"));
+        assert!(
+            compiled.1.ends_with(&source),
+            "{name}: the compiled source does not end with the file's text"
+        );
+    }
+}
+
+#[test]
+fn every_shader_parses_and_validates() {
+    for (name, source) in compiled_sources() {
+        let (module, _info) = parse_and_validate(name, source);
         assert!(
             module
                 .entry_points
                 .iter()
                 .any(|ep| ep.stage == naga::ShaderStage::Vertex),
-            "{}: no vertex entry point",
-            path.display()
+            "{name}: no vertex entry point"
         );
     }
 }
 
 #[test]
 fn shaders_are_webgl2_compatible() {
-    for path in &wgsl_files() {
-        let (module, info) = parse_and_validate(path);
+    for (name, source) in compiled_sources() {
+        let (module, info) = parse_and_validate(name, source);
         for (index, entry_point) in module.entry_points.iter().enumerate() {
             assert!(
                 matches!(
                     entry_point.stage,
                     naga::ShaderStage::Vertex | naga::ShaderStage::Fragment
                 ),
-                "{}: entry point `{}` is a {:?} stage; WebGL2 has only vertex and fragment stages",
-                path.display(),
+                "{name}: entry point `{}` is a {:?} stage; WebGL2 has only vertex and fragment stages",
                 entry_point.name,
                 entry_point.stage
             );
@@ -100,8 +125,7 @@ fn shaders_are_webgl2_compatible() {
                 let is_storage = matches!(global.space, naga::AddressSpace::Storage { .. });
                 assert!(
                     !(used && is_storage),
-                    "{}: vertex entry point `{}` uses storage buffer `{}`; WebGL2 has no storage buffers in vertex shaders",
-                    path.display(),
+                    "{name}: vertex entry point `{}` uses storage buffer `{}`; WebGL2 has no storage buffers in vertex shaders",
                     entry_point.name,
                     global.name.as_deref().unwrap_or("?")
                 );

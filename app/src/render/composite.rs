@@ -33,9 +33,7 @@ impl CompositeRenderer {
     pub fn new(device: &wgpu::Device, output: OutputConfig) -> Self {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("composite.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(
-                include_str!("../../../shaders/composite.wgsl").into(),
-            ),
+            source: wgpu::ShaderSource::Wgsl(super::shader::COMPOSITE.into()),
         });
         let bind_group_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("composite"),

@@ -104,7 +104,7 @@ impl Default for ViewScene {
     }
 }
 
-/// Per-frame uniforms shared by all 3D pipelines (keep in sync with the `FrameUniforms` in the shaders).
+/// Per-frame uniforms shared by all 3D pipelines (keep in sync with `FrameUniforms` in `shaders/frame.wgsl`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct FrameUniforms {
@@ -575,3 +575,31 @@ impl egui_wgpu::CallbackTrait for ViewCallback {
 
 #[cfg(test)]
 mod tests;
+
+/// The WGSL source each pipeline compiles. WGSL has no include, so the 3D shaders are the shared
+/// frame block (`shaders/frame.wgsl`) followed by the shader's own file; tests/shaders.rs validates
+/// exactly these sources.
+pub mod shader {
+    /// The shared `FrameUniforms` block and its binding.
+    pub const FRAME: &str = include_str!("../../../shaders/frame.wgsl");
+    pub const POINT_CLOUD: &str = concat!(
+        include_str!("../../../shaders/frame.wgsl"),
+        include_str!("../../../shaders/point_cloud.wgsl")
+    );
+    pub const LINES: &str = concat!(
+        include_str!("../../../shaders/frame.wgsl"),
+        include_str!("../../../shaders/lines.wgsl")
+    );
+    pub const MESH: &str = concat!(
+        include_str!("../../../shaders/frame.wgsl"),
+        include_str!("../../../shaders/mesh.wgsl")
+    );
+    pub const COMPOSITE: &str = include_str!("../../../shaders/composite.wgsl");
+    /// Every pipeline's source, by the file it is built around.
+    pub const ALL: [(&str, &str); 4] = [
+        ("point_cloud.wgsl", POINT_CLOUD),
+        ("lines.wgsl", LINES),
+        ("mesh.wgsl", MESH),
+        ("composite.wgsl", COMPOSITE),
+    ];
+}

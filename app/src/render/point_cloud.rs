@@ -299,9 +299,7 @@ impl PointCloudRenderer {
     pub fn new(device: &wgpu::Device, frame_layout: &wgpu::BindGroupLayout) -> Self {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("point_cloud.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(
-                include_str!("../../../shaders/point_cloud.wgsl").into(),
-            ),
+            source: wgpu::ShaderSource::Wgsl(super::shader::POINT_CLOUD.into()),
         });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("point_cloud"),
