@@ -5,8 +5,8 @@ use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::camera::PinholeCamera;
 use crate::detok::coarse::{
-    coarse_trajectory, up_from_world_from_camera, CoarseTrajectory, DetokConfig, GraspKind,
-    Observation,
+    coarse_trajectory, pose_error, up_from_world_from_camera, CoarseTrajectory, DetokConfig,
+    GraspKind, Observation,
 };
 use crate::detok::refine::{refine_input, RefineDecoder};
 use crate::detok::DetokError;
@@ -130,4 +130,72 @@ pub fn trajectory_from_flow(input: &TrajectoryInput<'_>) -> Result<TrajectoryOut
         start: input.start,
         grasp,
     })
+}
+
+/// Mean end-effector error of a trajectory against the episode's ground-truth trajectory.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GroundTruthError {
+    /// Mean distance between the positions, metres.
+    pub mean_translation_m: f64,
+    /// Mean rotation angle between the orientations, radians.
+    pub mean_rotation_rad: f64,
+    /// Steps compared (the shorter trajectory's length).
+    pub steps: usize,
+}
+
+/// Mean pose error (see [`pose_error`]) of `predicted` against `ground_truth`, step by step over
+/// the steps both have; both in the same frame (e.g. the camera frame of the episode's image).
+/// `None` when there is no step to compare.
+pub fn ground_truth_error(
+    predicted: &[EePose],
+    ground_truth: &[EePose],
+) -> Option<GroundTruthError> {
+    let errors: Vec<(f64, f64)> = predicted
+        .iter()
+        .zip(ground_truth)
+        .map(|(a, b)| pose_error(a, b))
+        .collect();
+    if errors.is_empty() {
+        return None;
+    }
+    let n = errors.len() as f64;
+    Some(GroundTruthError {
+        mean_translation_m: errors.iter().map(|e| e.0).sum::<f64>() / n,
+        mean_rotation_rad: errors.iter().map(|e| e.1).sum::<f64>() / n,
+        steps: errors.len(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pose(position: [f64; 3], yaw_rad: f64) -> EePose {
+        let (s, c) = (yaw_rad / 2.0).sin_cos();
+        EePose {
+            position,
+            rotation: [0.0, 0.0, s, c],
+        }
+    }
+
+    #[test]
+    fn ground_truth_error_averages_over_the_common_steps() {
+        let truth = [pose([0.0, 0.0, 1.0], 0.0), pose([0.1, 0.0, 1.0], 0.0)];
+        // Step 0: 2 cm off, no rotation; step 1: on position, rotated 90° about z; step 2: no truth.
+        let predicted = [
+            pose([0.02, 0.0, 1.0], 0.0),
+            pose([0.1, 0.0, 1.0], std::f64::consts::FRAC_PI_2),
+            pose([5.0, 5.0, 5.0], 1.0),
+        ];
+        let e = ground_truth_error(&predicted, &truth).expect("two common steps");
+        assert_eq!(e.steps, 2);
+        assert!((e.mean_translation_m - 0.01).abs() < 1e-12, "{e:?}");
+        assert!(
+            (e.mean_rotation_rad - std::f64::consts::FRAC_PI_4).abs() < 1e-12,
+            "{e:?}"
+        );
+        let same = ground_truth_error(&truth, &truth).expect("two steps");
+        assert!(same.mean_translation_m.abs() < 1e-12 && same.mean_rotation_rad.abs() < 1e-9);
+        assert_eq!(ground_truth_error(&[], &truth), None);
+    }
 }
