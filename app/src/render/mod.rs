@@ -8,6 +8,7 @@
 
 pub mod camera;
 pub mod composite;
+pub mod growable_buffer;
 pub mod lines;
 pub mod mesh;
 pub mod point_cloud;
@@ -20,6 +21,7 @@ use lilac_core::geometry::PointCloud;
 
 pub use camera::OrbitCamera;
 pub use composite::OutputConfig;
+pub use growable_buffer::GrowableVertexBuffer;
 use target::ViewTarget;
 
 /// A polyline drawn with a constant screen-space width.
@@ -168,20 +170,22 @@ pub(crate) fn depth_stencil_state() -> wgpu::DepthStencilState {
     }
 }
 
+/// The linear value (0..=1) of an sRGB-encoded u8 channel (the sRGB transfer function).
+pub(crate) fn linear_from_srgb(c: u8) -> f64 {
+    let c = c as f64 / 255.0;
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
 /// Converts an sRGB u8 colour to a linear wgpu clear colour.
 fn linear_clear_color(srgb: [u8; 4]) -> wgpu::Color {
-    let to_linear = |c: u8| {
-        let c = c as f64 / 255.0;
-        if c <= 0.04045 {
-            c / 12.92
-        } else {
-            ((c + 0.055) / 1.055).powf(2.4)
-        }
-    };
     wgpu::Color {
-        r: to_linear(srgb[0]),
-        g: to_linear(srgb[1]),
-        b: to_linear(srgb[2]),
+        r: linear_from_srgb(srgb[0]),
+        g: linear_from_srgb(srgb[1]),
+        b: linear_from_srgb(srgb[2]),
         a: 1.0,
     }
 }
@@ -216,17 +220,184 @@ struct ViewState {
     composite_bind_group: wgpu::BindGroup,
     frame_uniforms: wgpu::Buffer,
     frame_bind_group: wgpu::BindGroup,
-    line_instances: lines::GrowableVertexBuffer,
-    mesh_instances: lines::GrowableVertexBuffer,
+    line_instances: GrowableVertexBuffer,
+    mesh_instances: GrowableVertexBuffer,
     last_used: u64,
+}
+
+impl ViewState {
+    /// The state of a new view around `target`, with its own frame uniforms and instance buffers.
+    fn new(
+        device: &wgpu::Device,
+        frame_layout: &wgpu::BindGroupLayout,
+        target: ViewTarget,
+        composite_bind_group: wgpu::BindGroup,
+        now: u64,
+    ) -> Self {
+        let frame_uniforms = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("view_frame_uniforms"),
+            size: std::mem::size_of::<FrameUniforms>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let frame_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("view_frame"),
+            layout: frame_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: frame_uniforms.as_entire_binding(),
+            }],
+        });
+        Self {
+            target,
+            composite_bind_group,
+            frame_uniforms,
+            frame_bind_group,
+            line_instances: GrowableVertexBuffer::new("line_instances"),
+            mesh_instances: GrowableVertexBuffer::new("mesh_instances"),
+            last_used: now,
+        }
+    }
+
+    /// Step 3 of [`ViewRenderer::render_view`]: writes this frame's uniforms; with a cloud (and
+    /// its point budget), chooses how to draw it and returns that choice.
+    fn write_frame_uniforms(
+        &self,
+        queue: &wgpu::Queue,
+        camera: &OrbitCamera,
+        scene: &ViewScene,
+        size_px: [u32; 2],
+        pixels_per_point: f32,
+        cloud: Option<(&point_cloud::GpuPointCloud, usize)>,
+    ) -> Option<point_cloud::PointDraw> {
+        // The target may be smaller than requested (clamped); points and lines keep their
+        // on-screen size by scaling pixels-per-point with it.
+        let target_scale = self.target.size_px[1] as f32 / size_px[1].max(1) as f32;
+        let mut uniforms = FrameUniforms::new(
+            camera,
+            self.target.size_px,
+            pixels_per_point * target_scale,
+            scene.point_min_radius_px * target_scale,
+        );
+        let point_draw = cloud.map(|(cloud, budget)| {
+            let clip_from_world = camera.clip_from_world(self.target.aspect());
+            point_cloud::PointDraw::choose(
+                cloud,
+                budget,
+                &clip_from_world,
+                uniforms.focal_length_px,
+            )
+        });
+        if let Some(how) = point_draw {
+            uniforms.point_radius_scale = how.radius_scale;
+        }
+        queue.write_buffer(&self.frame_uniforms, 0, bytemuck::bytes_of(&uniforms));
+        point_draw
+    }
+
+    /// Step 4 of [`ViewRenderer::render_view`]: flattens the scene's lines and meshes into
+    /// instances and writes them into this view's buffers.
+    fn upload_instances(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        scene: &ViewScene,
+    ) -> FrameInstances {
+        let segments = lines::build_line_segments(&scene.lines);
+        let line_buffer = self
+            .line_instances
+            .write(device, queue, bytemuck::cast_slice(&segments))
+            .cloned();
+        let (mesh_instances, box_count) = mesh::build_mesh_instances(&scene.meshes);
+        let mesh_buffer = self
+            .mesh_instances
+            .write(device, queue, bytemuck::cast_slice(&mesh_instances))
+            .cloned();
+        FrameInstances {
+            line_buffer,
+            line_segments: segments.len() as u32,
+            mesh_buffer,
+            box_count,
+            mesh_instances: mesh_instances.len() as u32,
+        }
+    }
+}
+
+/// The line and mesh instances of one frame, as uploaded by [`ViewState::upload_instances`].
+struct FrameInstances {
+    /// `None` when there are no segments.
+    line_buffer: Option<wgpu::Buffer>,
+    line_segments: u32,
+    /// `None` when there are no meshes.
+    mesh_buffer: Option<wgpu::Buffer>,
+    /// The first `box_count` mesh instances are boxes, the rest cylinders.
+    box_count: u32,
+    mesh_instances: u32,
+}
+
+/// The pipelines that draw into a view target.
+struct ScenePipelines {
+    point_cloud: point_cloud::PointCloudRenderer,
+    lines: lines::LineRenderer,
+    mesh: mesh::MeshRenderer,
+}
+
+impl ScenePipelines {
+    /// Step 5 of [`ViewRenderer::render_view`]: clears the view's target to `background` (and
+    /// its depth) and draws the meshes, then the points, then the lines.
+    fn record_pass(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        view: &ViewState,
+        background: [u8; 4],
+        points: Option<(&point_cloud::GpuPointCloud, point_cloud::PointDraw)>,
+        instances: &FrameInstances,
+    ) {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("view3d"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &view.target.color_view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(linear_clear_color(background)),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &view.target.depth_view,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(0.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_bind_group(0, &view.frame_bind_group, &[]);
+        if let Some(buffer) = &instances.mesh_buffer {
+            self.mesh.draw(
+                &mut pass,
+                buffer,
+                instances.box_count,
+                instances.mesh_instances,
+            );
+        }
+        if let Some((cloud, how)) = points {
+            self.point_cloud.draw(&mut pass, cloud, how);
+        }
+        if let Some(buffer) = &instances.line_buffer {
+            self.lines.draw(&mut pass, buffer, instances.line_segments);
+        }
+    }
 }
 
 /// Pipelines, cached point clouds and per-view targets. Create once (see [`install`]).
 pub struct ViewRenderer {
     frame_layout: wgpu::BindGroupLayout,
-    point_cloud_renderer: point_cloud::PointCloudRenderer,
-    line_renderer: lines::LineRenderer,
-    mesh_renderer: mesh::MeshRenderer,
+    pipelines: ScenePipelines,
     composite_renderer: composite::CompositeRenderer,
     point_clouds: HashMap<u64, CachedPointCloud>,
     views: HashMap<u64, ViewState>,
@@ -255,9 +426,11 @@ impl ViewRenderer {
             }],
         });
         Self {
-            point_cloud_renderer: point_cloud::PointCloudRenderer::new(device, &frame_layout),
-            line_renderer: lines::LineRenderer::new(device, &frame_layout),
-            mesh_renderer: mesh::MeshRenderer::new(device, &frame_layout),
+            pipelines: ScenePipelines {
+                point_cloud: point_cloud::PointCloudRenderer::new(device, &frame_layout),
+                lines: lines::LineRenderer::new(device, &frame_layout),
+                mesh: mesh::MeshRenderer::new(device, &frame_layout),
+            },
             composite_renderer: composite::CompositeRenderer::new(device, output),
             frame_layout,
             point_clouds: HashMap::new(),
@@ -296,6 +469,10 @@ impl ViewRenderer {
 
     /// Renders `scene` seen by `camera` into the offscreen target of `view_id` (re-created when
     /// `size_px` changes), recording into `encoder`.
+    ///
+    /// In order: upload the point cloud (once per id), prepare the view's target, write the
+    /// frame uniforms (choosing how many points to draw), upload the line and mesh instances,
+    /// record the render pass. [`Self::paint_view`] composites the result later.
     #[allow(clippy::too_many_arguments)]
     pub fn render_view(
         &mut self,
@@ -310,32 +487,84 @@ impl ViewRenderer {
     ) {
         self.render_count += 1;
         let now = self.render_count;
-
-        // Point cloud: upload once per id.
         if let Some((cloud_id, cloud)) = &scene.point_cloud {
-            if let Some(cached) = self.point_clouds.get_mut(cloud_id) {
-                cached.last_used = now;
-            } else {
-                if self.point_clouds.len() >= MAX_CACHED_POINT_CLOUDS {
-                    evict_oldest(&mut self.point_clouds, |c| c.last_used);
-                }
-                let instances = point_cloud::build_point_instances(
-                    cloud,
-                    point_cloud::DEFAULT_RADIUS_PER_DEPTH,
-                );
-                let gpu = point_cloud::GpuPointCloud::upload(device, &instances);
-                self.point_clouds.insert(
-                    *cloud_id,
-                    CachedPointCloud {
-                        gpu,
-                        last_used: now,
-                    },
-                );
-                self.point_cloud_uploads += 1;
-            }
+            self.upload_point_cloud(device, *cloud_id, cloud, now);
         }
+        self.prepare_view_target(device, view_id, size_px, now);
+        let Some(view) = self.views.get_mut(&view_id) else {
+            return;
+        };
+        view.last_used = now;
 
-        // View state: target sized to the viewport.
+        let cloud = scene
+            .point_cloud
+            .as_ref()
+            .and_then(|(id, _)| self.point_clouds.get(id))
+            .map(|cached| &cached.gpu);
+        let budget = scene
+            .point_budget
+            .or(self.default_point_budget)
+            .unwrap_or(usize::MAX);
+        let point_draw = view.write_frame_uniforms(
+            queue,
+            camera,
+            scene,
+            size_px,
+            pixels_per_point,
+            cloud.map(|c| (c, budget)),
+        );
+        let instances = view.upload_instances(device, queue, scene);
+        let points = cloud.zip(point_draw);
+        self.pipelines
+            .record_pass(encoder, view, scene.background, points, &instances);
+
+        self.last_stats = ViewFrameStats {
+            points_total: cloud.map_or(0, |c| c.count),
+            points_drawn: point_draw.map_or(0, |d| d.count),
+            points_as_pixels: point_draw.is_some_and(|d| d.as_pixels),
+            line_segments: instances.line_segments,
+            mesh_instances: instances.mesh_instances,
+        };
+    }
+
+    /// Step 1 of [`Self::render_view`]: uploads `cloud` unless `cloud_id` is cached (evicting the
+    /// least recently used cloud when the cache is full); marks it used at `now`.
+    fn upload_point_cloud(
+        &mut self,
+        device: &wgpu::Device,
+        cloud_id: u64,
+        cloud: &PointCloud,
+        now: u64,
+    ) {
+        if let Some(cached) = self.point_clouds.get_mut(&cloud_id) {
+            cached.last_used = now;
+            return;
+        }
+        if self.point_clouds.len() >= MAX_CACHED_POINT_CLOUDS {
+            evict_oldest(&mut self.point_clouds, |c| c.last_used);
+        }
+        let instances =
+            point_cloud::build_point_instances(cloud, point_cloud::DEFAULT_RADIUS_PER_DEPTH);
+        let gpu = point_cloud::GpuPointCloud::upload(device, &instances);
+        self.point_clouds.insert(
+            cloud_id,
+            CachedPointCloud {
+                gpu,
+                last_used: now,
+            },
+        );
+        self.point_cloud_uploads += 1;
+    }
+
+    /// Step 2 of [`Self::render_view`]: makes sure `view_id` has a target of `size_px` (evicting
+    /// the least recently used view when there are too many), creating its state on first use.
+    fn prepare_view_target(
+        &mut self,
+        device: &wgpu::Device,
+        view_id: u64,
+        size_px: [u32; 2],
+        now: u64,
+    ) {
         if !self.views.contains_key(&view_id) && self.views.len() >= MAX_VIEWS {
             evict_oldest(&mut self.views, |v| v.last_used);
         }
@@ -343,136 +572,29 @@ impl ViewRenderer {
             .views
             .get(&view_id)
             .is_none_or(|v| !v.target.matches(size_px));
-        if needs_new_target {
-            let target = ViewTarget::new(device, size_px);
-            let composite_bind_group = self
-                .composite_renderer
-                .bind_group(device, &target.color_view);
-            match self.views.get_mut(&view_id) {
-                Some(view) => {
-                    view.target = target;
-                    view.composite_bind_group = composite_bind_group;
-                }
-                None => {
-                    let frame_uniforms = device.create_buffer(&wgpu::BufferDescriptor {
-                        label: Some("view_frame_uniforms"),
-                        size: std::mem::size_of::<FrameUniforms>() as u64,
-                        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-                        mapped_at_creation: false,
-                    });
-                    let frame_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                        label: Some("view_frame"),
-                        layout: &self.frame_layout,
-                        entries: &[wgpu::BindGroupEntry {
-                            binding: 0,
-                            resource: frame_uniforms.as_entire_binding(),
-                        }],
-                    });
-                    self.views.insert(
-                        view_id,
-                        ViewState {
-                            target,
-                            composite_bind_group,
-                            frame_uniforms,
-                            frame_bind_group,
-                            line_instances: lines::GrowableVertexBuffer::new("line_instances"),
-                            mesh_instances: lines::GrowableVertexBuffer::new("mesh_instances"),
-                            last_used: now,
-                        },
-                    );
-                }
+        if !needs_new_target {
+            return;
+        }
+        let target = ViewTarget::new(device, size_px);
+        let composite_bind_group = self
+            .composite_renderer
+            .bind_group(device, &target.color_view);
+        match self.views.get_mut(&view_id) {
+            Some(view) => {
+                view.target = target;
+                view.composite_bind_group = composite_bind_group;
+            }
+            None => {
+                let view = ViewState::new(
+                    device,
+                    &self.frame_layout,
+                    target,
+                    composite_bind_group,
+                    now,
+                );
+                self.views.insert(view_id, view);
             }
         }
-        let Some(view) = self.views.get_mut(&view_id) else {
-            return;
-        };
-        view.last_used = now;
-
-        // The target may be smaller than requested (clamped); points and lines keep their
-        // on-screen size by scaling pixels-per-point with it.
-        let target_scale = view.target.size_px[1] as f32 / size_px[1].max(1) as f32;
-        let mut uniforms = FrameUniforms::new(
-            camera,
-            view.target.size_px,
-            pixels_per_point * target_scale,
-            scene.point_min_radius_px * target_scale,
-        );
-        let cloud = scene
-            .point_cloud
-            .as_ref()
-            .and_then(|(id, _)| self.point_clouds.get(id));
-        let point_draw = cloud.map(|cloud| {
-            let budget = scene
-                .point_budget
-                .or(self.default_point_budget)
-                .unwrap_or(usize::MAX);
-            let clip_from_world = camera.clip_from_world(view.target.aspect());
-            point_cloud::PointDraw::choose(
-                &cloud.gpu,
-                budget,
-                &clip_from_world,
-                uniforms.focal_length_px,
-            )
-        });
-        if let Some(how) = point_draw {
-            uniforms.point_radius_scale = how.radius_scale;
-        }
-        queue.write_buffer(&view.frame_uniforms, 0, bytemuck::bytes_of(&uniforms));
-
-        let segments = lines::build_line_segments(&scene.lines);
-        let line_buffer = view
-            .line_instances
-            .write(device, queue, bytemuck::cast_slice(&segments))
-            .cloned();
-        let (mesh_instances, box_count) = mesh::build_mesh_instances(&scene.meshes);
-        let mesh_buffer = view
-            .mesh_instances
-            .write(device, queue, bytemuck::cast_slice(&mesh_instances))
-            .cloned();
-
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("view3d"),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: &view.target.color_view,
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(linear_clear_color(scene.background)),
-                    store: wgpu::StoreOp::Store,
-                },
-            })],
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: &view.target.depth_view,
-                depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(0.0),
-                    store: wgpu::StoreOp::Discard,
-                }),
-                stencil_ops: None,
-            }),
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
-        pass.set_bind_group(0, &view.frame_bind_group, &[]);
-        if let Some(buffer) = &mesh_buffer {
-            self.mesh_renderer
-                .draw(&mut pass, buffer, box_count, mesh_instances.len() as u32);
-        }
-        if let (Some(cloud), Some(how)) = (cloud, point_draw) {
-            self.point_cloud_renderer.draw(&mut pass, &cloud.gpu, how);
-        }
-        if let Some(buffer) = &line_buffer {
-            self.line_renderer
-                .draw(&mut pass, buffer, segments.len() as u32);
-        }
-        drop(pass);
-        self.last_stats = ViewFrameStats {
-            points_total: cloud.map_or(0, |c| c.gpu.count),
-            points_drawn: point_draw.map_or(0, |d| d.count),
-            points_as_pixels: point_draw.is_some_and(|d| d.as_pixels),
-            line_segments: segments.len() as u32,
-            mesh_instances: mesh_instances.len() as u32,
-        };
     }
 
     /// Composites the last render of `view_id` over the pass's current viewport.

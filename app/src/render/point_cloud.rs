@@ -17,8 +17,8 @@ use wgpu::util::DeviceExt as _;
 
 use lilac_core::geometry::PointCloud;
 
-use super::depth_stencil_state;
 use super::target::VIEW_COLOR_FORMAT;
+use super::{depth_stencil_state, linear_from_srgb};
 
 /// Default world radius of a point per metre of depth (about half a VGA pixel's footprint at
 /// `fx ≈ 500`, slightly enlarged so neighbouring points close the surface).
@@ -49,13 +49,7 @@ impl PointInstance {
 fn linear_u16_from_srgb_table() -> [u16; 256] {
     let mut table = [0u16; 256];
     for (i, entry) in table.iter_mut().enumerate() {
-        let c = i as f64 / 255.0;
-        let linear = if c <= 0.04045 {
-            c / 12.92
-        } else {
-            ((c + 0.055) / 1.055).powf(2.4)
-        };
-        *entry = (linear * 65535.0).round() as u16;
+        *entry = (linear_from_srgb(i as u8) * 65535.0).round() as u16;
     }
     table
 }
