@@ -4,7 +4,6 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use egui::Color32;
 use lilac_core::format::LoadedEpisode;
 use lilac_core::geometry::{unproject, PointCloud};
 use lilac_core::visual_prompt::PromptError;
@@ -17,6 +16,7 @@ use crate::editor::ArrowEditor;
 use crate::flow_worker::{BoxedPredictor, FlowJob, FlowResult, FlowSlot, FlowWorker};
 use crate::image_view::{image_view_ui, ImageOverlay, ImageViewState, TrackOverlay};
 use crate::sessions::{session_kind, Change, SessionStore};
+use crate::theme::{self, slot_color};
 
 /// State persisted between runs (eframe storage: a file natively, local storage on the web).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -94,15 +94,6 @@ impl Default for FlowPanel {
                 .collect(),
             robot_slot: FlowSlot::Edited,
         }
-    }
-}
-
-/// Colour of a flow slot's overlay.
-pub fn slot_color(slot: FlowSlot) -> Color32 {
-    match slot {
-        FlowSlot::NoArrow => Color32::from_rgb(170, 170, 170),
-        FlowSlot::Mllm => Color32::from_rgb(255, 150, 0),
-        FlowSlot::Edited => Color32::from_rgb(230, 40, 200),
     }
 }
 
@@ -429,7 +420,7 @@ impl StudioApp {
         let mut dismiss = None;
         for (i, e) in self.errors.iter().enumerate() {
             ui.horizontal(|ui| {
-                ui.colored_label(Color32::from_rgb(255, 110, 110), format!("Error: {e}"));
+                ui.colored_label(theme::ERROR_RED, format!("Error: {e}"));
                 if ui.small_button("Dismiss").clicked() {
                     dismiss = Some(i);
                 }
@@ -588,7 +579,7 @@ impl StudioApp {
             .is_some_and(|c| c.query_points.is_empty())
         {
             ui.colored_label(
-                Color32::from_rgb(255, 200, 120),
+                theme::NOTICE_ORANGE,
                 "No query points (no tracks, box or arrow).",
             );
         }
@@ -644,10 +635,7 @@ impl StudioApp {
                 ui.label("No trajectory.");
             }
             Some(Err(e)) => {
-                ui.colored_label(
-                    Color32::from_rgb(255, 110, 110),
-                    format!("Trajectory failed: {e}"),
-                );
+                ui.colored_label(theme::ERROR_RED, format!("Trajectory failed: {e}"));
             }
             Some(Ok(traj)) => {
                 let plan = &traj.plan;
@@ -673,7 +661,7 @@ impl StudioApp {
                     .collect();
                 if !unreachable.is_empty() {
                     ui.colored_label(
-                        Color32::from_rgb(255, 170, 60),
+                        theme::UNREACHABLE_ORANGE,
                         format!("Unreachable waypoints: steps {}", unreachable.join(", ")),
                     );
                 }
@@ -686,7 +674,7 @@ impl StudioApp {
                 for (joint, steps) in limits {
                     let steps: Vec<String> = steps.iter().map(|t| t.to_string()).collect();
                     ui.colored_label(
-                        Color32::from_rgb(255, 210, 90),
+                        theme::JOINT_LIMIT_YELLOW,
                         format!("{joint} at its limit in steps {}", steps.join(", ")),
                     );
                 }
@@ -885,7 +873,7 @@ impl StudioApp {
             self.sessions.saves
         ));
         if let Some(e) = &self.sessions.last_error {
-            ui.colored_label(Color32::from_rgb(255, 110, 110), e);
+            ui.colored_label(theme::ERROR_RED, e);
         }
         if !self.status.is_empty() {
             ui.small(&self.status);
@@ -979,7 +967,7 @@ impl StudioApp {
         if self.state.show_ground_truth && !gt.is_empty() {
             tracks.push(TrackOverlay {
                 tracks: &gt,
-                color: Color32::from_rgb(60, 160, 255),
+                color: theme::GROUND_TRUTH,
                 dashed: true,
             });
         }

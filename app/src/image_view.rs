@@ -6,6 +6,7 @@ use lilac_core::visual_prompt::Arrow;
 use serde::{Deserialize, Serialize};
 
 use crate::editor::{ArrowEditor, Edit, EditKind, Handle};
+use crate::theme;
 
 /// Zoom, pan and handle selection of the image view (persisted with the app state).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -97,8 +98,7 @@ pub fn step_color(base: Color32, t: usize, h: usize) -> Color32 {
     } else {
         t as f32 / (h - 1) as f32
     };
-    let late = Color32::from_rgb(255, 240, 80);
-    base.lerp_to_gamma(late, f)
+    base.lerp_to_gamma(theme::TRACK_LATE_STEP, f)
 }
 
 fn draw_arrow(painter: &egui::Painter, m: &PixelMapping, a: &Arrow, color: Color32, width: f32) {
@@ -137,7 +137,7 @@ pub fn image_view_ui(
     let mut out = ImageViewOutput::default();
     let (rect, response) = ui.allocate_exact_size(ui.available_size(), Sense::click_and_drag());
     let painter = ui.painter_at(rect);
-    painter.rect_filled(rect, 0.0, Color32::from_gray(24));
+    painter.rect_filled(rect, 0.0, theme::IMAGE_BACKGROUND);
 
     let (w, h) = (image_size[0].max(1) as f32, image_size[1].max(1) as f32);
     let fit = (rect.width() / w).min(rect.height() / h);
@@ -189,7 +189,7 @@ pub fn image_view_ui(
         painter.rect_stroke(
             r,
             0.0,
-            Stroke::new(1.5, Color32::from_rgb(255, 210, 0)),
+            Stroke::new(1.5, theme::TARGET_BOX),
             egui::StrokeKind::Middle,
         );
     }
@@ -222,13 +222,7 @@ pub fn image_view_ui(
     // The MLLM's arrow as loaded (thin, orange) and the edited arrow (thick, red, with handles).
     if let Some(a) = &editor.mllm {
         if editor.is_modified() {
-            draw_arrow(
-                &painter,
-                &m,
-                a,
-                Color32::from_rgba_unmultiplied(255, 150, 0, 200),
-                2.0,
-            );
+            draw_arrow(&painter, &m, a, theme::MLLM_ARROW, 2.0);
         }
     }
     let handle_radius = 7.0;
@@ -288,10 +282,10 @@ pub fn image_view_ui(
     }
 
     if let Some(a) = &editor.edited {
-        draw_arrow(&painter, &m, a, Color32::from_rgb(235, 30, 30), 3.5);
+        draw_arrow(&painter, &m, a, theme::EDITED_ARROW, 3.5);
         for (h, pos, col) in [
-            (Handle::Start, a.start, Color32::from_rgb(40, 200, 90)),
-            (Handle::End, a.end, Color32::from_rgb(235, 30, 30)),
+            (Handle::Start, a.start, theme::ARROW_START_HANDLE),
+            (Handle::End, a.end, theme::ARROW_END_HANDLE),
         ] {
             let c = m.to_screen(pos);
             let selected = state.selected == Some(h);
@@ -299,7 +293,7 @@ pub fn image_view_ui(
                 c,
                 handle_radius,
                 col.gamma_multiply(0.6),
-                Stroke::new(if selected { 2.5 } else { 1.0 }, Color32::WHITE),
+                Stroke::new(if selected { 2.5 } else { 1.0 }, theme::HANDLE_OUTLINE),
             );
         }
     } else {
@@ -308,7 +302,7 @@ pub fn image_view_ui(
             egui::Align2::LEFT_TOP,
             "No arrow: drag on the image to draw one",
             egui::FontId::proportional(14.0),
-            Color32::from_rgb(255, 200, 120),
+            theme::NOTICE_ORANGE,
         );
     }
 

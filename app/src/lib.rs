@@ -10,6 +10,7 @@ pub mod image_view;
 pub mod render;
 pub mod scene3d;
 pub mod sessions;
+pub mod theme;
 pub mod trajectory_export;
 pub mod view3d;
 

@@ -7,17 +7,14 @@ use lilac_core::hsr::{isometry_from_pose, HsrFk};
 use lilac_core::pipeline::TrajectoryOutput;
 use nalgebra::{Isometry3, Matrix4, Translation3, UnitQuaternion, Vector3};
 
-use crate::app::{slot_color, CurrentEpisode, FlowPanel, PersistedState};
+use crate::app::{CurrentEpisode, FlowPanel, PersistedState};
 use crate::flow_worker::FlowSlot;
 use crate::render::{LineStrip, MeshInstance, MeshShape, ViewScene};
+use crate::theme::{self, rgba, slot_color};
 
 fn column_major(m: &Isometry3<f64>) -> [[f32; 4]; 4] {
     let h: Matrix4<f32> = m.to_homogeneous().cast();
     h.into()
-}
-
-fn rgba(c: egui::Color32) -> [u8; 4] {
-    [c.r(), c.g(), c.b(), 255]
 }
 
 fn f32x3(p: [f64; 3]) -> [f32; 3] {
@@ -159,7 +156,7 @@ pub fn build_view_scene(
         if let Some(gt) = &cur.loaded.episode.ee_trajectory {
             scene
                 .lines
-                .extend(trajectory_lines(gt, [60, 160, 255, 255], false));
+                .extend(trajectory_lines(gt, rgba(theme::GROUND_TRUTH), false));
         }
     }
     for slot in FlowSlot::ALL {

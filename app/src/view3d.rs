@@ -7,10 +7,8 @@ use crate::render::{LineStrip, OrbitCamera, ViewCallback, ViewScene};
 
 /// Depth of the drawn image-camera frustum, metres.
 pub const FRUSTUM_DEPTH_M: f32 = 0.3;
-/// Colour of the image-camera frustum.
-pub const FRUSTUM_COLOR: [u8; 4] = [235, 200, 70, 255];
-/// Axis colours: x red, y green, z blue.
-pub const AXIS_COLORS: [[u8; 4]; 3] = [[230, 60, 60, 255], [60, 200, 80, 255], [70, 120, 245, 255]];
+// The frustum and axis colours are defined with the others in `crate::theme`.
+pub use crate::theme::{AXIS_COLORS, FRUSTUM_COLOR};
 
 /// Shows the 3D view filling the available space.
 ///

@@ -99,7 +99,7 @@ impl Default for ViewScene {
             point_cloud: None,
             lines: Vec::new(),
             meshes: Vec::new(),
-            background: [24, 24, 28, 255],
+            background: crate::theme::VIEW3D_BACKGROUND,
             point_min_radius_px: 0.75,
             point_budget: None,
         }

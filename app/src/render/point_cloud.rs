@@ -65,7 +65,7 @@ pub fn build_point_instances(cloud: &PointCloud, radius_per_depth: f32) -> Vec<P
             cloud
                 .colors
                 .iter()
-                .chain(std::iter::repeat(&[200, 200, 200])),
+                .chain(std::iter::repeat(&crate::theme::UNCOLOURED_POINT)),
         )
         .filter(|(p, _)| p.iter().all(|v| v.is_finite()))
         .map(|(p, c)| PointInstance {
