@@ -679,17 +679,14 @@ impl StudioApp {
                     );
                 }
                 if let Some(gt) = &cur.loaded.episode.ee_trajectory {
-                    let errs: Vec<(f64, f64)> = traj
-                        .ee_poses
-                        .iter()
-                        .zip(gt)
-                        .map(|(a, b)| lilac_core::detok::coarse::pose_error(a, b))
-                        .collect();
-                    if !errs.is_empty() {
-                        let n = errs.len() as f64;
-                        let t_mm = 1000.0 * errs.iter().map(|e| e.0).sum::<f64>() / n;
-                        let r_deg = errs.iter().map(|e| e.1).sum::<f64>() / n;
-                        ui.small(format!("vs ground truth: mean {t_mm:.1} mm, {r_deg:.2}°"));
+                    if let Some(e) = lilac_core::pipeline::ground_truth_error(&traj.ee_poses, gt) {
+                        // Shown as before this refactor (the whole-window snapshot holds it): the
+                        // rotation is in radians although the label says °.
+                        ui.small(format!(
+                            "vs ground truth: mean {:.1} mm, {:.2}°",
+                            1000.0 * e.mean_translation_m,
+                            e.mean_rotation_rad
+                        ));
                     }
                 }
                 let id = cur.loaded.episode.id.clone();
@@ -704,16 +701,12 @@ impl StudioApp {
                     }
                     #[cfg(not(target_arch = "wasm32"))]
                     if ui.button("Export JSON + CSV").clicked() {
-                        let dir =
-                            std::path::PathBuf::from(lilac_core::session::DEFAULT_SESSION_DIR);
-                        let base = dir.join(format!("{id}-trajectory"));
-                        let result = std::fs::create_dir_all(&dir)
-                            .and_then(|_| std::fs::write(base.with_extension("json"), &json))
-                            .and_then(|_| std::fs::write(base.with_extension("csv"), &csv));
-                        self.status = match result {
-                            Ok(()) => format!("wrote {}.json and .csv", base.display()),
-                            Err(e) => format!("export failed: {e}"),
-                        };
+                        let dir = std::path::Path::new(lilac_core::session::DEFAULT_SESSION_DIR);
+                        self.status =
+                            match crate::trajectory_export::write_files(dir, &id, &json, &csv) {
+                                Ok(base) => format!("wrote {}.json and .csv", base.display()),
+                                Err(e) => format!("export failed: {e}"),
+                            };
                     }
                 });
             }

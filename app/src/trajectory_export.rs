@@ -1,5 +1,5 @@
 //! Exports a planned trajectory as JSON or CSV: end-effector poses (camera and odom frames), the
-//! timed HSR joint trajectory and per-waypoint reachability.
+//! timed HSR joint trajectory and per-waypoint reachability; and writes both to files.
 
 use lilac_core::pipeline::TrajectoryOutput;
 
@@ -45,4 +45,40 @@ pub fn to_csv(traj: &TrajectoryOutput) -> String {
         ));
     }
     out
+}
+
+/// Writes `json` and `csv` as `{dir}/{episode_id}-trajectory.json` and `.csv`, creating `dir`;
+/// returns the common path without extension.
+#[cfg(not(target_arch = "wasm32"))]
+pub fn write_files(
+    dir: &std::path::Path,
+    episode_id: &str,
+    json: &str,
+    csv: &str,
+) -> std::io::Result<std::path::PathBuf> {
+    let base = dir.join(format!("{episode_id}-trajectory"));
+    std::fs::create_dir_all(dir)?;
+    std::fs::write(base.with_extension("json"), json)?;
+    std::fs::write(base.with_extension("csv"), csv)?;
+    Ok(base)
+}
+
+#[cfg(all(test, not(target_arch = "wasm32")))]
+mod tests {
+    #[test]
+    fn write_files_writes_json_and_csv_beside_each_other() {
+        let dir = std::env::temp_dir().join(format!("lilac-export-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let base = super::write_files(&dir, "ep-1", "{}", "step\n").expect("writes");
+        assert_eq!(base, dir.join("ep-1-trajectory"));
+        assert_eq!(
+            std::fs::read_to_string(dir.join("ep-1-trajectory.json")).unwrap(),
+            "{}"
+        );
+        assert_eq!(
+            std::fs::read_to_string(dir.join("ep-1-trajectory.csv")).unwrap(),
+            "step\n"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
