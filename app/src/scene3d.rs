@@ -7,7 +7,7 @@ use lilac_core::hsr::{isometry_from_pose, HsrFk};
 use lilac_core::pipeline::TrajectoryOutput;
 use nalgebra::{Isometry3, Matrix4, Translation3, UnitQuaternion, Vector3};
 
-use crate::app::{CurrentEpisode, FlowPanel, PersistedState};
+use crate::app::state::{CurrentEpisode, FlowPanel, PersistedState};
 use crate::flow_worker::FlowSlot;
 use crate::render::{LineStrip, MeshInstance, MeshShape, ViewScene};
 use crate::theme::{self, rgba, slot_color};

@@ -1,0 +1,113 @@
+//! Flow predictions for the current episode: choosing the predictor, submitting jobs to the
+//! background [`FlowWorker`](crate::flow_worker::FlowWorker) ([`StudioApp::request_flow`]),
+//! collecting its results ([`StudioApp::poll_flow`]) and scoring them against the ground truth
+//! ([`StudioApp::slot_ade`]).
+
+use super::StudioApp;
+use crate::flow_worker::{BoxedPredictor, FlowJob, FlowSlot};
+
+/// The bundled flow model, or the arrow baseline (with the reason) when there is none.
+pub fn default_predictor() -> (BoxedPredictor, Option<String>) {
+    use lilac_core::baselines::ArrowBaseline;
+    match crate::catalog::bundled_flow_model() {
+        Some(bytes) => match lilac_core::model::LilacModel::from_bytes(bytes) {
+            Ok(m) => (Box::new(m), None),
+            Err(e) => (
+                Box::new(ArrowBaseline),
+                Some(format!(
+                    "the bundled flow model cannot be loaded ({e}); using the arrow baseline"
+                )),
+            ),
+        },
+        None => (
+            Box::new(ArrowBaseline),
+            Some("this build has no bundled flow model; using the arrow baseline".into()),
+        ),
+    }
+}
+
+impl StudioApp {
+    /// Asks the worker for new predictions of `slots` for the current episode.
+    pub fn request_flow(&mut self, slots: &[FlowSlot]) {
+        let horizon = self.horizon();
+        if let Some(cur) = &mut self.current {
+            if cur.loaded.episode.tracks.is_empty() && cur.loaded.episode.target_bbox.is_none() {
+                // No tracks and no box: query points follow the arrow's start.
+                let mut ep = cur.loaded.episode.clone();
+                ep.visual_prompt = cur.editor.edited.map(|a| lilac_core::format::PromptRecord {
+                    start: a.start,
+                    end: a.end,
+                    source: "user".into(),
+                });
+                cur.query_points = lilac_core::flow::default_query_points(&ep, 32);
+            }
+        }
+        let (Some(cur), Some(worker)) = (&self.current, &mut self.flow.worker) else {
+            return;
+        };
+        if cur.query_points.is_empty() {
+            return;
+        }
+        for &slot in slots {
+            self.flow.generation += 1;
+            let arrow = match slot {
+                FlowSlot::NoArrow => None,
+                FlowSlot::Mllm => cur.editor.mllm,
+                FlowSlot::Edited => cur.editor.edited,
+            };
+            worker.submit(FlowJob {
+                generation: self.flow.generation,
+                slot,
+                episode_id: cur.loaded.episode.id.clone(),
+                rgb: cur.rgb.clone(),
+                camera: cur.loaded.scene.camera,
+                instruction: cur.instruction.clone(),
+                arrow,
+                query_points: cur.query_points.clone(),
+                horizon,
+                depth: cur.depth.clone(),
+                world_from_camera: cur.loaded.episode.world_from_camera,
+            });
+        }
+    }
+
+    /// Collects finished predictions for the current episode.
+    pub fn poll_flow(&mut self) {
+        let Some(worker) = &mut self.flow.worker else {
+            return;
+        };
+        let results = worker.poll();
+        let Some(cur) = &self.current else { return };
+        for r in results {
+            if r.episode_id != cur.loaded.episode.id {
+                continue;
+            }
+            if let Err(e) = &r.tracks {
+                self.errors.push(format!("flow ({}): {e}", r.slot.label()));
+            }
+            let newer = self
+                .flow
+                .results
+                .get(&r.slot)
+                .is_none_or(|old| old.generation < r.generation);
+            if newer {
+                self.flow.results.insert(r.slot, r);
+            }
+        }
+    }
+
+    /// ADE (px) of a slot's prediction against the ground truth, when both exist.
+    pub fn slot_ade(&self, slot: FlowSlot) -> Option<f64> {
+        let cur = self.current.as_ref()?;
+        let ep = &cur.loaded.episode;
+        if ep.tracks.is_empty() {
+            return None;
+        }
+        let pred = self.flow.results.get(&slot)?.tracks.as_ref().ok()?;
+        let mut acc = lilac_core::metrics::MetricsAccumulator::new();
+        acc.add_episode(pred, &ep.tracks, ep.visibility.as_deref(), 1.0)
+            .ok()?;
+        let m = acc.finish();
+        m.ade_px.is_finite().then_some(m.ade_px)
+    }
+}

@@ -1,0 +1,167 @@
+//! The LILAC Studio app: [`StudioApp`] and its frame loop, the one-way data flow
+//! scene → prompt → flow → 3D → trajectory → robot → view. The UI stays thin over `lilac_core`.
+//!
+//! Where things are:
+//! - [`state`]: the state structs (persisted settings, the episode on screen, flow results, playback);
+//! - [`select`]: opening a set and selecting an episode;
+//! - [`flow`]: asking the flow worker for predictions and collecting them;
+//! - [`record`]: recording edits in the session file;
+//! - [`crate::panels`]: one file per panel, the UI only; [`crate::theme`]: the colours.
+
+mod flow;
+mod record;
+mod select;
+pub mod state;
+
+use std::path::PathBuf;
+
+pub use flow::default_predictor;
+pub use state::{CurrentEpisode, FlowPanel, PersistedState, Playback};
+
+use crate::catalog::Catalog;
+use crate::flow_worker::FlowWorker;
+use crate::panels;
+use crate::sessions::SessionStore;
+
+/// The app.
+pub struct StudioApp {
+    pub state: PersistedState,
+    pub catalog: Option<Catalog>,
+    pub current: Option<CurrentEpisode>,
+    pub playback: Playback,
+    /// Errors shown in the banner until dismissed (the UI never panics on bad data).
+    pub errors: Vec<String>,
+    pub open_dialog: Option<String>,
+    pub sessions: SessionStore,
+    pub flow: FlowPanel,
+    next_cloud_id: u64,
+    /// One line of feedback under the inspector (hovered pixel, export result).
+    pub(crate) status: String,
+    pub(crate) save_as_dialog: Option<String>,
+}
+
+impl StudioApp {
+    /// Creates the app; opens `path` if given, else the last path, else the bundled default scenes.
+    pub fn new(cc: &eframe::CreationContext<'_>, path: Option<PathBuf>) -> Self {
+        let state: PersistedState = cc
+            .storage
+            .and_then(|s| eframe::get_value(s, eframe::APP_KEY))
+            .unwrap_or_default();
+        if let Some(rs) = cc.wgpu_render_state.as_ref() {
+            crate::render::install(rs);
+        }
+        #[cfg(not(target_arch = "wasm32"))]
+        let sessions = SessionStore::open_default();
+        #[cfg(target_arch = "wasm32")]
+        let sessions = SessionStore::from_web_storage(
+            cc.storage
+                .and_then(|s| s.get_string(crate::sessions::WEB_STORAGE_KEY)),
+        );
+        let mut app = Self::with_state(state, sessions);
+        let (predictor, warning) = default_predictor();
+        app.errors.extend(warning);
+        let ctx = cc.egui_ctx.clone();
+        app.flow.worker = Some(FlowWorker::new(predictor, move || ctx.request_repaint()));
+        match path {
+            Some(p) => app.open_path(p),
+            None => app.open_bundled(),
+        }
+        app
+    }
+
+    /// An app with no window integration (tests); call `open_*` next.
+    pub fn with_state(state: PersistedState, sessions: SessionStore) -> Self {
+        Self {
+            sessions,
+            flow: FlowPanel::default(),
+            save_as_dialog: None,
+            state,
+            catalog: None,
+            current: None,
+            playback: Playback::default(),
+            errors: Vec::new(),
+            open_dialog: None,
+            next_cloud_id: 1,
+            status: String::new(),
+        }
+    }
+
+    /// Horizon of the current episode (at least 1).
+    pub fn horizon(&self) -> usize {
+        self.current
+            .as_ref()
+            .map_or(lilac_core::DEFAULT_HORIZON, |c| {
+                let h = c.loaded.episode.horizon();
+                if h == 0 {
+                    lilac_core::DEFAULT_HORIZON
+                } else {
+                    h
+                }
+            })
+    }
+
+    /// Advances playback by `dt_s` seconds at [`PersistedState::play_rate_hz`], wrapping at the
+    /// horizon; does nothing while paused. Returns whether it is playing (to request a repaint).
+    pub fn advance_playback(&mut self, dt_s: f64) -> bool {
+        if !self.playback.playing {
+            return false;
+        }
+        let h = self.horizon();
+        self.playback.accumulated_s += dt_s;
+        let period = 1.0 / self.state.play_rate_hz.max(0.1) as f64;
+        while self.playback.accumulated_s >= period {
+            self.playback.accumulated_s -= period;
+            self.playback.step = (self.playback.step + 1) % h;
+        }
+        true
+    }
+}
+
+impl eframe::App for StudioApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let ctx = ui.ctx().clone();
+        self.poll_flow();
+        let mut changes = panels::shortcuts::shortcuts(self, &ctx);
+        egui::Panel::top("menu").show(ui, |ui| panels::menu::menu_ui(self, ui));
+        if !self.errors.is_empty() {
+            egui::Panel::top("errors").show(ui, |ui| panels::dialogs::errors_ui(self, ui));
+        }
+        egui::Panel::bottom("steps").show(ui, |ui| panels::step_bar::step_bar_ui(self, ui));
+        egui::Panel::left("episodes")
+            .default_size(210.0)
+            .show(ui, |ui| panels::episode_list::episode_list_ui(self, ui));
+        egui::Panel::right("inspector")
+            .default_size(300.0)
+            .show(ui, |ui| {
+                changes.extend(
+                    egui::ScrollArea::vertical()
+                        .show(ui, |ui| {
+                            let c = panels::inspector::inspector_ui(self, ui);
+                            ui.separator();
+                            panels::flow::flow_ui(self, ui);
+                            ui.separator();
+                            panels::robot::robot_ui(self, ui);
+                            c
+                        })
+                        .inner,
+                );
+            });
+        changes.extend(
+            egui::CentralPanel::default()
+                .show(ui, |ui| panels::central::central_ui(self, ui))
+                .inner,
+        );
+        self.record(changes);
+        panels::dialogs::open_dialog_ui(self, &ctx);
+        panels::dialogs::save_as_dialog_ui(self, &ctx);
+    }
+
+    fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        eframe::set_value(storage, eframe::APP_KEY, &self.state);
+        #[cfg(target_arch = "wasm32")]
+        storage.set_string(
+            crate::sessions::WEB_STORAGE_KEY,
+            self.sessions.to_json_string(),
+        );
+    }
+}

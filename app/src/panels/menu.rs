@@ -1,0 +1,52 @@
+//! The menu bar: File (open, save the session as, bundled scenes, quit) and View (what the
+//! views show, resetting the image zoom and the 3D camera), and the open source's label.
+
+use crate::StudioApp;
+
+/// The menu bar across the top of the window.
+pub fn menu_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
+    egui::MenuBar::new().ui(ui, |ui| {
+        ui.menu_button("File", |ui| {
+            if ui.button("Open…").clicked() {
+                app.open_dialog = Some(
+                    app.state
+                        .last_path
+                        .as_ref()
+                        .map(|p| p.display().to_string())
+                        .unwrap_or_default(),
+                );
+                ui.close();
+            }
+            #[cfg(not(target_arch = "wasm32"))]
+            if ui.button("Save session as…").clicked() {
+                app.save_as_dialog = Some(app.sessions.location());
+                ui.close();
+            }
+            if ui.button("Open bundled default scenes").clicked() {
+                app.open_bundled();
+                ui.close();
+            }
+            #[cfg(not(target_arch = "wasm32"))]
+            if ui.button("Quit").clicked() {
+                ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+            }
+        });
+        ui.menu_button("View", |ui| {
+            ui.checkbox(&mut app.state.show_ground_truth, "Ground-truth tracks");
+            ui.checkbox(&mut app.state.show_point_cloud, "Point cloud");
+            ui.checkbox(&mut app.state.show_robot, "Robot");
+            ui.checkbox(&mut app.state.show_timings, "Timings");
+            if ui.button("Reset image zoom").clicked() {
+                app.state.image_view.zoom = 1.0;
+                app.state.image_view.pan = [0.0, 0.0];
+            }
+            if ui.button("Reset 3D camera").clicked() {
+                app.state.camera = crate::render::OrbitCamera::default();
+            }
+        });
+        ui.separator();
+        if let Some(c) = &app.catalog {
+            ui.label(egui::RichText::new(c.label()).weak());
+        }
+    });
+}

@@ -1,0 +1,25 @@
+//! The app's panels, one file each, in the order the window shows them. Each is a `*_ui`
+//! function over [`StudioApp`](crate::StudioApp) that draws and reads widgets, nothing more: the
+//! logic it triggers lives in [`crate::app`] (select, flow, record), colours in [`crate::theme`].
+//! Panels that edit the episode return [`Change`](crate::sessions::Change)s, which
+//! `StudioApp::record` applies once per frame.
+//!
+//! - [`menu`]: File and View menus;
+//! - [`dialogs`]: the error banner and the Open / Save-session-as windows;
+//! - [`episode_list`]: the left list of episodes;
+//! - [`inspector`]: the episode's instruction, arrow, error label and notes (right);
+//! - [`flow`]: the flow predictions and their ADE (right);
+//! - [`robot`]: the trajectory, the robot's plan and the export buttons (right);
+//! - [`central`]: the image view beside the 3D view;
+//! - [`step_bar`]: play / pause and the step slider (bottom);
+//! - [`shortcuts`]: undo / redo keys.
+
+pub mod central;
+pub mod dialogs;
+pub mod episode_list;
+pub mod flow;
+pub mod inspector;
+pub mod menu;
+pub mod robot;
+pub mod shortcuts;
+pub mod step_bar;
