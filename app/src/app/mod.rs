@@ -3,9 +3,9 @@
 //!
 //! Where things are:
 //! - [`state`]: the state structs (persisted settings, the episode on screen, flow results, playback);
-//! - [`select`]: opening a set and selecting an episode;
-//! - [`flow`]: asking the flow worker for predictions and collecting them;
-//! - [`record`]: recording edits in the session file;
+//! - `select.rs`: opening a set and selecting an episode;
+//! - `flow.rs`: asking the flow worker for predictions and collecting them;
+//! - `record.rs`: recording edits in the session file;
 //! - [`crate::panels`]: one file per panel, the UI only; [`crate::theme`]: the colours.
 
 mod flow;
