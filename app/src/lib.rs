@@ -7,9 +7,11 @@ pub mod cli;
 pub mod editor;
 pub mod flow_worker;
 pub mod image_view;
+pub mod panels;
 pub mod render;
 pub mod scene3d;
 pub mod sessions;
+pub mod theme;
 pub mod trajectory_export;
 pub mod view3d;
 
