@@ -4,6 +4,7 @@
 //! The paper's boxes are files:
 //! - [`visual_prompt`]: the MLLM's arrow (and its rendering into `x_vp`),
 //! - [`model::cross_modal_adapter`], [`model::semantic_alignment_decoder`]: the flow generation module,
+//! - [`nn`]: the transformer layers of the flow model and of the de-tokenizer's refiner,
 //! - [`detok`]: the action de-tokenizer (3D lifting, rigid fit, refinement),
 //! - [`hsr`]: Toyota HSR-B kinematics and whole-body IK,
 //! - [`metrics`]: the Robot Flow evaluation protocol.
@@ -19,6 +20,7 @@ pub mod geometry;
 pub mod hsr;
 pub mod metrics;
 pub mod model;
+pub mod nn;
 pub mod pipeline;
 pub mod rlds;
 pub mod rng;

@@ -116,7 +116,7 @@ impl PatchImageEncoder {
     pub fn new(cfg: ImageConfig, vb: VarBuilder) -> Result<Self> {
         let proj = linear(cfg.patch_dim(), cfg.d_model, vb.pp("proj"))?;
         let positions = embedding(cfg.num_patches(), cfg.d_model, vb.pp("positions"))?;
-        let norm = layer_norm(cfg.d_model, 1e-5, vb.pp("norm"))?;
+        let norm = layer_norm(cfg.d_model, crate::nn::LAYER_NORM_EPS, vb.pp("norm"))?;
         Ok(Self {
             cfg,
             proj,

@@ -7,6 +7,9 @@
 //! The head on pose token t gives the residual of step t: position (cm) and a rotation vector applied
 //! to the coarse rotation's motion since step 0. Inference is autoregressive: residual t is fed back
 //! into pose token t+1.
+//!
+//! The layers are [`crate::nn::decoder_layer`]'s, shared with the flow model. Checkpoints written before
+//! that name some of their variables differently; [`upgrade_legacy_name`] renames them on load.
 
 use std::collections::HashMap;
 
@@ -18,7 +21,8 @@ use serde::{Deserialize, Serialize};
 use crate::camera::PinholeCamera;
 use crate::format::EePose;
 use crate::hsr::{isometry_from_pose, pose_from_isometry};
-use crate::model::activation::gelu;
+use crate::nn::decoder_layer::{self, DecoderLayer};
+use crate::nn::{LAYER_NORM_EPS, MASKED};
 use crate::scene::RgbImage;
 
 use super::coarse::CoarseTrajectory;
@@ -75,106 +79,6 @@ impl Default for RefineConfig {
     }
 }
 
-/// Multi-head attention of `x` over `kv` with an optional additive mask.
-#[derive(Clone, Debug)]
-pub struct Attention {
-    q: Linear,
-    k: Linear,
-    v: Linear,
-    o: Linear,
-    heads: usize,
-}
-
-impl Attention {
-    pub fn new(d: usize, heads: usize, vb: VarBuilder) -> Result<Self> {
-        Ok(Self {
-            q: linear(d, d, vb.pp("q"))?,
-            k: linear(d, d, vb.pp("k"))?,
-            v: linear(d, d, vb.pp("v"))?,
-            o: linear(d, d, vb.pp("o"))?,
-            heads,
-        })
-    }
-
-    /// `x`: (b, n, d), `kv`: (b, m, d), `mask`: (n, m) additive → (b, n, d).
-    pub fn forward(&self, x: &Tensor, kv: &Tensor, mask: Option<&Tensor>) -> Result<Tensor> {
-        let (b, n, d) = x.dims3()?;
-        let m = kv.dim(1)?;
-        let h = self.heads;
-        let dh = d / h;
-        let split = |t: Tensor, len: usize| -> Result<Tensor> {
-            t.reshape((b, len, h, dh))?.transpose(1, 2)?.contiguous()
-        };
-        let q = split(self.q.forward(x)?, n)?; // (b, h, n, dh)
-        let k = split(self.k.forward(kv)?, m)?; // (b, h, m, dh)
-        let v = split(self.v.forward(kv)?, m)?;
-        let mut att = (q.matmul(&k.transpose(2, 3)?.contiguous()?)? / (dh as f64).sqrt())?; // (b, h, n, m)
-        if let Some(mask) = mask {
-            att = att.broadcast_add(mask)?;
-        }
-        let att = candle_nn::ops::softmax_last_dim(&att)?;
-        let y = att.matmul(&v)?.transpose(1, 2)?.reshape((b, n, d))?; // (b, n, d)
-        self.o.forward(&y)
-    }
-}
-
-/// Position-wise feed-forward.
-#[derive(Clone, Debug)]
-pub struct FeedForward {
-    up: Linear,
-    down: Linear,
-}
-
-impl FeedForward {
-    pub fn new(d: usize, d_ff: usize, vb: VarBuilder) -> Result<Self> {
-        Ok(Self {
-            up: linear(d, d_ff, vb.pp("up"))?,
-            down: linear(d_ff, d, vb.pp("down"))?,
-        })
-    }
-}
-
-impl Module for FeedForward {
-    fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        self.down.forward(&gelu(&self.up.forward(x)?)?)
-    }
-}
-
-/// One pre-norm decoder layer: masked self-attention, cross-attention, feed-forward.
-#[derive(Clone, Debug)]
-pub struct DecoderLayer {
-    norm_self: LayerNorm,
-    self_attn: Attention,
-    norm_cross: LayerNorm,
-    cross_attn: Attention,
-    norm_ff: LayerNorm,
-    ff: FeedForward,
-}
-
-impl DecoderLayer {
-    pub fn new(cfg: &RefineConfig, vb: VarBuilder) -> Result<Self> {
-        let d = cfg.d_model;
-        Ok(Self {
-            norm_self: layer_norm(d, 1e-5, vb.pp("norm_self"))?,
-            self_attn: Attention::new(d, cfg.heads, vb.pp("self_attn"))?,
-            norm_cross: layer_norm(d, 1e-5, vb.pp("norm_cross"))?,
-            cross_attn: Attention::new(d, cfg.heads, vb.pp("cross_attn"))?,
-            norm_ff: layer_norm(d, 1e-5, vb.pp("norm_ff"))?,
-            ff: FeedForward::new(d, cfg.d_ff, vb.pp("ff"))?,
-        })
-    }
-
-    /// `x`: (b, 2H, d), `memory`: (b, M, d) → (b, 2H, d).
-    pub fn forward(&self, x: &Tensor, memory: &Tensor, mask: &Tensor) -> Result<Tensor> {
-        let h = self.norm_self.forward(x)?;
-        let x = (x + self.self_attn.forward(&h, &h, Some(mask))?)?;
-        let h = self.norm_cross.forward(&x)?;
-        let x = (&x + self.cross_attn.forward(&h, memory, None)?)?;
-        let h = self.norm_ff.forward(&x)?;
-        &x + self.ff.forward(&h)?
-    }
-}
-
 /// The refinement decoder with its conditioning encoders.
 #[derive(Clone, Debug)]
 pub struct RefineDecoder {
@@ -200,7 +104,7 @@ pub fn prefix_causal_mask(h: usize, device: &Device) -> Result<Tensor> {
         for j in 0..n {
             let allowed = if i < h { j < h } else { j < h || j <= i };
             if !allowed {
-                m[i * n + j] = -1e9;
+                m[i * n + j] = MASKED;
             }
         }
     }
@@ -216,10 +120,16 @@ impl RefineDecoder {
         let pose_in = linear(POSE_FEATURES, d, vb.pp("pose_in"))?;
         let residual_in = linear(RESIDUAL, d, vb.pp("residual_in"))?;
         let steps = embedding(2 * cfg.horizon, d, vb.pp("steps"))?;
+        let layer_cfg = decoder_layer::Config {
+            d_model: d,
+            heads: cfg.heads,
+            d_ff: cfg.d_ff,
+            layer_norm_eps: LAYER_NORM_EPS,
+        };
         let layers = (0..cfg.layers)
-            .map(|i| DecoderLayer::new(&cfg, vb.pp(format!("layers.{i}"))))
+            .map(|i| DecoderLayer::new(layer_cfg, vb.pp(format!("layers.{i}"))))
             .collect::<Result<Vec<_>>>()?;
-        let norm = layer_norm(d, 1e-5, vb.pp("norm"))?;
+        let norm = layer_norm(d, LAYER_NORM_EPS, vb.pp("norm"))?;
         // Zero-initialised head: an untrained decoder returns the coarse poses unchanged.
         let hw = vb
             .pp("head")
@@ -271,13 +181,16 @@ impl RefineDecoder {
         let p = (self.pose_in.forward(pose)? + self.residual_in.forward(prev_residual)?)?; // (b, H, d)
         let mut x = Tensor::cat(&[f, p], 1)?.broadcast_add(&steps)?; // (b, 2H, d)
         for layer in &self.layers {
-            x = layer.forward(&x, &memory, &self.mask)?;
+            // Prefix-causal self-attention; every token sees all of the memory.
+            x = layer.forward(&x, Some(&self.mask), &memory, None)?;
         }
         let x = self.norm.forward(&x)?.narrow(1, h, h)?; // (b, H, d)
         self.head.forward(&x)
     }
 
     /// Loads weights (safetensors bytes) and the JSON config; no filesystem access (wasm-safe).
+    /// Checkpoints with the variable names of before the shared layers load too
+    /// ([`upgrade_legacy_names`]).
     pub fn from_bytes(
         safetensors: &[u8],
         config_json: &str,
@@ -289,7 +202,7 @@ impl RefineDecoder {
             candle_core::safetensors::load_buffer(safetensors, &device).map_err(|e| {
                 DetokError::Model(format!("refinement weights are not valid safetensors: {e}"))
             })?;
-        let vb = VarBuilder::from_tensors(tensors, DType::F32, &device);
+        let vb = VarBuilder::from_tensors(upgrade_legacy_names(tensors), DType::F32, &device);
         RefineDecoder::new(cfg, vb).map_err(|e| {
             DetokError::Model(format!("refinement weights do not match the config: {e}"))
         })
@@ -357,6 +270,44 @@ impl RefineDecoder {
         }
         Ok(residuals)
     }
+}
+
+/// The variables of a decoder layer whose names changed when the refiner's own layers were replaced by
+/// [`crate::nn::decoder_layer`] (which kept the flow model's names), as (old, new) name prefixes
+/// inside `layers.<i>.`. The arithmetic did not change (same masks, `1/√d_head` scaling, layer-norm
+/// eps and GELU), only the names.
+pub const LEGACY_LAYER_NAMES: [(&str, &str); 5] = [
+    ("norm_self.", "ln_self."),
+    ("norm_cross.", "ln_cross."),
+    ("norm_ff.", "ln_ff."),
+    ("self_attn.o.", "self_attn.out."),
+    ("cross_attn.o.", "cross_attn.out."),
+];
+
+/// The current name of a variable saved under a legacy name (e.g. `layers.0.self_attn.o.weight` →
+/// `layers.0.self_attn.out.weight`), or `None` when `name` is not a legacy name.
+pub fn upgrade_legacy_name(name: &str) -> Option<String> {
+    let rest = name.strip_prefix("layers.")?;
+    let (index, inner) = rest.split_once('.')?;
+    if index.is_empty() || !index.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    LEGACY_LAYER_NAMES.iter().find_map(|(old, new)| {
+        inner
+            .strip_prefix(old)
+            .map(|tail| format!("layers.{index}.{new}{tail}"))
+    })
+}
+
+/// A checkpoint's tensors with legacy names ([`upgrade_legacy_name`]) renamed; others unchanged.
+pub fn upgrade_legacy_names(tensors: HashMap<String, Tensor>) -> HashMap<String, Tensor> {
+    tensors
+        .into_iter()
+        .map(|(name, t)| match upgrade_legacy_name(&name) {
+            Some(new) => (new, t),
+            None => (name, t),
+        })
+        .collect()
 }
 
 /// The shipped checkpoint (`assets/models/detok.safetensors` + `.json`, trained by `lilac train-detok`
@@ -610,6 +561,67 @@ mod tests {
             .map(|(a, b)| crate::detok::coarse::pose_error(a, b).0)
             .sum();
         assert!(moved > 1e-5 && moved < 0.8, "{moved}");
+    }
+
+    #[test]
+    fn legacy_names_are_upgraded_and_others_kept() {
+        let up = |n: &str| upgrade_legacy_name(n);
+        assert_eq!(
+            up("layers.0.self_attn.o.weight").as_deref(),
+            Some("layers.0.self_attn.out.weight")
+        );
+        assert_eq!(
+            up("layers.12.cross_attn.o.bias").as_deref(),
+            Some("layers.12.cross_attn.out.bias")
+        );
+        assert_eq!(
+            up("layers.1.norm_self.weight").as_deref(),
+            Some("layers.1.ln_self.weight")
+        );
+        assert_eq!(
+            up("layers.1.norm_cross.bias").as_deref(),
+            Some("layers.1.ln_cross.bias")
+        );
+        assert_eq!(
+            up("layers.1.norm_ff.weight").as_deref(),
+            Some("layers.1.ln_ff.weight")
+        );
+        for kept in [
+            "layers.0.self_attn.q.weight",
+            "layers.0.self_attn.out.weight",
+            "layers.0.ln_self.weight",
+            "layers.0.ff.up.weight",
+            "norm.weight",
+            "image.norm.weight",
+            "layers.x.norm_self.weight",
+            "layers..norm_self.weight",
+            "head.weight",
+        ] {
+            assert_eq!(up(kept), None, "{kept}");
+        }
+    }
+
+    #[test]
+    fn the_shipped_checkpoint_has_legacy_names_and_upgrades_to_exactly_the_decoders_variables() {
+        let tensors = candle_core::safetensors::load_buffer(DEFAULT_WEIGHTS, &Device::Cpu).unwrap();
+        let legacy = tensors
+            .keys()
+            .filter(|k| upgrade_legacy_name(k).is_some())
+            .count();
+        let cfg: RefineConfig = serde_json::from_str(DEFAULT_CONFIG).unwrap();
+        // Per layer: 3 layer norms and 2 output projections, weight and bias each.
+        assert_eq!(legacy, cfg.layers * 10);
+        let mut upgraded: Vec<String> = upgrade_legacy_names(tensors).into_keys().collect();
+        upgraded.sort();
+        let varmap = VarMap::new();
+        RefineDecoder::new(
+            cfg,
+            VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu),
+        )
+        .unwrap();
+        let mut wanted: Vec<String> = varmap.data().lock().unwrap().keys().cloned().collect();
+        wanted.sort();
+        assert_eq!(upgraded, wanted);
     }
 
     #[test]

@@ -11,8 +11,8 @@ use candle_core::{Result, Tensor};
 use candle_nn::{layer_norm, linear, LayerNorm, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
-use super::activation::gelu;
-use super::encoder_layer::{self, EncoderLayer};
+use crate::nn::activation::gelu;
+use crate::nn::encoder_layer::{self, EncoderLayer};
 
 /// Values in a prompt token's features.
 pub const PROMPT_FEATURES: usize = 15;
@@ -78,6 +78,7 @@ impl CrossModalAdapter {
             d_model: cfg.d_model,
             heads: cfg.heads,
             d_ff: cfg.d_ff,
+            layer_norm_eps: crate::nn::LAYER_NORM_EPS,
         };
         let layers = EncoderLayer::stack(layer_cfg, cfg.layers, &vb)?;
         Ok(Self {
@@ -92,7 +93,7 @@ impl CrossModalAdapter {
             prompt_in: linear(PROMPT_FEATURES, cfg.d_model, vb.pp("prompt_in"))?,
             prompt_out: linear(cfg.d_model, cfg.d_model, vb.pp("prompt_out"))?,
             layers,
-            ln: layer_norm(cfg.d_model, 1e-5, vb.pp("ln"))?,
+            ln: layer_norm(cfg.d_model, crate::nn::LAYER_NORM_EPS, vb.pp("ln"))?,
         })
     }
 

@@ -126,7 +126,7 @@ impl ImageEncoder {
             pos,
             coords: patch_coordinates(&cfg, vb.device())?,
             coord_proj: linear(COORD_FEATURES, cfg.d_model, vb.pp("coord_proj"))?,
-            ln: layer_norm(cfg.d_model, 1e-5, vb.pp("ln"))?,
+            ln: layer_norm(cfg.d_model, crate::nn::LAYER_NORM_EPS, vb.pp("ln"))?,
         })
     }
 }

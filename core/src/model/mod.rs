@@ -3,14 +3,11 @@
 //! instruction encoder distilled from MiniLM), [`cross_modal_adapter`] (`f_cma` → `h_mm`),
 //! [`semantic_alignment_decoder`] (autoregressive point-set tokens + the CLS token), [`loss`],
 //! [`lilac`] (the whole model and its [`crate::flow::FlowPredictor`]), [`checkpoint`] and [`train`].
+//! The transformer layers are [`crate::nn`]'s.
 
-pub mod activation;
-pub mod attention;
 pub mod batch;
 pub mod checkpoint;
 pub mod cross_modal_adapter;
-pub mod encoder_layer;
-pub mod feed_forward;
 pub mod image_encoder;
 pub mod lilac;
 pub mod loss;
@@ -20,9 +17,6 @@ pub mod train;
 
 pub use checkpoint::CheckpointError;
 pub use lilac::{DecodeMode, InferenceProfile, LilacConfig, LilacModel};
-
-/// Additive attention mask value for "may not attend".
-pub(crate) const MASKED: f32 = -1e9;
 
 #[cfg(test)]
 mod tests;

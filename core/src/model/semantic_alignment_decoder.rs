@@ -6,15 +6,14 @@
 //! (class k ↔ `k − bins/2` input pixels, the paper's W- and H-class classification of the flow
 //! components). Token H is the CLS token; its projection is aligned with the teacher's sentence
 //! embedding by `L_sem`. Per-point logits combine the token output with an embedding of the point's
-//! own position, so each point gets its own distribution.
+//! own position, so each point gets its own distribution. The layers are [`crate::nn::decoder_layer`]'s.
 
 use candle_core::{Result, Tensor, D};
 use candle_nn::{layer_norm, linear, LayerNorm, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
-use super::activation::gelu;
-use super::attention::{self, MultiHeadAttention};
-use super::feed_forward::{self, FeedForward};
+use crate::nn::activation::gelu;
+use crate::nn::decoder_layer::{self, DecoderLayer, LayerCache};
 
 /// Per-point input features: position, displacement from step 0, offset from the step's centroid.
 pub const POINT_FEATURES: usize = 6;
@@ -39,84 +38,6 @@ pub struct Config {
     pub prompt_features: usize,
 }
 
-/// Self-attention (causal) → cross-attention to `h_mm` → feed-forward, pre-LayerNorm.
-#[derive(Clone, Debug)]
-pub struct DecoderLayer {
-    ln_self: LayerNorm,
-    self_attn: MultiHeadAttention,
-    ln_cross: LayerNorm,
-    cross_attn: MultiHeadAttention,
-    ln_ff: LayerNorm,
-    ff: FeedForward,
-}
-
-impl DecoderLayer {
-    pub fn new(cfg: Config, vb: VarBuilder) -> Result<Self> {
-        let a = attention::Config {
-            d_model: cfg.d_model,
-            heads: cfg.heads,
-        };
-        Ok(Self {
-            ln_self: layer_norm(cfg.d_model, 1e-5, vb.pp("ln_self"))?,
-            self_attn: MultiHeadAttention::new(a, vb.pp("self_attn"))?,
-            ln_cross: layer_norm(cfg.d_model, 1e-5, vb.pp("ln_cross"))?,
-            cross_attn: MultiHeadAttention::new(a, vb.pp("cross_attn"))?,
-            ln_ff: layer_norm(cfg.d_model, 1e-5, vb.pp("ln_ff"))?,
-            ff: FeedForward::new(
-                feed_forward::Config {
-                    d_model: cfg.d_model,
-                    d_ff: cfg.d_ff,
-                },
-                vb.pp("ff"),
-            )?,
-        })
-    }
-
-    /// `xs` (b, T, d), `causal` (T, T) additive, `memory` (b, M, d), `memory_mask` additive (b, 1, 1, M).
-    pub fn forward(
-        &self,
-        xs: &Tensor,
-        causal: &Tensor,
-        memory: &Tensor,
-        memory_mask: &Tensor,
-    ) -> Result<Tensor> {
-        let h = self.ln_self.forward(xs)?;
-        let xs = (xs + self.self_attn.forward(&h, &h, Some(causal))?)?;
-        let h = self.ln_cross.forward(&xs)?;
-        let xs = (&xs + self.cross_attn.forward(&h, memory, Some(memory_mask))?)?;
-        let h = self.ln_ff.forward(&xs)?;
-        xs + self.ff.forward(&h)?
-    }
-
-    /// One incremental step: the newest token `x` (b, 1, d) attends to the cached self-attention keys
-    /// and values of all earlier tokens (extended here) and to the precomputed memory keys and values.
-    /// Equal to [`Self::forward`]'s output for that token.
-    pub fn step(&self, x: &Tensor, cache: &mut LayerCache, memory_mask: &Tensor) -> Result<Tensor> {
-        let h = self.ln_self.forward(x)?;
-        let (k, v) = self.self_attn.keys_values(&h)?; // (b, heads, 1, hd)
-        let (k, v) = match cache.self_kv.take() {
-            Some((pk, pv)) => (Tensor::cat(&[&pk, &k], 2)?, Tensor::cat(&[&pv, &v], 2)?),
-            None => (k, v),
-        };
-        let xs = (x + self.self_attn.attend(&h, &k, &v, None)?)?;
-        cache.self_kv = Some((k, v));
-        let h = self.ln_cross.forward(&xs)?;
-        let (mk, mv) = &cache.memory_kv;
-        let xs = (&xs + self.cross_attn.attend(&h, mk, mv, Some(memory_mask))?)?;
-        let h = self.ln_ff.forward(&xs)?;
-        xs + self.ff.forward(&h)?
-    }
-}
-
-/// Cached keys and values of one decoder layer for incremental decoding.
-#[derive(Clone, Debug)]
-pub struct LayerCache {
-    /// Self-attention keys and values of the tokens so far, (b, heads, t, hd) each.
-    self_kv: Option<(Tensor, Tensor)>,
-    /// Cross-attention keys and values of `h_mm`, (b, heads, M, hd) each.
-    memory_kv: (Tensor, Tensor),
-}
-
 /// The state of incremental decoding: per-layer caches, the memory mask and the next position.
 #[derive(Clone, Debug)]
 pub struct DecoderCache {
@@ -130,7 +51,7 @@ pub struct DecoderCache {
 /// Additive causal mask (n, n): position i may attend to j ≤ i.
 pub fn causal_mask(n: usize, device: &candle_core::Device) -> Result<Tensor> {
     let v: Vec<f32> = (0..n)
-        .flat_map(|i| (0..n).map(move |j| if j <= i { 0.0 } else { super::MASKED }))
+        .flat_map(|i| (0..n).map(move |j| if j <= i { 0.0 } else { crate::nn::MASKED }))
         .collect();
     Tensor::from_vec(v, (n, n), device)
 }
@@ -174,9 +95,13 @@ pub struct SemanticAlignmentDecoder {
 impl SemanticAlignmentDecoder {
     pub fn new(cfg: Config, vb: VarBuilder) -> Result<Self> {
         let d = cfg.d_model;
-        let layers = (0..cfg.layers)
-            .map(|i| DecoderLayer::new(cfg, vb.pp(format!("layer{i}"))))
-            .collect::<Result<Vec<_>>>()?;
+        let layer_cfg = decoder_layer::Config {
+            d_model: cfg.d_model,
+            heads: cfg.heads,
+            d_ff: cfg.d_ff,
+            layer_norm_eps: crate::nn::LAYER_NORM_EPS,
+        };
+        let layers = DecoderLayer::stack(layer_cfg, cfg.layers, &vb)?;
         let init = candle_nn::Init::Randn {
             mean: 0.0,
             stdev: 0.02,
@@ -193,7 +118,7 @@ impl SemanticAlignmentDecoder {
             pos: vb.get_with_hints((cfg.horizon + 1, d), "pos", init)?,
             cls: vb.get_with_hints((1, 1, d), "cls", init)?,
             layers,
-            ln: layer_norm(d, 1e-5, vb.pp("ln"))?,
+            ln: layer_norm(d, crate::nn::LAYER_NORM_EPS, vb.pp("ln"))?,
             head_token: linear(d, d, vb.pp("head_token"))?,
             head_point: linear(POINT_FEATURES, d, vb.pp("head_point"))?,
             head_out: linear(d, cfg.bins_x + cfg.bins_y, vb.pp("head_out"))?,
@@ -250,7 +175,7 @@ impl SemanticAlignmentDecoder {
         let causal = causal_mask(len, x.device())?; // (T', T')
         let mm = super::text_encoder::key_mask(memory_mask)?; // (b, 1, 1, M)
         for layer in &self.layers {
-            x = layer.forward(&x, &causal, memory, &mm)?;
+            x = layer.forward(&x, Some(&causal), memory, Some(&mm))?;
         }
         self.ln.forward(&x)
     }
@@ -261,12 +186,7 @@ impl SemanticAlignmentDecoder {
         let layers = self
             .layers
             .iter()
-            .map(|l| {
-                Ok(LayerCache {
-                    self_kv: None,
-                    memory_kv: l.cross_attn.keys_values(memory)?,
-                })
-            })
+            .map(|l| l.start_cache(memory))
             .collect::<Result<Vec<_>>>()?;
         Ok(DecoderCache {
             layers,
@@ -302,7 +222,7 @@ impl SemanticAlignmentDecoder {
             .broadcast_add(&self.pos.narrow(0, t, 1)?)?; // (b, 1, d)
         x = self.add_prompt(x, prompt)?;
         for (layer, lc) in self.layers.iter().zip(cache.layers.iter_mut()) {
-            x = layer.step(&x, lc, &cache.memory_mask)?;
+            x = layer.step(&x, lc, Some(&cache.memory_mask))?;
         }
         cache.len += 1;
         self.ln.forward(&x)

@@ -9,7 +9,7 @@ use candle_core::{Result, Tensor};
 use candle_nn::{embedding, layer_norm, linear, Embedding, LayerNorm, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
-use super::encoder_layer::{self, EncoderLayer};
+use crate::nn::encoder_layer::{self, EncoderLayer};
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Config {
@@ -167,7 +167,7 @@ impl TextBatch {
 pub fn key_mask(mask: &Tensor) -> Result<Tensor> {
     let (b, n) = mask.dims2()?;
     // 1 -> 0, 0 -> MASKED
-    ((mask.ones_like()? - mask)? * (super::MASKED as f64))?.reshape((b, 1, 1, n))
+    ((mask.ones_like()? - mask)? * (crate::nn::MASKED as f64))?.reshape((b, 1, 1, n))
 }
 
 /// Hashed embeddings → transformer → (tokens, pooled sentence vector).
@@ -188,6 +188,7 @@ impl TextEncoder {
             d_model: cfg.d_model,
             heads: cfg.heads,
             d_ff: cfg.d_ff,
+            layer_norm_eps: crate::nn::LAYER_NORM_EPS,
         };
         let layers = EncoderLayer::stack(layer_cfg, cfg.layers, &vb)?;
         Ok(Self {
@@ -203,7 +204,7 @@ impl TextEncoder {
                 },
             )?,
             layers,
-            ln: layer_norm(cfg.d_model, 1e-5, vb.pp("ln"))?,
+            ln: layer_norm(cfg.d_model, crate::nn::LAYER_NORM_EPS, vb.pp("ln"))?,
             sentence: linear(cfg.d_model, cfg.sentence_dim, vb.pp("sentence"))?,
         })
     }

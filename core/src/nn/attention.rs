@@ -1,4 +1,10 @@
-//! Multi-head scaled dot-product attention, used for self- and cross-attention.
+//! Multi-head scaled dot-product attention, used for self- and cross-attention by every transformer
+//! layer of the flow model and of the refinement decoder.
+//!
+//! Variables under `vb`: `q`, `k`, `v` (input projections) and `out` (output projection), each a
+//! `d_model × d_model` linear layer with bias. Scores are `q kᵀ / √d_head` plus an optional additive
+//! mask ([`super::MASKED`] = may not attend). Keys and values can be projected once and reused
+//! ([`MultiHeadAttention::keys_values`], [`MultiHeadAttention::attend`]) for incremental decoding.
 
 use candle_core::{Result, Tensor};
 use candle_nn::{linear, Linear, Module, VarBuilder};
@@ -80,7 +86,8 @@ impl MultiHeadAttention {
     }
 
     /// `queries` (b, nq, d) attend to `keys_values` (b, nk, d); `mask` is additive and broadcasts to
-    /// (b, heads, nq, nk) (0 = may attend, [`super::MASKED`] = may not). Returns (b, nq, d).
+    /// (b, heads, nq, nk) (0 = may attend, [`super::MASKED`] = may not): e.g. (nq, nk) for one mask of
+    /// all examples, or (b, 1, 1, nk) for per-example key masks. Returns (b, nq, d).
     pub fn forward(
         &self,
         queries: &Tensor,

@@ -1,5 +1,8 @@
-//! A pre-LayerNorm transformer encoder layer (self-attention + feed-forward), shared by the text
-//! encoder and the cross-modal adapter.
+//! A pre-LayerNorm transformer encoder layer (self-attention + feed-forward), used by the flow model's
+//! text encoder and cross-modal adapter.
+//!
+//! Variables under `vb`: `ln_attn`, `attn` ([`super::attention`]), `ln_ff`, `ff`
+//! ([`super::feed_forward`]); [`EncoderLayer::stack`] names the layers of a stack `layer0`, `layer1`, ….
 
 use candle_core::{Result, Tensor};
 use candle_nn::{layer_norm, LayerNorm, Module, VarBuilder};
@@ -8,11 +11,14 @@ use serde::{Deserialize, Serialize};
 use super::attention::{self, MultiHeadAttention};
 use super::feed_forward::{self, FeedForward};
 
+/// Width, heads and feed-forward width of an encoder layer.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Config {
     pub d_model: usize,
     pub heads: usize,
     pub d_ff: usize,
+    /// Epsilon of the layer norms ([`super::LAYER_NORM_EPS`] in both models).
+    pub layer_norm_eps: f64,
 }
 
 /// `x + attn(ln(x)); x + ff(ln(x))`.
@@ -25,9 +31,10 @@ pub struct EncoderLayer {
 }
 
 impl EncoderLayer {
+    /// The layer with its weights under `vb`.
     pub fn new(cfg: Config, vb: VarBuilder) -> Result<Self> {
         Ok(Self {
-            ln_attn: layer_norm(cfg.d_model, 1e-5, vb.pp("ln_attn"))?,
+            ln_attn: layer_norm(cfg.d_model, cfg.layer_norm_eps, vb.pp("ln_attn"))?,
             attn: MultiHeadAttention::new(
                 attention::Config {
                     d_model: cfg.d_model,
@@ -35,7 +42,7 @@ impl EncoderLayer {
                 },
                 vb.pp("attn"),
             )?,
-            ln_ff: layer_norm(cfg.d_model, 1e-5, vb.pp("ln_ff"))?,
+            ln_ff: layer_norm(cfg.d_model, cfg.layer_norm_eps, vb.pp("ln_ff"))?,
             ff: FeedForward::new(
                 feed_forward::Config {
                     d_model: cfg.d_model,
@@ -55,9 +62,9 @@ impl EncoderLayer {
 
     /// `xs` (b, n, d), `key_mask` additive, broadcasting to (b, heads, n, n). Returns (b, n, d).
     pub fn forward(&self, xs: &Tensor, key_mask: Option<&Tensor>) -> Result<Tensor> {
-        let h = self.ln_attn.forward(xs)?;
-        let xs = (xs + self.attn.forward(&h, &h, key_mask)?)?;
-        let h = self.ln_ff.forward(&xs)?;
+        let h = self.ln_attn.forward(xs)?; // (b, n, d)
+        let xs = (xs + self.attn.forward(&h, &h, key_mask)?)?; // (b, n, d)
+        let h = self.ln_ff.forward(&xs)?; // (b, n, d)
         xs + self.ff.forward(&h)?
     }
 }

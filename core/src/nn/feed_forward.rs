@@ -1,4 +1,5 @@
-//! The position-wise feed-forward block of a transformer layer.
+//! The position-wise feed-forward block of a transformer layer: `W2 gelu(W1 x)` with the tanh GELU of
+//! [`super::activation`]. Variables under `vb`: `up` (`d_model → d_ff`) and `down` (`d_ff → d_model`).
 
 use candle_core::{Result, Tensor};
 use candle_nn::{linear, Linear, Module, VarBuilder};
@@ -6,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::activation::gelu;
 
+/// Width and hidden width of a feed-forward block.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Config {
     pub d_model: usize,
@@ -20,6 +22,7 @@ pub struct FeedForward {
 }
 
 impl FeedForward {
+    /// The block with its weights under `vb`.
     pub fn new(cfg: Config, vb: VarBuilder) -> Result<Self> {
         Ok(Self {
             up: linear(cfg.d_model, cfg.d_ff, vb.pp("up"))?,
@@ -31,6 +34,7 @@ impl FeedForward {
 impl Module for FeedForward {
     /// (..., d) -> (..., d)
     fn forward(&self, xs: &Tensor) -> Result<Tensor> {
-        self.down.forward(&gelu(&self.up.forward(xs)?)?)
+        let h = gelu(&self.up.forward(xs)?)?; // (..., d_ff)
+        self.down.forward(&h)
     }
 }

@@ -5,7 +5,7 @@
 //! computes the same function, `0.5 x (1 + tanh(√(2/π) (x + 0.044715 x³)))`, with a rational `tanh`
 //! approximation (the one Eigen uses, a few ulp from `tanhf`) over contiguous slices the compiler
 //! vectorises. It has a backward pass, so training uses it too. Non-CPU devices and other dtypes fall
-//! back to candle's `gelu`.
+//! back to candle's `gelu`. Every GELU of the flow model and of the refinement decoder is this one.
 
 use candle_core::{CpuStorage, CustomOp1, DType, Layout, Result, Shape, Tensor};
 
