@@ -7,9 +7,9 @@ use crate::rng::Rng;
 use crate::scene::RgbImage;
 use crate::visual_prompt::{render_arrow_with_thickness, Arrow};
 
+use super::config::LilacConfig;
 use super::cross_modal_adapter::{prompt_features, PROMPT_FEATURES};
 use super::image_encoder::{self, patchify};
-use super::lilac::LilacConfig;
 use super::loss::two_hot;
 use super::text_encoder::{tokenize, TextBatch, TokenizedText};
 

@@ -8,7 +8,8 @@ pub use candle_core::DType;
 use candle_core::{Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 
-use super::lilac::{LilacConfig, LilacModel};
+use super::config::LilacConfig;
+use super::lilac::LilacModel;
 
 /// Name of the tensor holding the config JSON.
 pub const CONFIG_TENSOR: &str = "lilac.config_json";

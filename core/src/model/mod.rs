@@ -2,11 +2,12 @@
 //! [`image_encoder`] (patch embedding of `x_img` ⊕ `x_vp`), [`text_encoder`] (the in-checkpoint
 //! instruction encoder distilled from MiniLM), [`cross_modal_adapter`] (`f_cma` → `h_mm`),
 //! [`semantic_alignment_decoder`] (autoregressive point-set tokens + the CLS token), [`loss`],
-//! [`lilac`] (the whole model and its [`crate::flow::FlowPredictor`]), [`checkpoint`] and [`train`].
-//! The transformer layers are [`crate::nn`]'s.
+//! [`config`] (what defines a model), [`lilac`] (the whole model and its [`crate::flow::FlowPredictor`]),
+//! [`batch`] (model inputs), [`checkpoint`] and [`train`]. The transformer layers are [`crate::nn`]'s.
 
 pub mod batch;
 pub mod checkpoint;
+pub mod config;
 pub mod cross_modal_adapter;
 pub mod image_encoder;
 pub mod lilac;
@@ -16,7 +17,8 @@ pub mod text_encoder;
 pub mod train;
 
 pub use checkpoint::CheckpointError;
-pub use lilac::{DecodeMode, InferenceProfile, LilacConfig, LilacModel};
+pub use config::{DecodeMode, LilacConfig};
+pub use lilac::{InferenceProfile, LilacModel};
 
 #[cfg(test)]
 mod tests;

@@ -8,7 +8,8 @@ use candle_nn::{VarBuilder, VarMap};
 
 use super::batch::{make_batch, ArrowChoice, Example};
 use super::checkpoint::{self, CheckpointError};
-use super::lilac::{DecodeMode, LilacConfig, LilacModel};
+use super::config::{DecodeMode, LilacConfig};
+use super::lilac::LilacModel;
 use super::semantic_alignment_decoder::{point_features, SemanticAlignmentDecoder};
 use super::train::{self, TrainConfig, TrainEvent};
 use crate::camera::PinholeCamera;

@@ -19,7 +19,8 @@ use crate::visual_prompt::oracle_arrow;
 
 use super::batch::{make_batch, ArrowChoice, Example};
 use super::checkpoint::{self, CheckpointError};
-use super::lilac::{DecodeMode, LilacConfig, LilacModel};
+use super::config::{DecodeMode, LilacConfig};
+use super::lilac::LilacModel;
 use super::loss;
 
 /// The frozen teacher: unit sentence embeddings of the given sentences, or a message.
