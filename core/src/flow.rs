@@ -29,8 +29,9 @@ pub enum FlowError {
     NoQueryPoints,
     #[error("horizon must be at least 2, got {0}")]
     BadHorizon(usize),
+    /// The model's computation failed (shapes, a kernel).
     #[error("model: {0}")]
-    Model(String),
+    Candle(#[from] candle_core::Error),
 }
 
 /// Anything that turns a [`FlowQuery`] into tracks.

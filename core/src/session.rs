@@ -208,6 +208,13 @@ pub enum SessionError {
     },
     #[error("{path}: not a valid session file: {message}")]
     Malformed { path: PathBuf, message: String },
+    /// The file parses but its entries are inconsistent.
+    #[error("{path}: not a valid session file: {source}")]
+    Inconsistent {
+        path: PathBuf,
+        #[source]
+        source: SessionCheckError,
+    },
     #[error(
         "{path}: session schema_version {found} is newer than this build supports ({SESSION_SCHEMA_VERSION}); \
          update LILAC Studio to open it"
@@ -215,6 +222,21 @@ pub enum SessionError {
     NewerSchema { path: PathBuf, found: u64 },
     #[error("{path}: refusing to save: {reason}")]
     SaveRefused { path: PathBuf, reason: String },
+}
+
+/// Why a parsed session's entries are inconsistent ([`SessionError::Inconsistent`]).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum SessionCheckError {
+    #[error("episodes[{index}] has an empty episode_id")]
+    EmptyEpisodeId { index: usize },
+    #[error("episodes[{index}] ({episode_id}) holds an arrow with a non-finite point")]
+    NonFiniteArrow { index: usize, episode_id: String },
+    #[error("episodes[{index}]: episode {episode_id:?} of set {set_path:?} appears twice")]
+    Duplicate {
+        index: usize,
+        episode_id: String,
+        set_path: String,
+    },
 }
 
 impl Session {
@@ -308,33 +330,39 @@ impl Session {
         }
         let session: Session =
             serde_json::from_value(value).map_err(|e| malformed(e.to_string()))?;
-        session.check().map_err(malformed)?;
+        session
+            .check()
+            .map_err(|source| SessionError::Inconsistent {
+                path: path.to_path_buf(),
+                source,
+            })?;
         Ok(session)
     }
 
-    fn check(&self) -> Result<(), String> {
+    fn check(&self) -> Result<(), SessionCheckError> {
         for (i, e) in self.episodes.iter().enumerate() {
             if e.episode_id.is_empty() {
-                return Err(format!("episodes[{i}] has an empty episode_id"));
+                return Err(SessionCheckError::EmptyEpisodeId { index: i });
             }
             let arrows = [e.mllm_arrow, e.edited_arrow]
                 .into_iter()
                 .chain(e.history.iter().flat_map(|h| [h.before, h.after]))
                 .flatten();
             if arrows.into_iter().any(|a| !a.is_finite()) {
-                return Err(format!(
-                    "episodes[{i}] ({}) holds an arrow with a non-finite point",
-                    e.episode_id
-                ));
+                return Err(SessionCheckError::NonFiniteArrow {
+                    index: i,
+                    episode_id: e.episode_id.clone(),
+                });
             }
             if self.episodes[..i]
                 .iter()
                 .any(|o| o.set_path == e.set_path && o.episode_id == e.episode_id)
             {
-                return Err(format!(
-                    "episodes[{i}]: episode {:?} of set {:?} appears twice",
-                    e.episode_id, e.set_path
-                ));
+                return Err(SessionCheckError::Duplicate {
+                    index: i,
+                    episode_id: e.episode_id.clone(),
+                    set_path: e.set_path.clone(),
+                });
             }
         }
         Ok(())
@@ -554,6 +582,40 @@ mod tests {
             format_rfc3339_utc(4_102_444_799, 999),
             "2099-12-31T23:59:59.999Z"
         );
+    }
+
+    #[test]
+    fn inconsistent_sessions_keep_the_typed_cause() {
+        let mut s = Session::new();
+        s.episodes
+            .push(EpisodeSession::new("set", "ep", None, "push it"));
+        s.episodes
+            .push(EpisodeSession::new("set", "ep", None, "push it"));
+        let e = Session::from_json_str(&s.to_json_string(), Path::new("s.json")).unwrap_err();
+        match &e {
+            SessionError::Inconsistent { source, .. } => assert_eq!(
+                *source,
+                SessionCheckError::Duplicate {
+                    index: 1,
+                    episode_id: "ep".into(),
+                    set_path: "set".into()
+                }
+            ),
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(
+            e.to_string(),
+            "s.json: not a valid session file: episodes[1]: episode \"ep\" of set \"set\" appears twice"
+        );
+        s.episodes[1].episode_id.clear();
+        let e = Session::from_json_str(&s.to_json_string(), Path::new("s.json")).unwrap_err();
+        assert!(matches!(
+            e,
+            SessionError::Inconsistent {
+                source: SessionCheckError::EmptyEpisodeId { index: 1 },
+                ..
+            }
+        ));
     }
 
     #[test]

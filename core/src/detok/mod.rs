@@ -43,12 +43,28 @@ pub enum DetokError {
     NoConsensus { step: usize, usable: usize },
     #[error("bad input: {0}")]
     Shape(String),
+    /// The refinement decoder's computation failed (shapes, a kernel).
     #[error("refinement model: {0}")]
-    Model(String),
-}
-
-impl From<candle_core::Error> for DetokError {
-    fn from(e: candle_core::Error) -> Self {
-        DetokError::Model(e.to_string())
-    }
+    Candle(#[from] candle_core::Error),
+    #[error("refinement model: refinement config is not valid JSON: {0}")]
+    ConfigJson(#[source] serde_json::Error),
+    #[error("refinement model: refinement weights are not valid safetensors: {0}")]
+    NotSafetensors(#[source] candle_core::Error),
+    #[error("refinement model: refinement weights do not match the config: {0}")]
+    Weights(#[source] candle_core::Error),
+    /// The config could not be written as JSON.
+    #[error("refinement model: {0}")]
+    SerializeConfig(#[source] serde_json::Error),
+    #[error("refinement model: {}: cannot write weights: {source}", path.display())]
+    WriteWeights {
+        path: std::path::PathBuf,
+        #[source]
+        source: candle_core::Error,
+    },
+    #[error("refinement model: {}: cannot write config: {source}", path.display())]
+    WriteConfig {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
 }

@@ -195,17 +195,13 @@ impl RefineDecoder {
         safetensors: &[u8],
         config_json: &str,
     ) -> std::result::Result<Self, DetokError> {
-        let cfg: RefineConfig = serde_json::from_str(config_json)
-            .map_err(|e| DetokError::Model(format!("refinement config is not valid JSON: {e}")))?;
+        let cfg: RefineConfig =
+            serde_json::from_str(config_json).map_err(DetokError::ConfigJson)?;
         let device = Device::Cpu;
-        let tensors: HashMap<String, Tensor> =
-            candle_core::safetensors::load_buffer(safetensors, &device).map_err(|e| {
-                DetokError::Model(format!("refinement weights are not valid safetensors: {e}"))
-            })?;
+        let tensors = candle_core::safetensors::load_buffer(safetensors, &device)
+            .map_err(DetokError::NotSafetensors)?;
         let vb = VarBuilder::from_tensors(upgrade_legacy_names(tensors), DType::F32, &device);
-        RefineDecoder::new(cfg, vb).map_err(|e| {
-            DetokError::Model(format!("refinement weights do not match the config: {e}"))
-        })
+        RefineDecoder::new(cfg, vb).map_err(DetokError::Weights)
     }
 
     /// Autoregressive refinement of one trajectory.
@@ -673,8 +669,16 @@ mod tests {
         assert_eq!(loaded.refine(&input, &coarse).unwrap(), out);
         let e = RefineDecoder::from_bytes(b"not safetensors", &json).unwrap_err();
         assert!(e.to_string().contains("safetensors"), "{e}");
+        assert!(matches!(e, DetokError::NotSafetensors(_)), "{e:?}");
+        assert!(std::error::Error::source(&e).is_some());
+        let e = RefineDecoder::from_bytes(&bytes, "{").unwrap_err();
+        assert!(matches!(e, DetokError::ConfigJson(_)), "{e:?}");
+        assert!(e
+            .to_string()
+            .starts_with("refinement model: refinement config is not valid JSON: "));
         let wrong = serde_json::to_string(&RefineConfig { layers: 3, ..cfg }).unwrap();
-        assert!(RefineDecoder::from_bytes(&bytes, &wrong).is_err());
+        let e = RefineDecoder::from_bytes(&bytes, &wrong).unwrap_err();
+        assert!(matches!(e, DetokError::Weights(_)), "{e:?}");
         let short = model.refine(&input, &coarse[..5]).unwrap_err();
         assert!(short.to_string().contains("H = 8"), "{short}");
         std::fs::remove_dir_all(&dir).ok();

@@ -316,16 +316,17 @@ pub fn save_checkpoint(
     rcfg: &RefineConfig,
     weights_path: &std::path::Path,
 ) -> Result<std::path::PathBuf, DetokError> {
-    varmap.save(weights_path).map_err(|e| {
-        DetokError::Model(format!(
-            "{}: cannot write weights: {e}",
-            weights_path.display()
-        ))
-    })?;
+    varmap
+        .save(weights_path)
+        .map_err(|source| DetokError::WriteWeights {
+            path: weights_path.to_path_buf(),
+            source,
+        })?;
     let cfg_path = weights_path.with_extension("json");
-    let text = serde_json::to_string_pretty(rcfg).map_err(|e| DetokError::Model(e.to_string()))?;
-    std::fs::write(&cfg_path, text).map_err(|e| {
-        DetokError::Model(format!("{}: cannot write config: {e}", cfg_path.display()))
+    let text = serde_json::to_string_pretty(rcfg).map_err(DetokError::SerializeConfig)?;
+    std::fs::write(&cfg_path, text).map_err(|source| DetokError::WriteConfig {
+        path: cfg_path.clone(),
+        source,
     })?;
     Ok(cfg_path)
 }

@@ -8,7 +8,7 @@ pub use candle_core::DType;
 use candle_core::{Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 
-use super::config::LilacConfig;
+use super::config::{ConfigError, LilacConfig};
 use super::lilac::LilacModel;
 
 /// Name of the tensor holding the config JSON.
@@ -31,8 +31,12 @@ pub enum CheckpointError {
     NotSafetensors(String),
     #[error("safetensors file has no `{CONFIG_TENSOR}` tensor: not a LILAC checkpoint")]
     MissingConfig,
+    /// The config tensor is not JSON text of a [`LilacConfig`].
     #[error("the checkpoint's config is invalid: {0}")]
     BadConfig(String),
+    /// The config parses but its parts disagree.
+    #[error("the checkpoint's config is invalid: {0}")]
+    InvalidConfig(#[source] ConfigError),
     #[error("the checkpoint's weights do not fit its config: {0}")]
     Weights(String),
     #[error("cannot write checkpoint: {0}")]
@@ -127,7 +131,7 @@ pub fn config_from_tensors(
         .map_err(|e| CheckpointError::BadConfig(e.to_string()))?;
     let cfg: LilacConfig =
         serde_json::from_slice(&bytes).map_err(|e| CheckpointError::BadConfig(e.to_string()))?;
-    cfg.validate().map_err(CheckpointError::BadConfig)?;
+    cfg.validate().map_err(CheckpointError::InvalidConfig)?;
     Ok(cfg)
 }
 

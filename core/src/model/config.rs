@@ -1,5 +1,6 @@
 //! [`LilacConfig`]: everything that defines a LILAC flow model (stored inside every checkpoint), its
-//! presets, and [`LilacConfig::validate`].
+//! presets, and [`LilacConfig::validate`] with one [`ConfigError`] variant per way the parts can
+//! disagree.
 //!
 //! Its own module so that the model ([`super::lilac`]) and its input batches ([`super::batch`]) both
 //! depend on it, and not on each other.
@@ -7,6 +8,34 @@
 use serde::{Deserialize, Serialize};
 
 use super::{cross_modal_adapter, image_encoder, semantic_alignment_decoder, text_encoder};
+
+/// Why a [`LilacConfig`] is not a buildable model.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum ConfigError {
+    /// A component's `d_model` differs from the image encoder's.
+    #[error("all components must share one d_model")]
+    DModel {
+        component: &'static str,
+        d_model: usize,
+        image: usize,
+    },
+    #[error("input_size {input_size} is not a multiple of patch {patch}")]
+    Patch { input_size: usize, patch: usize },
+    #[error("horizon must be at least 2, got {0}")]
+    Horizon(usize),
+    /// Fewer than two classes along `axis` (`bins_x` or `bins_y`).
+    #[error("bins and max_tokens must be positive")]
+    Bins { axis: &'static str, bins: usize },
+    /// `text.max_tokens` is zero.
+    #[error("bins and max_tokens must be positive")]
+    MaxTokens,
+    #[error("{component}: d_model {d_model} is not divisible by {heads} heads")]
+    Heads {
+        component: &'static str,
+        d_model: usize,
+        heads: usize,
+    },
+}
 
 /// How class distributions become coordinates at inference.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -116,37 +145,110 @@ impl LilacConfig {
     }
 
     /// Checks that the parts agree with each other.
-    pub fn validate(&self) -> std::result::Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         let d = self.image.d_model;
-        if self.text.d_model != d || self.adapter.d_model != d || self.decoder.d_model != d {
-            return Err("all components must share one d_model".into());
+        for (component, d_model) in [
+            ("text", self.text.d_model),
+            ("adapter", self.adapter.d_model),
+            ("decoder", self.decoder.d_model),
+        ] {
+            if d_model != d {
+                return Err(ConfigError::DModel {
+                    component,
+                    d_model,
+                    image: d,
+                });
+            }
         }
         if self.image.patch == 0 || !self.image.input_size.is_multiple_of(self.image.patch) {
-            return Err(format!(
-                "input_size {} is not a multiple of patch {}",
-                self.image.input_size, self.image.patch
-            ));
+            return Err(ConfigError::Patch {
+                input_size: self.image.input_size,
+                patch: self.image.patch,
+            });
         }
         if self.decoder.horizon < 2 {
-            return Err(format!(
-                "horizon must be at least 2, got {}",
-                self.decoder.horizon
-            ));
+            return Err(ConfigError::Horizon(self.decoder.horizon));
         }
-        if self.decoder.bins_x < 2 || self.decoder.bins_y < 2 || self.text.max_tokens == 0 {
-            return Err("bins and max_tokens must be positive".into());
+        for (axis, bins) in [("x", self.decoder.bins_x), ("y", self.decoder.bins_y)] {
+            if bins < 2 {
+                return Err(ConfigError::Bins { axis, bins });
+            }
         }
-        for (what, heads) in [
+        if self.text.max_tokens == 0 {
+            return Err(ConfigError::MaxTokens);
+        }
+        for (component, heads) in [
             ("text", self.text.heads),
             ("adapter", self.adapter.heads),
             ("decoder", self.decoder.heads),
         ] {
             if heads == 0 || !d.is_multiple_of(heads) {
-                return Err(format!(
-                    "{what}: d_model {d} is not divisible by {heads} heads"
-                ));
+                return Err(ConfigError::Heads {
+                    component,
+                    d_model: d,
+                    heads,
+                });
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_valid_and_each_invalid_field_has_its_error() {
+        assert_eq!(LilacConfig::small().validate(), Ok(()));
+        assert_eq!(LilacConfig::tiny().validate(), Ok(()));
+        let mut c = LilacConfig::tiny();
+        c.adapter.d_model = 8;
+        let e = c.validate().unwrap_err();
+        assert!(matches!(
+            e,
+            ConfigError::DModel {
+                component: "adapter",
+                d_model: 8,
+                image: 16
+            }
+        ));
+        assert_eq!(e.to_string(), "all components must share one d_model");
+
+        let mut c = LilacConfig::tiny();
+        c.image.patch = 5;
+        let e = c.validate().unwrap_err();
+        assert_eq!(
+            e,
+            ConfigError::Patch {
+                input_size: 32,
+                patch: 5
+            }
+        );
+        assert_eq!(e.to_string(), "input_size 32 is not a multiple of patch 5");
+
+        let mut c = LilacConfig::tiny();
+        c.decoder.horizon = 1;
+        assert_eq!(
+            c.validate().unwrap_err().to_string(),
+            "horizon must be at least 2, got 1"
+        );
+
+        let mut c = LilacConfig::tiny();
+        c.decoder.bins_y = 1;
+        let e = c.validate().unwrap_err();
+        assert_eq!(e, ConfigError::Bins { axis: "y", bins: 1 });
+        assert_eq!(e.to_string(), "bins and max_tokens must be positive");
+        let mut c = LilacConfig::tiny();
+        c.text.max_tokens = 0;
+        assert_eq!(c.validate().unwrap_err(), ConfigError::MaxTokens);
+
+        let mut c = LilacConfig::tiny();
+        c.decoder.heads = 3;
+        let e = c.validate().unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "decoder: d_model 16 is not divisible by 3 heads"
+        );
     }
 }

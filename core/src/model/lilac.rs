@@ -43,7 +43,9 @@ pub struct LilacModel {
 
 impl LilacModel {
     pub fn new(cfg: LilacConfig, vb: VarBuilder) -> Result<Self> {
-        cfg.validate().map_err(candle_core::Error::Msg)?;
+        // Wrapped (not `Error::wrap`): the same text, without a backtrace appended to it.
+        cfg.validate()
+            .map_err(|e| candle_core::Error::Wrapped(Box::new(e)))?;
         Ok(Self {
             image_encoder: ImageEncoder::new(cfg.image, vb.pp("image_encoder"))?,
             text_encoder: TextEncoder::new(cfg.text, vb.pp("text_encoder"))?,
@@ -239,8 +241,7 @@ impl LilacModel {
             0.0,
             &mut rng,
             &self.device,
-        )
-        .map_err(|e| FlowError::Model(e.to_string()))?;
+        )?;
         Ok((ex, batch))
     }
 
@@ -257,20 +258,17 @@ impl LilacModel {
         &self,
         query: &FlowQuery<'_>,
     ) -> std::result::Result<InferenceProfile, FlowError> {
-        let model_err = |e: candle_core::Error| FlowError::Model(e.to_string());
         let t0 = web_time::Instant::now();
         let (_, batch) = self.query_batch(query)?;
         let prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
         let t1 = web_time::Instant::now();
-        let (h_mm, _, _) = self.encode(&batch).map_err(model_err)?;
+        let (h_mm, _, _) = self.encode(&batch)?;
         h_mm.flatten_all()
             .and_then(|t| t.sum_all())
-            .and_then(|t| t.to_scalar::<f32>())
-            .map_err(model_err)?;
+            .and_then(|t| t.to_scalar::<f32>())?;
         let encode_ms = t1.elapsed().as_secs_f64() * 1e3;
         let t2 = web_time::Instant::now();
-        self.predict_batch(&batch, query.horizon, self.cfg.decode)
-            .map_err(model_err)?;
+        self.predict_batch(&batch, query.horizon, self.cfg.decode)?;
         let total_model_ms = t2.elapsed().as_secs_f64() * 1e3;
         Ok(InferenceProfile {
             prepare_ms,
@@ -287,12 +285,10 @@ impl FlowPredictor for LilacModel {
 
     fn predict(&self, query: &FlowQuery<'_>) -> std::result::Result<Tracks, FlowError> {
         check_query(query)?;
-        let model_err = |e: candle_core::Error| FlowError::Model(e.to_string());
         let (ex, batch) = self.query_batch(query)?;
         let pred = crate::compute::run_inline(|| {
             self.predict_batch(&batch, query.horizon, self.cfg.decode)
-        })
-        .map_err(model_err)?;
+        })?;
         let n = query.query_points.len();
         let tracks = pred
             .into_iter()

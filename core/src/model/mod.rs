@@ -17,7 +17,7 @@ pub mod text_encoder;
 pub mod train;
 
 pub use checkpoint::CheckpointError;
-pub use config::{DecodeMode, LilacConfig};
+pub use config::{ConfigError, DecodeMode, LilacConfig};
 pub use lilac::{InferenceProfile, LilacModel};
 
 #[cfg(test)]

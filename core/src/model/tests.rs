@@ -8,7 +8,7 @@ use candle_nn::{VarBuilder, VarMap};
 
 use super::batch::{make_batch, ArrowChoice, Example};
 use super::checkpoint::{self, CheckpointError};
-use super::config::{DecodeMode, LilacConfig};
+use super::config::{ConfigError, DecodeMode, LilacConfig};
 use super::lilac::LilacModel;
 use super::semantic_alignment_decoder::{point_features, SemanticAlignmentDecoder};
 use super::train::{self, TrainConfig, TrainEvent};
@@ -382,6 +382,41 @@ fn wrong_or_truncated_checkpoints_give_clear_errors() {
     candle_core::safetensors::save(&tensors, &wrong).unwrap();
     let e = LilacModel::load(&wrong).unwrap_err();
     assert!(e.to_string().contains("do not fit its config"), "{e}");
+
+    // A config whose parts disagree: the error keeps the typed cause and the message.
+    let mut cfg = LilacConfig::tiny();
+    cfg.decoder.heads = 3;
+    let json = serde_json::to_vec(&cfg).unwrap();
+    let n = json.len();
+    tensors.insert(
+        checkpoint::CONFIG_TENSOR.into(),
+        Tensor::from_vec(json, n, &Device::Cpu).unwrap(),
+    );
+    let invalid = root.join("invalid.safetensors");
+    candle_core::safetensors::save(&tensors, &invalid).unwrap();
+    let e = LilacModel::from_bytes(&std::fs::read(&invalid).unwrap()).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            CheckpointError::InvalidConfig(ConfigError::Heads {
+                component: "decoder",
+                heads: 3,
+                ..
+            })
+        ),
+        "{e:?}"
+    );
+    assert_eq!(
+        e.to_string(),
+        "the checkpoint's config is invalid: decoder: d_model 16 is not divisible by 3 heads"
+    );
+    assert!(std::error::Error::source(&e).is_some());
+    // Building a model from it fails with the same text (and no backtrace appended).
+    let e = LilacModel::fresh(cfg).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "decoder: d_model 16 is not divisible by 3 heads"
+    );
 
     let missing = LilacModel::load(&root.join("nope.safetensors")).unwrap_err();
     assert!(

@@ -84,6 +84,8 @@ pub enum TrainError {
     Data(#[from] crate::format::EpisodeError),
     #[error("{0}")]
     Invalid(String),
+    #[error(transparent)]
+    Config(#[from] crate::model::ConfigError),
     #[error("teacher: {0}")]
     Teacher(String),
     #[error("{path}: {message}")]
@@ -434,7 +436,7 @@ pub fn train(
     embed: &mut TeacherFn<'_>,
     progress: &mut dyn FnMut(TrainEvent<'_>),
 ) -> Result<TrainReport, TrainError> {
-    cfg.model.validate().map_err(TrainError::Invalid)?;
+    cfg.model.validate()?;
     if cfg.batch_size == 0 || cfg.epochs == 0 {
         return Err(TrainError::Invalid(
             "batch size and epochs must be positive".into(),
