@@ -19,7 +19,8 @@ use crate::visual_prompt::oracle_arrow;
 
 use super::batch::{make_batch, ArrowChoice, Example};
 use super::checkpoint::{self, CheckpointError};
-use super::lilac::{DecodeMode, LilacConfig, LilacModel};
+use super::config::{DecodeMode, LilacConfig};
+use super::lilac::LilacModel;
 use super::loss;
 
 /// The frozen teacher: unit sentence embeddings of the given sentences, or a message.
@@ -83,6 +84,8 @@ pub enum TrainError {
     Data(#[from] crate::format::EpisodeError),
     #[error("{0}")]
     Invalid(String),
+    #[error(transparent)]
+    Config(#[from] crate::model::ConfigError),
     #[error("teacher: {0}")]
     Teacher(String),
     #[error("{path}: {message}")]
@@ -433,7 +436,7 @@ pub fn train(
     embed: &mut TeacherFn<'_>,
     progress: &mut dyn FnMut(TrainEvent<'_>),
 ) -> Result<TrainReport, TrainError> {
-    cfg.model.validate().map_err(TrainError::Invalid)?;
+    cfg.model.validate()?;
     if cfg.batch_size == 0 || cfg.epochs == 0 {
         return Err(TrainError::Invalid(
             "batch size and epochs must be positive".into(),

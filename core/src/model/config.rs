@@ -1,0 +1,254 @@
+//! [`LilacConfig`]: everything that defines a LILAC flow model (stored inside every checkpoint), its
+//! presets, and [`LilacConfig::validate`] with one [`ConfigError`] variant per way the parts can
+//! disagree.
+//!
+//! Its own module so that the model ([`super::lilac`]) and its input batches ([`super::batch`]) both
+//! depend on it, and not on each other.
+
+use serde::{Deserialize, Serialize};
+
+use super::{cross_modal_adapter, image_encoder, semantic_alignment_decoder, text_encoder};
+
+/// Why a [`LilacConfig`] is not a buildable model.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum ConfigError {
+    /// A component's `d_model` differs from the image encoder's.
+    #[error("all components must share one d_model")]
+    DModel {
+        component: &'static str,
+        d_model: usize,
+        image: usize,
+    },
+    #[error("input_size {input_size} is not a multiple of patch {patch}")]
+    Patch { input_size: usize, patch: usize },
+    #[error("horizon must be at least 2, got {0}")]
+    Horizon(usize),
+    /// Fewer than two classes along `axis` (`bins_x` or `bins_y`).
+    #[error("bins and max_tokens must be positive")]
+    Bins { axis: &'static str, bins: usize },
+    /// `text.max_tokens` is zero.
+    #[error("bins and max_tokens must be positive")]
+    MaxTokens,
+    #[error("{component}: d_model {d_model} is not divisible by {heads} heads")]
+    Heads {
+        component: &'static str,
+        d_model: usize,
+        heads: usize,
+    },
+}
+
+/// How class distributions become coordinates at inference.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DecodeMode {
+    /// The most likely class.
+    Argmax,
+    /// The expectation of the class under the softmax (sub-pixel).
+    Expected,
+}
+
+/// Everything that defines a LILAC model; stored inside every checkpoint.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LilacConfig {
+    /// Preset name (`small`, `tiny`).
+    pub name: String,
+    pub image: image_encoder::Config,
+    pub text: text_encoder::Config,
+    pub adapter: cross_modal_adapter::Config,
+    pub decoder: semantic_alignment_decoder::Config,
+    /// Whether the visual prompt is drawn into the vp channels (false: the `w/o VP` ablation).
+    pub use_vp: bool,
+    /// Decoding chosen by validation ADE.
+    pub decode: DecodeMode,
+    /// Classify each step's displacement relative to the arrow baseline's step (the arrow's vector over
+    /// H − 1 steps) instead of relative to zero, so "follow the arrow" is the zero-residual default
+    /// and the model learns corrections to it. Off in checkpoints that predate it.
+    #[serde(default)]
+    pub arrow_residual: bool,
+}
+
+impl LilacConfig {
+    /// The default model: 128 px input, patch 16 (64 visual tokens), d = 128, 3 encoder + 3 decoder layers.
+    pub fn small() -> Self {
+        Self::preset("small", 128, 16, 128, 4, 3, 3, 1)
+    }
+
+    /// A tiny model for tests: 32 px input, patch 8, d = 16.
+    pub fn tiny() -> Self {
+        let mut c = Self::preset("tiny", 32, 8, 16, 2, 1, 1, 1);
+        c.text.word_vocab = 64;
+        c.text.trigram_vocab = 64;
+        c.text.max_tokens = 8;
+        c
+    }
+
+    /// A preset by name.
+    pub fn by_name(name: &str) -> Option<Self> {
+        match name {
+            "small" => Some(Self::small()),
+            "tiny" => Some(Self::tiny()),
+            _ => None,
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn preset(
+        name: &str,
+        input_size: usize,
+        patch: usize,
+        d: usize,
+        heads: usize,
+        enc_layers: usize,
+        dec_layers: usize,
+        text_layers: usize,
+    ) -> Self {
+        let teacher_dim = 384;
+        Self {
+            name: name.to_string(),
+            image: image_encoder::Config {
+                input_size,
+                patch,
+                d_model: d,
+            },
+            text: text_encoder::Config {
+                word_vocab: 1024,
+                trigram_vocab: 2048,
+                max_tokens: 16,
+                trigrams_per_word: 8,
+                d_model: d,
+                layers: text_layers,
+                heads,
+                d_ff: 2 * d,
+                sentence_dim: teacher_dim,
+            },
+            adapter: cross_modal_adapter::Config {
+                d_model: d,
+                layers: enc_layers,
+                heads,
+                d_ff: 4 * d,
+            },
+            decoder: semantic_alignment_decoder::Config {
+                d_model: d,
+                layers: dec_layers,
+                heads,
+                d_ff: 4 * d,
+                horizon: crate::DEFAULT_HORIZON,
+                bins_x: input_size,
+                bins_y: input_size,
+                sentence_dim: teacher_dim,
+                prompt_features: super::cross_modal_adapter::PROMPT_FEATURES,
+            },
+            use_vp: true,
+            decode: DecodeMode::Expected,
+            arrow_residual: false,
+        }
+    }
+
+    /// Checks that the parts agree with each other.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let d = self.image.d_model;
+        for (component, d_model) in [
+            ("text", self.text.d_model),
+            ("adapter", self.adapter.d_model),
+            ("decoder", self.decoder.d_model),
+        ] {
+            if d_model != d {
+                return Err(ConfigError::DModel {
+                    component,
+                    d_model,
+                    image: d,
+                });
+            }
+        }
+        if self.image.patch == 0 || !self.image.input_size.is_multiple_of(self.image.patch) {
+            return Err(ConfigError::Patch {
+                input_size: self.image.input_size,
+                patch: self.image.patch,
+            });
+        }
+        if self.decoder.horizon < 2 {
+            return Err(ConfigError::Horizon(self.decoder.horizon));
+        }
+        for (axis, bins) in [("x", self.decoder.bins_x), ("y", self.decoder.bins_y)] {
+            if bins < 2 {
+                return Err(ConfigError::Bins { axis, bins });
+            }
+        }
+        if self.text.max_tokens == 0 {
+            return Err(ConfigError::MaxTokens);
+        }
+        for (component, heads) in [
+            ("text", self.text.heads),
+            ("adapter", self.adapter.heads),
+            ("decoder", self.decoder.heads),
+        ] {
+            if heads == 0 || !d.is_multiple_of(heads) {
+                return Err(ConfigError::Heads {
+                    component,
+                    d_model: d,
+                    heads,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_valid_and_each_invalid_field_has_its_error() {
+        assert_eq!(LilacConfig::small().validate(), Ok(()));
+        assert_eq!(LilacConfig::tiny().validate(), Ok(()));
+        let mut c = LilacConfig::tiny();
+        c.adapter.d_model = 8;
+        let e = c.validate().unwrap_err();
+        assert!(matches!(
+            e,
+            ConfigError::DModel {
+                component: "adapter",
+                d_model: 8,
+                image: 16
+            }
+        ));
+        assert_eq!(e.to_string(), "all components must share one d_model");
+
+        let mut c = LilacConfig::tiny();
+        c.image.patch = 5;
+        let e = c.validate().unwrap_err();
+        assert_eq!(
+            e,
+            ConfigError::Patch {
+                input_size: 32,
+                patch: 5
+            }
+        );
+        assert_eq!(e.to_string(), "input_size 32 is not a multiple of patch 5");
+
+        let mut c = LilacConfig::tiny();
+        c.decoder.horizon = 1;
+        assert_eq!(
+            c.validate().unwrap_err().to_string(),
+            "horizon must be at least 2, got 1"
+        );
+
+        let mut c = LilacConfig::tiny();
+        c.decoder.bins_y = 1;
+        let e = c.validate().unwrap_err();
+        assert_eq!(e, ConfigError::Bins { axis: "y", bins: 1 });
+        assert_eq!(e.to_string(), "bins and max_tokens must be positive");
+        let mut c = LilacConfig::tiny();
+        c.text.max_tokens = 0;
+        assert_eq!(c.validate().unwrap_err(), ConfigError::MaxTokens);
+
+        let mut c = LilacConfig::tiny();
+        c.decoder.heads = 3;
+        let e = c.validate().unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "decoder: d_model 16 is not divisible by 3 heads"
+        );
+    }
+}
