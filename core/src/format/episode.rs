@@ -7,6 +7,7 @@ use crate::camera::{IntrinsicsError, PinholeCamera};
 use crate::scene::{self, DepthMap, Scene, SceneError};
 use crate::visual_prompt::{Arrow, PromptError};
 
+use super::tracks::{check_tracks, TracksError};
 use super::FORMAT_VERSION;
 
 /// The arrow as recorded in `episode.json`: start, end and who drew it.
@@ -100,6 +101,12 @@ pub enum EpisodeError {
     Camera {
         path: PathBuf,
         source: IntrinsicsError,
+    },
+    #[error("{path}: {source}")]
+    Tracks {
+        path: PathBuf,
+        #[source]
+        source: TracksError,
     },
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
@@ -201,23 +208,11 @@ impl Episode {
                 )));
             }
         }
+        check_tracks(&self.tracks).map_err(|source| EpisodeError::Tracks {
+            path: path.to_path_buf(),
+            source,
+        })?;
         let n = self.num_points();
-        for (t, step) in self.tracks.iter().enumerate() {
-            if step.len() != n {
-                return Err(invalid(format!(
-                    "tracks[{t}] has {} points but tracks[0] has {n}: tracks must be H x N x [x, y]",
-                    step.len()
-                )));
-            }
-            if let Some(p) = step
-                .iter()
-                .find(|p| !(p[0].is_finite() && p[1].is_finite()))
-            {
-                return Err(invalid(format!(
-                    "tracks[{t}] holds a non-finite point {p:?}"
-                )));
-            }
-        }
         if let Some(vis) = &self.visibility {
             if vis.len() != self.tracks.len() || vis.iter().any(|row| row.len() != n) {
                 return Err(invalid(format!(
