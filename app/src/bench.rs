@@ -199,7 +199,7 @@ fn bench_run(gpu: &HeadlessGpu, scene: &ViewScene, frames: usize) -> anyhow::Res
         frame_ms.clone()
     };
     steady.sort_by(f64::total_cmp);
-    let percentile = |q: f64| steady[((steady.len() - 1) as f64 * q).round() as usize];
+    let percentile = |q: f64| lilac_core::stats::percentile_nearest_rank_sorted(&steady, q);
     let stats = renderer.last_stats();
     Ok(ViewBenchRun {
         points_drawn: stats.points_drawn,

@@ -24,6 +24,7 @@ pub mod rlds;
 pub mod rng;
 pub mod scene;
 pub mod session;
+pub mod stats;
 pub mod synth;
 #[cfg(feature = "teacher")]
 pub mod teacher;

@@ -119,7 +119,7 @@ fn unit_up_and_points<'a>(
 fn top_height(pts: &[Vector3<f64>], up: &Vector3<f64>) -> f64 {
     let mut h: Vec<f64> = pts.iter().map(|p| p.dot(up)).collect();
     h.sort_by(f64::total_cmp);
-    let hi = h[((h.len() - 1) as f64 * 0.98).round() as usize];
+    let hi = crate::stats::percentile_nearest_rank_sorted(&h, 0.98);
     let band: Vec<f64> = h.iter().copied().filter(|v| *v >= hi - 0.006).collect();
     band[band.len() / 2]
 }
@@ -322,8 +322,7 @@ pub fn side_grasp(
             let c_dir = robust_mid(top.iter().map(|p| p.dot(&dir)).collect());
             let centre = side * c_side + dir * c_dir;
             let mut radii: Vec<f64> = pts.iter().map(|p| flat(*p - centre).norm()).collect();
-            radii.sort_by(|a, b| a.total_cmp(b));
-            let footprint = radii[((radii.len() - 1) as f64 * 0.98).round() as usize];
+            let footprint = crate::stats::percentile_nearest_rank(&mut radii, 0.98);
             let c = centre + up * (0.5 * (top_h + bottom_h)) - dir * footprint;
             (c, dir)
         }

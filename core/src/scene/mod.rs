@@ -57,17 +57,13 @@ impl DepthMap {
         }
         valid.sort_unstable_by(f32::total_cmp);
         let n = valid.len();
-        let median_m = if n % 2 == 1 {
-            valid[n / 2] as f64
-        } else {
-            (valid[n / 2 - 1] as f64 + valid[n / 2] as f64) / 2.0
-        };
+        let sorted_m: Vec<f64> = valid.iter().map(|&d| d as f64).collect();
         Some(DepthStats {
             valid_count: n,
             pixel_count: self.depth_m.len(),
-            min_m: valid[0] as f64,
-            median_m,
-            max_m: valid[n - 1] as f64,
+            min_m: sorted_m[0],
+            median_m: crate::stats::median_sorted(&sorted_m),
+            max_m: sorted_m[n - 1],
         })
     }
 }
