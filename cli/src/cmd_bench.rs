@@ -1,5 +1,6 @@
-//! `lilac bench <what>`: benchmarks that print figures. Each benchmark lives beside the code it measures
-//! (the owning `cmd_*` module); this file only dispatches.
+//! `lilac bench <what>`: benchmarks that print figures (or one JSON object with `--json`). Each
+//! benchmark lives beside the command whose code it measures (`cmd_scene`, `cmd_synth`, `cmd_train`)
+//! or in its own file (`cmd_bench_ik`); this file only dispatches.
 use clap::{Args, Subcommand};
 
 #[derive(Args)]
@@ -17,7 +18,7 @@ enum BenchWhat {
     /// Flow-model inference latency, encode + 8-step decode, p50/p95 (goal ≤ 10 ms).
     Infer(crate::cmd_train::BenchInferArgs),
     /// Whole-body IK success rate and time per solve; rigid-fit accuracy.
-    Ik(crate::cmd_trajectory::BenchIkArgs),
+    Ik(crate::cmd_bench_ik::BenchIkArgs),
 }
 
 pub fn run(a: BenchArgs) -> anyhow::Result<()> {
@@ -25,6 +26,6 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
         BenchWhat::Unproject(b) => crate::cmd_scene::bench_unproject(b),
         BenchWhat::Synth(b) => crate::cmd_synth::bench_synth(b),
         BenchWhat::Infer(b) => crate::cmd_train::bench_infer(b),
-        BenchWhat::Ik(b) => crate::cmd_trajectory::bench_ik(b),
+        BenchWhat::Ik(b) => crate::cmd_bench_ik::run(b),
     }
 }

@@ -1,8 +1,10 @@
 //! `lilac`: the LILAC Studio command line.
 //!
-//! Each subcommand lives in its own module with its own clap `Args`.
+//! Each subcommand lives in its own module with its own clap `Args`, and only parses arguments and
+//! prints (text, or one JSON object with `--json`); the work is in `lilac_core`.
 
 mod cmd_bench;
+mod cmd_bench_ik;
 mod cmd_eval;
 #[cfg(feature = "rerun")]
 mod cmd_export_rrd;
@@ -10,6 +12,7 @@ mod cmd_import;
 mod cmd_scene;
 mod cmd_synth;
 mod cmd_train;
+mod cmd_train_detok;
 mod cmd_trajectory;
 mod progress;
 
@@ -37,7 +40,7 @@ enum Command {
     /// Train the LILAC flow model.
     Train(cmd_train::TrainArgs),
     /// Train the action de-tokenizer's refinement decoder.
-    TrainDetok(cmd_trajectory::TrainDetokArgs),
+    TrainDetok(cmd_train_detok::TrainDetokArgs),
     /// Turn an episode's flow into an end-effector trajectory and an HSR joint trajectory.
     Trajectory(cmd_trajectory::TrajectoryArgs),
     /// Run the benchmarks and print figures.
@@ -59,7 +62,7 @@ fn main() -> anyhow::Result<()> {
         Command::Eval(a) => cmd_eval::run(a),
         Command::ImportRlds(a) => cmd_import::run(a),
         Command::Train(a) => cmd_train::run(a),
-        Command::TrainDetok(a) => cmd_trajectory::run_train_detok(a),
+        Command::TrainDetok(a) => cmd_train_detok::run(a),
         Command::Trajectory(a) => cmd_trajectory::run(a),
         Command::Bench(a) => cmd_bench::run(a),
         #[cfg(feature = "rerun")]

@@ -31,6 +31,18 @@ pub fn hsr_up_in_camera(start: &HsrConfiguration) -> Vector3<f64> {
         * Vector3::z()
 }
 
+/// "Up" (world or base +z) in the camera frame: from the episode's `world_from_camera` when it
+/// records one, else the HSR head camera's up at `start` ([`hsr_up_in_camera`]).
+pub fn up_in_camera(
+    world_from_camera: Option<&[[f64; 4]; 4]>,
+    start: &HsrConfiguration,
+) -> Vector3<f64> {
+    match world_from_camera {
+        Some(m) => up_from_world_from_camera(m),
+        None => hsr_up_in_camera(start),
+    }
+}
+
 /// What the pipeline needs besides the flow.
 #[derive(Clone, Copy, Debug)]
 pub struct TrajectoryInput<'a> {
@@ -69,10 +81,7 @@ pub struct TrajectoryOutput {
 
 /// Runs flow → 3D → trajectory → robot.
 pub fn trajectory_from_flow(input: &TrajectoryInput<'_>) -> Result<TrajectoryOutput, DetokError> {
-    let up = match input.world_from_camera {
-        Some(m) => up_from_world_from_camera(m),
-        None => hsr_up_in_camera(&input.start),
-    };
+    let up = up_in_camera(input.world_from_camera, &input.start);
     let grasp = GraspKind::from_instruction(input.instruction);
     let coarse = coarse_trajectory(
         Observation {

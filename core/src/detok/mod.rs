@@ -4,9 +4,11 @@
 //! motion per step from the 2D tracks ([`rigid`]), and carry a grasp pose with it.
 //! Stage 2 ([`refine`]): an autoregressive transformer decoder over coarse-pose and flow tokens,
 //! cross-attending to text and image features, predicts residuals on the coarse poses ([`train`] fits it).
+//! [`eval`] scores the whole pipeline against ground-truth end-effector trajectories, per episode or split.
 
 pub mod coarse;
 pub mod encoders;
+pub mod eval;
 pub mod lift;
 pub mod refine;
 pub mod rigid;

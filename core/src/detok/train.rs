@@ -1,18 +1,21 @@
-//! Training and evaluation of the refinement decoder (L1 against the ground-truth `ee_trajectory`).
+//! Training and evaluation of the refinement decoder (L1 against the ground-truth `ee_trajectory`):
+//! the samples of an episode or a split ([`prepare_sample`], [`prepare_split`]), the optimiser loop
+//! ([`train`]), checkpoints and the validation summaries.
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 
-use crate::format::{EePose, LoadedEpisode};
-use crate::hsr::isometry_from_pose;
+use crate::format::{Dataset, EePose, LoadedEpisode, Split};
+use crate::hsr::{isometry_from_pose, HsrConfiguration};
+use crate::pipeline::hsr_up_in_camera;
 use crate::rng::Rng;
 
-use super::coarse::{
-    coarse_trajectory, episode_up, pose_error, relative_rotation_error, DetokConfig, GraspKind,
-    Observation,
-};
+use super::coarse::{coarse_trajectory, episode_up, DetokConfig, GraspKind, Observation};
 use super::encoders::text_batch;
+use super::eval::{
+    add_track_noise, episode_task, summarize, ErrorSummary, Rejection, SplitEvalError,
+};
 use super::refine::{
     refine_input, target_residuals, RefineConfig, RefineDecoder, RefineInput, FLOW_FEATURES,
     POSE_FEATURES, RESIDUAL,
@@ -78,21 +81,74 @@ pub fn prepare_sample(
         None => Vec::new(),
     };
     let target = target_residuals(&coarse.poses, &truth);
-    let task = e
-        .tags
-        .as_ref()
-        .and_then(|t| t.get("task"))
-        .cloned()
-        .unwrap_or_default();
     Ok(DetokSample {
         id: e.id.clone(),
-        task,
+        task: episode_task(e),
         input,
         coarse: coarse.poses,
         carried_truth,
         truth,
         target,
     })
+}
+
+/// Which episodes of a set [`prepare_split`] prepares, and with what tracks.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SplitSamples {
+    pub split: Split,
+    /// At most this many episodes (the split's first).
+    pub limit: Option<usize>,
+    /// Gaussian noise (px) added to the ground-truth tracks of steps ≥ 1; 0 = none.
+    pub noise_px: f64,
+    /// Seed of that noise.
+    pub noise_seed: u64,
+}
+
+/// Prepares the samples of a split from its ground-truth tracks (with noise as `which` says),
+/// skipping (and listing) the episodes stage 1 rejects. Episodes without `world_from_camera` take
+/// "up" from the HSR head camera at `start`. `progress(done, total)` after each episode.
+pub fn prepare_split(
+    ds: &Dataset,
+    which: &SplitSamples,
+    rcfg: &RefineConfig,
+    start: &HsrConfiguration,
+    mut progress: Option<&mut dyn FnMut(usize, usize)>,
+) -> Result<(Vec<DetokSample>, Vec<Rejection>), SplitEvalError> {
+    let ids: Vec<&String> = ds
+        .ids(which.split)
+        .iter()
+        .take(which.limit.unwrap_or(usize::MAX))
+        .collect();
+    if ids.is_empty() {
+        return Err(SplitEvalError::EmptySplit {
+            root: ds.root.clone(),
+            split: which.split.as_str(),
+        });
+    }
+    let dcfg = DetokConfig::default();
+    let fallback_up = hsr_up_in_camera(start);
+    let mut rng = Rng::new(which.noise_seed);
+    let mut samples = Vec::with_capacity(ids.len());
+    let mut rejected = Vec::new();
+    for (k, id) in ids.iter().enumerate() {
+        if let Some(p) = progress.as_mut() {
+            p(k, ids.len());
+        }
+        let ep = ds.load_episode(id).map_err(|source| SplitEvalError::Load {
+            id: id.to_string(),
+            source,
+        })?;
+        let noisy = (which.noise_px > 0.0)
+            .then(|| add_track_noise(&ep.episode.tracks, which.noise_px, &mut rng));
+        match prepare_sample(&ep, noisy.as_deref(), rcfg, &dcfg, &fallback_up) {
+            Ok(s) => samples.push(s),
+            Err(e) => rejected.push(Rejection::new(id, &e.into())),
+        }
+    }
+    if let Some(p) = progress.as_mut() {
+        p(ids.len(), ids.len());
+    }
+    Ok((samples, rejected))
 }
 
 /// Optimiser settings.
@@ -176,7 +232,7 @@ fn make_batch(
 }
 
 /// Progress of one logged step.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct TrainLog {
     pub step: usize,
     pub train_l1: f64,
@@ -330,80 +386,33 @@ pub fn save_checkpoint(
     Ok(cfg_path)
 }
 
-/// Median errors of a set of predicted trajectories against the truth, over steps t ≥ 1.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
-pub struct ErrorSummary {
-    pub trajectories: usize,
-    pub poses: usize,
-    pub median_translation_mm: f64,
-    pub mean_translation_mm: f64,
-    /// Rotation of the motion since step 0 (independent of the grasp's roll convention).
-    pub median_rotation_deg: f64,
-    /// Absolute rotation error, including the grasp's roll about the approach axis.
-    pub median_absolute_rotation_deg: f64,
-    /// Absolute rotation error modulo the parallel gripper's half-turn symmetry about its approach
-    /// axis (a grasp and the same grasp rolled by 180° hold the object alike).
-    pub median_symmetric_rotation_deg: f64,
-    /// Angle between the predicted and true approach (+z) axes.
-    pub median_approach_deg: f64,
+/// Error summaries of samples' coarse poses and of a decoder's (autoregressive) refinement of them.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct RefinementSummary {
+    pub coarse: ErrorSummary,
+    pub refined: ErrorSummary,
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
-/// Summarises `(prediction, truth)` pairs.
-pub fn summarize<'a>(
-    pairs: impl IntoIterator<Item = (&'a [EePose], &'a [EePose])>,
-) -> ErrorSummary {
-    let (mut tr, mut rr, mut ra) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut rs, mut ap) = (Vec::new(), Vec::new());
-    let mut trajectories = 0;
-    for (pred, truth) in pairs {
-        trajectories += 1;
-        for t in 1..pred.len().min(truth.len()) {
-            let (et, er) = pose_error(&pred[t], &truth[t]);
-            tr.push(et * 1000.0);
-            ra.push(er.to_degrees());
-            let (rp, rt) = (
-                isometry_from_pose(&pred[t]).rotation,
-                isometry_from_pose(&truth[t]).rotation,
-            );
-            let half_turn =
-                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
-            rs.push(
-                rp.angle_to(&rt)
-                    .min(rp.angle_to(&(rt * half_turn)))
-                    .to_degrees(),
-            );
-            ap.push((rp * Vector3::z()).angle(&(rt * Vector3::z())).to_degrees());
-            if let Some(e) = relative_rotation_error(pred, truth, t) {
-                rr.push(e.to_degrees());
-            }
-        }
-    }
-    let mean = if tr.is_empty() {
-        f64::NAN
-    } else {
-        tr.iter().sum::<f64>() / tr.len() as f64
-    };
-    ErrorSummary {
-        trajectories,
-        poses: tr.len(),
-        median_translation_mm: median(&mut tr),
-        mean_translation_mm: mean,
-        median_rotation_deg: median(&mut rr),
-        median_absolute_rotation_deg: median(&mut ra),
-        median_symmetric_rotation_deg: median(&mut rs),
-        median_approach_deg: median(&mut ap),
-    }
+/// Refines every sample with `model` and summarises the errors before and after.
+pub fn refinement_summary(
+    model: &RefineDecoder,
+    samples: &[DetokSample],
+) -> Result<RefinementSummary, DetokError> {
+    let refined: Vec<Vec<EePose>> = samples
+        .iter()
+        .map(|s| model.refine(&s.input, &s.coarse))
+        .collect::<Result<_, _>>()?;
+    Ok(RefinementSummary {
+        coarse: summarize(
+            samples
+                .iter()
+                .map(|s| (s.coarse.as_slice(), s.truth.as_slice())),
+        ),
+        refined: summarize(
+            samples
+                .iter()
+                .zip(&refined)
+                .map(|(s, r)| (r.as_slice(), s.truth.as_slice())),
+        ),
+    })
 }
