@@ -17,6 +17,9 @@ pub struct ImportArgs {
     /// Value of the episodes' `source` field and id prefix: bridge, fractal, ...
     #[arg(long, default_value = "bridge")]
     source: String,
+    /// Print one JSON object instead of the text line.
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run(a: ImportArgs) -> anyhow::Result<()> {
@@ -33,6 +36,19 @@ pub fn run(a: ImportArgs) -> anyhow::Result<()> {
         bar.set_position(done as u64)
     })?;
     bar.finish_and_clear();
+    if a.json {
+        let out = serde_json::json!({
+            "episodes": summary.episodes,
+            "shards": a.input.len(),
+            "out": a.out.display().to_string(),
+            "source": a.source,
+            "splits": summary.splits,
+            "image_sizes": summary.sizes,
+            "without_instruction": summary.without_instruction,
+        });
+        println!("{}", serde_json::to_string(&out)?);
+        return Ok(());
+    }
     let splits: Vec<String> = summary
         .splits
         .iter()

@@ -9,6 +9,7 @@ use lilac_core::format::LoadedEpisode;
 use lilac_core::geometry;
 use lilac_core::rng::Rng;
 use lilac_core::scene::{self, DepthEncoding, DepthMap, Intrinsics, RgbImage, Scene};
+use lilac_core::stats;
 
 #[derive(Subcommand)]
 pub enum SceneCommand {
@@ -193,6 +194,9 @@ pub struct BenchUnprojectArgs {
     /// Seed of the synthetic frame.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 /// A synthetic RGB-D frame: a tilted, rippled plane with a box on it; ~20 % of depth pixels missing at random.
@@ -226,7 +230,8 @@ fn synthetic_frame(width: u32, height: u32, seed: u64) -> anyhow::Result<(DepthM
     ))
 }
 
-/// `lilac bench unproject`: unprojects a synthetic frame `iters` times and prints mean, p50, p95.
+/// `lilac bench unproject`: unprojects a synthetic frame `iters` times and prints mean, p50, p95
+/// (nearest rank) and min.
 pub fn bench_unproject(a: BenchUnprojectArgs) -> anyhow::Result<()> {
     anyhow::ensure!(
         a.width > 0 && a.height > 0,
@@ -251,11 +256,27 @@ pub fn bench_unproject(a: BenchUnprojectArgs) -> anyhow::Result<()> {
         times_ms.push(t0.elapsed().as_secs_f64() * 1e3);
         points = std::hint::black_box(cloud).len();
     }
-    times_ms.sort_by(f64::total_cmp);
-    let mean = times_ms.iter().sum::<f64>() / times_ms.len() as f64;
-    let pct = |p: f64| {
-        times_ms[((p * (times_ms.len() - 1) as f64).round() as usize).min(times_ms.len() - 1)]
-    };
+    stats::sort(&mut times_ms);
+    let mean = stats::mean(&times_ms).unwrap_or(f64::NAN);
+    let pct = |p: f64| stats::percentile_nearest_rank_sorted(&times_ms, p);
+    if a.json {
+        let out = serde_json::json!({
+            "width": a.width,
+            "height": a.height,
+            "iters": a.iters,
+            "seed": a.seed,
+            "valid_depth_pixels": valid,
+            "pixels": depth.depth_m.len(),
+            "points": points,
+            "mean_ms": mean,
+            "p50_ms": pct(0.5),
+            "p95_ms": pct(0.95),
+            "min_ms": times_ms[0],
+            "mpoints_per_s": points as f64 / mean / 1e3,
+        });
+        println!("{}", serde_json::to_string(&out)?);
+        return Ok(());
+    }
     println!(
         "unproject {}x{}: {valid} valid depth pixels ({:.1} %), {points} points, {} iterations",
         a.width,

@@ -45,6 +45,9 @@ pub struct SynthArgs {
     /// Worker threads (1 or 2).
     #[arg(long, default_value_t = 2)]
     threads: u64,
+    /// Print one JSON object instead of the closing text line.
+    #[arg(long)]
+    json: bool,
 }
 
 fn config(a: &SynthArgs) -> SynthConfig {
@@ -92,6 +95,28 @@ pub fn run(a: SynthArgs) -> anyhow::Result<()> {
     })?;
     bar.finish();
     generate::write_index(&a.out, a.horizon, splits.clone())?;
+    let prompts = if a.oracle_prompts {
+        "oracle"
+    } else {
+        "simulated-MLLM"
+    };
+    if a.json {
+        let counts: std::collections::BTreeMap<&String, usize> =
+            splits.iter().map(|(k, v)| (k, v.len())).collect();
+        let out = serde_json::json!({
+            "episodes": a.episodes,
+            "seed": a.seed,
+            "size_px": a.size,
+            "horizon": a.horizon,
+            "points": a.points,
+            "prompts": prompts,
+            "depth_noise": cfg.depth_noise,
+            "out": a.out.display().to_string(),
+            "splits": counts,
+        });
+        println!("{}", serde_json::to_string(&out)?);
+        return Ok(());
+    }
     let counts: Vec<String> = splits
         .iter()
         .map(|(k, v)| format!("{k} {}", v.len()))
@@ -103,11 +128,7 @@ pub fn run(a: SynthArgs) -> anyhow::Result<()> {
         a.size,
         a.horizon,
         a.points,
-        if a.oracle_prompts {
-            "oracle"
-        } else {
-            "simulated-MLLM"
-        },
+        prompts,
         a.out.display(),
         counts.join(", ")
     );
@@ -126,6 +147,9 @@ pub struct BenchSynthArgs {
     /// Seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 /// `lilac bench synth`: generation plus PNG/JSON encoding in memory on one thread (no disk writes).
@@ -148,6 +172,22 @@ pub fn bench_synth(a: BenchSynthArgs) -> anyhow::Result<()> {
     }
     let total = start.elapsed().as_secs_f64();
     let n = a.episodes as f64;
+    if a.json {
+        let out = serde_json::json!({
+            "episodes": a.episodes,
+            "size_px": a.size,
+            "horizon": cfg.horizon,
+            "points": cfg.points,
+            "seed": a.seed,
+            "episodes_per_s": n / total,
+            "generate_ms_per_episode": 1e3 * gen_s / n,
+            "encode_ms_per_episode": 1e3 * enc_s / n,
+            "kib_per_episode": bytes as f64 / n / 1024.0,
+            "goal_met": (a.size == 128).then_some(n / total >= 100.0),
+        });
+        println!("{}", serde_json::to_string(&out)?);
+        return Ok(());
+    }
     println!(
         "bench synth: {} episodes at {}x{} px, H = {}, N = {}, one thread",
         a.episodes, a.size, a.size, cfg.horizon, cfg.points

@@ -10,6 +10,7 @@ use lilac_core::flow::{FlowPredictor, FlowQuery};
 use lilac_core::model::train::{self, TrainConfig, TrainEvent};
 use lilac_core::model::{LilacConfig, LilacModel};
 use lilac_core::scene::RgbImage;
+use lilac_core::stats;
 use lilac_core::teacher::{default_teacher_dir, MiniLmTeacher};
 use lilac_core::visual_prompt::Arrow;
 
@@ -60,6 +61,10 @@ pub struct TrainArgs {
     /// Folder with the MiniLM teacher (default: $LILAC_MINILM_DIR or ~/.cache/lilac/minilm).
     #[arg(long)]
     teacher: Option<PathBuf>,
+    /// Print the final report (state, epoch history, checkpoint paths) as one JSON object instead
+    /// of the closing text lines; progress still goes to stderr.
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run(a: TrainArgs) -> anyhow::Result<()> {
@@ -126,16 +131,20 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     };
     let report = train::train(&a.data, &a.out, &cfg, &mut embed, &mut on_event)?;
     bar.finish_and_clear();
-    println!(
-        "done: {} epochs, best val ADE {} px at epoch {} ({:?} decoding), {:.0} s training in total ({:.0} s this run); checkpoint {}",
-        report.epochs_done,
-        report.best_val_ade.map_or("-".into(), |v| format!("{v:.3}")),
-        report.best_epoch.map_or("-".into(), |v| v.to_string()),
-        report.best_decode,
-        report.elapsed_s,
-        started.elapsed().as_secs_f64(),
-        a.out.display()
-    );
+    let run_s = started.elapsed().as_secs_f64();
+    if !a.json {
+        println!(
+            "done: {} epochs, best val ADE {} px at epoch {} ({:?} decoding), {:.0} s training in total ({:.0} s this run); checkpoint {}",
+            report.epochs_done,
+            report.best_val_ade.map_or("-".into(), |v| format!("{v:.3}")),
+            report.best_epoch.map_or("-".into(), |v| v.to_string()),
+            report.best_decode,
+            report.elapsed_s,
+            run_s,
+            a.out.display()
+        );
+    }
+    let mut f16_copy = None;
     if a.f16 {
         let stem = a
             .out
@@ -148,7 +157,22 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             &dst,
             lilac_core::model::checkpoint::DType::F16,
         )?;
-        println!("f16 copy: {}", dst.display());
+        if !a.json {
+            println!("f16 copy: {}", dst.display());
+        }
+        f16_copy = Some(dst);
+    }
+    if a.json {
+        let mut v = serde_json::to_value(&report)?;
+        if let Some(obj) = v.as_object_mut() {
+            obj.insert("checkpoint".into(), a.out.display().to_string().into());
+            obj.insert(
+                "f16_checkpoint".into(),
+                f16_copy.map(|p| p.display().to_string()).into(),
+            );
+            obj.insert("this_run_s".into(), run_s.into());
+        }
+        println!("{}", serde_json::to_string(&v)?);
     }
     Ok(())
 }
@@ -168,14 +192,9 @@ pub struct BenchInferArgs {
     /// Query image side, pixels (resized to the model input).
     #[arg(long, default_value_t = 128)]
     size: u32,
-}
-
-fn percentile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
-    sorted[i.min(sorted.len() - 1)]
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 /// `lilac bench infer`: p50/p95 of one full query (resize, arrow, encode, 8-step decode).
@@ -212,7 +231,7 @@ pub fn bench_infer(a: BenchInferArgs) -> anyhow::Result<()> {
         model.predict(&query)?;
         ms.push(t0.elapsed().as_secs_f64() * 1e3);
     }
-    ms.sort_by(f64::total_cmp);
+    stats::sort(&mut ms);
     let (mut prep, mut enc, mut total) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..a.iters.clamp(1, 30) {
         let p = model.profile(&query)?;
@@ -220,11 +239,37 @@ pub fn bench_infer(a: BenchInferArgs) -> anyhow::Result<()> {
         enc.push(p.encode_ms);
         total.push(p.total_model_ms);
     }
-    let median = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        percentile(v, 0.5)
-    };
+    // Nearest-rank p50 (the upper middle sample of an even count).
+    let median = |v: &mut Vec<f64>| stats::percentile_nearest_rank(v, 0.5);
     let cfg = model.config();
+    let (p50_ms, p95_ms) = (
+        stats::percentile_nearest_rank_sorted(&ms, 0.5),
+        stats::percentile_nearest_rank_sorted(&ms, 0.95),
+    );
+    let mean_ms = stats::mean(&ms).unwrap_or(f64::NAN);
+    if a.json {
+        let out = serde_json::json!({
+            "model": cfg.name,
+            "d_model": cfg.image.d_model,
+            "encoder_layers": cfg.adapter.layers,
+            "decoder_layers": cfg.decoder.layers,
+            "visual_tokens": cfg.image.num_tokens(),
+            "text_tokens": cfg.text.max_tokens,
+            "points": points.len(),
+            "horizon": horizon,
+            "iters": ms.len(),
+            "input_px": s,
+            "p50_ms": p50_ms,
+            "p95_ms": p95_ms,
+            "mean_ms": mean_ms,
+            "median_prepare_ms": median(&mut prep),
+            "median_encode_ms": median(&mut enc),
+            "median_encode_decode_ms": median(&mut total),
+            "rayon_num_threads": std::env::var("RAYON_NUM_THREADS").unwrap_or_default(),
+        });
+        println!("{}", serde_json::to_string(&out)?);
+        return Ok(());
+    }
     println!(
         "bench infer: model {} (d {}, {} enc + {} dec layers, {} visual + {} text tokens), N = {}, H = {horizon}, {} iters, input {s}x{s}",
         cfg.name,
@@ -239,9 +284,9 @@ pub fn bench_infer(a: BenchInferArgs) -> anyhow::Result<()> {
     println!(
         "  encode + {}-step decode: p50 {:.2} ms, p95 {:.2} ms, mean {:.2} ms (goal <= 10 ms; paper's LILAC 376.6 ms)",
         horizon - 1,
-        percentile(&ms, 0.5),
-        percentile(&ms, 0.95),
-        ms.iter().sum::<f64>() / ms.len() as f64
+        p50_ms,
+        p95_ms,
+        mean_ms
     );
     println!(
         "  breakdown (median): prepare {:.2} ms (resize, arrow, patchify, tokenize), encode {:.2} ms, encode + decode {:.2} ms",
