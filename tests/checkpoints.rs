@@ -57,7 +57,7 @@ fn flow_model_outputs(out: &mut Reference) {
     let rgb = image(160, 120);
     let arrow = Arrow::new([50.0, 70.0], [95.0, 60.0]);
     let h = cfg.decoder.horizon;
-    let tracks: Vec<Vec<[f64; 2]>> = (0..h)
+    let tracks: lilac_core::flow::Tracks = (0..h)
         .map(|t| {
             (0..6)
                 .map(|k| {

@@ -11,7 +11,7 @@ use lilac_core::scene::{self, DepthEncoding, Intrinsics, SceneError};
 use lilac_core::session::{
     self, EditKind, Session, SessionError, SessionFile, SESSION_SCHEMA_VERSION,
 };
-use lilac_core::visual_prompt::{Arrow, PromptError};
+use lilac_core::visual_prompt::{Arrow, PromptErrorLabel};
 
 /// A fresh, empty temporary folder for one test.
 fn temp_dir(name: &str) -> PathBuf {
@@ -611,7 +611,7 @@ fn session_round_trip_and_atomic_save() {
         );
         e.edit_instruction("move the red block right");
         e.set_notes("arrow too short");
-        e.set_error_label(Some(PromptError::OverlyShort));
+        e.set_error_label(Some(PromptErrorLabel::OverlyShort));
     }
     s.episode_or_insert("/data/set-a", "synth-000002", None, "open the drawer");
     // Same id in another set is a separate entry.
@@ -624,7 +624,7 @@ fn session_round_trip_and_atomic_save() {
     let e = back.episode("/data/set-a", "synth-000001").unwrap();
     assert_eq!(e.history.len(), 2);
     assert_eq!(e.history[0].before, Some(mllm));
-    assert_eq!(e.error_label, Some(PromptError::OverlyShort));
+    assert_eq!(e.error_label, Some(PromptErrorLabel::OverlyShort));
     assert!(back.episode("/data/set-b", "synth-000002").is_none());
 
     // Nothing but the session file is left in its folder (no .tmp).

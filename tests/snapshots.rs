@@ -37,7 +37,7 @@ fn test_card() -> egui::ColorImage {
 
 #[test]
 fn image_view_with_arrow_and_tracks() {
-    let tracks: Vec<Vec<[f64; 2]>> = (0..8)
+    let tracks: lilac_core::flow::Tracks = (0..8)
         .map(|t| {
             (0..4)
                 .map(|n| {

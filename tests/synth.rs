@@ -12,7 +12,7 @@ use lilac_core::rlds::{self, Example, Feature};
 use lilac_core::rng::Rng;
 use lilac_core::synth::generate::{self, SynthConfig};
 use lilac_core::synth::mllm::{SimulatedMllm, PAPER_RATES_PER_100};
-use lilac_core::visual_prompt::PromptError;
+use lilac_core::visual_prompt::PromptErrorLabel;
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion};
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -169,13 +169,16 @@ fn simulated_mllm_error_rates_match_the_paper_within_5_points() {
         vec![[60.0, 50.0], [64.0, 52.0]],
     ];
     let n = 2000;
-    let mut counts: BTreeMap<PromptError, u32> = BTreeMap::new();
+    let mut counts: BTreeMap<PromptErrorLabel, u32> = BTreeMap::new();
     for i in 0..n {
         let mut rng = Rng::derived(2024, i);
         let a = mllm
             .answer(&tracks, [28.0, 38.0, 36.0, 44.0], (128, 128), &mut rng)
             .unwrap();
-        assert_eq!(a.arrow.is_none(), a.label == PromptError::NoVisualPrompt);
+        assert_eq!(
+            a.arrow.is_none(),
+            a.label == PromptErrorLabel::NoVisualPrompt
+        );
         *counts.entry(a.label).or_default() += 1;
     }
     for (label, per_100) in PAPER_RATES_PER_100 {
@@ -192,7 +195,7 @@ fn simulated_mllm_error_rates_match_the_paper_within_5_points() {
     }
     let failures: u32 = counts
         .iter()
-        .filter(|(l, _)| **l != PromptError::Ok)
+        .filter(|(l, _)| **l != PromptErrorLabel::Ok)
         .map(|(_, c)| *c)
         .sum();
     let rate = 100.0 * failures as f64 / n as f64;

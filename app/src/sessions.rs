@@ -150,5 +150,5 @@ pub enum Change {
     Undo(Edit),
     Instruction(String),
     Notes(String),
-    Label(Option<lilac_core::visual_prompt::PromptError>),
+    Label(Option<lilac_core::visual_prompt::PromptErrorLabel>),
 }

@@ -36,7 +36,7 @@ pub use camera::PinholeCamera;
 pub use format::{Dataset, Episode, EpisodeError, Split};
 /// Re-exported so the CLI and the app name the same geometry types as core.
 pub use nalgebra;
-pub use visual_prompt::{Arrow, PromptError};
+pub use visual_prompt::{Arrow, PromptErrorLabel};
 
 /// Number of flow steps H used throughout the paper.
 pub const DEFAULT_HORIZON: usize = 8;

@@ -1,4 +1,4 @@
-//! The Robot Flow evaluation protocol (`shared/specs/robot-flow-format.md`, "Evaluation protocol").
+//! The Robot Flow evaluation protocol (`docs/specs/robot-flow-format.md`, "Evaluation protocol").
 //!
 //! Only steps t ≥ 1 of visible points whose ground truth moved more than δ since the previous step
 //! are evaluated: M = {(n, t ≥ 1) : ‖g(n,t) − g(n,t−1)‖ > δ, visible(n,t)}. Over M:
@@ -208,7 +208,7 @@ impl TaggedMetrics {
 mod tests {
     use super::*;
 
-    fn gt() -> Vec<Vec<[f64; 2]>> {
+    fn gt() -> crate::flow::Tracks {
         // Point 0 moves 3 px per step in x; point 1 never moves; point 2 moves 0.5 px (below δ = 1).
         vec![
             vec![[0.0, 0.0], [10.0, 10.0], [20.0, 20.0]],

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::visual_prompt::{Arrow, PromptError};
+use crate::visual_prompt::{Arrow, PromptErrorLabel};
 
 /// The session schema this build reads and writes.
 pub const SESSION_SCHEMA_VERSION: u32 = 1;
@@ -74,7 +74,7 @@ pub struct EpisodeSession {
     pub notes: String,
     /// A person's label of the MLLM arrow's error category.
     #[serde(default)]
-    pub error_label: Option<PromptError>,
+    pub error_label: Option<PromptErrorLabel>,
     pub created: String,
     pub modified: String,
 }
@@ -169,7 +169,7 @@ impl EpisodeSession {
     }
 
     /// Sets (or clears) the error label.
-    pub fn set_error_label(&mut self, label: Option<PromptError>) {
+    pub fn set_error_label(&mut self, label: Option<PromptErrorLabel>) {
         if label != self.error_label {
             self.error_label = label;
             self.modified = now_rfc3339();

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 /// The paper's six failure categories of MLLM visual prompts, plus `ok`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
 #[serde(rename_all = "snake_case")]
-pub enum PromptError {
+pub enum PromptErrorLabel {
     Ok,
     IncorrectEndPoint,
     OverlyShort,
@@ -18,28 +18,28 @@ pub enum PromptError {
     NoVisualPrompt,
 }
 
-impl PromptError {
+impl PromptErrorLabel {
     /// All labels in the order of the spec.
-    pub const ALL: [PromptError; 7] = [
-        PromptError::Ok,
-        PromptError::IncorrectEndPoint,
-        PromptError::OverlyShort,
-        PromptError::IncorrectStartPoint,
-        PromptError::Invalid,
-        PromptError::ReversedDirection,
-        PromptError::NoVisualPrompt,
+    pub const ALL: [PromptErrorLabel; 7] = [
+        PromptErrorLabel::Ok,
+        PromptErrorLabel::IncorrectEndPoint,
+        PromptErrorLabel::OverlyShort,
+        PromptErrorLabel::IncorrectStartPoint,
+        PromptErrorLabel::Invalid,
+        PromptErrorLabel::ReversedDirection,
+        PromptErrorLabel::NoVisualPrompt,
     ];
 
     /// The label as written on disk (`incorrect_end_point`, ...).
     pub fn as_str(self) -> &'static str {
         match self {
-            PromptError::Ok => "ok",
-            PromptError::IncorrectEndPoint => "incorrect_end_point",
-            PromptError::OverlyShort => "overly_short",
-            PromptError::IncorrectStartPoint => "incorrect_start_point",
-            PromptError::Invalid => "invalid",
-            PromptError::ReversedDirection => "reversed_direction",
-            PromptError::NoVisualPrompt => "no_visual_prompt",
+            PromptErrorLabel::Ok => "ok",
+            PromptErrorLabel::IncorrectEndPoint => "incorrect_end_point",
+            PromptErrorLabel::OverlyShort => "overly_short",
+            PromptErrorLabel::IncorrectStartPoint => "incorrect_start_point",
+            PromptErrorLabel::Invalid => "invalid",
+            PromptErrorLabel::ReversedDirection => "reversed_direction",
+            PromptErrorLabel::NoVisualPrompt => "no_visual_prompt",
         }
     }
 

@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 use lilac_core::format::LoadedEpisode;
 use lilac_core::geometry::PointCloud;
-use lilac_core::visual_prompt::PromptError;
+use lilac_core::visual_prompt::PromptErrorLabel;
 use serde::{Deserialize, Serialize};
 
 use crate::editor::ArrowEditor;
@@ -66,7 +66,7 @@ pub struct CurrentEpisode {
     pub query_points: Vec<[f64; 2]>,
     pub instruction: String,
     pub notes: String,
-    pub label: Option<PromptError>,
+    pub label: Option<PromptErrorLabel>,
 }
 
 /// Flow predictions for the current episode: no arrow, MLLM arrow, edited arrow.

@@ -35,7 +35,7 @@ pub fn central_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
             dashed: true,
         });
     }
-    let predicted: Vec<(FlowSlot, Vec<Vec<[f64; 2]>>)> = app
+    let predicted: Vec<(FlowSlot, lilac_core::flow::Tracks)> = app
         .flow
         .results
         .iter()

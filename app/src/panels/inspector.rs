@@ -2,7 +2,7 @@
 //! visual prompt (arrow) with reset / undo / redo / draw / remove, the prompt error label, notes,
 //! and the session file's state.
 
-use lilac_core::visual_prompt::PromptError;
+use lilac_core::visual_prompt::PromptErrorLabel;
 
 use crate::sessions::Change;
 use crate::theme;
@@ -93,7 +93,7 @@ pub fn inspector_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
         .selected_text(cur.label.map_or("unlabelled", |l| l.as_str()))
         .show_ui(ui, |ui| {
             ui.selectable_value(&mut cur.label, None, "unlabelled");
-            for l in PromptError::ALL {
+            for l in PromptErrorLabel::ALL {
                 ui.selectable_value(&mut cur.label, Some(l), l.as_str());
             }
         })

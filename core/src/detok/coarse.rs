@@ -500,7 +500,7 @@ mod tests {
             Translation3::new(0.03, 0.0, -0.02),
             UnitQuaternion::from_scaled_axis(up * 0.3),
         );
-        let tracks: Vec<Vec<[f64; 2]>> = (0..4)
+        let tracks: crate::flow::Tracks = (0..4)
             .map(|t| {
                 let m = Isometry3::identity().lerp_slerp(&motion, t as f64 / 3.0);
                 pts.iter()
@@ -540,7 +540,7 @@ mod tests {
     #[test]
     fn bad_input_gives_clear_errors() {
         let (cam, depth, pts, up, _) = synthetic_box();
-        let tracks: Vec<Vec<[f64; 2]>> = vec![
+        let tracks: crate::flow::Tracks = vec![
             pts.iter()
                 .map(|p| project_point(&cam, &Point3::from(*p)).unwrap())
                 .collect();
@@ -571,7 +571,7 @@ mod tests {
         )
         .unwrap_err();
         assert!(matches!(e, DetokError::NoValidDepth { .. }), "{e}");
-        let two: Vec<Vec<[f64; 2]>> = tracks.iter().map(|s| s[..2].to_vec()).collect();
+        let two: crate::flow::Tracks = tracks.iter().map(|s| s[..2].to_vec()).collect();
         let e = coarse_trajectory(
             Observation::depth_only(&cam, Some(&depth)),
             &two,

@@ -583,7 +583,7 @@ mod tests {
         let steps: Vec<Isometry3<f64>> = (0..8)
             .map(|t| Isometry3::identity().lerp_slerp(&truth, t as f64 / 7.0))
             .collect();
-        let tracks: Vec<Vec<[f64; 2]>> = steps
+        let tracks: crate::flow::Tracks = steps
             .iter()
             .map(|m| {
                 x0.iter()

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::{IntrinsicsError, PinholeCamera};
 use crate::scene::{self, DepthMap, Scene, SceneError};
-use crate::visual_prompt::{Arrow, PromptError};
+use crate::visual_prompt::{Arrow, PromptErrorLabel};
 
 use super::tracks::{check_tracks, TracksError};
 use super::FORMAT_VERSION;
@@ -61,7 +61,7 @@ pub struct Episode {
     pub target_bbox: Option<[f64; 4]>,
     /// H steps × N points × `[x, y]`; empty for episodes without tracks (e.g. imported from RLDS).
     #[serde(default)]
-    pub tracks: Vec<Vec<[f64; 2]>>,
+    pub tracks: crate::flow::Tracks,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub visibility: Option<Vec<Vec<bool>>>,
     #[serde(default)]
@@ -150,10 +150,10 @@ impl Episode {
     }
 
     /// The parsed error label (`None` when absent).
-    pub fn prompt_error(&self) -> Option<PromptError> {
+    pub fn prompt_error(&self) -> Option<PromptErrorLabel> {
         self.visual_prompt_error
             .as_deref()
-            .and_then(PromptError::parse)
+            .and_then(PromptErrorLabel::parse)
     }
 
     /// Visibility of point `n` at step `t` (absent visibility means visible).
@@ -228,8 +228,8 @@ impl Episode {
             }
         }
         if let Some(label) = &self.visual_prompt_error {
-            if PromptError::parse(label).is_none() {
-                let known: Vec<_> = PromptError::ALL.iter().map(|e| e.as_str()).collect();
+            if PromptErrorLabel::parse(label).is_none() {
+                let known: Vec<_> = PromptErrorLabel::ALL.iter().map(|e| e.as_str()).collect();
                 return Err(invalid(format!(
                     "visual_prompt_error {label:?} is not one of {}",
                     known.join(", ")

@@ -1,4 +1,4 @@
-//! The Robot Flow on-disk format, version 1 (`shared/specs/robot-flow-format.md`).
+//! The Robot Flow on-disk format, version 1 (`docs/specs/robot-flow-format.md`).
 //!
 //! [`Episode`] mirrors `episode.json` field for field; [`Dataset`] mirrors `dataset.json`.
 //! Loading validates everything a model or the app relies on and names the file and the problem.

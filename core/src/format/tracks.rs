@@ -67,10 +67,10 @@ pub enum FlowFileError {
 
 /// Parses flow JSON text `{"tracks": H x N x [x, y]}` (other fields are ignored) and checks it
 /// with [`check_tracks`]; at least one step of at least one point. `path` is only used in messages.
-pub fn flow_from_json_str(text: &str, path: &Path) -> Result<Vec<Vec<[f64; 2]>>, FlowFileError> {
+pub fn flow_from_json_str(text: &str, path: &Path) -> Result<crate::flow::Tracks, FlowFileError> {
     #[derive(serde::Deserialize)]
     struct FlowFile {
-        tracks: Vec<Vec<[f64; 2]>>,
+        tracks: crate::flow::Tracks,
     }
     let f: FlowFile = serde_json::from_str(text).map_err(|source| FlowFileError::Json {
         path: path.to_path_buf(),
@@ -88,7 +88,7 @@ pub fn flow_from_json_str(text: &str, path: &Path) -> Result<Vec<Vec<[f64; 2]>>,
 }
 
 /// Reads a flow file `{"tracks": H x N x [x, y]}` (see [`flow_from_json_str`]).
-pub fn read_flow_json(path: &Path) -> Result<Vec<Vec<[f64; 2]>>, FlowFileError> {
+pub fn read_flow_json(path: &Path) -> Result<crate::flow::Tracks, FlowFileError> {
     let text = std::fs::read_to_string(path).map_err(|source| FlowFileError::Io {
         path: path.to_path_buf(),
         source,

@@ -1,4 +1,4 @@
-//! Forward kinematics of the Toyota HSR-B, from the joint table of `shared/specs/hsr-b.md`.
+//! Forward kinematics of the Toyota HSR-B, from the joint table of `docs/specs/hsr-b.md`.
 //!
 //! Every link pose is available as `base_footprint_from_link` and `odom_from_link`. The planar base is
 //! the three virtual joints `odom_x`, `odom_y`, `odom_t`; `torso_lift` mimics `0.5 × arm_lift`.

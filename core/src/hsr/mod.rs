@@ -1,5 +1,5 @@
 //! Toyota HSR-B: forward kinematics of every link, whole-body IK for the hand, time parameterisation
-//! and drawing primitives (`shared/specs/hsr-b.md`).
+//! and drawing primitives (`docs/specs/hsr-b.md`).
 
 pub mod ik;
 pub mod kinematics;

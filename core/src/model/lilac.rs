@@ -216,7 +216,7 @@ impl LilacModel {
         &self,
         query: &FlowQuery<'_>,
     ) -> std::result::Result<(Example, Batch), FlowError> {
-        let start: Vec<Vec<[f64; 2]>> = vec![query.query_points.to_vec()];
+        let start: crate::flow::Tracks = vec![query.query_points.to_vec()];
         let ex = Example::new(
             &self.cfg,
             query.rgb,

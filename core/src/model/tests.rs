@@ -27,7 +27,7 @@ fn temp_dir(name: &str) -> PathBuf {
 }
 
 /// A 32 px episode: a square at a random place moving left or right by 2 px per step.
-fn tiny_episode(i: usize) -> (RgbImage, Vec<Vec<[f64; 2]>>, String) {
+fn tiny_episode(i: usize) -> (RgbImage, crate::flow::Tracks, String) {
     let mut rng = Rng::derived(7, i as u64);
     let right = i.is_multiple_of(2);
     let (cx, cy) = (rng.range(12.0, 20.0), rng.range(8.0, 24.0));
@@ -520,7 +520,7 @@ fn arrow_residual_targets_are_zero_when_the_tracks_follow_the_arrow() {
     // Image = model input size, so pixels need no scaling; every point moves (0.5, -0.25) px a step.
     let img = RgbImage::new(size as u32, size as u32);
     let start: Vec<[f64; 2]> = (0..5).map(|k| [8.0 + k as f64, 12.0]).collect();
-    let tracks: Vec<Vec<[f64; 2]>> = (0..h)
+    let tracks: crate::flow::Tracks = (0..h)
         .map(|t| {
             start
                 .iter()

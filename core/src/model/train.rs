@@ -283,7 +283,7 @@ fn seeded_init(vars: &[(String, Var)], seed: u64) -> candle_core::Result<()> {
 /// A validation example: the model input plus the ground truth at the episode's resolution.
 struct ValExample {
     example: Example,
-    tracks: Vec<Vec<[f64; 2]>>,
+    tracks: crate::flow::Tracks,
     visibility: Vec<Vec<bool>>,
 }
 
@@ -402,7 +402,7 @@ fn validate(
             let pred = model.predict_batch(&batch, cfg.decoder.horizon, mode)?;
             for (v, p) in chunk.iter().zip(pred) {
                 let n = v.tracks.first().map_or(0, Vec::len);
-                let p: Vec<Vec<[f64; 2]>> = p
+                let p: crate::flow::Tracks = p
                     .iter()
                     .map(|s| {
                         s.iter()

@@ -194,7 +194,7 @@ fn try_episode(rng: &mut Rng, index: u64, cfg: &SynthConfig) -> Option<SynthEpis
 
     // Tracks and visibility over H steps.
     let horizon = plan.target_poses.len();
-    let mut tracks: Vec<Vec<[f64; 2]>> = Vec::with_capacity(horizon);
+    let mut tracks: crate::flow::Tracks = Vec::with_capacity(horizon);
     let mut visibility: Vec<Vec<bool>> = Vec::with_capacity(horizon);
     let mut poses = rest.clone();
     for (t, world_from_object) in plan.target_poses.iter().enumerate() {

@@ -4,17 +4,17 @@
 //! overly short 6, incorrect start point 5, invalid 5, reversed direction 5, no prompt 4.
 
 use crate::rng::Rng;
-use crate::visual_prompt::{oracle_arrow, Arrow, PromptError};
+use crate::visual_prompt::{oracle_arrow, Arrow, PromptErrorLabel};
 
-/// The paper's counts per 100 prompts, in the order of [`PromptError::ALL`].
-pub const PAPER_RATES_PER_100: [(PromptError, u32); 7] = [
-    (PromptError::Ok, 63),
-    (PromptError::IncorrectEndPoint, 12),
-    (PromptError::OverlyShort, 6),
-    (PromptError::IncorrectStartPoint, 5),
-    (PromptError::Invalid, 5),
-    (PromptError::ReversedDirection, 5),
-    (PromptError::NoVisualPrompt, 4),
+/// The paper's counts per 100 prompts, in the order of [`PromptErrorLabel::ALL`].
+pub const PAPER_RATES_PER_100: [(PromptErrorLabel, u32); 7] = [
+    (PromptErrorLabel::Ok, 63),
+    (PromptErrorLabel::IncorrectEndPoint, 12),
+    (PromptErrorLabel::OverlyShort, 6),
+    (PromptErrorLabel::IncorrectStartPoint, 5),
+    (PromptErrorLabel::Invalid, 5),
+    (PromptErrorLabel::ReversedDirection, 5),
+    (PromptErrorLabel::NoVisualPrompt, 4),
 ];
 
 /// What the simulated MLLM answered.
@@ -22,13 +22,13 @@ pub const PAPER_RATES_PER_100: [(PromptError, u32); 7] = [
 pub struct MllmAnswer {
     /// `None` for `no_visual_prompt`.
     pub arrow: Option<Arrow>,
-    pub label: PromptError,
+    pub label: PromptErrorLabel,
     /// The MLLM's box of the target object, `[x_min, y_min, x_max, y_max]`.
     pub bbox: [f64; 4],
 }
 
 /// Samples a label at the paper's rates.
-pub fn sample_label(rng: &mut Rng) -> PromptError {
+pub fn sample_label(rng: &mut Rng) -> PromptErrorLabel {
     let mut u = rng.below(100) as u32;
     for (label, count) in PAPER_RATES_PER_100 {
         if u < count {
@@ -36,7 +36,7 @@ pub fn sample_label(rng: &mut Rng) -> PromptError {
         }
         u -= count;
     }
-    PromptError::Ok
+    PromptErrorLabel::Ok
 }
 
 /// The simulated MLLM. `image_size` is `(width, height)` in pixels.
@@ -72,7 +72,7 @@ impl SimulatedMllm {
         if !self.inject_errors {
             return Some(MllmAnswer {
                 arrow: Some(truth),
-                label: PromptError::Ok,
+                label: PromptErrorLabel::Ok,
                 bbox,
             });
         }
@@ -106,23 +106,23 @@ impl SimulatedMllm {
             ]
         };
         let arrow = match label {
-            PromptError::Ok => Some(Arrow::new(start, end)),
-            PromptError::IncorrectEndPoint => {
+            PromptErrorLabel::Ok => Some(Arrow::new(start, end)),
+            PromptErrorLabel::IncorrectEndPoint => {
                 let wrong = far_from(end, (0.5 * len).max(0.2 * w), rng);
                 Some(Arrow::new(start, wrong))
             }
-            PromptError::OverlyShort => {
+            PromptErrorLabel::OverlyShort => {
                 let f = rng.range(0.08, 0.3);
                 Some(Arrow::new(
                     start,
                     [start[0] + f * v[0], start[1] + f * v[1]],
                 ))
             }
-            PromptError::IncorrectStartPoint => {
+            PromptErrorLabel::IncorrectStartPoint => {
                 let wrong = far_from(start, diag.max(0.15 * w), rng);
                 Some(Arrow::new(wrong, end))
             }
-            PromptError::Invalid => match rng.below(3) {
+            PromptErrorLabel::Invalid => match rng.below(3) {
                 // Degenerate: start and end coincide.
                 0 => Some(Arrow::new(start, start)),
                 // Outside the image.
@@ -142,10 +142,10 @@ impl SimulatedMllm {
                     Some(Arrow::new(s, [w - 1.0 - s[0], h - 1.0 - s[1]]))
                 }
             },
-            PromptError::ReversedDirection => {
+            PromptErrorLabel::ReversedDirection => {
                 Some(Arrow::new(start, [start[0] - v[0], start[1] - v[1]]))
             }
-            PromptError::NoVisualPrompt => None,
+            PromptErrorLabel::NoVisualPrompt => None,
         };
         Some(MllmAnswer { arrow, label, bbox })
     }
@@ -155,7 +155,7 @@ impl SimulatedMllm {
 mod tests {
     use super::*;
 
-    fn tracks() -> Vec<Vec<[f64; 2]>> {
+    fn tracks() -> crate::flow::Tracks {
         vec![
             vec![[40.0, 60.0], [44.0, 62.0]],
             vec![[60.0, 50.0], [64.0, 52.0]],
@@ -177,7 +177,7 @@ mod tests {
                 &mut Rng::new(1),
             )
             .unwrap();
-        assert_eq!(a.label, PromptError::Ok);
+        assert_eq!(a.label, PromptErrorLabel::Ok);
         assert_eq!(a.arrow, oracle_arrow(&tracks()));
     }
 
@@ -193,11 +193,11 @@ mod tests {
                 .unwrap();
             seen.insert(a.label);
             match a.label {
-                PromptError::NoVisualPrompt => assert!(a.arrow.is_none()),
-                PromptError::OverlyShort => {
+                PromptErrorLabel::NoVisualPrompt => assert!(a.arrow.is_none()),
+                PromptErrorLabel::OverlyShort => {
                     assert!(a.arrow.unwrap().length_px() < 0.5 * truth.length_px())
                 }
-                PromptError::ReversedDirection => {
+                PromptErrorLabel::ReversedDirection => {
                     let arrow = a.arrow.unwrap();
                     let dot = (arrow.end[0] - arrow.start[0]) * (truth.end[0] - truth.start[0])
                         + (arrow.end[1] - arrow.start[1]) * (truth.end[1] - truth.start[1]);
