@@ -635,7 +635,7 @@ fn session_round_trip_and_atomic_save() {
     assert_eq!(names, vec!["me.json".to_string()]);
 
     let text = std::fs::read_to_string(&path).unwrap();
-    assert!(text.contains("\"schema_version\": 1"), "{text}");
+    assert!(text.contains("\"schema_version\": 2"), "{text}");
     assert!(text.contains("\"overly_short\""), "{text}");
 
     // The string form for local storage round-trips too.
@@ -691,20 +691,20 @@ fn session_round_trip_and_atomic_save() {
 fn newer_schema_refused_and_file_untouched() {
     let dir = temp_dir("session-newer");
     let path = dir.join("future.json");
-    let text = r#"{"schema_version": 2, "created": "2030-01-01T00:00:00.000Z", "modified": "2030-01-01T00:00:00.000Z",
+    let text = r#"{"schema_version": 3, "created": "2030-01-01T00:00:00.000Z", "modified": "2030-01-01T00:00:00.000Z",
         "episodes": [], "something_new": {"a": 1}}"#;
     std::fs::write(&path, text).unwrap();
 
     let err = Session::load(&path).unwrap_err();
     assert!(
-        matches!(err, SessionError::NewerSchema { found: 2, .. }),
+        matches!(err, SessionError::NewerSchema { found: 3, .. }),
         "{err}"
     );
     assert_mentions(
         &err,
         &[
             &p(&path),
-            "schema_version 2",
+            "schema_version 3",
             &format!("({SESSION_SCHEMA_VERSION})"),
         ],
     );

@@ -1,11 +1,21 @@
 //! Editing sessions: what a person changed per episode (arrow edits, instruction, notes, error label),
-//! saved as JSON with `"schema_version": 1`.
+//! saved as JSON with `"schema_version": 2`.
+//!
+//! Schema 2 adds the labelling workflow to each entry: who labelled it and when (RFC 3339), a state
+//! ([`LabelState`]: todo → labelled → reviewed, or disputed after a merge of disagreeing files), an
+//! `unsure` flag, a review outcome (accepted, or rejected with a comment) and, for disputed entries, the
+//! competing labels. Every new field has a default, so a schema-1 file parses as is; [`migrate_v1`] then
+//! derives the state from the old `error_label`. [`SessionFile`] opens a schema-1 file without touching
+//! it and, at its first save, copies the original to `<name>.v1.bak` before writing schema 2.
+//!
+//! Loading is linear in the number of entries: the duplicate check uses a hash set.
 //!
 //! Files are written atomically ([`Session::save_atomic`]: `path.tmp`, fsync, rename). A [`SessionFile`]
 //! remembers whether loading its path failed and then refuses to save there, so a file we could not read
 //! is never overwritten. [`Session::to_json_string`] / [`Session::from_json_str`] serve the web build,
 //! which keeps sessions in local storage. The app decides the path (by default under `sessions/`).
 
+use std::collections::HashSet;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -14,7 +24,86 @@ use serde::{Deserialize, Serialize};
 use crate::visual_prompt::{Arrow, PromptErrorLabel};
 
 /// The session schema this build reads and writes.
-pub const SESSION_SCHEMA_VERSION: u32 = 1;
+pub const SESSION_SCHEMA_VERSION: u32 = 2;
+
+/// Where an entry is in the labelling workflow.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LabelState {
+    /// Not labelled yet (or a rejected label sent back).
+    #[default]
+    Todo,
+    /// Labelled, not reviewed.
+    Labelled,
+    /// Labelled and accepted by a reviewer.
+    Reviewed,
+    /// Annotators disagree ([`EpisodeSession::competing_labels`]); needs a decision.
+    Disputed,
+}
+
+impl LabelState {
+    pub const ALL: [LabelState; 4] = [
+        LabelState::Todo,
+        LabelState::Labelled,
+        LabelState::Reviewed,
+        LabelState::Disputed,
+    ];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LabelState::Todo => "todo",
+            LabelState::Labelled => "labelled",
+            LabelState::Reviewed => "reviewed",
+            LabelState::Disputed => "disputed",
+        }
+    }
+}
+
+/// One annotator's label of an episode (kept for disputed entries).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LabelRecord {
+    pub label: PromptErrorLabel,
+    #[serde(default)]
+    pub annotator: String,
+    /// RFC 3339 UTC.
+    #[serde(default)]
+    pub labelled_at: String,
+    #[serde(default)]
+    pub unsure: bool,
+    /// The session file it came from (set by a merge).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub source: String,
+}
+
+/// Another file's entry for the same episode, kept by a merge.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MergedVariant {
+    /// The session file it came from.
+    pub source: String,
+    pub entry: Box<EpisodeSession>,
+}
+
+/// A reviewer's decision on a label.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "outcome", rename_all = "snake_case")]
+pub enum ReviewOutcome {
+    Accepted,
+    Rejected { comment: String },
+}
+
+/// A review of an entry's label.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Review {
+    #[serde(flatten)]
+    pub outcome: ReviewOutcome,
+    #[serde(default)]
+    pub reviewer: String,
+    /// RFC 3339 UTC.
+    #[serde(default)]
+    pub reviewed_at: String,
+    /// The label that was reviewed.
+    pub label: PromptErrorLabel,
+}
 
 /// Folder (relative to the working directory) where the app keeps sessions by default.
 pub const DEFAULT_SESSION_DIR: &str = "sessions";
@@ -75,6 +164,30 @@ pub struct EpisodeSession {
     /// A person's label of the MLLM arrow's error category.
     #[serde(default)]
     pub error_label: Option<PromptErrorLabel>,
+    /// Schema 2: who set `error_label` (empty when unknown, e.g. migrated from schema 1).
+    #[serde(default)]
+    pub annotator: String,
+    /// Schema 2: when `error_label` was set, RFC 3339 UTC (empty when unknown).
+    #[serde(default)]
+    pub labelled_at: String,
+    /// Schema 2: the annotator marked the label as unsure.
+    #[serde(default)]
+    pub unsure: bool,
+    /// Schema 2: the workflow state.
+    #[serde(default)]
+    pub state: LabelState,
+    /// Schema 2: the latest review (a rejected one stays here, with its comment, while the entry is back
+    /// in the queue).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub review: Option<Review>,
+    /// Schema 2: when a merge found labels of this episode in more than one file, each file's label
+    /// (the entry is disputed when they differ).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub competing_labels: Vec<LabelRecord>,
+    /// Schema 2: entries of the same episode from other merged files whose edits, notes or review differ
+    /// from this one's, kept whole so that a merge loses nothing.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub merged_variants: Vec<MergedVariant>,
     pub created: String,
     pub modified: String,
 }
@@ -98,6 +211,13 @@ impl EpisodeSession {
             history: Vec::new(),
             notes: String::new(),
             error_label: None,
+            annotator: String::new(),
+            labelled_at: String::new(),
+            unsure: false,
+            state: LabelState::Todo,
+            review: None,
+            competing_labels: Vec::new(),
+            merged_variants: Vec::new(),
             created: now.clone(),
             modified: now,
         }
@@ -168,13 +288,92 @@ impl EpisodeSession {
         }
     }
 
-    /// Sets (or clears) the error label.
+    /// Sets (or clears) the error label, keeping the annotator unknown (the inspector's drop-down).
+    /// The state follows: labelled with a label, todo without.
     pub fn set_error_label(&mut self, label: Option<PromptErrorLabel>) {
         if label != self.error_label {
             self.error_label = label;
+            let now = now_rfc3339();
+            self.labelled_at = if label.is_some() {
+                now.clone()
+            } else {
+                String::new()
+            };
+            self.state = if label.is_some() {
+                LabelState::Labelled
+            } else {
+                LabelState::Todo
+            };
+            self.modified = now;
+        }
+    }
+
+    /// Labels the entry as `annotator` (the labelling queue): sets the label, annotator, time and
+    /// unsure flag; the entry becomes labelled (a disputed one is resolved by this label, its competing
+    /// labels kept).
+    pub fn label_as(&mut self, label: PromptErrorLabel, annotator: &str, unsure: bool) {
+        let now = now_rfc3339();
+        self.error_label = Some(label);
+        self.annotator = annotator.to_string();
+        self.labelled_at = now.clone();
+        self.unsure = unsure;
+        self.state = LabelState::Labelled;
+        self.modified = now;
+    }
+
+    /// Toggles the unsure flag.
+    pub fn set_unsure(&mut self, unsure: bool) {
+        if unsure != self.unsure {
+            self.unsure = unsure;
             self.modified = now_rfc3339();
         }
     }
+
+    /// Records a review of the current label: accepted makes the entry reviewed, rejected sends it back
+    /// to the queue (todo) with the comment, keeping the rejected label for the next annotator to see.
+    /// Does nothing without a label.
+    pub fn review_label(&mut self, outcome: ReviewOutcome, reviewer: &str) {
+        let Some(label) = self.error_label else {
+            return;
+        };
+        let now = now_rfc3339();
+        self.state = match outcome {
+            ReviewOutcome::Accepted => LabelState::Reviewed,
+            ReviewOutcome::Rejected { .. } => LabelState::Todo,
+        };
+        self.review = Some(Review {
+            outcome,
+            reviewer: reviewer.to_string(),
+            reviewed_at: now.clone(),
+            label,
+        });
+        self.modified = now;
+    }
+
+    /// The entry's current label as a record (`None` without a label).
+    pub fn label_record(&self) -> Option<LabelRecord> {
+        Some(LabelRecord {
+            label: self.error_label?,
+            annotator: self.annotator.clone(),
+            labelled_at: self.labelled_at.clone(),
+            unsure: self.unsure,
+            source: String::new(),
+        })
+    }
+}
+
+/// Brings a parsed schema-1 session to schema 2 in memory: entries with a label become `labelled`
+/// (their time is the entry's `modified`, the annotator unknown).
+pub fn migrate_v1(session: &mut Session) {
+    for e in &mut session.episodes {
+        if e.error_label.is_some() && e.state == LabelState::Todo {
+            e.state = LabelState::Labelled;
+            if e.labelled_at.is_empty() {
+                e.labelled_at = e.modified.clone();
+            }
+        }
+    }
+    session.schema_version = SESSION_SCHEMA_VERSION;
 }
 
 /// A session file: all episode entries of one person's work.
@@ -305,6 +504,12 @@ impl Session {
 
     /// Parses and checks session JSON; `path` is only used in messages (local storage: any label).
     pub fn from_json_str(text: &str, path: &Path) -> Result<Self, SessionError> {
+        Self::parse_versioned(text, path).map(|(s, _)| s)
+    }
+
+    /// Like [`Session::from_json_str`], also returning the schema version the text was written with
+    /// (the session itself is always migrated to [`SESSION_SCHEMA_VERSION`]).
+    pub fn parse_versioned(text: &str, path: &Path) -> Result<(Self, u32), SessionError> {
         let malformed = |message: String| SessionError::Malformed {
             path: path.to_path_buf(),
             message,
@@ -328,18 +533,23 @@ impl Session {
         if version == 0 {
             return Err(malformed("schema_version 0 is not a valid version".into()));
         }
-        let session: Session =
+        let mut session: Session =
             serde_json::from_value(value).map_err(|e| malformed(e.to_string()))?;
+        if version == 1 {
+            migrate_v1(&mut session);
+        }
         session
             .check()
             .map_err(|source| SessionError::Inconsistent {
                 path: path.to_path_buf(),
                 source,
             })?;
-        Ok(session)
+        // `version` is at most SESSION_SCHEMA_VERSION here.
+        Ok((session, version as u32))
     }
 
     fn check(&self) -> Result<(), SessionCheckError> {
+        let mut seen: HashSet<(&str, &str)> = HashSet::with_capacity(self.episodes.len());
         for (i, e) in self.episodes.iter().enumerate() {
             if e.episode_id.is_empty() {
                 return Err(SessionCheckError::EmptyEpisodeId { index: i });
@@ -354,10 +564,7 @@ impl Session {
                     episode_id: e.episode_id.clone(),
                 });
             }
-            if self.episodes[..i]
-                .iter()
-                .any(|o| o.set_path == e.set_path && o.episode_id == e.episode_id)
-            {
+            if !seen.insert((e.set_path.as_str(), e.episode_id.as_str())) {
                 return Err(SessionCheckError::Duplicate {
                     index: i,
                     episode_id: e.episode_id.clone(),
@@ -370,11 +577,16 @@ impl Session {
 
     /// Reads a session file: unreadable, malformed and newer-schema files are errors.
     pub fn load(path: &Path) -> Result<Self, SessionError> {
+        Self::load_versioned(path).map(|(s, _)| s)
+    }
+
+    /// Reads a session file and the schema version it was written with.
+    pub fn load_versioned(path: &Path) -> Result<(Self, u32), SessionError> {
         let text = std::fs::read_to_string(path).map_err(|source| SessionError::Read {
             path: path.to_path_buf(),
             source,
         })?;
-        Self::from_json_str(&text, path)
+        Self::parse_versioned(&text, path)
     }
 
     /// Writes atomically: `<path>.tmp` in the same folder, fsync, rename over `path`. Creates parent folders.
@@ -429,18 +641,28 @@ pub struct SessionFile {
     load_error: Option<SessionError>,
     /// Whether `path` existed when opened or has been written by us since.
     ours: bool,
+    /// The file at `path` is still in an older schema: back it up before the first save.
+    needs_backup: bool,
+}
+
+/// The backup an old-schema session gets before its first rewrite: `<file name>.v1.bak` beside it.
+pub fn v1_backup_path(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".v1.bak");
+    path.with_file_name(name)
 }
 
 impl SessionFile {
     /// Opens `path`: loads it if it exists, starts an empty session if it does not. If the file exists but
     /// cannot be loaded, the session starts empty and [`SessionFile::save`] to `path` is refused.
     pub fn open(path: &Path) -> Self {
-        match Session::load(path) {
-            Ok(session) => Self {
+        match Session::load_versioned(path) {
+            Ok((session, version)) => Self {
                 path: path.to_path_buf(),
                 session,
                 load_error: None,
                 ours: true,
+                needs_backup: version < SESSION_SCHEMA_VERSION,
             },
             Err(SessionError::Read { source, .. })
                 if source.kind() == std::io::ErrorKind::NotFound =>
@@ -450,6 +672,7 @@ impl SessionFile {
                     session: Session::new(),
                     load_error: None,
                     ours: false,
+                    needs_backup: false,
                 }
             }
             Err(e) => Self {
@@ -457,6 +680,7 @@ impl SessionFile {
                 session: Session::new(),
                 load_error: Some(e),
                 ours: false,
+                needs_backup: false,
             },
         }
     }
@@ -500,10 +724,25 @@ impl SessionFile {
                 reason: "a file appeared at this path after the session was opened; save under another name".into(),
             });
         }
+        if self.needs_backup {
+            let backup = v1_backup_path(&self.path);
+            if !backup.exists() && self.path.exists() {
+                std::fs::copy(&self.path, &backup).map_err(|source| SessionError::Write {
+                    path: backup,
+                    source,
+                })?;
+            }
+            self.needs_backup = false;
+        }
         self.session.touch();
         self.session.save_atomic(&self.path)?;
         self.ours = true;
         Ok(())
+    }
+
+    /// Whether the file on disk is in an older schema that the next save backs up and rewrites.
+    pub fn is_old_schema(&self) -> bool {
+        self.needs_backup
     }
 
     /// Saves to another path and makes it this session's file (always allowed, but it refuses to replace an
@@ -522,6 +761,7 @@ impl SessionFile {
         self.path = path.to_path_buf();
         self.load_error = None;
         self.ours = true;
+        self.needs_backup = false;
         Ok(())
     }
 }
@@ -613,6 +853,80 @@ mod tests {
             e,
             SessionError::Inconsistent {
                 source: SessionCheckError::EmptyEpisodeId { index: 1 },
+                ..
+            }
+        ));
+    }
+
+    #[test]
+    fn v1_text_migrates_labels_to_labelled() {
+        let v1 = r#"{"schema_version": 1, "created": "2025-01-01T00:00:00.000Z",
+            "modified": "2025-01-02T00:00:00.000Z", "episodes": [
+            {"set_path": "s", "episode_id": "a", "mllm_arrow": null, "edited_arrow": null,
+             "original_instruction": "x", "edited_instruction": "x", "error_label": "overly_short",
+             "created": "2025-01-01T00:00:00.000Z", "modified": "2025-01-01T10:00:00.000Z"},
+            {"set_path": "s", "episode_id": "b", "mllm_arrow": null, "edited_arrow": null,
+             "original_instruction": "x", "edited_instruction": "x",
+             "created": "2025-01-01T00:00:00.000Z", "modified": "2025-01-01T00:00:00.000Z"}]}"#;
+        let (s, version) = Session::parse_versioned(v1, Path::new("v1.json")).unwrap();
+        assert_eq!(version, 1);
+        assert_eq!(s.schema_version, SESSION_SCHEMA_VERSION);
+        assert_eq!(s.episodes[0].state, LabelState::Labelled);
+        assert_eq!(s.episodes[0].labelled_at, "2025-01-01T10:00:00.000Z");
+        assert_eq!(s.episodes[0].annotator, "");
+        assert_eq!(s.episodes[1].state, LabelState::Todo);
+        assert!(s.to_json_string().contains("\"schema_version\": 2"));
+    }
+
+    #[test]
+    fn label_review_and_reject_cycle() {
+        let mut e = EpisodeSession::new("set", "ep", None, "push it");
+        e.review_label(ReviewOutcome::Accepted, "rev");
+        assert!(e.review.is_none(), "no label, nothing to review");
+        e.label_as(PromptErrorLabel::ReversedDirection, "ann", true);
+        assert_eq!(e.state, LabelState::Labelled);
+        assert_eq!(e.annotator, "ann");
+        assert!(e.unsure && !e.labelled_at.is_empty());
+        e.review_label(
+            ReviewOutcome::Rejected {
+                comment: "it is short".into(),
+            },
+            "rev",
+        );
+        assert_eq!(e.state, LabelState::Todo);
+        let r = e.review.clone().unwrap();
+        assert_eq!(r.label, PromptErrorLabel::ReversedDirection);
+        assert_eq!(
+            r.outcome,
+            ReviewOutcome::Rejected {
+                comment: "it is short".into()
+            }
+        );
+        e.label_as(PromptErrorLabel::OverlyShort, "ann", false);
+        e.review_label(ReviewOutcome::Accepted, "rev");
+        assert_eq!(e.state, LabelState::Reviewed);
+        // Round trip through JSON keeps every field.
+        let mut s = Session::new();
+        s.episodes.push(e);
+        let back = Session::from_json_str(&s.to_json_string(), Path::new("x")).unwrap();
+        assert_eq!(back, s);
+    }
+
+    #[test]
+    fn duplicate_check_finds_a_late_duplicate_among_many() {
+        let mut s = Session::new();
+        for i in 0..5000 {
+            s.episodes
+                .push(EpisodeSession::new("set", &format!("ep{i}"), None, "x"));
+        }
+        assert!(Session::from_json_str(&s.to_json_string(), Path::new("x")).is_ok());
+        s.episodes
+            .push(EpisodeSession::new("set", "ep17", None, "x"));
+        let e = Session::from_json_str(&s.to_json_string(), Path::new("x")).unwrap_err();
+        assert!(matches!(
+            e,
+            SessionError::Inconsistent {
+                source: SessionCheckError::Duplicate { index: 5000, .. },
                 ..
             }
         ));

@@ -1,0 +1,643 @@
+//! Suspicion ranking: how likely each MLLM arrow is wrong, with the reasons, and a suggested correction.
+//!
+//! Each signal maps one observation to a suspicion in [0, 1]; signal `i` has a reliability weight
+//! `w_i ≤ 1` and the score combines them as a noisy OR, `score = 1 − Π_i (1 − w_i s_i)`: one certain
+//! signal suffices, several weak ones add up, and the score stays in [0, 1]. The weights are fixed by
+//! reasoning, not fitted:
+//! - **no arrow** (`w = 1`): the MLLM drew none — the "no visual prompt" category by definition.
+//! - **degenerate** (`w = 1`): start and end (almost) coincide.
+//! - **off image** (`w = 1`): an endpoint outside the image (an arrow must point at something in it).
+//! - **start outside the box** (`w = 0.9`): the arrow must start on the target; suspicion grows from 0
+//!   at 10 % of the box diagonal outside the box to 1 at 50 %.
+//! - **overly short** (`w = 0.7`): the length against the expected motion (the no-arrow flow's mean
+//!   displacement when the model predicts one, else the box diagonal): 1 below 30 %, 0 above 60 %.
+//! - **against the no-arrow flow** (`w = 0.8`): the flow model run *without* the arrow predicts a motion
+//!   from the instruction alone; an arrow pointing against it (cosine < 0) is suspicious, in proportion
+//!   to how much the model moves the points (confidence 0 at 2 px, 1 at 8 px).
+//! - **end far from the no-arrow flow's end** (`w = 0.6`): the arrow's end against the no-arrow flow's
+//!   mean end point, relative to the expected length: 0 below 0.75, 1 above 2.
+//! - **against the verb** (`w = 0.8`): "left"/"right" in the instruction (not a rotation) fixes the sign
+//!   of the horizontal motion.
+//! - **arrow changes the flow** (`w = 0.5`): the model's prediction with the arrow against without it
+//!   (mean last-step distance, relative to the expected length): a correct arrow agrees with what the
+//!   instruction already implies; 0 below 1, 1 above 2.5.
+//!
+//! The suggested correction is the arrow of the no-arrow flow: from the mean of the query points at step
+//! 0 to their mean at the last step (only when the model moves them at least 2 px).
+
+use serde::Serialize;
+
+use crate::flow::{default_query_points, FlowError, FlowPredictor, FlowQuery, Tracks};
+use crate::format::{Dataset, EpisodeError};
+use crate::metrics::MetricsAccumulator;
+use crate::visual_prompt::{Arrow, PromptErrorLabel};
+
+/// What a signal measured.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Signal {
+    NoArrow,
+    Degenerate,
+    OffImage,
+    StartOutsideBox,
+    OverlyShort,
+    AgainstNoArrowFlow,
+    EndFarFromNoArrowFlow,
+    AgainstVerb,
+    ArrowChangesFlow,
+}
+
+impl Signal {
+    /// The signal's reliability weight (see the module docs).
+    pub fn weight(self) -> f64 {
+        match self {
+            Signal::NoArrow | Signal::Degenerate | Signal::OffImage => 1.0,
+            Signal::StartOutsideBox => 0.9,
+            Signal::OverlyShort => 0.7,
+            Signal::AgainstNoArrowFlow | Signal::AgainstVerb => 0.8,
+            Signal::EndFarFromNoArrowFlow => 0.6,
+            Signal::ArrowChangesFlow => 0.5,
+        }
+    }
+}
+
+/// One signal's contribution.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Reason {
+    pub signal: Signal,
+    /// The signal's suspicion in [0, 1] (before its weight).
+    pub suspicion: f64,
+    /// What was measured, for people.
+    pub detail: String,
+}
+
+/// An arrow's score.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Suspicion {
+    /// In [0, 1]; higher is more likely wrong.
+    pub score: f64,
+    /// Signals with a non-zero suspicion, strongest contribution first.
+    pub reasons: Vec<Reason>,
+    /// The arrow of the model's no-arrow prediction, if it moves the points.
+    pub suggestion: Option<Arrow>,
+}
+
+/// What scoring an arrow looks at.
+#[derive(Clone, Copy, Debug)]
+pub struct SuspicionInput<'a> {
+    pub arrow: Option<Arrow>,
+    /// The target's box `[x_min, y_min, x_max, y_max]` (the MLLM's), if known.
+    pub bbox: Option<[f64; 4]>,
+    /// `(width, height)` pixels.
+    pub image_size: (u32, u32),
+    pub instruction: &'a str,
+    /// The flow model's prediction without the arrow (H × N), if run.
+    pub flow_without_arrow: Option<&'a Tracks>,
+    /// The flow model's prediction with the arrow, if run.
+    pub flow_with_arrow: Option<&'a Tracks>,
+}
+
+/// Linear ramp: 0 at `lo`, 1 at `hi` (`lo < hi`), clamped.
+fn ramp(x: f64, lo: f64, hi: f64) -> f64 {
+    ((x - lo) / (hi - lo)).clamp(0.0, 1.0)
+}
+
+fn mean_point(points: &[[f64; 2]]) -> Option<[f64; 2]> {
+    if points.is_empty() {
+        return None;
+    }
+    let n = points.len() as f64;
+    let (sx, sy) = points
+        .iter()
+        .fold((0.0, 0.0), |(x, y), p| (x + p[0], y + p[1]));
+    Some([sx / n, sy / n])
+}
+
+/// The arrow of a predicted flow: mean of the points at step 0 to their mean at the last step.
+pub fn arrow_of_flow(flow: &Tracks) -> Option<Arrow> {
+    let start = mean_point(flow.first()?)?;
+    let end = mean_point(flow.last()?)?;
+    let a = Arrow::new(start, end);
+    a.is_finite().then_some(a)
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// Distance from `p` to the box (0 inside).
+fn dist_to_box(p: [f64; 2], b: [f64; 4]) -> f64 {
+    let dx = (b[0] - p[0]).max(0.0).max(p[0] - b[2]);
+    let dy = (b[1] - p[1]).max(0.0).max(p[1] - b[3]);
+    (dx * dx + dy * dy).sqrt()
+}
+
+/// The horizontal direction the instruction names: -1 left, +1 right, `None` otherwise (and for
+/// rotations, whose "to the right" is a turn).
+pub fn verb_direction_x(instruction: &str) -> Option<f64> {
+    let text = instruction.to_lowercase();
+    let words: Vec<&str> = text
+        .split(|c: char| !c.is_alphanumeric())
+        .filter(|w| !w.is_empty())
+        .collect();
+    let has = |w: &str| words.contains(&w);
+    if [
+        "rotate",
+        "turn",
+        "twist",
+        "spin",
+        "clockwise",
+        "counterclockwise",
+    ]
+    .iter()
+    .any(|w| has(w))
+    {
+        return None;
+    }
+    let left = has("left") || has("leftwards");
+    let right = has("right") || has("rightwards");
+    match (left, right) {
+        (true, false) => Some(-1.0),
+        (false, true) => Some(1.0),
+        _ => None,
+    }
+}
+
+/// Scores one arrow.
+pub fn score(input: &SuspicionInput<'_>) -> Suspicion {
+    let (w, h) = (input.image_size.0 as f64, input.image_size.1 as f64);
+    let mut reasons: Vec<Reason> = Vec::new();
+    let mut add = |signal: Signal, suspicion: f64, detail: String| {
+        if suspicion > 0.0 && suspicion.is_finite() {
+            reasons.push(Reason {
+                signal,
+                suspicion: suspicion.min(1.0),
+                detail,
+            });
+        }
+    };
+    let no_arrow_flow_arrow = input.flow_without_arrow.and_then(arrow_of_flow);
+    let suggestion = no_arrow_flow_arrow.filter(|a| a.length_px() >= 2.0);
+    let box_diag = input
+        .bbox
+        .map(|b| ((b[2] - b[0]).powi(2) + (b[3] - b[1]).powi(2)).sqrt())
+        .filter(|d| *d > 0.0 && d.is_finite());
+    match input.arrow.filter(|a| a.is_finite()) {
+        None => add(Signal::NoArrow, 1.0, "the MLLM drew no arrow".into()),
+        Some(arrow) => {
+            let len = arrow.length_px();
+            if len < 1.0 {
+                add(
+                    Signal::Degenerate,
+                    1.0,
+                    format!("start and end {len:.1} px apart"),
+                );
+            }
+            let outside = |p: [f64; 2]| {
+                (-p[0])
+                    .max(p[0] - (w - 1.0))
+                    .max(-p[1])
+                    .max(p[1] - (h - 1.0))
+            };
+            let off = outside(arrow.start).max(outside(arrow.end));
+            if off > 1.0 {
+                add(
+                    Signal::OffImage,
+                    1.0,
+                    format!("an endpoint lies {off:.0} px outside the image"),
+                );
+            }
+            if let (Some(b), Some(diag)) = (input.bbox, box_diag) {
+                let d = dist_to_box(arrow.start, b) / diag;
+                add(
+                    Signal::StartOutsideBox,
+                    ramp(d, 0.1, 0.5),
+                    format!(
+                        "start {:.0} % of the box diagonal outside the target box",
+                        100.0 * d
+                    ),
+                );
+            }
+            // The motion the instruction implies, from the model without the arrow.
+            let implied = no_arrow_flow_arrow.filter(|a| a.length_px() >= 2.0);
+            let expected_len = implied.map(|a| a.length_px()).or(box_diag);
+            if let Some(expected) = expected_len {
+                let ratio = len / expected;
+                if len >= 1.0 {
+                    add(
+                        Signal::OverlyShort,
+                        1.0 - ramp(ratio, 0.3, 0.6),
+                        format!(
+                            "{len:.0} px long, {:.0} % of the expected {expected:.0} px",
+                            100.0 * ratio
+                        ),
+                    );
+                }
+            }
+            if let Some(imp) = implied {
+                let (ax, ay) = (arrow.end[0] - arrow.start[0], arrow.end[1] - arrow.start[1]);
+                let (ix, iy) = (imp.end[0] - imp.start[0], imp.end[1] - imp.start[1]);
+                let il = imp.length_px();
+                if len >= 1.0 {
+                    let cos = (ax * ix + ay * iy) / (len * il);
+                    let confidence = ramp(il, 2.0, 8.0);
+                    add(
+                        Signal::AgainstNoArrowFlow,
+                        (-cos).max(0.0) * confidence,
+                        format!(
+                            "{:.0}° from the motion the model predicts without the arrow",
+                            cos.clamp(-1.0, 1.0).acos().to_degrees()
+                        ),
+                    );
+                }
+                // Compare ends relative to a common start (the arrow's own).
+                let implied_end = [arrow.start[0] + ix, arrow.start[1] + iy];
+                let rel = dist(arrow.end, implied_end) / il.max(box_diag.unwrap_or(0.0));
+                add(
+                    Signal::EndFarFromNoArrowFlow,
+                    ramp(rel, 0.75, 2.0),
+                    format!(
+                        "end {:.0} px from where the no-arrow motion ends",
+                        dist(arrow.end, implied_end)
+                    ),
+                );
+            }
+            if let Some(sign) = verb_direction_x(input.instruction) {
+                let dx = arrow.end[0] - arrow.start[0];
+                if len >= 1.0 {
+                    let against = (-sign * dx / len).max(0.0);
+                    add(
+                        Signal::AgainstVerb,
+                        ramp(against, 0.2, 0.7),
+                        format!(
+                            "points {} while the instruction says {}",
+                            if dx < 0.0 { "left" } else { "right" },
+                            if sign < 0.0 { "left" } else { "right" }
+                        ),
+                    );
+                }
+            }
+            if let (Some(with), Some(without), Some(expected)) = (
+                input.flow_with_arrow,
+                input.flow_without_arrow,
+                expected_len,
+            ) {
+                if let (Some(a), Some(b)) = (with.last(), without.last()) {
+                    if a.len() == b.len() && !a.is_empty() {
+                        let d = a.iter().zip(b).map(|(p, q)| dist(*p, *q)).sum::<f64>()
+                            / a.len() as f64;
+                        add(
+                            Signal::ArrowChangesFlow,
+                            ramp(d / expected, 1.0, 2.5),
+                            format!("the arrow moves the predicted end points by {d:.0} px"),
+                        );
+                    }
+                }
+            }
+        }
+    }
+    reasons.sort_by(|a, b| {
+        (b.suspicion * b.signal.weight()).total_cmp(&(a.suspicion * a.signal.weight()))
+    });
+    let keep = reasons
+        .iter()
+        .map(|r| 1.0 - r.signal.weight() * r.suspicion)
+        .product::<f64>();
+    Suspicion {
+        score: (1.0 - keep).clamp(0.0, 1.0),
+        reasons,
+        suggestion,
+    }
+}
+
+/// An episode of a ranked set.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RankedEpisode {
+    pub episode_id: String,
+    pub task: Option<String>,
+    pub instruction: String,
+    pub arrow: Option<Arrow>,
+    #[serde(flatten)]
+    pub suspicion: Suspicion,
+    /// The recorded category (`visual_prompt_error`), when the set has one.
+    pub truth: Option<PromptErrorLabel>,
+    /// ADE (px, δ = 1 px) of the model's flow with the MLLM's arrow and with the suggestion, against the
+    /// ground-truth tracks; only for episodes with tracks and a suggestion.
+    pub ade_with_arrow_px: Option<f64>,
+    pub ade_with_suggestion_px: Option<f64>,
+}
+
+/// Why ranking failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RankError {
+    #[error(transparent)]
+    Episode(#[from] EpisodeError),
+    #[error("episode {id}: flow prediction failed: {source}")]
+    Flow {
+        id: String,
+        #[source]
+        source: FlowError,
+    },
+}
+
+fn ade_px(pred: &Tracks, gt: &Tracks, vis: Option<&[Vec<bool>]>) -> Option<f64> {
+    let mut acc = MetricsAccumulator::new();
+    acc.add_episode(pred, gt, vis, 1.0).ok()?;
+    let m = acc.finish();
+    m.ade_px.is_finite().then_some(m.ade_px)
+}
+
+/// Query points per episode for the flow model (the step-0 track points, else a grid in the box).
+const QUERY_POINTS: usize = 32;
+
+/// Scores every episode of the set (all splits) with `predictor` run with and without the arrow, worst
+/// first (ties by id). `progress(done, total)` after each episode.
+pub fn rank_dataset(
+    dataset: &Dataset,
+    predictor: &dyn FlowPredictor,
+    mut progress: Option<&mut dyn FnMut(usize, usize)>,
+) -> Result<Vec<RankedEpisode>, RankError> {
+    let ids = dataset.all_ids();
+    let mut out = Vec::with_capacity(ids.len());
+    for (i, id) in ids.iter().enumerate() {
+        let loaded = dataset.load_episode(id)?;
+        let ep = &loaded.episode;
+        let arrow = ep.mllm_arrow();
+        let points = default_query_points(ep, QUERY_POINTS);
+        let horizon = if ep.tracks.len() >= 2 {
+            ep.tracks.len()
+        } else {
+            crate::DEFAULT_HORIZON
+        };
+        let predict = |arrow: Option<Arrow>| -> Result<Option<Tracks>, RankError> {
+            if points.is_empty() {
+                return Ok(None);
+            }
+            let q = FlowQuery {
+                rgb: &loaded.scene.rgb,
+                camera: &loaded.scene.camera,
+                instruction: &ep.instruction,
+                arrow,
+                query_points: &points,
+                horizon,
+            };
+            predictor
+                .predict(&q)
+                .map(Some)
+                .map_err(|source| RankError::Flow {
+                    id: id.clone(),
+                    source,
+                })
+        };
+        let without = predict(None)?;
+        let with = match arrow {
+            Some(_) => predict(arrow)?,
+            None => None,
+        };
+        let cam = loaded.scene.camera;
+        let suspicion = score(&SuspicionInput {
+            arrow,
+            bbox: ep.mllm_bbox.or(ep.target_bbox),
+            image_size: (cam.width, cam.height),
+            instruction: &ep.instruction,
+            flow_without_arrow: without.as_ref(),
+            flow_with_arrow: with.as_ref(),
+        });
+        let has_tracks = ep.tracks.len() >= 2 && !ep.tracks[0].is_empty();
+        let vis = ep.visibility.as_deref();
+        let (mut ade_arrow, mut ade_sugg) = (None, None);
+        if has_tracks {
+            if let Some(s) = suspicion.suggestion {
+                let flow_arrow = match &with {
+                    Some(f) => Some(f.clone()),
+                    None => without.clone(),
+                };
+                ade_arrow = flow_arrow.and_then(|f| ade_px(&f, &ep.tracks, vis));
+                ade_sugg = predict(Some(s))?.and_then(|f| ade_px(&f, &ep.tracks, vis));
+            }
+        }
+        out.push(RankedEpisode {
+            episode_id: id.clone(),
+            task: ep.tags.as_ref().and_then(|t| t.get("task").cloned()),
+            instruction: ep.instruction.clone(),
+            arrow,
+            suspicion,
+            truth: ep.prompt_error(),
+            ade_with_arrow_px: ade_arrow,
+            ade_with_suggestion_px: ade_sugg,
+        });
+        if let Some(p) = progress.as_mut() {
+            p(i + 1, ids.len());
+        }
+    }
+    sort_worst_first(&mut out);
+    Ok(out)
+}
+
+/// Sorts by score, highest first, ties by id.
+pub fn sort_worst_first(ranked: &mut [RankedEpisode]) {
+    ranked.sort_by(|a, b| {
+        b.suspicion
+            .score
+            .total_cmp(&a.suspicion.score)
+            .then_with(|| a.episode_id.cmp(&b.episode_id))
+    });
+}
+
+/// ROC AUC of `scores` for `positive` (Mann–Whitney, ties counted half). `None` without both classes.
+pub fn roc_auc(scores: &[(f64, bool)]) -> Option<f64> {
+    let mut sorted: Vec<(f64, bool)> = scores.to_vec();
+    sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let n_pos = sorted.iter().filter(|s| s.1).count() as f64;
+    let n_neg = sorted.len() as f64 - n_pos;
+    if n_pos == 0.0 || n_neg == 0.0 {
+        return None;
+    }
+    // Sum of positive ranks, average ranks for ties (1-based).
+    let mut rank_sum = 0.0;
+    let mut i = 0;
+    while i < sorted.len() {
+        let mut j = i;
+        while j + 1 < sorted.len() && sorted[j + 1].0 == sorted[i].0 {
+            j += 1;
+        }
+        let avg_rank = (i + j) as f64 / 2.0 + 1.0;
+        rank_sum += sorted[i..=j].iter().filter(|s| s.1).count() as f64 * avg_rank;
+        i = j + 1;
+    }
+    Some((rank_sum - n_pos * (n_pos + 1.0) / 2.0) / (n_pos * n_neg))
+}
+
+/// Per category: how many wrong arrows the worst part of the ranking holds.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct CategoryFound {
+    pub label: PromptErrorLabel,
+    pub total: u64,
+    pub in_worst: u64,
+}
+
+/// The ranking against recorded categories.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RankingBench {
+    pub episodes: u64,
+    pub wrong: u64,
+    /// ROC AUC of the score for "the arrow is wrong" (recorded category ≠ ok).
+    pub auc: Option<f64>,
+    /// Fraction of the set inspected (e.g. 0.3).
+    pub worst_fraction: f64,
+    /// Share of the wrong arrows among the worst `worst_fraction` of the ranking.
+    pub wrong_found_in_worst: f64,
+    /// Failure categories in [`super::PAPER_ORDER`].
+    pub per_category: Vec<CategoryFound>,
+    /// Episodes with both ADEs (a suggestion and tracks).
+    pub suggestion_episodes: u64,
+    /// Of those, how many the suggestion lowers the ADE of.
+    pub suggestion_improves: u64,
+    /// Mean ADE change (suggestion − arrow), px; negative is better.
+    pub suggestion_mean_delta_ade_px: Option<f64>,
+    /// The same over the wrong arrows only.
+    pub suggestion_wrong_episodes: u64,
+    pub suggestion_wrong_improves: u64,
+    pub suggestion_wrong_mean_delta_ade_px: Option<f64>,
+    /// The same over the correct arrows only.
+    pub suggestion_ok_episodes: u64,
+    pub suggestion_ok_improves: u64,
+    pub suggestion_ok_mean_delta_ade_px: Option<f64>,
+}
+
+/// Scores a ranking (worst first) against the recorded categories; episodes without one are left out.
+pub fn bench_ranking(ranked: &[RankedEpisode], worst_fraction: f64) -> RankingBench {
+    let known: Vec<&RankedEpisode> = ranked.iter().filter(|r| r.truth.is_some()).collect();
+    let is_wrong = |r: &RankedEpisode| r.truth.is_some_and(|t| t != PromptErrorLabel::Ok);
+    let scores: Vec<(f64, bool)> = known
+        .iter()
+        .map(|r| (r.suspicion.score, is_wrong(r)))
+        .collect();
+    let wrong = scores.iter().filter(|s| s.1).count() as u64;
+    let cut = ((known.len() as f64) * worst_fraction).round() as usize;
+    let worst = &known[..cut.min(known.len())];
+    let found = worst.iter().filter(|r| is_wrong(r)).count() as u64;
+    let per_category = super::PAPER_ORDER
+        .iter()
+        .filter(|l| **l != PromptErrorLabel::Ok)
+        .map(|l| CategoryFound {
+            label: *l,
+            total: known.iter().filter(|r| r.truth == Some(*l)).count() as u64,
+            in_worst: worst.iter().filter(|r| r.truth == Some(*l)).count() as u64,
+        })
+        .collect();
+    let deltas = |filter: &dyn Fn(&RankedEpisode) -> bool| {
+        let d: Vec<f64> = known
+            .iter()
+            .filter(|r| filter(r))
+            .filter_map(|r| Some(r.ade_with_suggestion_px? - r.ade_with_arrow_px?))
+            .collect();
+        let improves = d.iter().filter(|x| **x < 0.0).count() as u64;
+        let mean = (!d.is_empty()).then(|| d.iter().sum::<f64>() / d.len() as f64);
+        (d.len() as u64, improves, mean)
+    };
+    let (n_all, imp_all, mean_all) = deltas(&|_| true);
+    let (n_wrong, imp_wrong, mean_wrong) = deltas(&|r| is_wrong(r));
+    let (n_ok, imp_ok, mean_ok) = deltas(&|r| !is_wrong(r));
+    RankingBench {
+        episodes: known.len() as u64,
+        wrong,
+        auc: roc_auc(&scores),
+        worst_fraction,
+        wrong_found_in_worst: if wrong == 0 {
+            0.0
+        } else {
+            found as f64 / wrong as f64
+        },
+        per_category,
+        suggestion_episodes: n_all,
+        suggestion_improves: imp_all,
+        suggestion_mean_delta_ade_px: mean_all,
+        suggestion_wrong_episodes: n_wrong,
+        suggestion_wrong_improves: imp_wrong,
+        suggestion_wrong_mean_delta_ade_px: mean_wrong,
+        suggestion_ok_episodes: n_ok,
+        suggestion_ok_improves: imp_ok,
+        suggestion_ok_mean_delta_ade_px: mean_ok,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn input(arrow: Option<Arrow>) -> SuspicionInput<'static> {
+        SuspicionInput {
+            arrow,
+            bbox: Some([40.0, 40.0, 60.0, 60.0]),
+            image_size: (128, 128),
+            instruction: "push the block to the left",
+            flow_without_arrow: None,
+            flow_with_arrow: None,
+        }
+    }
+
+    #[test]
+    fn each_geometric_signal_fires() {
+        let good = score(&input(Some(Arrow::new([50.0, 50.0], [20.0, 50.0]))));
+        assert!(good.score < 0.05, "{good:?}");
+        assert_eq!(score(&input(None)).score, 1.0);
+        let degenerate = score(&input(Some(Arrow::new([50.0, 50.0], [50.2, 50.0]))));
+        assert_eq!(degenerate.reasons[0].signal, Signal::Degenerate);
+        let off = score(&input(Some(Arrow::new([50.0, 50.0], [-40.0, 50.0]))));
+        assert_eq!(off.reasons[0].signal, Signal::OffImage);
+        let outside = score(&input(Some(Arrow::new([100.0, 100.0], [70.0, 100.0]))));
+        assert_eq!(outside.reasons[0].signal, Signal::StartOutsideBox);
+        assert!(outside.score > 0.8);
+        let short = score(&input(Some(Arrow::new([50.0, 50.0], [45.0, 50.0]))));
+        assert_eq!(short.reasons[0].signal, Signal::OverlyShort);
+        let reversed = score(&input(Some(Arrow::new([50.0, 50.0], [80.0, 50.0]))));
+        assert_eq!(reversed.reasons[0].signal, Signal::AgainstVerb);
+        assert!(reversed.score > 0.7);
+    }
+
+    #[test]
+    fn no_arrow_flow_gives_direction_and_suggestion() {
+        // The model moves the points 20 px left without the arrow.
+        let flow: Tracks = vec![
+            vec![[48.0, 50.0], [52.0, 50.0]],
+            vec![[28.0, 50.0], [32.0, 50.0]],
+        ];
+        let mut inp = input(Some(Arrow::new([50.0, 50.0], [50.0, 30.0])));
+        inp.instruction = "move it";
+        inp.flow_without_arrow = Some(&flow);
+        let s = score(&inp);
+        assert_eq!(s.suggestion, Some(Arrow::new([50.0, 50.0], [30.0, 50.0])));
+        // 90° off: no "against" suspicion, but the end is 28 px from the implied end.
+        assert!(!s
+            .reasons
+            .iter()
+            .any(|r| r.signal == Signal::AgainstNoArrowFlow));
+        inp.arrow = Some(Arrow::new([50.0, 50.0], [70.0, 50.0]));
+        let s = score(&inp);
+        assert_eq!(s.reasons[0].signal, Signal::AgainstNoArrowFlow);
+        inp.arrow = Some(Arrow::new([50.0, 50.0], [31.0, 50.0]));
+        assert!(score(&inp).score < 0.05);
+    }
+
+    #[test]
+    fn auc_matches_hand_counts() {
+        assert_eq!(roc_auc(&[(0.9, true), (0.1, false)]), Some(1.0));
+        assert_eq!(roc_auc(&[(0.1, true), (0.9, false)]), Some(0.0));
+        assert_eq!(roc_auc(&[(0.5, true), (0.5, false)]), Some(0.5));
+        // Positives 0.8, 0.4; negatives 0.6, 0.2: pairs won 1 + 1 + 0 + 1 = 3 of 4.
+        assert_eq!(
+            roc_auc(&[(0.8, true), (0.4, true), (0.6, false), (0.2, false)]),
+            Some(0.75)
+        );
+        assert_eq!(roc_auc(&[(0.8, true)]), None);
+    }
+
+    #[test]
+    fn verbs() {
+        assert_eq!(verb_direction_x("push the cup to the left"), Some(-1.0));
+        assert_eq!(verb_direction_x("Slide the box right, please"), Some(1.0));
+        assert_eq!(verb_direction_x("twist the lid to the right"), None);
+        assert_eq!(verb_direction_x("pick up the cup"), None);
+    }
+}
