@@ -28,7 +28,7 @@ fn random_session(rng: &mut Rng, who: &str, n: usize) -> Session {
         if rng.chance(0.2) {
             e.edit_arrow(
                 EditKind::MoveEnd,
-                Some(Arrow::new([0.0, 0.0], [rng.f64(), 2.0])),
+                Some(Arrow::new([0.0, 0.0], [(100.0 * rng.f64()).round(), 2.0])),
             );
         }
         if rng.chance(0.2) {
