@@ -9,6 +9,7 @@ mod cmd_eval;
 #[cfg(feature = "rerun")]
 mod cmd_export_rrd;
 mod cmd_import;
+mod cmd_labels;
 mod cmd_scene;
 mod cmd_synth;
 mod cmd_train;
@@ -43,6 +44,9 @@ enum Command {
     TrainDetok(cmd_train_detok::TrainDetokArgs),
     /// Turn an episode's flow into an end-effector trajectory and an HSR joint trajectory.
     Trajectory(cmd_trajectory::TrajectoryArgs),
+    /// Error-analysis labels: agreement, merging, the paper's table, suspicion ranking.
+    #[command(subcommand)]
+    Labels(cmd_labels::LabelsCommand),
     /// Run the benchmarks and print figures.
     Bench(cmd_bench::BenchArgs),
     /// Write an episode, its flow and trajectory as a Rerun recording (.rrd; feature `rerun`).
@@ -65,6 +69,7 @@ fn main() -> anyhow::Result<()> {
         Command::TrainDetok(a) => cmd_train_detok::run(a),
         Command::Trajectory(a) => cmd_trajectory::run(a),
         Command::Bench(a) => cmd_bench::run(a),
+        Command::Labels(c) => cmd_labels::run(c),
         #[cfg(feature = "rerun")]
         Command::ExportRrd(a) => cmd_export_rrd::run(a),
     }

@@ -514,9 +514,15 @@ impl Session {
             path: path.to_path_buf(),
             message,
         };
-        let value: serde_json::Value =
-            serde_json::from_str(text).map_err(|e| malformed(e.to_string()))?;
-        let version = match value.get("schema_version") {
+        // Read the version first (skipping everything else), then parse straight into the structs: no
+        // intermediate `Value` tree, which for a large session costs more than the parse itself.
+        #[derive(Deserialize)]
+        struct Header {
+            #[serde(default)]
+            schema_version: Option<serde_json::Value>,
+        }
+        let header: Header = serde_json::from_str(text).map_err(|e| malformed(e.to_string()))?;
+        let version = match header.schema_version.as_ref() {
             None => return Err(malformed("no schema_version field".into())),
             Some(v) => v.as_u64().ok_or_else(|| {
                 malformed(format!(
@@ -534,7 +540,7 @@ impl Session {
             return Err(malformed("schema_version 0 is not a valid version".into()));
         }
         let mut session: Session =
-            serde_json::from_value(value).map_err(|e| malformed(e.to_string()))?;
+            serde_json::from_str(text).map_err(|e| malformed(e.to_string()))?;
         if version == 1 {
             migrate_v1(&mut session);
         }

@@ -1,26 +1,29 @@
 //! Suspicion ranking: how likely each MLLM arrow is wrong, with the reasons, and a suggested correction.
 //!
-//! Each signal maps one observation to a suspicion in [0, 1]; signal `i` has a reliability weight
-//! `w_i ≤ 1` and the score combines them as a noisy OR, `score = 1 − Π_i (1 − w_i s_i)`: one certain
-//! signal suffices, several weak ones add up, and the score stays in [0, 1]. The weights are fixed by
-//! reasoning, not fitted:
-//! - **no arrow** (`w = 1`): the MLLM drew none — the "no visual prompt" category by definition.
-//! - **degenerate** (`w = 1`): start and end (almost) coincide.
-//! - **off image** (`w = 1`): an endpoint outside the image (an arrow must point at something in it).
-//! - **start outside the box** (`w = 0.9`): the arrow must start on the target; suspicion grows from 0
-//!   at 10 % of the box diagonal outside the box to 1 at 50 %.
-//! - **overly short** (`w = 0.7`): the length against the expected motion (the no-arrow flow's mean
-//!   displacement when the model predicts one, else the box diagonal): 1 below 30 %, 0 above 60 %.
-//! - **against the no-arrow flow** (`w = 0.8`): the flow model run *without* the arrow predicts a motion
-//!   from the instruction alone; an arrow pointing against it (cosine < 0) is suspicious, in proportion
-//!   to how much the model moves the points (confidence 0 at 2 px, 1 at 8 px).
-//! - **end far from the no-arrow flow's end** (`w = 0.6`): the arrow's end against the no-arrow flow's
-//!   mean end point, relative to the expected length: 0 below 0.75, 1 above 2.
-//! - **against the verb** (`w = 0.8`): "left"/"right" in the instruction (not a rotation) fixes the sign
-//!   of the horizontal motion.
-//! - **arrow changes the flow** (`w = 0.5`): the model's prediction with the arrow against without it
-//!   (mean last-step distance, relative to the expected length): a correct arrow agrees with what the
-//!   instruction already implies; 0 below 1, 1 above 2.5.
+//! Three *hard* signals make an arrow certainly wrong (suspicion 1):
+//! - **no arrow**: the MLLM drew none — the "no visual prompt" category by definition;
+//! - **degenerate**: start and end (almost) coincide;
+//! - **off image**: an endpoint outside the image (an arrow must point at something in it).
+//!
+//! The others are graded measurements ([`Features`]), each also turned into a readable [`Reason`] with a
+//! suspicion in [0, 1] by a ramp chosen by reasoning:
+//! - **start outside the box**: the arrow must start on the target (0 at 10 % of the box diagonal
+//!   outside the box, 1 at 50 %);
+//! - **overly short**: the length against the expected motion (the no-arrow flow's mean displacement
+//!   when the model predicts one, else the box diagonal): 1 below 30 %, 0 above 60 %;
+//! - **against the no-arrow flow**: the flow model run *without* the arrow predicts a motion from the
+//!   instruction alone; an arrow pointing against it (cosine < 0) is suspicious, in proportion to how much
+//!   the model moves the points (confidence 0 at 2 px, 1 at 8 px);
+//! - **end far from the no-arrow flow's end**, relative to the expected length (0 below 0.75, 1 above 2);
+//! - **against the verb**: "left"/"right" in the instruction (not a rotation) fixes the sign of the
+//!   horizontal motion;
+//! - **arrow changes the flow**: the model's last-step prediction with the arrow against without it,
+//!   relative to the expected length (0 below 1, 1 above 2.5).
+//!
+//! The score is `1 − (1 − h)(1 − p)`: `h` is 1 when a hard signal fires, and `p` a logistic model of the
+//! graded features ([`logistic_features`], weights [`LOGISTIC_WEIGHTS`]). The weights were fitted by
+//! `scripts/fit-suspicion.py` on a training set only (`lilac synth --episodes 400 --seed 7117`, with the
+//! bundled flow checkpoint); every figure reported is measured on sets of other seeds.
 //!
 //! The suggested correction is the arrow of the no-arrow flow: from the mean of the query points at step
 //! 0 to their mean at the last step (only when the model moves them at least 2 px).
@@ -48,7 +51,15 @@ pub enum Signal {
 }
 
 impl Signal {
-    /// The signal's reliability weight (see the module docs).
+    /// Whether the signal alone makes the arrow wrong.
+    pub fn is_hard(self) -> bool {
+        matches!(
+            self,
+            Signal::NoArrow | Signal::Degenerate | Signal::OffImage
+        )
+    }
+
+    /// How much the signal's reason is trusted when the reasons are ordered for display.
     pub fn weight(self) -> f64 {
         match self {
             Signal::NoArrow | Signal::Degenerate | Signal::OffImage => 1.0,
@@ -71,6 +82,27 @@ pub struct Reason {
     pub detail: String,
 }
 
+/// The raw measurements behind the signals (`None` where not measurable), kept for fitting and display.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Features {
+    /// Start's distance outside the box / box diagonal.
+    pub start_outside_rel: Option<f64>,
+    /// Arrow length / box diagonal.
+    pub length_over_box: Option<f64>,
+    /// Arrow length / the no-arrow flow's motion.
+    pub length_over_implied: Option<f64>,
+    /// Cosine between the arrow and the no-arrow flow's motion.
+    pub cos_implied: Option<f64>,
+    /// Length of the no-arrow flow's motion, px.
+    pub implied_length_px: Option<f64>,
+    /// The arrow end's distance from the no-arrow flow's end (both from the arrow's start) / expected length.
+    pub end_rel: Option<f64>,
+    /// Horizontal component against the instruction's left/right, in [-1, 1].
+    pub against_verb: Option<f64>,
+    /// Mean last-step distance between the flow with and without the arrow / expected length.
+    pub change_rel: Option<f64>,
+}
+
 /// An arrow's score.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Suspicion {
@@ -80,6 +112,7 @@ pub struct Suspicion {
     pub reasons: Vec<Reason>,
     /// The arrow of the model's no-arrow prediction, if it moves the points.
     pub suggestion: Option<Arrow>,
+    pub features: Features,
 }
 
 /// What scoring an arrow looks at.
@@ -95,6 +128,44 @@ pub struct SuspicionInput<'a> {
     pub flow_without_arrow: Option<&'a Tracks>,
     /// The flow model's prediction with the arrow, if run.
     pub flow_with_arrow: Option<&'a Tracks>,
+}
+
+/// Bias and weights of the logistic part of the score over [`logistic_features`], fitted by
+/// `scripts/fit-suspicion.py` on the training set of seed 7117 (see the module docs).
+pub const LOGISTIC_BIAS: f64 = -1.8;
+pub const LOGISTIC_WEIGHTS: [f64; 8] = [
+    3.9305, 0.0676, 0.2328, 0.2912, -0.617, 0.0626, 0.848, 0.1852,
+];
+
+/// The logistic model's inputs (must match `features` in `scripts/fit-suspicion.py`): start outside
+/// the box (capped at 2), log length over box, its square, log length over the implied motion and the
+/// cosine and end distance with it (each times the no-arrow flow's confidence), against the verb, and the
+/// arrow's change of the flow (capped at 3). Missing measurements are neutral.
+pub fn logistic_features(f: &Features) -> [f64; 8] {
+    let lb = f.length_over_box.unwrap_or(1.0).clamp(0.01, 10.0).ln();
+    let li = f.length_over_implied.unwrap_or(1.0).clamp(0.01, 10.0).ln();
+    let conf = ramp(f.implied_length_px.unwrap_or(0.0), 2.0, 8.0);
+    [
+        f.start_outside_rel.unwrap_or(0.0).min(2.0),
+        lb,
+        lb * lb,
+        li * conf,
+        f.cos_implied.unwrap_or(0.0) * conf,
+        f.end_rel.unwrap_or(0.0).min(3.0) * conf,
+        f.against_verb.unwrap_or(0.0),
+        f.change_rel.unwrap_or(0.0).min(3.0),
+    ]
+}
+
+/// The logistic part `p` of the score.
+pub fn logistic_probability(f: &Features) -> f64 {
+    let z = LOGISTIC_BIAS
+        + logistic_features(f)
+            .iter()
+            .zip(LOGISTIC_WEIGHTS)
+            .map(|(x, w)| x * w)
+            .sum::<f64>();
+    1.0 / (1.0 + (-z).exp())
 }
 
 /// Linear ramp: 0 at `lo`, 1 at `hi` (`lo < hi`), clamped.
@@ -167,6 +238,7 @@ pub fn verb_direction_x(instruction: &str) -> Option<f64> {
 pub fn score(input: &SuspicionInput<'_>) -> Suspicion {
     let (w, h) = (input.image_size.0 as f64, input.image_size.1 as f64);
     let mut reasons: Vec<Reason> = Vec::new();
+    let mut f = Features::default();
     let mut add = |signal: Signal, suspicion: f64, detail: String| {
         if suspicion > 0.0 && suspicion.is_finite() {
             reasons.push(Reason {
@@ -209,6 +281,8 @@ pub fn score(input: &SuspicionInput<'_>) -> Suspicion {
             }
             if let (Some(b), Some(diag)) = (input.bbox, box_diag) {
                 let d = dist_to_box(arrow.start, b) / diag;
+                f.start_outside_rel = Some(d);
+                f.length_over_box = Some(len / diag);
                 add(
                     Signal::StartOutsideBox,
                     ramp(d, 0.1, 0.5),
@@ -234,12 +308,17 @@ pub fn score(input: &SuspicionInput<'_>) -> Suspicion {
                     );
                 }
             }
+            if let Some(imp) = no_arrow_flow_arrow {
+                f.implied_length_px = Some(imp.length_px());
+            }
             if let Some(imp) = implied {
                 let (ax, ay) = (arrow.end[0] - arrow.start[0], arrow.end[1] - arrow.start[1]);
                 let (ix, iy) = (imp.end[0] - imp.start[0], imp.end[1] - imp.start[1]);
                 let il = imp.length_px();
                 if len >= 1.0 {
                     let cos = (ax * ix + ay * iy) / (len * il);
+                    f.cos_implied = Some(cos);
+                    f.length_over_implied = Some(len / il);
                     let confidence = ramp(il, 2.0, 8.0);
                     add(
                         Signal::AgainstNoArrowFlow,
@@ -253,6 +332,7 @@ pub fn score(input: &SuspicionInput<'_>) -> Suspicion {
                 // Compare ends relative to a common start (the arrow's own).
                 let implied_end = [arrow.start[0] + ix, arrow.start[1] + iy];
                 let rel = dist(arrow.end, implied_end) / il.max(box_diag.unwrap_or(0.0));
+                f.end_rel = Some(rel);
                 add(
                     Signal::EndFarFromNoArrowFlow,
                     ramp(rel, 0.75, 2.0),
@@ -265,6 +345,7 @@ pub fn score(input: &SuspicionInput<'_>) -> Suspicion {
             if let Some(sign) = verb_direction_x(input.instruction) {
                 let dx = arrow.end[0] - arrow.start[0];
                 if len >= 1.0 {
+                    f.against_verb = Some(-sign * dx / len);
                     let against = (-sign * dx / len).max(0.0);
                     add(
                         Signal::AgainstVerb,
@@ -286,6 +367,7 @@ pub fn score(input: &SuspicionInput<'_>) -> Suspicion {
                     if a.len() == b.len() && !a.is_empty() {
                         let d = a.iter().zip(b).map(|(p, q)| dist(*p, *q)).sum::<f64>()
                             / a.len() as f64;
+                        f.change_rel = Some(d / expected);
                         add(
                             Signal::ArrowChangesFlow,
                             ramp(d / expected, 1.0, 2.5),
@@ -299,14 +381,26 @@ pub fn score(input: &SuspicionInput<'_>) -> Suspicion {
     reasons.sort_by(|a, b| {
         (b.suspicion * b.signal.weight()).total_cmp(&(a.suspicion * a.signal.weight()))
     });
-    let keep = reasons
+    let hard = reasons
         .iter()
-        .map(|r| 1.0 - r.signal.weight() * r.suspicion)
-        .product::<f64>();
+        .filter(|r| r.signal.is_hard())
+        .map(|r| r.suspicion)
+        .fold(0.0, f64::max);
+    let p = if input.arrow.is_some_and(|a| a.is_finite()) {
+        logistic_probability(&f)
+    } else {
+        1.0
+    };
+    let score = 1.0 - (1.0 - hard) * (1.0 - p);
     Suspicion {
-        score: (1.0 - keep).clamp(0.0, 1.0),
+        score: if score.is_finite() {
+            score.clamp(0.0, 1.0)
+        } else {
+            1.0
+        },
         reasons,
         suggestion,
+        features: f,
     }
 }
 
@@ -580,7 +674,8 @@ mod tests {
     #[test]
     fn each_geometric_signal_fires() {
         let good = score(&input(Some(Arrow::new([50.0, 50.0], [20.0, 50.0]))));
-        assert!(good.score < 0.05, "{good:?}");
+        assert!(good.score < 0.3, "{good:?}");
+        assert!(good.reasons.is_empty(), "{good:?}");
         assert_eq!(score(&input(None)).score, 1.0);
         let degenerate = score(&input(Some(Arrow::new([50.0, 50.0], [50.2, 50.0]))));
         assert_eq!(degenerate.reasons[0].signal, Signal::Degenerate);
@@ -588,12 +683,12 @@ mod tests {
         assert_eq!(off.reasons[0].signal, Signal::OffImage);
         let outside = score(&input(Some(Arrow::new([100.0, 100.0], [70.0, 100.0]))));
         assert_eq!(outside.reasons[0].signal, Signal::StartOutsideBox);
-        assert!(outside.score > 0.8);
+        assert!(outside.score > 0.8, "{outside:?}");
         let short = score(&input(Some(Arrow::new([50.0, 50.0], [45.0, 50.0]))));
         assert_eq!(short.reasons[0].signal, Signal::OverlyShort);
         let reversed = score(&input(Some(Arrow::new([50.0, 50.0], [80.0, 50.0]))));
         assert_eq!(reversed.reasons[0].signal, Signal::AgainstVerb);
-        assert!(reversed.score > 0.7);
+        assert!(reversed.score > good.score + 0.1, "{reversed:?}");
     }
 
     #[test]
@@ -616,8 +711,11 @@ mod tests {
         inp.arrow = Some(Arrow::new([50.0, 50.0], [70.0, 50.0]));
         let s = score(&inp);
         assert_eq!(s.reasons[0].signal, Signal::AgainstNoArrowFlow);
+        let against = score(&inp).score;
         inp.arrow = Some(Arrow::new([50.0, 50.0], [31.0, 50.0]));
-        assert!(score(&inp).score < 0.05);
+        let along = score(&inp);
+        assert!(along.reasons.is_empty(), "{along:?}");
+        assert!(along.score < against, "{} vs {against}", along.score);
     }
 
     #[test]
