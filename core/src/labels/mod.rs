@@ -1,6 +1,7 @@
 //! The error-analysis labelling workflow on top of [`crate::session`]: agreement between annotators
 //! ([`agreement`]), merging annotators' session files ([`merge`]), the paper's error table
-//! ([`summary`]) and a ranking of MLLM arrows by how likely they are wrong ([`suspicion`]).
+//! ([`summary`]), the labelling queue ([`queue`]) and a ranking of MLLM arrows by how likely they are
+//! wrong ([`suspicion`]).
 //!
 //! Entries of different session files are matched by [`EntryKey`]: the set folder's *name* (the last
 //! component of `set_path`, since annotators open the same set from different places) and the episode
@@ -8,6 +9,7 @@
 
 pub mod agreement;
 pub mod merge;
+pub mod queue;
 pub mod summary;
 pub mod suspicion;
 
