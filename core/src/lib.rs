@@ -3,6 +3,7 @@
 //! Data flows one way: scene → prompt → flow → 3D → trajectory → robot → view.
 //! The paper's boxes are files:
 //! - [`visual_prompt`]: the MLLM's arrow (and its rendering into `x_vp`),
+//! - [`mllm`]: asking a real MLLM (or the offline proposer) for that arrow,
 //! - [`model::cross_modal_adapter`], [`model::semantic_alignment_decoder`]: the flow generation module,
 //! - [`nn`]: the transformer layers of the flow model and of the de-tokenizer's refiner,
 //! - [`detok`]: the action de-tokenizer (3D lifting, rigid fit, refinement),
@@ -19,6 +20,7 @@ pub mod format;
 pub mod geometry;
 pub mod hsr;
 pub mod metrics;
+pub mod mllm;
 pub mod model;
 pub mod nn;
 pub mod pipeline;
