@@ -9,6 +9,9 @@ mod cmd_eval;
 #[cfg(feature = "rerun")]
 mod cmd_export_rrd;
 mod cmd_import;
+mod cmd_mllm_serve;
+mod cmd_prompt;
+mod cmd_prompt_report;
 mod cmd_scene;
 mod cmd_synth;
 mod cmd_train;
@@ -43,6 +46,12 @@ enum Command {
     TrainDetok(cmd_train_detok::TrainDetokArgs),
     /// Turn an episode's flow into an end-effector trajectory and an HSR joint trajectory.
     Trajectory(cmd_trajectory::TrajectoryArgs),
+    /// Fill episodes' visual prompts from an MLLM endpoint (lilac.toml) or the offline proposer.
+    Prompt(cmd_prompt::PromptArgs),
+    /// The paper's error categories of a split's arrows against the oracle arrows.
+    PromptReport(cmd_prompt_report::PromptReportArgs),
+    /// Serve chat-completions answers from a set's ground truth, with injectable faults.
+    MllmServe(cmd_mllm_serve::MllmServeArgs),
     /// Run the benchmarks and print figures.
     Bench(cmd_bench::BenchArgs),
     /// Write an episode, its flow and trajectory as a Rerun recording (.rrd; feature `rerun`).
@@ -64,6 +73,9 @@ fn main() -> anyhow::Result<()> {
         Command::Train(a) => cmd_train::run(a),
         Command::TrainDetok(a) => cmd_train_detok::run(a),
         Command::Trajectory(a) => cmd_trajectory::run(a),
+        Command::Prompt(a) => cmd_prompt::run(a),
+        Command::PromptReport(a) => cmd_prompt_report::run(a),
+        Command::MllmServe(a) => cmd_mllm_serve::run(a),
         Command::Bench(a) => cmd_bench::run(a),
         #[cfg(feature = "rerun")]
         Command::ExportRrd(a) => cmd_export_rrd::run(a),

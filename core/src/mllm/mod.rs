@@ -23,6 +23,7 @@
 
 #[cfg(not(target_arch = "wasm32"))]
 pub mod cache;
+pub mod categorize;
 pub mod client;
 pub mod config;
 pub mod coords;
