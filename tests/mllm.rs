@@ -85,7 +85,9 @@ fn start(data: &Path, faults: &str) -> TestServer {
         data,
         "127.0.0.1:0",
         ServerOptions {
-            faults: format!("{faults},slow_ms:1200,retry_after:0.05").parse().unwrap(),
+            faults: format!("{faults},slow_ms:1200,retry_after:0.05")
+                .parse()
+                .unwrap(),
             ..ServerOptions::default()
         },
     )
@@ -131,7 +133,10 @@ fn transport_faults_are_retried_and_reported_when_retries_run_out() {
         assert_eq!(done.attempts, 2, "{kind:?}");
         let p = check_answer(parse_answer(&done.content).as_ref(), ep.coords, w, h);
         let a = p.arrow.unwrap();
-        assert!(close(a.start, truth.start) && close(a.end, truth.end), "{kind:?}");
+        assert!(
+            close(a.start, truth.start) && close(a.end, truth.end),
+            "{kind:?}"
+        );
         assert_eq!(p.label, None);
         assert_eq!(server.stats().faults[kind.as_str()], 1);
         assert_eq!(server.stats().answered, 1, "{kind:?}");
@@ -202,7 +207,10 @@ fn answers_in_every_coordinate_convention_come_back_as_the_oracle_in_pixels() {
             .unwrap();
         // The server rounds to 3 decimals of its convention: 0.001 of 64 px at worst.
         let tol = |x: f64, y: f64| (x - y).abs() < 0.07;
-        assert!(tol(a.start[0], truth.start[0]) && tol(a.end[1], truth.end[1]), "{coords:?}");
+        assert!(
+            tol(a.start[0], truth.start[0]) && tol(a.end[1], truth.end[1]),
+            "{coords:?}"
+        );
     }
     // An unknown image is a 404, not an answer.
     let server = start(&root, "");
@@ -210,11 +218,19 @@ fn answers_in_every_coordinate_convention_come_back_as_the_oracle_in_pixels() {
     let (mut body, _, _) = request_for(&ds, &ep);
     body["messages"][1]["content"][0]["image_url"]["url"] = "data:image/png;base64,AAAA".into();
     let err = MllmClient::new(ep, None).complete(&body).unwrap_err();
-    assert!(matches!(err, ClientError::Status { status: 404, .. }), "{err}");
+    assert!(
+        matches!(err, ClientError::Status { status: 404, .. }),
+        "{err}"
+    );
     assert_eq!(server.stats().unknown, 1);
 }
 
-fn run(ds: &Dataset, client: &MllmClient, cache: &AnswerCache, opts: PromptOptions) -> PromptSummary {
+fn run(
+    ds: &Dataset,
+    client: &MllmClient,
+    cache: &AnswerCache,
+    opts: PromptOptions,
+) -> PromptSummary {
     prompt_set(
         ds,
         None,
@@ -265,7 +281,11 @@ fn cache_hits_misses_and_corrupt_entries() {
     strip_prompts(&ds);
     let repaired = run(&ds, &client, &cache, OPTS);
     assert_eq!(
-        (repaired.corrupt_cache_entries, repaired.answered, repaired.cached),
+        (
+            repaired.corrupt_cache_entries,
+            repaired.answered,
+            repaired.cached
+        ),
         (1, 1, 5)
     );
     assert_eq!(server.stats().completions, 7);
@@ -332,7 +352,11 @@ fn an_interrupted_run_resumes_without_repeating_answered_requests() {
     // …and killed between caching episode 4's answer and writing its episode.json, leaving a
     // temporary file behind.
     std::fs::write(&originals[4].0, &originals[4].1).unwrap();
-    std::fs::write(ds.episode_dir(&ids[4]).join(".episode.json.999.0.tmp"), b"{").unwrap();
+    std::fs::write(
+        ds.episode_dir(&ids[4]).join(".episode.json.999.0.tmp"),
+        b"{",
+    )
+    .unwrap();
     let answered_before = server.stats().answered;
     let rest = run(&ds, &client, &cache, OPTS);
     let stats = server.stats();
@@ -372,8 +396,20 @@ fn overwrite_keeps_the_old_prompt_as_provenance() {
     let all = PromptOptions { all: true, ..OPTS };
     let kept = run(&ds, &client, &cache, all);
     assert_eq!(kept.kept_existing, with_arrow);
-    let before: Vec<Value> = ds.all_ids().iter().map(|id| episode_json(&ds, id)).collect();
-    let over = run(&ds, &client, &cache, PromptOptions { overwrite: true, ..all });
+    let before: Vec<Value> = ds
+        .all_ids()
+        .iter()
+        .map(|id| episode_json(&ds, id))
+        .collect();
+    let over = run(
+        &ds,
+        &client,
+        &cache,
+        PromptOptions {
+            overwrite: true,
+            ..all
+        },
+    );
     assert_eq!(over.replaced, with_arrow);
     for (id, old) in ds.all_ids().iter().zip(before) {
         let v = episode_json(&ds, id);

@@ -96,7 +96,9 @@ fn print_summary(s: &PromptSummary, source: &str, secs: f64) {
 pub fn run(a: PromptArgs) -> anyhow::Result<()> {
     let dataset = Dataset::open(&a.data)?;
     let ids = a.split.map(|s| dataset.ids(s).to_vec());
-    let total = ids.as_ref().map_or_else(|| dataset.all_ids().len(), Vec::len) as u64;
+    let total = ids
+        .as_ref()
+        .map_or_else(|| dataset.all_ids().len(), Vec::len) as u64;
     let bar = crate::progress::bar(total, "prompt");
     let on_progress = |done: usize, _total: usize| bar.set_position(done as u64);
     let t0 = std::time::Instant::now();

@@ -44,13 +44,18 @@ pub fn categorize(
     }
     let (lo, la) = (oracle.length_px(), a.length_px());
     let cos = if lo >= 1.0 {
-        let vo = [oracle.end[0] - oracle.start[0], oracle.end[1] - oracle.start[1]];
+        let vo = [
+            oracle.end[0] - oracle.start[0],
+            oracle.end[1] - oracle.start[1],
+        ];
         let va = [a.end[0] - a.start[0], a.end[1] - a.start[1]];
         (vo[0] * va[0] + vo[1] * va[1]) / (lo * la)
     } else {
         1.0
     };
-    let diag = bbox.map_or(0.0, |b| ((b[2] - b[0]).powi(2) + (b[3] - b[1]).powi(2)).sqrt());
+    let diag = bbox.map_or(0.0, |b| {
+        ((b[2] - b[0]).powi(2) + (b[3] - b[1]).powi(2)).sqrt()
+    });
     if dist(a.start, oracle.start) > 0.5 * diag.max(0.15 * w) {
         return PromptErrorLabel::IncorrectStartPoint;
     }

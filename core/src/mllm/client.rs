@@ -233,10 +233,7 @@ mod native {
             Some(content) => Attempt::Done(content),
             None => Attempt::Retry(
                 ClientError::BadResponse {
-                    message: format!(
-                        "not a chat-completions response: {}",
-                        snippet(key, &text)
-                    ),
+                    message: format!("not a chat-completions response: {}", snippet(key, &text)),
                     attempts: n,
                 },
                 None,

@@ -325,7 +325,12 @@ fn bbox(v: &Value) -> Option<[f64; 4]> {
 }
 
 fn ordered(b: [f64; 4]) -> [f64; 4] {
-    [b[0].min(b[2]), b[1].min(b[3]), b[0].max(b[2]), b[1].max(b[3])]
+    [
+        b[0].min(b[2]),
+        b[1].min(b[3]),
+        b[0].max(b[2]),
+        b[1].max(b[3]),
+    ]
 }
 
 fn swap_yx_box(b: [f64; 4]) -> [f64; 4] {
@@ -404,8 +409,7 @@ fn from_value(v: &Value) -> Option<ParsedAnswer> {
                     });
                 }
             }
-            (a.bbox.is_some() || a.start.is_some() || a.end.is_some() || explicit_none)
-                .then_some(a)
+            (a.bbox.is_some() || a.start.is_some() || a.end.is_some() || explicit_none).then_some(a)
         }
         _ => None,
     }
@@ -673,7 +677,8 @@ mod tests {
     #[test]
     fn s16_molmo_point_tags() {
         // Molmo: <points x1 y1 x2 y2> in percent.
-        let t = r#"<points x1="10" y1="20" x2="30" y2="40" alt="cup to plate">cup to plate</points>"#;
+        let t =
+            r#"<points x1="10" y1="20" x2="30" y2="40" alt="cup to plate">cup to plate</points>"#;
         assert_eq!(arrow_of(t), (S, E));
     }
 

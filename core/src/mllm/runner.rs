@@ -201,8 +201,7 @@ fn apply(v: &mut Value, proposal: &Proposal, source: &str, overwrite: bool) -> (
         return (false, false);
     };
     let has_arrow = obj.get("visual_prompt").is_some_and(|x| !x.is_null());
-    let same_source =
-        obj.get("mllm_answer_source").and_then(Value::as_str) == Some(source);
+    let same_source = obj.get("mllm_answer_source").and_then(Value::as_str) == Some(source);
     if has_arrow && !overwrite && !same_source {
         return (false, false);
     }
@@ -224,9 +223,10 @@ fn apply(v: &mut Value, proposal: &Proposal, source: &str, overwrite: bool) -> (
     }
     obj.insert(
         "visual_prompt".into(),
-        proposal.arrow.map_or(Value::Null, |a| {
-            json!({"start": a.start, "end": a.end, "source": source})
-        }),
+        proposal.arrow.map_or(
+            Value::Null,
+            |a| json!({"start": a.start, "end": a.end, "source": source}),
+        ),
     );
     match proposal.label {
         Some(l) => obj.insert("visual_prompt_error".into(), json!(l.as_str())),

@@ -168,8 +168,9 @@ impl std::str::FromStr for FaultSpec {
                 spec.rules
                     .push(FaultRule::First(kind, n.parse().map_err(|_| bad(item))?));
             } else {
-                spec.rules
-                    .push(FaultRule::Always(FaultKind::parse(item).ok_or_else(|| bad(item))?));
+                spec.rules.push(FaultRule::Always(
+                    FaultKind::parse(item).ok_or_else(|| bad(item))?,
+                ));
             }
         }
         Ok(spec)
@@ -561,17 +562,13 @@ fn handle(shared: &Shared, stream: TcpStream) -> std::io::Result<()> {
             br#"{"error":{"message":"no episode has this image and instruction"}}"#,
         );
     };
-    let fault = shared
-        .state
-        .lock()
-        .ok()
-        .and_then(|mut s| {
-            let f = pick_fault(&mut s, &shared.options.faults.rules);
-            if let Some(k) = f {
-                *s.stats.faults.entry(k.as_str().to_string()).or_insert(0) += 1;
-            }
-            f
-        });
+    let fault = shared.state.lock().ok().and_then(|mut s| {
+        let f = pick_fault(&mut s, &shared.options.faults.rules);
+        if let Some(k) = f {
+            *s.stats.faults.entry(k.as_str().to_string()).or_insert(0) += 1;
+        }
+        f
+    });
     if shared.options.latency_ms > 0 {
         std::thread::sleep(Duration::from_millis(shared.options.latency_ms));
     }
@@ -584,7 +581,10 @@ fn handle(shared: &Shared, stream: TcpStream) -> std::io::Result<()> {
                 &stream,
                 429,
                 "Too Many Requests",
-                &[("Retry-After", shared.options.faults.retry_after_s.to_string())],
+                &[(
+                    "Retry-After",
+                    shared.options.faults.retry_after_s.to_string(),
+                )],
                 br#"{"error":{"message":"rate limit reached","type":"requests"}}"#,
             );
         }

@@ -124,7 +124,11 @@ mod tests {
     fn labels_what_the_machine_can_tell() {
         let px = CoordConvention::Pixels;
         let ok = check_answer(
-            Some(&ans([10.0, 10.0], [50.0, 40.0], Some([5.0, 5.0, 20.0, 20.0]))),
+            Some(&ans(
+                [10.0, 10.0],
+                [50.0, 40.0],
+                Some([5.0, 5.0, 20.0, 20.0]),
+            )),
             px,
             64,
             48,
