@@ -270,6 +270,10 @@ fn cache_hits_misses_and_corrupt_entries() {
     let cached = run(&ds, &client, &cache, OPTS);
     assert_eq!((cached.answered, cached.cached, cached.written), (0, 6, 6));
     assert_eq!(server.stats().completions, 6);
+    // Asked again with --all: the same answers from the cache, nothing to write.
+    let unchanged = run(&ds, &client, &cache, PromptOptions { all: true, ..OPTS });
+    assert_eq!((unchanged.cached, unchanged.written), (6, 0));
+    assert_eq!(unchanged.with_arrow, cached.with_arrow);
     // One corrupt entry: reported, asked again, repaired.
     let mut entries: Vec<PathBuf> = walk(&root.join("cache"))
         .into_iter()

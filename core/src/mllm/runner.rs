@@ -97,7 +97,7 @@ pub struct PromptSummary {
     pub kept_existing: usize,
     /// Existing prompts replaced (their provenance is in `visual_prompt_previous`).
     pub replaced: usize,
-    /// Episodes written.
+    /// Episodes written (an answer identical to the recorded one writes nothing).
     pub written: usize,
     /// Episodes now with an arrow from this run.
     pub with_arrow: usize,
@@ -131,9 +131,9 @@ enum Outcome {
         from_cache: bool,
         corrupt: bool,
         proposal: Proposal,
+        applied: bool,
         written: bool,
         replaced: bool,
-        kept: bool,
     },
     Failed {
         reason: &'static str,
@@ -298,7 +298,10 @@ fn one(
         ep.camera.width,
         ep.camera.height,
     );
-    let (write, replaced) = apply(&mut v, &proposal, label, opts.overwrite);
+    let before = v.clone();
+    let (applied, replaced) = apply(&mut v, &proposal, label, opts.overwrite);
+    // A rerun that changes nothing (same source, same answer) writes nothing.
+    let write = applied && v != before;
     if write {
         let bytes = match serde_json::to_vec_pretty(&v) {
             Ok(b) => b,
@@ -312,9 +315,9 @@ fn one(
         from_cache,
         corrupt,
         proposal,
+        applied,
         written: write,
         replaced,
-        kept: !write,
     }
 }
 
@@ -356,9 +359,9 @@ pub fn prompt_set(
                             from_cache,
                             corrupt,
                             proposal,
+                            applied,
                             written,
                             replaced,
-                            kept,
                         } => {
                             if from_cache {
                                 sum.cached += 1;
@@ -368,8 +371,8 @@ pub fn prompt_set(
                             sum.corrupt_cache_entries += corrupt as usize;
                             sum.written += written as usize;
                             sum.replaced += replaced as usize;
-                            sum.kept_existing += kept as usize;
-                            if written {
+                            sum.kept_existing += !applied as usize;
+                            if applied {
                                 sum.with_arrow += proposal.arrow.is_some() as usize;
                                 if let Some(l) = proposal.label {
                                     *sum.labels.entry(l.as_str().to_string()).or_insert(0) += 1;
