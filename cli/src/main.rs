@@ -10,6 +10,9 @@ mod cmd_eval;
 mod cmd_export_rrd;
 mod cmd_import;
 mod cmd_labels;
+mod cmd_mllm_serve;
+mod cmd_prompt;
+mod cmd_prompt_report;
 mod cmd_scene;
 mod cmd_synth;
 mod cmd_train;
@@ -47,6 +50,12 @@ enum Command {
     /// Error-analysis labels: agreement, merging, the paper's table, suspicion ranking.
     #[command(subcommand)]
     Labels(cmd_labels::LabelsCommand),
+    /// Fill episodes' visual prompts from an MLLM endpoint (lilac.toml) or the offline proposer.
+    Prompt(cmd_prompt::PromptArgs),
+    /// The paper's error categories of a split's arrows against the oracle arrows.
+    PromptReport(cmd_prompt_report::PromptReportArgs),
+    /// Serve chat-completions answers from a set's ground truth, with injectable faults.
+    MllmServe(cmd_mllm_serve::MllmServeArgs),
     /// Run the benchmarks and print figures.
     Bench(cmd_bench::BenchArgs),
     /// Write an episode, its flow and trajectory as a Rerun recording (.rrd; feature `rerun`).
@@ -68,6 +77,9 @@ fn main() -> anyhow::Result<()> {
         Command::Train(a) => cmd_train::run(a),
         Command::TrainDetok(a) => cmd_train_detok::run(a),
         Command::Trajectory(a) => cmd_trajectory::run(a),
+        Command::Prompt(a) => cmd_prompt::run(a),
+        Command::PromptReport(a) => cmd_prompt_report::run(a),
+        Command::MllmServe(a) => cmd_mllm_serve::run(a),
         Command::Bench(a) => cmd_bench::run(a),
         Command::Labels(c) => cmd_labels::run(c),
         #[cfg(feature = "rerun")]
