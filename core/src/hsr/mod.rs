@@ -1,17 +1,27 @@
 //! Toyota HSR-B: forward kinematics of every link, whole-body IK for the hand, time parameterisation
 //! and drawing primitives (`docs/specs/hsr-b.md`).
+//!
+//! [`plan_from_camera_trajectory`] turns the hand poses into the plan a robot could run
+//! ([`execution`]): approach from the start to a pre-grasp pose, the grasp, the gripper, the steps
+//! and the release, smoothly timed under each joint's velocity and acceleration limits
+//! ([`smooth`]); [`export`] writes it as JSON, CSV and a `trajectory_msgs/JointTrajectory`.
 
+pub mod execution;
+pub mod export;
 pub mod ik;
 pub mod kinematics;
 pub mod shapes;
+pub mod smooth;
 pub mod timing;
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 
+pub use execution::{ExecutionPlan, IssueReason, PlanIssue, WaypointRole};
 pub use ik::{IkConfig, IkSolution};
 pub use kinematics::{HsrConfiguration, HsrFk};
-pub use timing::JointTrajectory;
+pub use smooth::{JointLimits, SmoothTrajectory};
+pub use timing::{JointTrajectory, TimedWaypoint};
 
 use crate::format::EePose;
 
@@ -48,8 +58,12 @@ pub struct WaypointReport {
 pub struct HsrPlan {
     /// The hand poses in `odom` (= `base_footprint` at the start).
     pub odom_from_hand: Vec<EePose>,
+    /// One waypoint per hand pose (step), timed as the executed trajectory passes it (s from the
+    /// start of the execution), with its velocities there.
     pub trajectory: JointTrajectory,
     pub waypoints: Vec<WaypointReport>,
+    /// What the robot runs: approach, grasp, gripper, steps and release, smoothly timed.
+    pub execution: ExecutionPlan,
 }
 
 impl HsrPlan {
@@ -63,7 +77,8 @@ impl HsrPlan {
 }
 
 /// Maps camera-frame hand poses into `odom` through the head camera of `start` and solves whole-body IK
-/// for each, each solve pulled toward the previous solution; then times the result.
+/// for the pre-grasp pose (step 0's backed off along the approach axis) and each step, each solve
+/// pulled toward the previous solution; then builds and times the executed plan ([`execution`]).
 pub fn plan_from_camera_trajectory(
     camera_poses: &[EePose],
     start: &HsrConfiguration,
@@ -71,29 +86,75 @@ pub fn plan_from_camera_trajectory(
 ) -> HsrPlan {
     let odom_from_camera = HsrFk::new(start).odom_from_camera();
     let mut reference = start.whole_body();
-    let mut q_list = Vec::with_capacity(camera_poses.len());
-    let mut odom_poses = Vec::with_capacity(camera_poses.len());
-    let mut waypoints = Vec::with_capacity(camera_poses.len());
-    for p in camera_poses {
-        let goal = odom_from_camera * isometry_from_pose(p);
+    let goals: Vec<Isometry3<f64>> = camera_poses
+        .iter()
+        .map(|p| odom_from_camera * isometry_from_pose(p))
+        .collect();
+    let pre_grasp = goals.first().map(|grasp| {
+        let goal = grasp * Translation3::new(0.0, 0.0, -execution::PRE_GRASP_OFFSET_M);
         let s = ik::solve(&goal, &reference, ik);
         if s.reachable() {
             reference = s.q;
         }
-        q_list.push(s.q);
-        odom_poses.push(pose_from_isometry(&goal));
+        s
+    });
+    let mut solutions = Vec::with_capacity(goals.len());
+    let mut waypoints = Vec::with_capacity(goals.len());
+    for goal in &goals {
+        let s = ik::solve(goal, &reference, ik);
+        if s.reachable() {
+            reference = s.q;
+        }
         waypoints.push(WaypointReport {
             reachable: s.reachable(),
             position_error_m: s.position_error_m,
             rotation_error_rad: s.rotation_error_rad,
             limit_hits: s.limit_hit_names().iter().map(|s| s.to_string()).collect(),
         });
+        solutions.push(s);
     }
-    let trajectory = timing::time_parameterize(&q_list, 0.1);
+    let execution =
+        execution::build_execution(start, pre_grasp.as_ref(), &solutions, &JointLimits::hsr());
+    let trajectory = step_trajectory(&execution, &solutions);
     HsrPlan {
-        odom_from_hand: odom_poses,
+        odom_from_hand: goals.iter().map(pose_from_isometry).collect(),
         trajectory,
         waypoints,
+        execution,
+    }
+}
+
+/// One timed waypoint per step, read off the executed plan (the untimed IK answers, rest-to-rest
+/// timed, if the plan could not be timed).
+fn step_trajectory(plan: &ExecutionPlan, solutions: &[ik::IkSolution]) -> JointTrajectory {
+    let timed: Option<Vec<TimedWaypoint>> = (0..solutions.len())
+        .map(|t| {
+            let k = plan.waypoint_of_step(t)?;
+            let positions = plan.trajectory.knot_positions.get(k)?;
+            let velocities = plan.trajectory.knot_velocities.get(k)?;
+            let mut p = [0.0; 8];
+            let mut v = [0.0; 8];
+            p.copy_from_slice(&positions[..8]);
+            v.copy_from_slice(&velocities[..8]);
+            Some(TimedWaypoint {
+                time_s: *plan.trajectory.knot_times_s.get(k)?,
+                positions: p,
+                velocities: v,
+            })
+        })
+        .collect();
+    match timed {
+        Some(points) => JointTrajectory {
+            joint_names: kinematics::WHOLE_BODY_JOINTS
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            points,
+        },
+        None => {
+            let q: Vec<[f64; 8]> = solutions.iter().map(|s| s.q).collect();
+            timing::time_parameterize(&q, execution::MIN_SEGMENT_S)
+        }
     }
 }
 
