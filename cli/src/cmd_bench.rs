@@ -1,6 +1,6 @@
 //! `lilac bench <what>`: benchmarks that print figures (or one JSON object with `--json`). Each
 //! benchmark lives beside the command whose code it measures (`cmd_scene`, `cmd_synth`, `cmd_train`)
-//! or in its own file (`cmd_bench_ik`); this file only dispatches.
+//! or in its own file (`cmd_bench_ik`, `cmd_bench_plan`); this file only dispatches.
 use clap::{Args, Subcommand};
 
 #[derive(Args)]
@@ -19,6 +19,8 @@ enum BenchWhat {
     Infer(crate::cmd_train::BenchInferArgs),
     /// Whole-body IK success rate and time per solve; rigid-fit accuracy.
     Ik(crate::cmd_bench_ik::BenchIkArgs),
+    /// Time parameterisation of an 8-step plan with approach and gripper (goal ≤ 1 ms).
+    Plan(crate::cmd_bench_plan::BenchPlanArgs),
 }
 
 pub fn run(a: BenchArgs) -> anyhow::Result<()> {
@@ -27,5 +29,6 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
         BenchWhat::Synth(b) => crate::cmd_synth::bench_synth(b),
         BenchWhat::Infer(b) => crate::cmd_train::bench_infer(b),
         BenchWhat::Ik(b) => crate::cmd_bench_ik::run(b),
+        BenchWhat::Plan(b) => crate::cmd_bench_plan::run(b),
     }
 }

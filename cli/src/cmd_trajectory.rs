@@ -42,6 +42,12 @@ pub struct TrajectoryArgs {
     /// Skip the refinement stage.
     #[arg(long)]
     no_refine: bool,
+    /// With --episode: also write the executed plan as a trajectory_msgs/JointTrajectory-shaped JSON here.
+    #[arg(long)]
+    joint_trajectory: Option<PathBuf>,
+    /// With --joint-trajectory: spacing of its points, s (the plan's waypoints are always included).
+    #[arg(long, default_value_t = lilac_core::hsr::export::DEFAULT_SAMPLE_PERIOD_S)]
+    sample_period_s: f64,
     /// Evaluate a whole split of a set instead of one episode.
     #[arg(long)]
     data: Option<PathBuf>,
@@ -153,6 +159,21 @@ pub fn run(a: TrajectoryArgs) -> anyhow::Result<()> {
     }
     let r = eval::evaluate_episode(&ep, flow.as_deref(), start_config(&a), refiner.as_ref())
         .with_context(|| format!("episode {}", dir.display()))?;
+    if let Some(path) = &a.joint_trajectory {
+        let ros = lilac_core::hsr::export::ros_joint_trajectory(
+            &r.execution.trajectory,
+            a.sample_period_s,
+        );
+        std::fs::write(path, serde_json::to_string_pretty(&ros)?)
+            .with_context(|| format!("{}: cannot write", path.display()))?;
+        eprintln!(
+            "wrote {} ({} points, {} joints, {:.2} s)",
+            path.display(),
+            ros.points.len(),
+            ros.joint_names.len(),
+            r.execution.trajectory.duration_s()
+        );
+    }
     if a.json {
         // Through a JSON value, so the keys come out sorted.
         println!(
@@ -226,10 +247,11 @@ fn print_episode(a: &TrajectoryArgs, r: &EpisodeTrajectory) {
         );
     }
     println!(
-        "reachable {:.0} %, duration {:.2} s",
+        "reachable {:.0} %, last step at {:.2} s",
         100.0 * r.reachable_fraction,
         r.duration_s
     );
+    print_execution(&r.execution);
     if r.has_ground_truth {
         println!("\nerror against ee_trajectory (translation mm / rotation of the motion since step 0, deg):");
         for s in &r.steps {
@@ -243,6 +265,39 @@ fn print_episode(a: &TrajectoryArgs, r: &EpisodeTrajectory) {
                 s.error_rotation_deg.unwrap_or(f64::NAN)
             );
         }
+    }
+}
+
+/// The executed plan: each waypoint with its time and gripper, then the issues.
+fn print_execution(ex: &lilac_core::hsr::ExecutionPlan) {
+    println!(
+        "\nexecuted plan ({} waypoints, {:.2} s, {}; velocity and acceleration limits honoured):",
+        ex.waypoints.len(),
+        ex.trajectory.duration_s(),
+        if ex.executable() {
+            "executable"
+        } else {
+            "NOT EXECUTABLE"
+        }
+    );
+    println!(
+        "{:>2}  {:>9}  {:<16} {}",
+        "k",
+        "time",
+        "role",
+        lilac_core::hsr::smooth::executed_joint_names().join(", ")
+    );
+    for (k, w) in ex.waypoints.iter().enumerate() {
+        let j: Vec<String> = w.positions.iter().map(|v| format!("{v:>7.3}")).collect();
+        println!(
+            "{k:>2}  t={:>6.2}s  {:<16} {}",
+            w.time_s,
+            w.role.to_string(),
+            j.join(" ")
+        );
+    }
+    for issue in &ex.issues {
+        println!("  {issue}");
     }
 }
 

@@ -5,6 +5,7 @@
 
 mod cmd_bench;
 mod cmd_bench_ik;
+mod cmd_bench_plan;
 mod cmd_eval;
 #[cfg(feature = "rerun")]
 mod cmd_export_rrd;

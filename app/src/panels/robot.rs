@@ -49,9 +49,23 @@ pub fn robot_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 if traj.refined { "refined" } else { "coarse" },
                 plan.waypoints.len(),
                 100.0 * plan.reachable_fraction(),
-                plan.trajectory.duration_s(),
+                plan.execution.trajectory.duration_s(),
                 traj.grasp,
             ));
+            let blocking: Vec<String> = plan
+                .execution
+                .issues
+                .iter()
+                .filter(|i| i.reason.blocks_execution())
+                .map(|i| i.to_string())
+                .collect();
+            if !blocking.is_empty() {
+                ui.colored_label(
+                    theme::UNREACHABLE_ORANGE,
+                    format!("Not executable: {} issues (hover)", blocking.len()),
+                )
+                .on_hover_text(blocking.join("\n"));
+            }
             let unreachable = unreachable_steps(plan);
             if !unreachable.is_empty() {
                 ui.colored_label(
@@ -89,9 +103,17 @@ pub fn robot_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 #[cfg(not(target_arch = "wasm32"))]
                 if ui.button("Export JSON + CSV").clicked() {
                     let dir = std::path::Path::new(lilac_core::session::DEFAULT_SESSION_DIR);
+                    let ros = crate::trajectory_export::to_joint_trajectory_json(traj);
                     app.status = match crate::trajectory_export::write_files(dir, &id, &json, &csv)
-                    {
-                        Ok(base) => format!("wrote {}.json and .csv", base.display()),
+                        .and_then(|base| {
+                            crate::trajectory_export::write_joint_trajectory(dir, &id, &ros)
+                                .map(|ros_path| (base, ros_path))
+                        }) {
+                        Ok((base, ros_path)) => format!(
+                            "wrote {}.json and .csv, and {}",
+                            base.display(),
+                            ros_path.display()
+                        ),
                         Err(e) => format!("export failed: {e}"),
                     };
                 }

@@ -256,6 +256,9 @@ pub struct EpisodeTrajectory {
     /// Whether the episode has an `ee_trajectory` (the step errors are `None` otherwise).
     #[serde(skip)]
     pub has_ground_truth: bool,
+    /// The executed plan (approach, gripper, steps, release; smoothly timed) and its issues.
+    #[serde(skip)]
+    pub execution: crate::hsr::ExecutionPlan,
 }
 
 /// Runs `tracks` (the episode's own when `None`; their visibility only applies then) through the
@@ -341,6 +344,7 @@ pub fn evaluate_episode(
         points_with_depth: out.coarse.lifted.valid_count(),
         up_in_camera: [up.x, up.y, up.z],
         has_ground_truth: truth.is_some(),
+        execution: out.plan.execution.clone(),
     })
 }
 

@@ -77,8 +77,9 @@ impl HsrPlan {
 }
 
 /// Maps camera-frame hand poses into `odom` through the head camera of `start` and solves whole-body IK
-/// for the pre-grasp pose (step 0's backed off along the approach axis) and each step, each solve
-/// pulled toward the previous solution; then builds and times the executed plan ([`execution`]).
+/// for each step, each solve pulled toward the previous solution, and for the pre-grasp pose (step 0's
+/// backed off along the approach axis) pulled toward step 0's; then builds and times the executed
+/// plan ([`execution`]).
 pub fn plan_from_camera_trajectory(
     camera_poses: &[EePose],
     start: &HsrConfiguration,
@@ -90,14 +91,6 @@ pub fn plan_from_camera_trajectory(
         .iter()
         .map(|p| odom_from_camera * isometry_from_pose(p))
         .collect();
-    let pre_grasp = goals.first().map(|grasp| {
-        let goal = grasp * Translation3::new(0.0, 0.0, -execution::PRE_GRASP_OFFSET_M);
-        let s = ik::solve(&goal, &reference, ik);
-        if s.reachable() {
-            reference = s.q;
-        }
-        s
-    });
     let mut solutions = Vec::with_capacity(goals.len());
     let mut waypoints = Vec::with_capacity(goals.len());
     for goal in &goals {
@@ -113,6 +106,16 @@ pub fn plan_from_camera_trajectory(
         });
         solutions.push(s);
     }
+    // The pre-grasp, pulled toward the grasp's solution (else the start): the last 10 cm of the
+    // approach is then a short move of the same arm configuration.
+    let pre_grasp = goals.first().map(|grasp| {
+        let goal = grasp * Translation3::new(0.0, 0.0, -execution::PRE_GRASP_OFFSET_M);
+        let pull = solutions
+            .first()
+            .filter(|s| s.reachable())
+            .map_or(start.whole_body(), |s| s.q);
+        ik::solve(&goal, &pull, ik)
+    });
     let execution =
         execution::build_execution(start, pre_grasp.as_ref(), &solutions, &JointLimits::hsr());
     let trajectory = step_trajectory(&execution, &solutions);
