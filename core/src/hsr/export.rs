@@ -333,8 +333,8 @@ mod tests {
         // The approach starts at the start configuration, at rest; the end is at rest.
         let first = &ros.points[0];
         let start_q = start.whole_body();
-        for j in 0..8 {
-            assert!((first.positions[j] - start_q[j]).abs() < 1e-12);
+        for (p, q) in first.positions.iter().zip(start_q) {
+            assert!((p - q).abs() < 1e-12);
         }
         assert_eq!(first.positions[HAND_MOTOR], start.hand_motor);
         assert!(first.velocities.iter().all(|v| *v == 0.0));

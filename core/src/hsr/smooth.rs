@@ -249,10 +249,9 @@ pub fn time_parameterize_smooth(
     min_segment_s: f64,
 ) -> Result<SmoothTrajectory, TimingError> {
     let names = executed_joint_names();
-    for j in 0..EXECUTED_JOINT_COUNT {
-        let (v, a) = (limits.velocity[j], limits.acceleration[j]);
+    for ((name, v), a) in names.iter().zip(limits.velocity).zip(limits.acceleration) {
         if !(v.is_finite() && v > 0.0 && a.is_finite() && a > 0.0) {
-            return Err(TimingError::BadLimit { joint: names[j] });
+            return Err(TimingError::BadLimit { joint: name });
         }
     }
     for (k, q) in waypoints.iter().enumerate() {
@@ -448,8 +447,8 @@ mod tests {
         // Positions pass through the knots; the ends are at rest.
         for (t, q) in tr.knot_times_s.iter().zip(&tr.knot_positions) {
             let s = tr.sample(*t);
-            for j in 0..EXECUTED_JOINT_COUNT {
-                assert!((s.positions[j] - q[j]).abs() < 1e-9);
+            for (p, q) in s.positions.iter().zip(q) {
+                assert!((p - q).abs() < 1e-9);
             }
         }
         assert!(tr.sample(0.0).velocities.iter().all(|v| *v == 0.0));
