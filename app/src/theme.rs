@@ -72,3 +72,29 @@ pub const UNCOLOURED_POINT: [u8; 3] = [200, 200, 200];
 pub fn rgba(c: Color32) -> [u8; 4] {
     [c.r(), c.g(), c.b(), 255]
 }
+
+/// A joint far from its limits (joint panel bar).
+pub const JOINT_FREE_GREEN: Color32 = Color32::from_rgb(80, 200, 100);
+/// A joint at (or beyond) a limit (joint panel bar).
+pub const JOINT_AT_LIMIT_RED: Color32 = Color32::from_rgb(235, 60, 60);
+
+/// The joint panel's bar colour for a joint whose distance to its nearer limit is
+/// `margin_fraction` of its range: green at ≥ 0.25, through [`JOINT_LIMIT_YELLOW`] at 0.125, to
+/// red at 0 (and beyond).
+pub fn joint_limit_colour(margin_fraction: f64) -> Color32 {
+    let lerp = |a: Color32, b: Color32, t: f64| {
+        let t = t.clamp(0.0, 1.0) as f32;
+        let mix = |x: u8, y: u8| (x as f32 + (y as f32 - x as f32) * t).round() as u8;
+        Color32::from_rgb(mix(a.r(), b.r()), mix(a.g(), b.g()), mix(a.b(), b.b()))
+    };
+    let m = if margin_fraction.is_finite() {
+        margin_fraction
+    } else {
+        0.0
+    };
+    if m >= 0.125 {
+        lerp(JOINT_LIMIT_YELLOW, JOINT_FREE_GREEN, (m - 0.125) / 0.125)
+    } else {
+        lerp(JOINT_AT_LIMIT_RED, JOINT_LIMIT_YELLOW, m / 0.125)
+    }
+}

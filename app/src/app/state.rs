@@ -33,6 +33,8 @@ pub struct PersistedState {
     pub show_timings: bool,
     /// Steps per second while playing.
     pub play_rate_hz: f32,
+    /// The joint panel window (View → Joint panel).
+    pub show_joint_panel: bool,
 }
 
 impl Default for PersistedState {
@@ -46,6 +48,7 @@ impl Default for PersistedState {
             show_robot: true,
             show_timings: true,
             play_rate_hz: 3.0,
+            show_joint_panel: false,
         }
     }
 }

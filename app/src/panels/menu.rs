@@ -36,6 +36,7 @@ pub fn menu_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             ui.checkbox(&mut app.state.show_point_cloud, "Point cloud");
             ui.checkbox(&mut app.state.show_robot, "Robot");
             ui.checkbox(&mut app.state.show_timings, "Timings");
+            ui.checkbox(&mut app.state.show_joint_panel, "Joint panel");
             if ui.button("Reset image zoom").clicked() {
                 app.state.image_view.zoom = 1.0;
                 app.state.image_view.pan = [0.0, 0.0];

@@ -10,6 +10,7 @@
 //! - [`inspector`]: the episode's instruction, arrow, error label and notes (right);
 //! - [`flow`]: the flow predictions and their ADE (right);
 //! - [`robot`]: the trajectory, the robot's plan and the export buttons (right);
+//! - [`joints`]: the joint panel of the current step (a window, View → Joint panel);
 //! - [`central`]: the image view beside the 3D view;
 //! - [`step_bar`]: play / pause and the step slider (bottom);
 //! - [`shortcuts`]: undo / redo keys.
@@ -19,6 +20,7 @@ pub mod dialogs;
 pub mod episode_list;
 pub mod flow;
 pub mod inspector;
+pub mod joints;
 pub mod menu;
 pub mod robot;
 pub mod shortcuts;

@@ -52,6 +52,16 @@ pub fn robot_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 plan.execution.trajectory.duration_s(),
                 traj.grasp,
             ));
+            if app.state.show_joint_panel {
+                let step = app.playback.step;
+                let mut open = true;
+                egui::Window::new(format!("Joints at step {step}"))
+                    .open(&mut open)
+                    .show(ui.ctx(), |ui| {
+                        crate::panels::joints::joints_ui(ui, plan, step)
+                    });
+                app.state.show_joint_panel = open;
+            }
             let blocking: Vec<String> = plan
                 .execution
                 .issues
