@@ -167,3 +167,29 @@ fn whole_window_on_bundled_scene() {
     );
     harness.snapshot_options("whole_window", &options());
 }
+
+#[test]
+fn joint_panel_with_a_limit_hit() {
+    use lilac_core::hsr::{ik, plan_from_camera_trajectory, pose_from_isometry};
+    use lilac_core::hsr::{HsrConfiguration, HsrFk, IkConfig};
+    let start = HsrConfiguration {
+        head_tilt: -0.6,
+        ..Default::default()
+    };
+    let cam = HsrFk::new(&start).odom_from_camera();
+    // Step 1 is the highest hand pose there is: arm_lift at its upper limit (red), arm_flex at 0.
+    let poses: Vec<_> = [[0.3, -1.5, -0.3], [0.69, 0.0, 0.0]]
+        .iter()
+        .map(|[lift, flex, wrist]| {
+            let q = [0.3, 0.0, 0.0, *lift, *flex, 0.0, *wrist, 1.0];
+            pose_from_isometry(&(cam.inverse() * ik::forward(&q)))
+        })
+        .collect();
+    let plan = plan_from_camera_trajectory(&poses, &start, &IkConfig::default());
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(360.0, 240.0))
+        .wgpu()
+        .build_ui(|ui| lilac_studio::panels::joints::joints_ui(ui, &plan, 1));
+    harness.run();
+    harness.snapshot_options("joint_panel_limit", &options());
+}
