@@ -1,4 +1,7 @@
-//! Time parameterisation of whole-body joint waypoints under the HSR's velocity limits.
+//! Rest-to-rest time parameterisation of whole-body joint waypoints under the HSR's velocity
+//! limits: the per-step [`JointTrajectory`] type, and the fallback timing when the executed plan
+//! cannot be timed. The plan itself is timed by [`super::smooth`] (velocity and acceleration limits,
+//! speed carried through waypoints).
 //!
 //! Each segment between two waypoints lasts as long as its slowest joint needs: `|Δq| / v_max` for the
 //! arm and the base yaw; for the base's x and y a rest-to-rest trapezoidal profile with 0.05 m/s² and
