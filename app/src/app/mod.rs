@@ -6,9 +6,11 @@
 //! - `select.rs`: opening a set and selecting an episode;
 //! - `flow.rs`: asking the flow worker for predictions and collecting them;
 //! - `record.rs`: recording edits in the session file;
+//! - [`labelling`]: the keyboard labelling mode's queue, keys and review actions;
 //! - [`crate::panels`]: one file per panel, the UI only; [`crate::theme`]: the colours.
 
 mod flow;
+pub mod labelling;
 mod record;
 mod select;
 pub mod state;
@@ -38,6 +40,8 @@ pub struct StudioApp {
     /// One line of feedback under the inspector (hovered pixel, export result).
     pub(crate) status: String,
     pub(crate) save_as_dialog: Option<String>,
+    /// The keyboard labelling mode (queue, dialogs).
+    pub labelling: labelling::Labelling,
 }
 
 impl StudioApp {
@@ -83,6 +87,7 @@ impl StudioApp {
             open_dialog: None,
             next_cloud_id: 1,
             status: String::new(),
+            labelling: labelling::Labelling::default(),
         }
     }
 
@@ -122,9 +127,14 @@ impl eframe::App for StudioApp {
         let ctx = ui.ctx().clone();
         self.poll_flow();
         let mut changes = panels::shortcuts::shortcuts(self, &ctx);
+        self.labelling_keys(&ctx);
         egui::Panel::top("menu").show(ui, |ui| panels::menu::menu_ui(self, ui));
         if !self.errors.is_empty() {
             egui::Panel::top("errors").show(ui, |ui| panels::dialogs::errors_ui(self, ui));
+        }
+        if self.labelling.enabled {
+            egui::Panel::bottom("labelling")
+                .show(ui, |ui| panels::labelling::labelling_ui(self, ui));
         }
         egui::Panel::bottom("steps").show(ui, |ui| panels::step_bar::step_bar_ui(self, ui));
         egui::Panel::left("episodes")
@@ -154,6 +164,8 @@ impl eframe::App for StudioApp {
         self.record(changes);
         panels::dialogs::open_dialog_ui(self, &ctx);
         panels::dialogs::save_as_dialog_ui(self, &ctx);
+        panels::labelling::labelling_dialogs_ui(self, &ctx);
+        panels::stats::stats_window_ui(self, &ctx);
     }
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {

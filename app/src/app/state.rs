@@ -33,6 +33,8 @@ pub struct PersistedState {
     pub show_timings: bool,
     /// Steps per second while playing.
     pub play_rate_hz: f32,
+    /// The labelling mode's annotator name, auto-advance and keys.
+    pub labelling: super::labelling::LabellingSettings,
 }
 
 impl Default for PersistedState {
@@ -46,6 +48,7 @@ impl Default for PersistedState {
             show_robot: true,
             show_timings: true,
             play_rate_hz: 3.0,
+            labelling: Default::default(),
         }
     }
 }

@@ -36,6 +36,11 @@ pub fn menu_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             ui.checkbox(&mut app.state.show_point_cloud, "Point cloud");
             ui.checkbox(&mut app.state.show_robot, "Robot");
             ui.checkbox(&mut app.state.show_timings, "Timings");
+            let mut labelling = app.labelling.enabled;
+            if ui.checkbox(&mut labelling, "Labelling mode").changed() {
+                app.set_labelling(labelling);
+            }
+            ui.checkbox(&mut app.labelling.show_stats, "Label statistics");
             if ui.button("Reset image zoom").clicked() {
                 app.state.image_view.zoom = 1.0;
                 app.state.image_view.pan = [0.0, 0.0];

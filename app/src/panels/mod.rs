@@ -12,14 +12,18 @@
 //! - [`robot`]: the trajectory, the robot's plan and the export buttons (right);
 //! - [`central`]: the image view beside the 3D view;
 //! - [`step_bar`]: play / pause and the step slider (bottom);
-//! - [`shortcuts`]: undo / redo keys.
+//! - [`shortcuts`]: undo / redo keys;
+//! - [`labelling`]: the labelling mode's queue bar, key settings and dialogs (bottom);
+//! - [`stats`]: the label statistics window (the paper's table and a bar chart).
 
 pub mod central;
 pub mod dialogs;
 pub mod episode_list;
 pub mod flow;
 pub mod inspector;
+pub mod labelling;
 pub mod menu;
 pub mod robot;
 pub mod shortcuts;
+pub mod stats;
 pub mod step_bar;
