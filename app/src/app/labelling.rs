@@ -273,8 +273,12 @@ pub struct Labelling {
     pub queue: Vec<usize>,
     /// Position in `queue`.
     pub pos: Option<usize>,
-    /// Suspicion scores by episode id (e.g. from `lilac labels rank`); empty: set order.
+    /// Suspicion scores by episode id (from `lilac labels rank --json`); empty: set order.
     pub scores: HashMap<String, f64>,
+    /// The ranking's top reason by episode id (the pre-label; else the recorded category).
+    pub top_reasons: HashMap<String, String>,
+    /// The ranking file's path field (settings).
+    pub ranking_path: String,
     /// U pressed: the next label is recorded as unsure.
     pub unsure_next: bool,
     /// The reject dialog's comment while it is open.
@@ -301,6 +305,8 @@ impl Default for Labelling {
             queue: Vec::new(),
             pos: None,
             scores: HashMap::new(),
+            top_reasons: HashMap::new(),
+            ranking_path: String::new(),
             unsure_next: false,
             reject_comment: None,
             annotator_dialog: None,
@@ -369,14 +375,62 @@ impl StudioApp {
                     task: episode
                         .as_ref()
                         .and_then(|ep| ep.tags.as_ref()?.get("task").cloned()),
-                    pre_label: episode
-                        .as_ref()
-                        .and_then(|ep| ep.prompt_error())
-                        .map(|l| l.as_str().to_string()),
+                    pre_label: self.labelling.top_reasons.get(&e.id).cloned().or_else(|| {
+                        episode
+                            .as_ref()
+                            .and_then(|ep| ep.prompt_error())
+                            .map(|l| l.as_str().to_string())
+                    }),
                     score: self.labelling.scores.get(&e.id).copied(),
                 }
             })
             .collect()
+    }
+
+    /// Takes the scores and top reasons of a ranking (`lilac labels rank --json` output) and rebuilds
+    /// the queue worst first; returns how many episodes had a score.
+    pub fn load_ranking_json(&mut self, text: &str) -> Result<usize, String> {
+        let v: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| format!("not a ranking: {e}"))?;
+        let episodes = v
+            .get("episodes")
+            .and_then(|e| e.as_array())
+            .ok_or("not a ranking: no \"episodes\" list (use `lilac labels rank --json`)")?;
+        let mut scores = HashMap::new();
+        let mut reasons = HashMap::new();
+        for e in episodes {
+            let Some(id) = e.get("episode_id").and_then(|x| x.as_str()) else {
+                continue;
+            };
+            if let Some(score) = e.get("score").and_then(|x| x.as_f64()) {
+                scores.insert(id.to_string(), score);
+            }
+            let top = e
+                .get("reasons")
+                .and_then(|r| r.get(0))
+                .and_then(|r| r.get("signal"))
+                .and_then(|s| s.as_str());
+            if let Some(top) = top {
+                reasons.insert(id.to_string(), top.to_string());
+            }
+        }
+        let n = scores.len();
+        self.labelling.scores = scores;
+        self.labelling.top_reasons = reasons;
+        self.rebuild_queue();
+        Ok(n)
+    }
+
+    /// Reads a ranking file (native builds; the web build has no file system).
+    #[cfg(not(target_arch = "wasm32"))]
+    pub fn load_ranking_file(&mut self, path: &std::path::Path) {
+        let result = std::fs::read_to_string(path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))
+            .and_then(|t| self.load_ranking_json(&t));
+        self.labelling.message = match result {
+            Ok(n) => format!("ranking: {n} scores from {}", path.display()),
+            Err(e) => e,
+        };
     }
 
     /// The catalog index of the queue's current episode.
@@ -615,8 +669,47 @@ mod tests {
             s.bind(LabelAction::Next, egui::Key::ArrowRight),
             Err(BindError::Reserved(egui::Key::ArrowRight))
         );
+        assert_eq!(
+            s.action_of(egui::Key::Num5),
+            Some(LabelAction::ReversedDirection)
+        );
         let json = serde_json::to_string(&s).expect("settings serialize");
         let back: LabellingSettings = serde_json::from_str(&json).expect("and parse back");
         assert_eq!(back, s);
+    }
+
+    #[test]
+    fn a_ranking_orders_the_queue_worst_first_and_sets_pre_labels() {
+        let path = std::env::temp_dir().join(format!("lilac-ranking-{}.json", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let mut app = StudioApp::with_state(
+            crate::app::PersistedState::default(),
+            crate::sessions::SessionStore::open(&path),
+        );
+        app.open_bundled();
+        app.set_labelling(true);
+        let ids: Vec<String> = app
+            .catalog
+            .as_ref()
+            .expect("open")
+            .entries
+            .iter()
+            .map(|e| e.id.clone())
+            .collect();
+        assert_eq!(app.labelling.queue[..2], [0, 1], "set order without scores");
+        let ranking = serde_json::json!({"episodes": [
+            {"episode_id": ids[0], "score": 0.1, "reasons": []},
+            {"episode_id": ids[4], "score": 0.9, "reasons": [{"signal": "start_outside_box"}]},
+            {"episode_id": ids[2], "score": 0.5, "reasons": []},
+        ]});
+        assert_eq!(app.load_ranking_json(&ranking.to_string()), Ok(3));
+        assert_eq!(app.labelling.queue[..3], [4, 2, 0]);
+        assert_eq!(app.current.as_ref().map(|c| c.index), Some(4));
+        assert_eq!(
+            app.labelling.items[4].pre_label.as_deref(),
+            Some("start_outside_box")
+        );
+        assert!(app.load_ranking_json("{}").is_err());
+        let _ = std::fs::remove_file(&path);
     }
 }

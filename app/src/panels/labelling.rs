@@ -198,6 +198,16 @@ fn settings_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         if ui.button("Default keys").clicked() {
             app.state.labelling.keys.clear();
         }
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            let l = ui.label("ranking (lilac labels rank --json > FILE):");
+            ui.text_edit_singleline(&mut app.labelling.ranking_path)
+                .labelled_by(l.id);
+            if ui.button("Load").clicked() {
+                let path = std::path::PathBuf::from(app.labelling.ranking_path.trim());
+                app.load_ranking_file(&path);
+            }
+        }
         if ui.button("Change name…").clicked() {
             app.labelling.annotator_dialog = Some(app.state.labelling.annotator.clone());
         }
@@ -468,6 +478,115 @@ mod tests {
             "a label resolves the dispute"
         );
         assert_eq!(e.error_label, Some(PromptErrorLabel::OverlyShort));
+        let _ = std::fs::remove_file(&path);
+    }
+
+    /// A set of `n` synthetic 640×480 episodes (640 px squares squeezed to 480 rows, y coordinates scaled)
+    /// in a temporary folder.
+    fn set_640x480(n: u64) -> std::path::PathBuf {
+        use lilac_core::synth::generate::{write_set, SynthConfig};
+        let root = std::env::temp_dir().join(format!("lilac-labelling-640-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let cfg = SynthConfig {
+            size_px: 640,
+            ..SynthConfig::default()
+        };
+        write_set(&root, n, 11, &cfg, 0.0, 0.0, |_, _| {}).expect("the synthetic set is written");
+        for i in 0..n {
+            let dir = root
+                .join("episodes")
+                .join(lilac_core::synth::generate::episode_id(i));
+            for name in ["rgb.png", "depth.png"] {
+                let img = image::open(dir.join(name)).expect("a written image");
+                img.resize_exact(640, 480, image::imageops::FilterType::Nearest)
+                    .save(dir.join(name))
+                    .expect("the resized image is written");
+            }
+            let json_path = dir.join("episode.json");
+            let text = std::fs::read_to_string(&json_path).expect("episode.json");
+            let mut v: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
+            // Every image y coordinate (and fy, cy) scales by 480 / 640.
+            let scale = |x: &mut serde_json::Value| {
+                if let Some(f) = x.as_f64() {
+                    *x = serde_json::json!(f * 0.75);
+                }
+            };
+            v["camera"]["height"] = serde_json::json!(480);
+            scale(&mut v["camera"]["fy"]);
+            scale(&mut v["camera"]["cy"]);
+            for b in ["target_bbox", "mllm_bbox"] {
+                scale(&mut v[b][1]);
+                scale(&mut v[b][3]);
+            }
+            scale(&mut v["visual_prompt"]["start"][1]);
+            scale(&mut v["visual_prompt"]["end"][1]);
+            if let Some(steps) = v["tracks"].as_array_mut() {
+                for p in steps
+                    .iter_mut()
+                    .flat_map(|s| s.as_array_mut().into_iter().flatten())
+                {
+                    scale(&mut p[1]);
+                }
+            }
+            std::fs::write(&json_path, v.to_string()).expect("episode.json is written");
+        }
+        root
+    }
+
+    /// Key → next episode shown, per scripted key press through kittest (median and max over the
+    /// presses); reported, not asserted. `cargo test -p lilac-studio key_to_next -- --ignored --nocapture`.
+    #[test]
+    #[ignore = "measurement; run by hand"]
+    fn key_to_next_episode_timing() {
+        fn measure(mut app: StudioApp, what: &str, presses: usize) {
+            app.state.labelling.annotator = "ann".into();
+            app.set_labelling(true);
+            let mut h = harness(app);
+            h.run();
+            let mut ms = Vec::new();
+            for k in 0..presses {
+                let before = current_id(h.state());
+                // Alternate N and P so a short queue never runs out.
+                let key = if k % 2 == 0 {
+                    egui::Key::N
+                } else {
+                    egui::Key::P
+                };
+                let t0 = web_time::Instant::now();
+                h.key_press(key);
+                h.run();
+                ms.push(t0.elapsed().as_secs_f64() * 1e3);
+                assert_ne!(current_id(h.state()), before, "the key moved on");
+            }
+            ms.sort_by(f64::total_cmp);
+            let shape = h
+                .state()
+                .current
+                .as_ref()
+                .map(|c| (c.rgb.width(), c.rgb.height()))
+                .unwrap_or_default();
+            println!(
+                "{what} ({}×{} px): key → next episode median {:.1} ms, max {:.1} ms over {presses} presses",
+                shape.0,
+                shape.1,
+                ms[ms.len() / 2],
+                ms[ms.len() - 1]
+            );
+        }
+        let path = std::env::temp_dir().join(format!(
+            "lilac-labelling-timing-{}.json",
+            std::process::id()
+        ));
+        let _ = std::fs::remove_file(&path);
+        let mut app = StudioApp::with_state(PersistedState::default(), SessionStore::open(&path));
+        app.open_bundled();
+        measure(app, "bundled scene", 20);
+        let root = set_640x480(2);
+        let mut app = StudioApp::with_state(PersistedState::default(), SessionStore::open(&path));
+        app.open_path(root.clone());
+        assert!(app.errors.is_empty(), "{:?}", app.errors);
+        measure(app, "generated set", 20);
+        let _ = std::fs::remove_dir_all(&root);
         let _ = std::fs::remove_file(&path);
     }
 }

@@ -1,7 +1,7 @@
 //! The label statistics window (View → Label statistics): the paper's table from core's
 //! [`lilac_core::labels::summary`] over the open set's session entries — count and share of the labelled
 //! episodes per category in the paper's order, progress (labelled / total, reviewed, disputed, unsure) —
-//! the same per task tag, and a bar chart of the counts.
+//! the same per task tag, and a bar chart of the counts (egui_plot; x is the category's default key).
 
 use lilac_core::labels::summary::{summarize, EpisodeInfo, GroupSummary, Summary};
 use lilac_core::labels::{set_name, EntryKey};
@@ -128,34 +128,86 @@ fn group_table(ui: &mut egui::Ui, id: &str, g: &GroupSummary) {
         });
 }
 
-/// Counts per category as bars (painted directly; one bar per row of the table).
+/// Counts per category as an egui_plot bar chart, x = the category's key (1-6, 0 = correct).
 fn bar_chart(ui: &mut egui::Ui, g: &GroupSummary) {
-    let max = g.rows.iter().map(|r| r.count).max().unwrap_or(0).max(1) as f32;
-    let (rect, _) = ui.allocate_exact_size(
-        egui::vec2(ui.available_width().min(400.0), 90.0),
-        egui::Sense::hover(),
-    );
-    let painter = ui.painter_at(rect);
-    let n = g.rows.len().max(1) as f32;
-    let slot = rect.width() / n;
-    for (i, r) in g.rows.iter().enumerate() {
-        let h = (rect.height() - 14.0) * r.count as f32 / max;
-        let x0 = rect.left() + slot * i as f32 + 2.0;
-        let bar = egui::Rect::from_min_max(
-            egui::pos2(x0, rect.bottom() - 14.0 - h),
-            egui::pos2(x0 + slot - 4.0, rect.bottom() - 14.0),
+    let bars: Vec<egui_plot::Bar> = g
+        .rows
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            egui_plot::Bar::new(i as f64 + 1.0, r.count as f64)
+                .name(r.name)
+                .width(0.7)
+        })
+        .collect();
+    let chart = egui_plot::BarChart::new("labels", bars).color(crate::theme::GROUND_TRUTH);
+    egui_plot::Plot::new("label-counts")
+        .height(120.0)
+        .allow_drag(false)
+        .allow_zoom(false)
+        .allow_scroll(false)
+        .show_x(false)
+        .x_axis_formatter(|mark, _range| match mark.value.round() as i64 {
+            7 => "0".into(),
+            v @ 1..=6 => v.to_string(),
+            _ => String::new(),
+        })
+        .show(ui, |plot| plot.bar_chart(chart));
+}
+
+#[cfg(test)]
+mod tests {
+    use egui_kittest::kittest::Queryable;
+    use egui_kittest::Harness;
+    use lilac_core::visual_prompt::PromptErrorLabel;
+
+    use crate::app::PersistedState;
+    use crate::sessions::SessionStore;
+    use crate::StudioApp;
+
+    #[test]
+    fn the_table_counts_this_sets_labels_in_the_papers_order() {
+        let path = std::env::temp_dir().join(format!("lilac-stats-{}.json", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let mut state = PersistedState::default();
+        state.labelling.annotator = "ann".into();
+        let mut app = StudioApp::with_state(state, SessionStore::open(&path));
+        app.open_bundled();
+        // An entry of another set must not count.
+        app.sessions
+            .session_mut()
+            .episode_or_insert("/data/other-set", "x", None, "")
+            .label_as(PromptErrorLabel::Invalid, "ann", false);
+        app.set_labelling(true);
+        app.label_current(PromptErrorLabel::OverlyShort);
+        app.label_current(PromptErrorLabel::OverlyShort);
+        app.label_current(PromptErrorLabel::Ok);
+        let total = app.catalog.as_ref().expect("open").entries.len() as u64;
+        let s = super::open_set_summary(&app).expect("a set is open");
+        assert_eq!((s.overall.labelled, s.overall.total), (3, total));
+        let counts: Vec<u64> = s.overall.rows.iter().map(|r| r.count).collect();
+        assert_eq!(counts, vec![0, 2, 0, 0, 0, 0, 1]);
+        assert_eq!(s.overall.rows[1].label, PromptErrorLabel::OverlyShort);
+        assert!(
+            !s.per_task.is_empty(),
+            "the bundled episodes have task tags"
         );
-        painter.rect_filled(bar, 2.0, crate::theme::GROUND_TRUTH);
-        painter.text(
-            egui::pos2(bar.center().x, rect.bottom()),
-            egui::Align2::CENTER_BOTTOM,
-            if r.label == lilac_core::visual_prompt::PromptErrorLabel::Ok {
-                "0".to_string()
-            } else {
-                (i + 1).to_string()
-            },
-            egui::FontId::proportional(10.0),
-            ui.visuals().text_color(),
+
+        app.labelling.show_stats = true;
+        let mut h = Harness::builder()
+            .with_size(egui::vec2(600.0, 700.0))
+            .build_ui_state(
+                |ui, app: &mut StudioApp| super::stats_window_ui(app, ui.ctx()),
+                app,
+            );
+        h.run();
+        h.get_by_label_contains(&format!("labelled 3 / {total}"));
+        assert_eq!(
+            h.query_all_by_label("66.7").count(),
+            2,
+            "overly short and failures"
         );
+        h.get_by_label("33.3");
+        let _ = std::fs::remove_file(&path);
     }
 }
