@@ -377,6 +377,36 @@ mod tests {
     }
 
     #[test]
+    fn the_annotator_is_asked_once_and_labels_wait_for_the_name() {
+        let path =
+            std::env::temp_dir().join(format!("lilac-labelling-name-{}.json", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let mut app = StudioApp::with_state(PersistedState::default(), SessionStore::open(&path));
+        app.open_bundled();
+        app.set_labelling(true);
+        let mut h = harness(app);
+        h.run();
+        let first = current_id(h.state());
+        h.key_press(egui::Key::Num1);
+        h.run();
+        assert_eq!(h.state().labelling.pos, Some(0), "no label without a name");
+        h.get_by_role(egui::accesskit::Role::TextInput)
+            .type_text("dana");
+        h.run();
+        h.get_by_label("OK").click();
+        h.run();
+        assert_eq!(h.state().state.labelling.annotator, "dana");
+        assert!(h.state().labelling.annotator_dialog.is_none());
+        h.key_press(egui::Key::Num1);
+        h.run();
+        assert_eq!(entry(h.state(), &first).annotator, "dana");
+        let persisted = serde_json::to_string(&h.state().state).expect("the state serializes");
+        let back: PersistedState = serde_json::from_str(&persisted).expect("and parses back");
+        assert_eq!(back.labelling.annotator, "dana");
+        let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
     fn a_remapped_key_works_and_its_button_shows_it() {
         let (mut app, path) = app("remap");
         app.state
@@ -541,7 +571,21 @@ mod tests {
         fn measure(mut app: StudioApp, what: &str, presses: usize) {
             app.state.labelling.annotator = "ann".into();
             app.set_labelling(true);
-            let mut h = harness(app);
+            // The labelling bar under the central image and 3D views, as in the window (texture upload
+            // included; nothing is rasterised).
+            let mut h = Harness::builder()
+                .with_size(egui::vec2(1280.0, 800.0))
+                .build_ui_state(
+                    |ui, app: &mut StudioApp| {
+                        let ctx = ui.ctx().clone();
+                        app.labelling_keys(&ctx);
+                        egui::Panel::bottom("labelling")
+                            .show(ui, |ui| super::labelling_ui(app, ui));
+                        egui::CentralPanel::default()
+                            .show(ui, |ui| crate::panels::central::central_ui(app, ui));
+                    },
+                    app,
+                );
             h.run();
             let mut ms = Vec::new();
             for k in 0..presses {
