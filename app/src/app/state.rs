@@ -35,6 +35,8 @@ pub struct PersistedState {
     pub play_rate_hz: f32,
     /// The joint panel window (View → Joint panel).
     pub show_joint_panel: bool,
+    /// The labelling mode's annotator name, auto-advance and keys.
+    pub labelling: super::labelling::LabellingSettings,
 }
 
 impl Default for PersistedState {
@@ -49,6 +51,7 @@ impl Default for PersistedState {
             show_timings: true,
             play_rate_hz: 3.0,
             show_joint_panel: false,
+            labelling: Default::default(),
         }
     }
 }

@@ -13,7 +13,9 @@
 //! - [`joints`]: the joint panel of the current step (a window, View → Joint panel);
 //! - [`central`]: the image view beside the 3D view;
 //! - [`step_bar`]: play / pause and the step slider (bottom);
-//! - [`shortcuts`]: undo / redo keys.
+//! - [`shortcuts`]: undo / redo keys;
+//! - [`labelling`]: the labelling mode's queue bar, key settings and dialogs (bottom);
+//! - [`stats`]: the label statistics window (the paper's table and a bar chart).
 
 pub mod central;
 pub mod dialogs;
@@ -21,7 +23,9 @@ pub mod episode_list;
 pub mod flow;
 pub mod inspector;
 pub mod joints;
+pub mod labelling;
 pub mod menu;
 pub mod robot;
 pub mod shortcuts;
+pub mod stats;
 pub mod step_bar;
