@@ -22,6 +22,54 @@ pub enum IntrinsicsError {
     NotFinite { name: &'static str, value: f64 },
     #[error("image size must be non-zero, got {width}x{height}")]
     EmptyImage { width: u32, height: u32 },
+    #[error("image size {width}x{height} exceeds the {max} px limit per side")]
+    TooLarge { width: u32, height: u32, max: u32 },
+    #[error("{name} = {value:?} is not physical: it must lie in [{min}, {max}] pixels")]
+    OutOfRange {
+        name: &'static str,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
+}
+
+/// Smallest focal length (pixels) accepted: below one pixel the field of view exceeds 180°
+/// for any image and lifted points explode.
+pub const MIN_FOCAL_PX: f64 = 1.0;
+/// Largest focal length (pixels) accepted.
+pub const MAX_FOCAL_PX: f64 = 1.0e7;
+
+/// Checks focal lengths and principal point against the physical range; shared with
+/// [`crate::scene::Intrinsics`]. Returns the offending field and a message.
+pub fn check_intrinsic_values(fx: f64, fy: f64, cx: f64, cy: f64) -> Result<(), IntrinsicsError> {
+    for (name, value) in [("fx", fx), ("fy", fy)] {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(IntrinsicsError::NotPositive { name, value });
+        }
+        if !(MIN_FOCAL_PX..=MAX_FOCAL_PX).contains(&value) {
+            return Err(IntrinsicsError::OutOfRange {
+                name,
+                value,
+                min: MIN_FOCAL_PX,
+                max: MAX_FOCAL_PX,
+            });
+        }
+    }
+    for (name, value) in [("cx", cx), ("cy", cy)] {
+        if !value.is_finite() {
+            return Err(IntrinsicsError::NotFinite { name, value });
+        }
+        let max = crate::limits::MAX_ABS_PIXEL;
+        if value.abs() > max {
+            return Err(IntrinsicsError::OutOfRange {
+                name,
+                value,
+                min: -max,
+                max,
+            });
+        }
+    }
+    Ok(())
 }
 
 impl PinholeCamera {
@@ -45,17 +93,15 @@ impl PinholeCamera {
                 height: self.height,
             });
         }
-        for (name, value) in [("fx", self.fx), ("fy", self.fy)] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(IntrinsicsError::NotPositive { name, value });
-            }
+        let max = crate::limits::MAX_IMAGE_SIDE;
+        if self.width > max || self.height > max {
+            return Err(IntrinsicsError::TooLarge {
+                width: self.width,
+                height: self.height,
+                max,
+            });
         }
-        for (name, value) in [("cx", self.cx), ("cy", self.cy)] {
-            if !value.is_finite() {
-                return Err(IntrinsicsError::NotFinite { name, value });
-            }
-        }
-        Ok(())
+        check_intrinsic_values(self.fx, self.fy, self.cx, self.cy)
     }
 
     /// Projects a camera-frame point (metres) to pixels; `None` behind the camera.

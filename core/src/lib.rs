@@ -18,6 +18,7 @@ pub mod flow;
 pub mod format;
 pub mod geometry;
 pub mod hsr;
+pub mod limits;
 pub mod metrics;
 pub mod model;
 pub mod nn;

@@ -229,7 +229,7 @@ pub enum SessionError {
 pub enum SessionCheckError {
     #[error("episodes[{index}] has an empty episode_id")]
     EmptyEpisodeId { index: usize },
-    #[error("episodes[{index}] ({episode_id}) holds an arrow with a non-finite point")]
+    #[error("episodes[{index}] ({episode_id}) holds an arrow with a non-finite point or one beyond ±1e6 px")]
     NonFiniteArrow { index: usize, episode_id: String },
     #[error("episodes[{index}]: episode {episode_id:?} of set {set_path:?} appears twice")]
     Duplicate {
@@ -348,7 +348,7 @@ impl Session {
                 .into_iter()
                 .chain(e.history.iter().flat_map(|h| [h.before, h.after]))
                 .flatten();
-            if arrows.into_iter().any(|a| !a.is_finite()) {
+            if arrows.into_iter().any(|a| !a.is_in_range()) {
                 return Err(SessionCheckError::NonFiniteArrow {
                     index: i,
                     episode_id: e.episode_id.clone(),
@@ -370,7 +370,7 @@ impl Session {
 
     /// Reads a session file: unreadable, malformed and newer-schema files are errors.
     pub fn load(path: &Path) -> Result<Self, SessionError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SessionError::Read {
+        let text = crate::limits::read_text(path).map_err(|source| SessionError::Read {
             path: path.to_path_buf(),
             source,
         })?;

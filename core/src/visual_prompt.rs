@@ -68,6 +68,14 @@ impl Arrow {
         (dx * dx + dy * dy).sqrt()
     }
 
+    /// Both endpoints finite and within ±[`crate::limits::MAX_ABS_PIXEL`]: what files may hold.
+    pub fn is_in_range(&self) -> bool {
+        self.start
+            .iter()
+            .chain(self.end.iter())
+            .all(|v| crate::limits::pixel_ok(*v))
+    }
+
     /// Both endpoints finite.
     pub fn is_finite(&self) -> bool {
         self.start

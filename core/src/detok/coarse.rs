@@ -207,18 +207,24 @@ pub fn top_down_grasp(
         let v = nalgebra::Vector2::new(d.dot(&e1), d.dot(&e2));
         cov += v * v.transpose();
     }
-    let eig = cov.symmetric_eigen();
-    let major = if eig.eigenvalues[0] >= eig.eigenvalues[1] {
-        eig.eigenvectors.column(0)
-    } else {
-        eig.eigenvectors.column(1)
-    };
-    let aniso = (eig.eigenvalues[0] - eig.eigenvalues[1]).abs()
-        / (eig.eigenvalues[0] + eig.eigenvalues[1]).max(1e-12);
-    let mut x_hint = if top.len() >= 3 && aniso > 0.2 {
-        e1 * major[0] + e2 * major[1]
-    } else {
-        e1
+    // Capped: on degenerate input the decomposition gives up and the camera-x hint is used.
+    let eig = cov.try_symmetric_eigen(f64::EPSILON, super::rigid::MAX_SOLVER_ITERATIONS);
+    let mut x_hint = match eig {
+        Some(eig) => {
+            let major = if eig.eigenvalues[0] >= eig.eigenvalues[1] {
+                eig.eigenvectors.column(0)
+            } else {
+                eig.eigenvectors.column(1)
+            };
+            let aniso = (eig.eigenvalues[0] - eig.eigenvalues[1]).abs()
+                / (eig.eigenvalues[0] + eig.eigenvalues[1]).max(1e-12);
+            if top.len() >= 3 && aniso > 0.2 {
+                e1 * major[0] + e2 * major[1]
+            } else {
+                e1
+            }
+        }
+        None => e1,
     };
     if x_hint.dot(&cam_x) < 0.0 {
         x_hint = -x_hint;
@@ -363,6 +369,11 @@ pub fn coarse_trajectory(
     cfg: &DetokConfig,
 ) -> Result<CoarseTrajectory, DetokError> {
     let (camera, depth) = (obs.camera, obs.depth);
+    // Before any solver: intrinsics in the physical range and tracks within any image's reach.
+    camera
+        .validate()
+        .map_err(|e| DetokError::Shape(format!("camera: {e}")))?;
+    crate::format::check_tracks(tracks).map_err(|e| DetokError::Shape(e.to_string()))?;
     let first = tracks.first().ok_or(DetokError::NoPoints)?;
     let vis0 = visibility.and_then(|v| v.first()).map(|v| v.as_slice());
     let lifted = lift_step0(depth, camera, first, vis0, &cfg.lift)?;

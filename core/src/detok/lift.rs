@@ -33,14 +33,20 @@ impl Default for LiftConfig {
 
 /// Robust depth (metres) at a sub-pixel position; `None` when no valid reading lies within reach.
 pub fn depth_at(depth: &DepthMap, pixel: [f64; 2], cfg: &LiftConfig) -> Option<f64> {
-    if !(pixel[0].is_finite() && pixel[1].is_finite()) {
+    // Windows never reach further than this; bounding the radii and the centre keeps every
+    // `centre ± r` below i64 overflow for any finite input (1e19 included).
+    const MAX_WINDOW_RADIUS_PX: i64 = 64;
+    let max_r = cfg.max_radius_px.clamp(0, MAX_WINDOW_RADIUS_PX);
+    let reach = (max_r + 1) as f64;
+    let inside = |v: f64, side: usize| v.is_finite() && v >= -reach && v <= side as f64 + reach;
+    if !(inside(pixel[0], depth.width as usize) && inside(pixel[1], depth.height as usize)) {
         return None;
     }
     let cx = pixel[0].round() as i64;
     let cy = pixel[1].round() as i64;
     let mut values: Vec<f32> = Vec::with_capacity(49);
-    let mut r = cfg.radius_px.max(0);
-    while r <= cfg.max_radius_px.max(0) {
+    let mut r = cfg.radius_px.clamp(0, MAX_WINDOW_RADIUS_PX);
+    while r <= max_r {
         values.clear();
         for y in cy - r..=cy + r {
             for x in cx - r..=cx + r {
@@ -186,6 +192,26 @@ mod tests {
         // Outside the image: none.
         assert_eq!(depth_at(&d, [-10.0, 5.0], &cfg), None);
         assert_eq!(depth_at(&d, [f64::NAN, 5.0], &cfg), None);
+    }
+
+    #[test]
+    fn huge_finite_pixels_and_radii_do_not_overflow() {
+        let d = plane(20, 20, 0.8);
+        let cfg = LiftConfig::default();
+        for p in [
+            [1e19, 5.0],
+            [5.0, -1e19],
+            [f64::MAX, f64::MAX],
+            [9.2e18, 9.2e18],
+        ] {
+            assert_eq!(depth_at(&d, p, &cfg), None, "{p:?}");
+        }
+        let wide = LiftConfig {
+            radius_px: i64::MAX - 1,
+            max_radius_px: i64::MAX,
+            edge_fraction: 0.05,
+        };
+        assert!(depth_at(&d, [5.0, 5.0], &wide).is_some());
     }
 
     #[test]

@@ -50,6 +50,22 @@ pub enum DetokError {
     Candle(#[from] candle_core::Error),
     #[error("refinement model: refinement config is not valid JSON: {0}")]
     ConfigJson(#[source] serde_json::Error),
+    /// A config field that sizes memory or divides lies outside its range.
+    #[error("refinement model: refinement config is not usable: {0}")]
+    BadConfig(#[source] crate::model::ConfigError),
+    /// A file of the checkpoint could not be read or is not usable; names the file.
+    #[error("{}: {source}", path.display())]
+    File {
+        path: std::path::PathBuf,
+        #[source]
+        source: Box<DetokError>,
+    },
+    #[error("{}: cannot read: {source}", path.display())]
+    Read {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
     #[error("refinement model: refinement weights are not valid safetensors: {0}")]
     NotSafetensors(#[source] candle_core::Error),
     #[error("refinement model: refinement weights do not match the config: {0}")]

@@ -56,6 +56,40 @@ pub struct RefineConfig {
     pub image: ImageConfig,
 }
 
+impl RefineConfig {
+    /// Bounds every field that sizes a tensor or divides (patch, heads), far above any real model.
+    pub fn validate(&self) -> std::result::Result<(), crate::model::ConfigError> {
+        use crate::model::config::check_ranges;
+        check_ranges(&[
+            ("horizon", self.horizon, 1, 1024),
+            ("d_model", self.d_model, 1, 8192),
+            ("heads", self.heads, 1, 256),
+            ("layers", self.layers, 0, 64),
+            ("d_ff", self.d_ff, 1, 1 << 16),
+            ("text.buckets", self.text.buckets, 2, 1 << 22),
+            ("text.max_words", self.text.max_words, 1, 4096),
+            ("text.d_model", self.text.d_model, 1, 8192),
+            ("image.input_size", self.image.input_size, 1, 1024),
+            ("image.patch", self.image.patch, 1, 512),
+            ("image.d_model", self.image.d_model, 1, 8192),
+        ])?;
+        if !self.d_model.is_multiple_of(self.heads) {
+            return Err(crate::model::ConfigError::Heads {
+                component: "refine",
+                d_model: self.d_model,
+                heads: self.heads,
+            });
+        }
+        if !self.image.input_size.is_multiple_of(self.image.patch) {
+            return Err(crate::model::ConfigError::Patch {
+                input_size: self.image.input_size,
+                patch: self.image.patch,
+            });
+        }
+        Ok(())
+    }
+}
+
 impl Default for RefineConfig {
     fn default() -> Self {
         let d = 64;
@@ -188,6 +222,35 @@ impl RefineDecoder {
         self.head.forward(&x)
     }
 
+    /// Loads `path` (safetensors) and its JSON sidecar (`path` with extension `json`); errors name
+    /// the file at fault.
+    pub fn load(path: &std::path::Path) -> std::result::Result<Self, DetokError> {
+        let side = path.with_extension("json");
+        let cfg = crate::limits::read_text(&side).map_err(|source| DetokError::Read {
+            path: side.clone(),
+            source,
+        })?;
+        // The config first: a corrupt config is named as such even when the weights are bad too.
+        let parsed: RefineConfig = serde_json::from_str(&cfg).map_err(|e| DetokError::File {
+            path: side.clone(),
+            source: Box::new(DetokError::ConfigJson(e)),
+        })?;
+        parsed.validate().map_err(|e| DetokError::File {
+            path: side.clone(),
+            source: Box::new(DetokError::BadConfig(e)),
+        })?;
+        let weights =
+            crate::limits::read_capped(path, crate::model::checkpoint::MAX_CHECKPOINT_BYTES)
+                .map_err(|source| DetokError::Read {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
+        Self::from_bytes(&weights, &cfg).map_err(|e| DetokError::File {
+            path: path.to_path_buf(),
+            source: Box::new(e),
+        })
+    }
+
     /// Loads weights (safetensors bytes) and the JSON config; no filesystem access (wasm-safe).
     /// Checkpoints with the variable names of before the shared layers load too
     /// ([`upgrade_legacy_names`]).
@@ -197,6 +260,7 @@ impl RefineDecoder {
     ) -> std::result::Result<Self, DetokError> {
         let cfg: RefineConfig =
             serde_json::from_str(config_json).map_err(DetokError::ConfigJson)?;
+        cfg.validate().map_err(DetokError::BadConfig)?;
         let device = Device::Cpu;
         let tensors = candle_core::safetensors::load_buffer(safetensors, &device)
             .map_err(DetokError::NotSafetensors)?;

@@ -19,6 +19,10 @@ use crate::rng::Rng;
 
 use super::DetokError;
 
+/// Iteration cap of every eigen/SVD decomposition in the fit (nalgebra's default is unbounded, and on
+/// degenerate input a decomposition need not converge).
+pub const MAX_SOLVER_ITERATIONS: usize = 500;
+
 /// Settings of the per-step fit.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RigidConfig {
@@ -152,7 +156,7 @@ fn dlt(corr: &[&Corr]) -> Option<Isometry3<f64>> {
             }
         }
     }
-    let eig = ata.symmetric_eigen();
+    let eig = ata.try_symmetric_eigen(f64::EPSILON, MAX_SOLVER_ITERATIONS)?;
     let (imin, _) = eig
         .eigenvalues
         .iter()
@@ -164,7 +168,7 @@ fn dlt(corr: &[&Corr]) -> Option<Isometry3<f64>> {
     let b_n = Vector3::new(p[3], p[7], p[11]);
     let a = a_n / s;
     let b = b_n - a_n * c / s;
-    let svd = a.svd(true, true);
+    let svd = a.try_svd(true, true, f64::EPSILON, MAX_SOLVER_ITERATIONS)?;
     let (u, vt) = (svd.u?, svd.v_t?);
     let scale = svd.singular_values.mean();
     if scale < 1e-12 {
@@ -293,7 +297,12 @@ pub fn fit_step(
     for (n, (p, u)) in points0.iter().zip(observed).enumerate() {
         let vis = visible.and_then(|v| v.get(n).copied()).unwrap_or(true);
         if let (Some(p), true) = (p, vis) {
-            if u[0].is_finite() && u[1].is_finite() {
+            if !p.iter().all(|v| v.is_finite()) {
+                return Err(DetokError::Shape(format!(
+                    "step {step}: lifted point {n} is not finite ({p:?}): check the intrinsics and the depth"
+                )));
+            }
+            if crate::limits::pixel_ok(u[0]) && crate::limits::pixel_ok(u[1]) {
                 index.push(n);
                 corr.push(Corr {
                     x: Vector3::new(p[0], p[1], p[2]),
@@ -641,5 +650,46 @@ mod tests {
         )
         .unwrap_err();
         assert!(matches!(e, DetokError::TooFewPoints { usable: 3, .. }));
+    }
+
+    #[test]
+    fn non_finite_lifted_points_are_rejected_before_the_solver() {
+        let cam = PinholeCamera::centred(64, 64, 50.0);
+        let mut pts = vec![Some([0.0, 0.0, 1.0]); 8];
+        pts[5] = Some([f64::INFINITY, 0.0, 1.0]);
+        let obs = vec![[31.5, 31.5]; 8];
+        let e = fit_step(
+            &cam,
+            &pts,
+            &obs,
+            None,
+            &Isometry3::identity(),
+            &RigidConfig::default(),
+            1,
+            &mut Rng::new(1),
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("lifted point 5 is not finite"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn degenerate_input_returns_within_the_iteration_cap() {
+        // All points equal and huge-but-finite pixels: the fit must end with an error or a fit.
+        let cam = PinholeCamera::centred(64, 64, 50.0);
+        let pts = vec![Some([1e150, -1e150, 1e-150]); 12];
+        let obs = vec![[1e6, -1e6]; 12];
+        let _ = fit_step(
+            &cam,
+            &pts,
+            &obs,
+            None,
+            &Isometry3::identity(),
+            &RigidConfig::default(),
+            1,
+            &mut Rng::new(2),
+        );
     }
 }

@@ -3,6 +3,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+/// Largest horizon a set may declare (the paper uses 8).
+pub const MAX_HORIZON: usize = 1024;
+
 use super::{Episode, EpisodeError, LoadedEpisode, FORMAT_VERSION};
 
 /// A named split of a set.
@@ -58,7 +61,7 @@ impl Dataset {
     /// Opens `root/dataset.json` and validates it.
     pub fn open(root: &Path) -> Result<Self, EpisodeError> {
         let path = root.join("dataset.json");
-        let text = std::fs::read_to_string(&path).map_err(|source| EpisodeError::Io {
+        let text = crate::limits::read_text(&path).map_err(|source| EpisodeError::Io {
             path: path.clone(),
             source,
         })?;
@@ -78,6 +81,30 @@ impl Dataset {
                 path,
                 found: index.version,
             });
+        }
+        if index.horizon == 0 || index.horizon > MAX_HORIZON {
+            return Err(EpisodeError::Invalid {
+                path,
+                message: format!("horizon {} must lie in 1..={MAX_HORIZON}", index.horizon),
+            });
+        }
+        for (split, ids) in &index.splits {
+            for id in ids {
+                // One plain folder name under episodes/: no separators, no "..", not absolute.
+                let plain = !id.is_empty()
+                    && id != "."
+                    && id != ".."
+                    && !id.contains(['/', '\\'])
+                    && crate::limits::check_relative_name(id).is_ok();
+                if !plain {
+                    return Err(EpisodeError::Invalid {
+                        path,
+                        message: format!(
+                            "splits.{split}: episode id {id:?} must be one folder name under episodes/, not a path outside it"
+                        ),
+                    });
+                }
+            }
         }
         Ok(Self {
             root: root.to_path_buf(),

@@ -127,7 +127,7 @@ impl Episode {
 
     /// Reads and validates `episode.json` (the images are not read).
     pub fn read(path: &Path) -> Result<Self, EpisodeError> {
-        let text = std::fs::read_to_string(path).map_err(|source| EpisodeError::Io {
+        let text = crate::limits::read_text(path).map_err(|source| EpisodeError::Io {
             path: path.to_path_buf(),
             source,
         })?;
@@ -195,6 +195,13 @@ impl Episode {
                 return Err(invalid(format!("depth_scale must be positive, got {s}")));
             }
         }
+        let names = [("image", Some(&self.image)), ("depth", self.depth.as_ref())];
+        for (field, name) in names {
+            if let Some(name) = name {
+                crate::limits::check_relative_name(name)
+                    .map_err(|message| invalid(format!("{field} {message}")))?;
+            }
+        }
         let (w, h) = (self.camera.width as f64, self.camera.height as f64);
         if let Some(b) = self.target_bbox {
             if b.iter().any(|v| !v.is_finite()) || b[0] > b[2] || b[1] > b[3] {
@@ -223,8 +230,11 @@ impl Episode {
             }
         }
         if let Some(vp) = &self.visual_prompt {
-            if !vp.arrow().is_finite() {
-                return Err(invalid("visual_prompt has a non-finite point".into()));
+            if !vp.arrow().is_in_range() {
+                return Err(invalid(format!(
+                    "visual_prompt {:?} -> {:?} has a non-finite point or one beyond ±1e6 px",
+                    vp.start, vp.end
+                )));
             }
         }
         if let Some(label) = &self.visual_prompt_error {
@@ -237,9 +247,9 @@ impl Episode {
             }
         }
         if let Some(b) = self.mllm_bbox {
-            if b.iter().any(|v| !v.is_finite()) || b[0] > b[2] || b[1] > b[3] {
+            if b.iter().any(|v| !crate::limits::pixel_ok(*v)) || b[0] > b[2] || b[1] > b[3] {
                 return Err(invalid(format!(
-                    "mllm_bbox {b:?} is not [x_min, y_min, x_max, y_max]"
+                    "mllm_bbox {b:?} is not [x_min, y_min, x_max, y_max] within ±1e6 px"
                 )));
             }
         }
@@ -288,13 +298,19 @@ impl LoadedEpisode {
     /// Loads `dir/episode.json` and its images from disk.
     pub fn load(dir: &Path) -> Result<Self, EpisodeError> {
         let json = dir.join("episode.json");
-        let text = std::fs::read_to_string(&json).map_err(|source| EpisodeError::Io {
+        let text = crate::limits::read_text(&json).map_err(|source| EpisodeError::Io {
             path: json.clone(),
             source,
         })?;
         Self::from_parts(dir, &text, |name| {
-            let path = dir.join(name);
-            std::fs::read(&path).map_err(|source| SceneError::Io { path, source })
+            let path = crate::limits::resolve_inside(dir, name).map_err(|message| {
+                SceneError::Invalid {
+                    path: json.clone(),
+                    message: format!("file {message}"),
+                }
+            })?;
+            crate::limits::read_capped(&path, crate::limits::MAX_FILE_BYTES)
+                .map_err(|source| SceneError::Io { path, source })
         })
     }
 

@@ -16,6 +16,12 @@ pub enum TracksError {
     },
     #[error("tracks[{step}] holds a non-finite point {point:?}")]
     NonFinite { step: usize, point: [f64; 2] },
+    #[error("tracks[{step}] holds the point {point:?}, beyond the ±{max} px limit of any image")]
+    OutOfRange {
+        step: usize,
+        point: [f64; 2],
+        max: f64,
+    },
     #[error("tracks are empty")]
     Empty,
 }
@@ -37,6 +43,16 @@ pub fn check_tracks(tracks: &[Vec<[f64; 2]>]) -> Result<(), TracksError> {
             .find(|p| !(p[0].is_finite() && p[1].is_finite()))
         {
             return Err(TracksError::NonFinite { step, point: *p });
+        }
+        if let Some(p) = points
+            .iter()
+            .find(|p| !(crate::limits::pixel_ok(p[0]) && crate::limits::pixel_ok(p[1])))
+        {
+            return Err(TracksError::OutOfRange {
+                step,
+                point: *p,
+                max: crate::limits::MAX_ABS_PIXEL,
+            });
         }
     }
     Ok(())
@@ -89,7 +105,7 @@ pub fn flow_from_json_str(text: &str, path: &Path) -> Result<crate::flow::Tracks
 
 /// Reads a flow file `{"tracks": H x N x [x, y]}` (see [`flow_from_json_str`]).
 pub fn read_flow_json(path: &Path) -> Result<crate::flow::Tracks, FlowFileError> {
-    let text = std::fs::read_to_string(path).map_err(|source| FlowFileError::Io {
+    let text = crate::limits::read_text(path).map_err(|source| FlowFileError::Io {
         path: path.to_path_buf(),
         source,
     })?;

@@ -14,6 +14,9 @@ use super::lilac::LilacModel;
 /// Name of the tensor holding the config JSON.
 pub const CONFIG_TENSOR: &str = "lilac.config_json";
 
+/// Largest checkpoint file read (4 GiB).
+pub const MAX_CHECKPOINT_BYTES: u64 = 4 << 30;
+
 /// Why a checkpoint could not be read or written.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
@@ -85,9 +88,11 @@ pub fn save(varmap: &VarMap, cfg: &LilacConfig, path: &Path) -> Result<(), Check
 /// Rewrites the checkpoint `src` as `dst` with every weight stored as `dtype` (e.g. `F16` to halve a
 /// shipped file; loading converts back to f32). The config tensor is kept; the JSON sidecar is written.
 pub fn convert(src: &Path, dst: &Path, dtype: DType) -> Result<(), CheckpointError> {
-    let bytes = std::fs::read(src).map_err(|source| CheckpointError::Io {
-        path: src.to_path_buf(),
-        source,
+    let bytes = crate::limits::read_capped(src, MAX_CHECKPOINT_BYTES).map_err(|source| {
+        CheckpointError::Io {
+            path: src.to_path_buf(),
+            source,
+        }
     })?;
     let tensors = candle_core::safetensors::load_buffer(&bytes, &Device::Cpu).map_err(|e| {
         CheckpointError::File {
@@ -149,9 +154,11 @@ impl LilacModel {
 
     /// Loads a checkpoint file; errors name the file.
     pub fn load(path: &Path) -> Result<Self, CheckpointError> {
-        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io {
-            path: path.to_path_buf(),
-            source,
+        let bytes = crate::limits::read_capped(path, MAX_CHECKPOINT_BYTES).map_err(|source| {
+            CheckpointError::Io {
+                path: path.to_path_buf(),
+                source,
+            }
         })?;
         Self::from_bytes(&bytes).map_err(|e| CheckpointError::File {
             path: path.to_path_buf(),

@@ -35,6 +35,29 @@ pub enum ConfigError {
         d_model: usize,
         heads: usize,
     },
+    /// A field that sizes memory (or divides) lies outside its accepted range.
+    #[error("{field} = {value} is outside the accepted range {min}..={max}")]
+    OutOfRange {
+        field: &'static str,
+        value: usize,
+        min: usize,
+        max: usize,
+    },
+}
+
+/// Checks that every field in `fields` lies in its `min..=max`; the first that does not is named.
+pub fn check_ranges(fields: &[(&'static str, usize, usize, usize)]) -> Result<(), ConfigError> {
+    for &(field, value, min, max) in fields {
+        if !(min..=max).contains(&value) {
+            return Err(ConfigError::OutOfRange {
+                field,
+                value,
+                min,
+                max,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// How class distributions become coordinates at inference.
@@ -190,6 +213,30 @@ impl LilacConfig {
                 });
             }
         }
+        // Bounds on every field that sizes a tensor or a buffer, far above any real model, so that a
+        // corrupt checkpoint is an error instead of an allocation of exabytes or a division by zero.
+        let (i, t, a, dc) = (&self.image, &self.text, &self.adapter, &self.decoder);
+        check_ranges(&[
+            ("image.input_size", i.input_size, 1, 4096),
+            ("image.patch", i.patch, 1, 512),
+            ("image.d_model", i.d_model, 1, 8192),
+            ("text.word_vocab", t.word_vocab, 1, 1 << 22),
+            ("text.trigram_vocab", t.trigram_vocab, 1, 1 << 22),
+            ("text.max_tokens", t.max_tokens, 1, 4096),
+            ("text.trigrams_per_word", t.trigrams_per_word, 1, 256),
+            ("text.layers", t.layers, 0, 64),
+            ("text.d_ff", t.d_ff, 1, 1 << 16),
+            ("text.sentence_dim", t.sentence_dim, 1, 8192),
+            ("adapter.layers", a.layers, 0, 64),
+            ("adapter.d_ff", a.d_ff, 1, 1 << 16),
+            ("decoder.layers", dc.layers, 0, 64),
+            ("decoder.d_ff", dc.d_ff, 1, 1 << 16),
+            ("decoder.horizon", dc.horizon, 2, 1024),
+            ("decoder.bins_x", dc.bins_x, 2, 1 << 16),
+            ("decoder.bins_y", dc.bins_y, 2, 1 << 16),
+            ("decoder.sentence_dim", dc.sentence_dim, 1, 8192),
+            ("decoder.prompt_features", dc.prompt_features, 0, 1 << 16),
+        ])?;
         Ok(())
     }
 }
@@ -249,6 +296,13 @@ mod tests {
         assert_eq!(
             e.to_string(),
             "decoder: d_model 16 is not divisible by 3 heads"
+        );
+
+        let mut c = LilacConfig::tiny();
+        c.text.trigrams_per_word = 1 << 40;
+        assert_eq!(
+            c.validate().unwrap_err().to_string(),
+            "text.trigrams_per_word = 1099511627776 is outside the accepted range 1..=256"
         );
     }
 }

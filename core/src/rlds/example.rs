@@ -1,9 +1,13 @@
-//! A minimal protobuf decoder (and encoder, for tests and tools) for `tf.train.Example`:
+//! `tf.train.Example` decoding (and encoding, for tests and tools) with `prost`. The three messages
+//! of `tensorflow/core/example/{example,feature}.proto` are derived here by hand (no `protoc`):
 //! `Example { Features features = 1 }`, `Features { map<string, Feature> feature = 1 }`,
-//! `Feature { oneof { BytesList bytes_list = 1; FloatList float_list = 2; Int64List int64_list = 3 } }`.
-//! Repeated floats and int64s are read both packed and unpacked; unknown fields are skipped.
+//! `Feature { oneof kind { BytesList bytes_list = 1; FloatList float_list = 2; Int64List int64_list = 3 } }`.
+//! Repeated floats and int64s decode both packed and unpacked (prost accepts either); unknown fields
+//! are skipped.
 
 use std::collections::BTreeMap;
+
+use prost::Message;
 
 /// One feature's values.
 #[derive(Clone, Debug, PartialEq)]
@@ -22,198 +26,93 @@ pub struct Example {
 /// Why a payload is not a valid `tf.train.Example`.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ExampleError {
-    #[error("protobuf ends inside {0}")]
-    Truncated(&'static str),
-    #[error("varint longer than 10 bytes in {0}")]
-    BadVarint(&'static str),
-    #[error("unsupported protobuf wire type {wire} (field {field}) in {within}")]
-    WireType {
-        wire: u64,
-        field: u64,
-        within: &'static str,
-    },
-    #[error("feature name is not UTF-8")]
-    BadKey,
+    #[error("not a tf.train.Example protobuf: {0}")]
+    Protobuf(#[from] prost::DecodeError),
 }
 
-struct Cursor<'a> {
-    buf: &'a [u8],
-    pos: usize,
-    what: &'static str,
-}
+/// The wire messages, as in `feature.proto` / `example.proto`.
+mod wire {
+    use std::collections::HashMap;
 
-impl<'a> Cursor<'a> {
-    fn new(buf: &'a [u8], what: &'static str) -> Self {
-        Self { buf, pos: 0, what }
+    #[derive(Clone, PartialEq, prost::Message)]
+    pub struct Example {
+        #[prost(message, optional, tag = "1")]
+        pub features: Option<Features>,
     }
 
-    fn done(&self) -> bool {
-        self.pos >= self.buf.len()
+    #[derive(Clone, PartialEq, prost::Message)]
+    pub struct Features {
+        #[prost(map = "string, message", tag = "1")]
+        pub feature: HashMap<String, Feature>,
     }
 
-    fn varint(&mut self) -> Result<u64, ExampleError> {
-        let mut v = 0u64;
-        for i in 0..10 {
-            let b = *self
-                .buf
-                .get(self.pos)
-                .ok_or(ExampleError::Truncated(self.what))?;
-            self.pos += 1;
-            v |= ((b & 0x7F) as u64) << (7 * i);
-            if b & 0x80 == 0 {
-                return Ok(v);
-            }
-        }
-        Err(ExampleError::BadVarint(self.what))
+    #[derive(Clone, PartialEq, prost::Message)]
+    pub struct Feature {
+        #[prost(oneof = "Kind", tags = "1, 2, 3")]
+        pub kind: Option<Kind>,
     }
 
-    fn take(&mut self, n: usize) -> Result<&'a [u8], ExampleError> {
-        let end = self
-            .pos
-            .checked_add(n)
-            .ok_or(ExampleError::Truncated(self.what))?;
-        let s = self
-            .buf
-            .get(self.pos..end)
-            .ok_or(ExampleError::Truncated(self.what))?;
-        self.pos = end;
-        Ok(s)
+    #[derive(Clone, PartialEq, prost::Oneof)]
+    pub enum Kind {
+        #[prost(message, tag = "1")]
+        BytesList(BytesList),
+        #[prost(message, tag = "2")]
+        FloatList(FloatList),
+        #[prost(message, tag = "3")]
+        Int64List(Int64List),
     }
 
-    fn len_delimited(&mut self) -> Result<&'a [u8], ExampleError> {
-        let n = self.varint()?;
-        self.take(usize::try_from(n).map_err(|_| ExampleError::Truncated(self.what))?)
+    #[derive(Clone, PartialEq, prost::Message)]
+    pub struct BytesList {
+        #[prost(bytes = "vec", repeated, tag = "1")]
+        pub value: Vec<Vec<u8>>,
     }
 
-    /// `(field number, wire type)`.
-    fn key(&mut self) -> Result<(u64, u64), ExampleError> {
-        let k = self.varint()?;
-        Ok((k >> 3, k & 7))
+    #[derive(Clone, PartialEq, prost::Message)]
+    pub struct FloatList {
+        #[prost(float, repeated, tag = "1")]
+        pub value: Vec<f32>,
     }
 
-    fn skip(&mut self, field: u64, wire: u64) -> Result<(), ExampleError> {
-        match wire {
-            0 => self.varint().map(|_| ()),
-            1 => self.take(8).map(|_| ()),
-            2 => self.len_delimited().map(|_| ()),
-            5 => self.take(4).map(|_| ()),
-            _ => Err(ExampleError::WireType {
-                wire,
-                field,
-                within: self.what,
-            }),
-        }
+    #[derive(Clone, PartialEq, prost::Message)]
+    pub struct Int64List {
+        #[prost(int64, repeated, tag = "1")]
+        pub value: Vec<i64>,
     }
-}
 
-fn decode_bytes_list(buf: &[u8]) -> Result<Vec<Vec<u8>>, ExampleError> {
-    let mut c = Cursor::new(buf, "BytesList");
-    let mut out = Vec::new();
-    while !c.done() {
-        match c.key()? {
-            (1, 2) => out.push(c.len_delimited()?.to_vec()),
-            (f, w) => c.skip(f, w)?,
-        }
+    /// The same lists written unpacked (one key per value), as older writers do.
+    #[derive(Clone, PartialEq, prost::Message)]
+    pub struct FloatListUnpacked {
+        #[prost(float, repeated, packed = "false", tag = "1")]
+        pub value: Vec<f32>,
     }
-    Ok(out)
-}
 
-fn decode_float_list(buf: &[u8]) -> Result<Vec<f32>, ExampleError> {
-    let mut c = Cursor::new(buf, "FloatList");
-    let mut out = Vec::new();
-    while !c.done() {
-        match c.key()? {
-            (1, 2) => {
-                let packed = c.len_delimited()?;
-                if packed.len() % 4 != 0 {
-                    return Err(ExampleError::Truncated("packed FloatList"));
-                }
-                out.extend(
-                    packed
-                        .chunks_exact(4)
-                        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
-                );
-            }
-            (1, 5) => {
-                let b = c.take(4)?;
-                out.push(f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
-            }
-            (f, w) => c.skip(f, w)?,
-        }
+    #[derive(Clone, PartialEq, prost::Message)]
+    pub struct Int64ListUnpacked {
+        #[prost(int64, repeated, packed = "false", tag = "1")]
+        pub value: Vec<i64>,
     }
-    Ok(out)
-}
-
-fn decode_int64_list(buf: &[u8]) -> Result<Vec<i64>, ExampleError> {
-    let mut c = Cursor::new(buf, "Int64List");
-    let mut out = Vec::new();
-    while !c.done() {
-        match c.key()? {
-            (1, 2) => {
-                let mut p = Cursor::new(c.len_delimited()?, "packed Int64List");
-                while !p.done() {
-                    out.push(p.varint()? as i64);
-                }
-            }
-            (1, 0) => out.push(c.varint()? as i64),
-            (f, w) => c.skip(f, w)?,
-        }
-    }
-    Ok(out)
-}
-
-fn decode_feature(buf: &[u8]) -> Result<Feature, ExampleError> {
-    let mut c = Cursor::new(buf, "Feature");
-    // An empty Feature (no kind set) reads as an empty bytes list.
-    let mut feature = Feature::Bytes(Vec::new());
-    while !c.done() {
-        match c.key()? {
-            (1, 2) => feature = Feature::Bytes(decode_bytes_list(c.len_delimited()?)?),
-            (2, 2) => feature = Feature::Float(decode_float_list(c.len_delimited()?)?),
-            (3, 2) => feature = Feature::Int64(decode_int64_list(c.len_delimited()?)?),
-            (f, w) => c.skip(f, w)?,
-        }
-    }
-    Ok(feature)
-}
-
-fn decode_features(buf: &[u8], out: &mut BTreeMap<String, Feature>) -> Result<(), ExampleError> {
-    let mut c = Cursor::new(buf, "Features");
-    while !c.done() {
-        match c.key()? {
-            (1, 2) => {
-                let mut e = Cursor::new(c.len_delimited()?, "Features map entry");
-                let mut key = String::new();
-                let mut value = Feature::Bytes(Vec::new());
-                while !e.done() {
-                    match e.key()? {
-                        (1, 2) => {
-                            key = String::from_utf8(e.len_delimited()?.to_vec())
-                                .map_err(|_| ExampleError::BadKey)?
-                        }
-                        (2, 2) => value = decode_feature(e.len_delimited()?)?,
-                        (f, w) => e.skip(f, w)?,
-                    }
-                }
-                out.insert(key, value);
-            }
-            (f, w) => c.skip(f, w)?,
-        }
-    }
-    Ok(())
 }
 
 impl Example {
-    /// Decodes a serialized `tf.train.Example`.
+    /// Decodes a serialized `tf.train.Example`. A feature with no kind set decodes as empty bytes.
     pub fn decode(buf: &[u8]) -> Result<Self, ExampleError> {
-        let mut c = Cursor::new(buf, "Example");
-        let mut features = BTreeMap::new();
-        while !c.done() {
-            match c.key()? {
-                (1, 2) => decode_features(c.len_delimited()?, &mut features)?,
-                (f, w) => c.skip(f, w)?,
-            }
-        }
+        let ex = wire::Example::decode(buf)?;
+        let features = ex
+            .features
+            .map(|f| f.feature)
+            .unwrap_or_default()
+            .into_iter()
+            .map(|(name, f)| {
+                let v = match f.kind {
+                    Some(wire::Kind::BytesList(l)) => Feature::Bytes(l.value),
+                    Some(wire::Kind::FloatList(l)) => Feature::Float(l.value),
+                    Some(wire::Kind::Int64List(l)) => Feature::Int64(l.value),
+                    None => Feature::Bytes(Vec::new()),
+                };
+                (name, v)
+            })
+            .collect();
         Ok(Self { features })
     }
 
@@ -241,68 +140,60 @@ impl Example {
 
     /// Serializes the example; `packed` selects packed or unpacked repeated scalars.
     pub fn encode(&self, packed: bool) -> Vec<u8> {
+        let feature = self
+            .features
+            .iter()
+            .map(|(name, f)| {
+                let kind = match f {
+                    Feature::Bytes(v) => {
+                        wire::Kind::BytesList(wire::BytesList { value: v.clone() })
+                    }
+                    Feature::Float(v) => {
+                        wire::Kind::FloatList(wire::FloatList { value: v.clone() })
+                    }
+                    Feature::Int64(v) => {
+                        wire::Kind::Int64List(wire::Int64List { value: v.clone() })
+                    }
+                };
+                (name.clone(), wire::Feature { kind: Some(kind) })
+            })
+            .collect();
+        let ex = wire::Example {
+            features: Some(wire::Features { feature }),
+        };
+        let bytes = ex.encode_to_vec();
+        if packed {
+            return bytes;
+        }
+        // Unpacked: re-encode each list with the unpacked message (same field numbers).
+        let mut out = Vec::new();
         let mut features = Vec::new();
-        for (name, feature) in &self.features {
-            let mut list = Vec::new();
-            let kind = match feature {
-                Feature::Bytes(v) => {
-                    for b in v {
-                        put_len_field(&mut list, 1, b);
-                    }
-                    1
-                }
-                Feature::Float(v) => {
-                    if packed {
-                        let raw: Vec<u8> = v.iter().flat_map(|f| f.to_le_bytes()).collect();
-                        put_len_field(&mut list, 1, &raw);
-                    } else {
-                        for f in v {
-                            put_varint(&mut list, (1 << 3) | 5);
-                            list.extend_from_slice(&f.to_le_bytes());
-                        }
-                    }
-                    2
-                }
-                Feature::Int64(v) => {
-                    if packed {
-                        let mut raw = Vec::new();
-                        for &i in v {
-                            put_varint(&mut raw, i as u64);
-                        }
-                        put_len_field(&mut list, 1, &raw);
-                    } else {
-                        for &i in v {
-                            put_varint(&mut list, 1 << 3);
-                            put_varint(&mut list, i as u64);
-                        }
-                    }
-                    3
-                }
+        for (name, f) in &self.features {
+            let list = match f {
+                Feature::Bytes(v) => wire::BytesList { value: v.clone() }.encode_to_vec(),
+                Feature::Float(v) => wire::FloatListUnpacked { value: v.clone() }.encode_to_vec(),
+                Feature::Int64(v) => wire::Int64ListUnpacked { value: v.clone() }.encode_to_vec(),
+            };
+            let tag = match f {
+                Feature::Bytes(_) => 1,
+                Feature::Float(_) => 2,
+                Feature::Int64(_) => 3,
             };
             let mut feat = Vec::new();
-            put_len_field(&mut feat, kind, &list);
+            put_len_field(&mut feat, tag, &list);
             let mut entry = Vec::new();
             put_len_field(&mut entry, 1, name.as_bytes());
             put_len_field(&mut entry, 2, &feat);
             put_len_field(&mut features, 1, &entry);
         }
-        let mut out = Vec::new();
         put_len_field(&mut out, 1, &features);
         out
     }
 }
 
-fn put_varint(out: &mut Vec<u8>, mut v: u64) {
-    while v >= 0x80 {
-        out.push((v as u8 & 0x7F) | 0x80);
-        v >>= 7;
-    }
-    out.push(v as u8);
-}
-
-fn put_len_field(out: &mut Vec<u8>, field: u64, data: &[u8]) {
-    put_varint(out, (field << 3) | 2);
-    put_varint(out, data.len() as u64);
+fn put_len_field(out: &mut Vec<u8>, field: u32, data: &[u8]) {
+    prost::encoding::encode_key(field, prost::encoding::WireType::LengthDelimited, out);
+    prost::encoding::encode_varint(data.len() as u64, out);
     out.extend_from_slice(data);
 }
 
@@ -348,7 +239,7 @@ mod tests {
         let bytes = sample().encode(true);
         assert!(matches!(
             Example::decode(&bytes[..bytes.len() - 2]),
-            Err(ExampleError::Truncated(_))
+            Err(ExampleError::Protobuf(_))
         ));
     }
 }

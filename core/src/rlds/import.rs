@@ -157,7 +157,11 @@ pub fn read_shard(
         path: path.to_path_buf(),
         source,
     })?;
-    let reader = TfRecordReader::new(std::io::BufReader::new(file));
+    let len = file.metadata().map_err(|source| RldsError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let reader = TfRecordReader::with_len(std::io::BufReader::new(file), len.len());
     let mut out = Vec::new();
     for (index, record) in reader.enumerate() {
         let payload = record.map_err(|source| RldsError::Record {

@@ -1,5 +1,8 @@
 //! TFRecord framing: `u64 length (LE)`, `u32 masked crc32c(length)`, payload, `u32 masked crc32c(payload)`.
-//! CRC-32C (Castagnoli) is implemented here, table-driven.
+//! The checksum is CRC-32C (Castagnoli) from the `crc32c` crate. A record's length is checked
+//! against [`MAX_RECORD_BYTES`] and, when the file's size is known ([`TfRecordReader::with_len`]),
+//! against the bytes left in the file before anything is allocated; the payload is then read in
+//! 1 MiB pieces.
 
 use std::io::{Read, Write};
 
@@ -26,45 +29,24 @@ pub enum TfRecordError {
         stored: u32,
         computed: u32,
     },
-    #[error("record {index} at byte {offset}: length {length} is implausibly large")]
+    #[error("record {index} at byte {offset}: length {length} is implausibly large (limit {MAX_RECORD_BYTES} bytes)")]
     TooLong {
         index: usize,
         offset: u64,
         length: u64,
     },
+    #[error("record {index} at byte {offset}: length {length} runs past the end of the file ({left} bytes left after the header)")]
+    PastEnd {
+        index: usize,
+        offset: u64,
+        length: u64,
+        left: u64,
+    },
 }
 
-const CASTAGNOLI_REFLECTED: u32 = 0x82F6_3B78;
-
-const fn make_table() -> [u32; 256] {
-    let mut table = [0u32; 256];
-    let mut i = 0;
-    while i < 256 {
-        let mut c = i as u32;
-        let mut k = 0;
-        while k < 8 {
-            c = if c & 1 != 0 {
-                (c >> 1) ^ CASTAGNOLI_REFLECTED
-            } else {
-                c >> 1
-            };
-            k += 1;
-        }
-        table[i] = c;
-        i += 1;
-    }
-    table
-}
-
-static CRC_TABLE: [u32; 256] = make_table();
-
-/// CRC-32C of `data`.
+/// CRC-32C (Castagnoli) of `data`, from the `crc32c` crate.
 pub fn crc32c(data: &[u8]) -> u32 {
-    let mut crc = !0u32;
-    for &b in data {
-        crc = CRC_TABLE[((crc ^ b as u32) & 0xFF) as usize] ^ (crc >> 8);
-    }
-    !crc
+    ::crc32c::crc32c(data)
 }
 
 /// TFRecord's masked CRC: rotate right by 15 and add a constant.
@@ -73,8 +55,12 @@ pub fn masked_crc32c(data: &[u8]) -> u32 {
     (c.rotate_right(15)).wrapping_add(0xA282_EAD8)
 }
 
-/// Records larger than this are rejected as corrupt (1 GiB).
-const MAX_RECORD_BYTES: u64 = 1 << 30;
+/// Records larger than this are rejected as corrupt (256 MiB; an RLDS episode is a few MiB).
+pub const MAX_RECORD_BYTES: u64 = 256 << 20;
+
+/// The payload is read in pieces of at most this size, so memory follows the bytes actually
+/// present, never the length field alone.
+const READ_CHUNK_BYTES: usize = 1 << 20;
 
 /// Reads records one by one, checking both checksums.
 pub struct TfRecordReader<R: Read> {
@@ -82,6 +68,8 @@ pub struct TfRecordReader<R: Read> {
     index: usize,
     offset: u64,
     failed: bool,
+    /// Total length of the input, when known.
+    len: Option<u64>,
 }
 
 impl<R: Read> TfRecordReader<R> {
@@ -91,6 +79,16 @@ impl<R: Read> TfRecordReader<R> {
             index: 0,
             offset: 0,
             failed: false,
+            len: None,
+        }
+    }
+
+    /// A reader over an input of `len` bytes (a file's size): lengths past the end are errors
+    /// before any allocation.
+    pub fn with_len(reader: R, len: u64) -> Self {
+        Self {
+            len: Some(len),
+            ..Self::new(reader)
         }
     }
 
@@ -154,8 +152,26 @@ impl<R: Read> TfRecordReader<R> {
                 length,
             });
         }
-        let mut payload = vec![0u8; length as usize];
-        self.read_exact_or_eof(&mut payload, "payload", false)?;
+        if let Some(total) = self.len {
+            let left = total.saturating_sub(self.offset + 12);
+            if length.saturating_add(4) > left {
+                return Err(TfRecordError::PastEnd {
+                    index: self.index,
+                    offset: self.offset,
+                    length,
+                    left,
+                });
+            }
+        }
+        let mut payload = Vec::new();
+        let mut chunk = vec![0u8; READ_CHUNK_BYTES.min(length as usize)];
+        let mut remaining = length as usize;
+        while remaining > 0 {
+            let n = remaining.min(chunk.len());
+            self.read_exact_or_eof(&mut chunk[..n], "payload", false)?;
+            payload.extend_from_slice(&chunk[..n]);
+            remaining -= n;
+        }
         let mut footer = [0u8; 4];
         self.read_exact_or_eof(&mut footer, "payload checksum", false)?;
         let stored = u32::from_le_bytes(footer);
@@ -209,6 +225,37 @@ mod tests {
         assert_eq!(crc32c(b"123456789"), 0xE306_9283);
         assert_eq!(crc32c(&[0u8; 32]), 0x8A91_36AA);
         assert_eq!(crc32c(&[0xFFu8; 32]), 0x62A8_AB43);
+    }
+
+    #[test]
+    fn a_huge_length_field_allocates_nothing() {
+        // 16 bytes claiming a 200 MiB payload: without the file size the reader fails when the
+        // bytes run out, having allocated one 1 MiB piece; with it, before reading at all.
+        let len = (200u64 << 20).to_le_bytes();
+        let mut buf = len.to_vec();
+        buf.extend_from_slice(&masked_crc32c(&len).to_le_bytes());
+        buf.extend_from_slice(&[0; 4]);
+        let e = TfRecordReader::new(&buf[..]).next().unwrap().unwrap_err();
+        assert!(
+            matches!(
+                e,
+                TfRecordError::Truncated {
+                    what: "payload",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let e = TfRecordReader::with_len(&buf[..], buf.len() as u64)
+            .next()
+            .unwrap()
+            .unwrap_err();
+        assert!(matches!(e, TfRecordError::PastEnd { left: 4, .. }), "{e}");
+        let len = u64::MAX.to_le_bytes();
+        let mut buf = len.to_vec();
+        buf.extend_from_slice(&masked_crc32c(&len).to_le_bytes());
+        let e = TfRecordReader::new(&buf[..]).next().unwrap().unwrap_err();
+        assert!(matches!(e, TfRecordError::TooLong { .. }), "{e}");
     }
 
     #[test]

@@ -75,6 +75,8 @@ impl Intrinsics {
                 )));
             }
         }
+        crate::camera::check_intrinsic_values(self.fx, self.fy, self.cx, self.cy)
+            .map_err(|e| self.error(e.to_string()))?;
         if let Some([w, h]) = self.size {
             if w == 0 || h == 0 {
                 return Err(self.error(format!("image size must be non-zero, got {w}x{h}")));
@@ -162,7 +164,7 @@ impl Intrinsics {
 
     /// Reads an intrinsics JSON file.
     pub fn read_json(path: &Path) -> Result<Self, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+        let text = crate::limits::read_text(path).map_err(|source| SceneError::Io {
             path: path.to_path_buf(),
             source,
         })?;

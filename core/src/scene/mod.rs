@@ -116,9 +116,11 @@ pub enum SceneError {
 }
 
 pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>, SceneError> {
-    std::fs::read(path).map_err(|source| SceneError::Io {
-        path: path.to_path_buf(),
-        source,
+    crate::limits::read_capped(path, crate::limits::MAX_FILE_BYTES).map_err(|source| {
+        SceneError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
     })
 }
 
