@@ -61,6 +61,8 @@ fn load_edited(case: &str, edit: impl FnOnce(&mut Value, &Path)) -> (PathBuf, St
 }
 
 fn assert_mentions(case: &str, msg: &str, parts: &[&str]) {
+    // Printed so that `--no-capture` lists every message of the catalogue.
+    eprintln!("{case}: {msg}");
     for p in parts {
         assert!(
             msg.contains(p),

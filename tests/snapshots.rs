@@ -3,6 +3,7 @@
 
 use std::sync::Arc;
 
+use egui_kittest::kittest::Queryable;
 use egui_kittest::{Harness, SnapshotOptions};
 use lilac_core::geometry::PointCloud;
 use lilac_core::visual_prompt::Arrow;
@@ -166,4 +167,74 @@ fn whole_window_on_bundled_scene() {
         "the bundled default scene did not open"
     );
     harness.snapshot_options("whole_window", &options());
+}
+
+/// A copy of the default set whose episodes have no depth (`"depth"` removed) or an all-invalid
+/// depth map (every reading 0).
+fn set_with_broken_depth(case: &str, all_invalid: bool) -> std::path::PathBuf {
+    let src = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/default-set");
+    let root = std::env::temp_dir().join(format!("lilac-depthless-{}-{case}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(root.join("episodes")).unwrap();
+    std::fs::copy(src.join("dataset.json"), root.join("dataset.json")).unwrap();
+    for entry in std::fs::read_dir(src.join("episodes")).unwrap() {
+        let from = entry.unwrap().path();
+        let to = root.join("episodes").join(from.file_name().unwrap());
+        std::fs::create_dir_all(&to).unwrap();
+        std::fs::copy(from.join("rgb.png"), to.join("rgb.png")).unwrap();
+        let text = std::fs::read_to_string(from.join("episode.json")).unwrap();
+        let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        if all_invalid {
+            let depth = image::open(from.join("depth.png")).unwrap().into_luma16();
+            let zeros = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(
+                depth.width(),
+                depth.height(),
+            );
+            zeros.save(to.join("depth.png")).unwrap();
+        } else {
+            v.as_object_mut().unwrap().remove("depth");
+        }
+        std::fs::write(to.join("episode.json"), v.to_string()).unwrap();
+    }
+    root
+}
+
+fn opens_image_only(case: &str, all_invalid: bool) {
+    let set = set_with_broken_depth(case, all_invalid);
+    let session = std::env::temp_dir().join(format!("lilac-depthless-session-{case}.json"));
+    let _ = std::fs::remove_file(&session);
+    std::env::set_var("LILAC_SESSION", &session);
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(1280.0, 760.0))
+        .wgpu()
+        .build_eframe(|cc| lilac_studio::StudioApp::new(cc, Some(set)));
+    harness.run_steps(3);
+    let start = std::time::Instant::now();
+    while harness
+        .state()
+        .flow
+        .worker
+        .as_ref()
+        .is_some_and(|w| w.busy())
+    {
+        assert!(start.elapsed().as_secs() < 60, "flow worker did not finish");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        harness.step();
+    }
+    harness.run_steps(2);
+    let app = harness.state();
+    assert!(app.errors.is_empty(), "errors: {:?}", app.errors);
+    let cur = app.current.as_ref().expect("the episode did not open");
+    assert!(cur.cloud.is_empty(), "no depth, so no point cloud");
+    harness.get_by_label_contains("No valid depth in this episode: image only");
+}
+
+#[test]
+fn episode_without_depth_opens_image_only_with_a_notice() {
+    opens_image_only("missing", false);
+}
+
+#[test]
+fn episode_with_all_invalid_depth_opens_image_only_with_a_notice() {
+    opens_image_only("all-invalid", true);
 }

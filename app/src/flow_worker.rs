@@ -1,6 +1,11 @@
 //! Runs flow prediction off the UI thread: a worker thread natively, small synchronous steps on the
 //! web (where `std::thread` is unavailable). Newest job per slot wins, so dragging a handle never
 //! queues up stale work.
+//!
+//! A job that panics (natively) is caught: its slot gets an error result naming the failure, the
+//! worker records it ([`FlowWorker::last_failure`], shown in the flow panel) and goes on with the
+//! next job; if the thread is gone anyway, the next submit starts a new one. So a bad input can
+//! never leave the UI "busy" for ever.
 
 use std::sync::Arc;
 
@@ -117,6 +122,49 @@ fn run_job(
     }
 }
 
+/// [`run_job`], with a panic turned into an error result for the job's slot (native only; on the
+/// web a panic aborts, so inputs are validated before they reach the worker).
+fn run_job_guarded(
+    predictor: &dyn FlowPredictor,
+    refiner: Option<&RefineDecoder>,
+    job: FlowJob,
+) -> FlowResult {
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        let (generation, slot, episode_id, arrow) =
+            (job.generation, job.slot, job.episode_id.clone(), job.arrow);
+        let caught = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            run_job(predictor, refiner, job)
+        }));
+        caught.unwrap_or_else(|payload| {
+            let what = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".into());
+            log::error!(
+                "flow job for {episode_id} ({}) panicked: {what}",
+                slot.label()
+            );
+            FlowResult {
+                generation,
+                slot,
+                episode_id,
+                arrow,
+                tracks: Err(format!("{PANIC_PREFIX}{what}")),
+                trajectory: None,
+                duration_ms: 0.0,
+                trajectory_ms: 0.0,
+            }
+        })
+    }
+    #[cfg(target_arch = "wasm32")]
+    run_job(predictor, refiner, job)
+}
+
+/// Start of the error of a job that panicked.
+pub const PANIC_PREFIX: &str = "the flow worker failed on this input and was restarted: ";
+
 /// Keeps only the newest job per slot.
 fn newest_per_slot(jobs: Vec<FlowJob>) -> Vec<FlowJob> {
     let mut out: Vec<FlowJob> = Vec::new();
@@ -154,6 +202,15 @@ pub struct FlowWorker {
     tx: std::sync::mpsc::Sender<FlowJob>,
     #[cfg(not(target_arch = "wasm32"))]
     rx: std::sync::mpsc::Receiver<FlowResult>,
+    /// The predictor, shared with the thread so a new thread can be started if one dies.
+    #[cfg(not(target_arch = "wasm32"))]
+    predictor: Arc<std::sync::Mutex<BoxedPredictor>>,
+    #[cfg(not(target_arch = "wasm32"))]
+    repaint: Arc<dyn Fn() + Send + Sync>,
+    /// The latest failure (a job that panicked, a thread restarted), for the UI.
+    last_failure: Option<String>,
+    /// How many times the worker thread was started again.
+    restarts: u32,
     #[cfg(target_arch = "wasm32")]
     predictor: BoxedPredictor,
     #[cfg(target_arch = "wasm32")]
@@ -167,37 +224,21 @@ pub struct FlowWorker {
 
 impl FlowWorker {
     /// Starts a worker around `predictor`; `repaint` wakes the UI when a result is ready.
-    pub fn new(predictor: BoxedPredictor, repaint: impl Fn() + Send + 'static) -> Self {
+    pub fn new(predictor: BoxedPredictor, repaint: impl Fn() + Send + Sync + 'static) -> Self {
         let name = predictor.name();
         #[cfg(not(target_arch = "wasm32"))]
         {
-            let (tx, job_rx) = std::sync::mpsc::channel::<FlowJob>();
-            let (result_tx, rx) = std::sync::mpsc::channel::<FlowResult>();
-            let spawned = std::thread::Builder::new()
-                .name("flow-worker".into())
-                .spawn(move || {
-                    let refiner = load_refiner();
-                    while let Ok(first) = job_rx.recv() {
-                        let mut jobs = vec![first];
-                        jobs.extend(job_rx.try_iter());
-                        for job in newest_per_slot(jobs) {
-                            if result_tx
-                                .send(run_job(predictor.as_ref(), refiner.as_ref(), job))
-                                .is_err()
-                            {
-                                return;
-                            }
-                            repaint();
-                        }
-                    }
-                });
-            if let Err(e) = spawned {
-                log::error!("cannot start the flow worker thread: {e}");
-            }
+            let predictor = Arc::new(std::sync::Mutex::new(predictor));
+            let repaint: Arc<dyn Fn() + Send + Sync> = Arc::new(repaint);
+            let (tx, rx, spawn_error) = Self::spawn(predictor.clone(), repaint.clone());
             Self {
                 name,
                 tx,
                 rx,
+                predictor,
+                repaint,
+                last_failure: spawn_error,
+                restarts: 0,
                 submitted: Default::default(),
                 received: Default::default(),
             }
@@ -210,10 +251,64 @@ impl FlowWorker {
                 predictor,
                 pending: Vec::new(),
                 refiner: load_refiner(),
+                last_failure: None,
+                restarts: 0,
                 submitted: Default::default(),
                 received: Default::default(),
             }
         }
+    }
+
+    /// Starts a worker thread; the error says why it could not start.
+    #[cfg(not(target_arch = "wasm32"))]
+    #[allow(clippy::type_complexity)]
+    fn spawn(
+        predictor: Arc<std::sync::Mutex<BoxedPredictor>>,
+        repaint: Arc<dyn Fn() + Send + Sync>,
+    ) -> (
+        std::sync::mpsc::Sender<FlowJob>,
+        std::sync::mpsc::Receiver<FlowResult>,
+        Option<String>,
+    ) {
+        let (tx, job_rx) = std::sync::mpsc::channel::<FlowJob>();
+        let (result_tx, rx) = std::sync::mpsc::channel::<FlowResult>();
+        let spawned = std::thread::Builder::new()
+            .name("flow-worker".into())
+            .spawn(move || {
+                let refiner = load_refiner();
+                while let Ok(first) = job_rx.recv() {
+                    let mut jobs = vec![first];
+                    jobs.extend(job_rx.try_iter());
+                    for job in newest_per_slot(jobs) {
+                        // A poisoned lock only means an earlier job panicked; the predictor is
+                        // immutable during prediction, so it is still usable.
+                        let guard = predictor.lock().unwrap_or_else(|p| p.into_inner());
+                        let result = run_job_guarded(guard.as_ref(), refiner.as_ref(), job);
+                        drop(guard);
+                        if result_tx.send(result).is_err() {
+                            return;
+                        }
+                        repaint();
+                    }
+                }
+            });
+        let error = spawned
+            .err()
+            .map(|e| format!("cannot start the flow worker thread: {e}"));
+        if let Some(e) = &error {
+            log::error!("{e}");
+        }
+        (tx, rx, error)
+    }
+
+    /// The latest failure of the worker (a job that panicked, a restart), if any.
+    pub fn last_failure(&self) -> Option<&str> {
+        self.last_failure.as_deref()
+    }
+
+    /// How many times the worker thread was started again after it stopped.
+    pub fn restarts(&self) -> u32 {
+        self.restarts
     }
 
     /// The predictor's name.
@@ -225,8 +320,19 @@ impl FlowWorker {
     pub fn submit(&mut self, job: FlowJob) {
         self.submitted.insert(job.slot, job.generation);
         #[cfg(not(target_arch = "wasm32"))]
-        if self.tx.send(job).is_err() {
-            log::error!("the flow worker has stopped");
+        if let Err(std::sync::mpsc::SendError(job)) = self.tx.send(job) {
+            // The thread is gone: start a new one, say so, and give it the job.
+            log::error!("the flow worker has stopped; starting it again");
+            let (tx, rx, error) = Self::spawn(self.predictor.clone(), self.repaint.clone());
+            self.tx = tx;
+            self.rx = rx;
+            self.restarts += 1;
+            self.last_failure = Some(
+                error.unwrap_or_else(|| "the flow worker had stopped and was started again".into()),
+            );
+            if self.tx.send(job).is_err() {
+                self.last_failure = Some("the flow worker cannot be started".into());
+            }
         }
         #[cfg(target_arch = "wasm32")]
         self.pending.push(job);
@@ -241,6 +347,11 @@ impl FlowWorker {
 
     fn mark_received(&mut self, results: &[FlowResult]) {
         for r in results {
+            if let Err(e) = &r.tracks {
+                if e.starts_with(PANIC_PREFIX) {
+                    self.last_failure = Some(format!("{} ({}): {e}", r.episode_id, r.slot.label()));
+                }
+            }
             let e = self.received.entry(r.slot).or_insert(0);
             *e = (*e).max(r.generation);
         }
@@ -254,7 +365,7 @@ impl FlowWorker {
         let results: Vec<FlowResult> = {
             let jobs = newest_per_slot(std::mem::take(&mut self.pending));
             jobs.into_iter()
-                .map(|j| run_job(self.predictor.as_ref(), self.refiner.as_ref(), j))
+                .map(|j| run_job_guarded(self.predictor.as_ref(), self.refiner.as_ref(), j))
                 .collect()
         };
         self.mark_received(&results);
@@ -301,5 +412,56 @@ mod tests {
         assert_eq!(kept.len(), 2);
         assert_eq!((kept[0].slot, kept[0].generation), (FlowSlot::Mllm, 2));
         assert_eq!((kept[1].slot, kept[1].generation), (FlowSlot::Edited, 3));
+    }
+
+    /// Panics on its first prediction, then predicts the query points standing still.
+    struct PanicsOnce(std::sync::atomic::AtomicBool);
+
+    impl FlowPredictor for PanicsOnce {
+        fn name(&self) -> String {
+            "panics-once".into()
+        }
+        fn predict(
+            &self,
+            query: &lilac_core::flow::FlowQuery<'_>,
+        ) -> Result<Tracks, lilac_core::flow::FlowError> {
+            if !self.0.swap(true, std::sync::atomic::Ordering::SeqCst) {
+                panic!("attempt to add with overflow");
+            }
+            Ok(vec![query.query_points.to_vec(); query.horizon])
+        }
+    }
+
+    #[cfg(not(target_arch = "wasm32"))]
+    #[test]
+    fn a_panicking_job_is_reported_and_the_worker_goes_on() {
+        let rgb = Arc::new(RgbImage::new(4, 4));
+        let job = |generation| FlowJob {
+            generation,
+            slot: FlowSlot::Edited,
+            episode_id: "e".into(),
+            rgb: rgb.clone(),
+            camera: PinholeCamera::centred(4, 4, 4.0),
+            instruction: String::new(),
+            arrow: None,
+            query_points: vec![[1.0, 1.0]],
+            horizon: 8,
+            depth: None,
+            world_from_camera: None,
+        };
+        let mut w = FlowWorker::new(
+            Box::new(PanicsOnce(std::sync::atomic::AtomicBool::new(false))),
+            || {},
+        );
+        w.submit(job(1));
+        let r = w.wait(std::time::Duration::from_secs(60)).unwrap();
+        let e = r.tracks.unwrap_err();
+        assert!(e.starts_with(PANIC_PREFIX) && e.contains("overflow"), "{e}");
+        assert!(!w.busy());
+        assert!(w.last_failure().unwrap().contains("overflow"));
+        w.submit(job(2));
+        let r = w.wait(std::time::Duration::from_secs(60)).unwrap();
+        assert_eq!(r.tracks.unwrap().len(), 8);
+        assert_eq!(w.restarts(), 0);
     }
 }

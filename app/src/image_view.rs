@@ -341,3 +341,62 @@ pub fn image_view_ui(
     }
     out
 }
+
+/// The episode image as a texture no side of which exceeds `max_texture_side` (the GPU's limit:
+/// 8192 on most adapters, 2048 on some WebGL2 devices; larger uploads panic in wgpu). Larger
+/// images are shrunk by the smallest integer factor that fits, averaging each factor × factor
+/// block; the returned factor is 1 when the image is shown at full resolution. Only the display
+/// is shrunk: the model and the geometry keep the full-resolution image.
+pub fn display_image(
+    rgb: &lilac_core::scene::RgbImage,
+    max_texture_side: usize,
+) -> (egui::ColorImage, u32) {
+    let (w, h) = (rgb.width() as usize, rgb.height() as usize);
+    let max_side = max_texture_side.max(1);
+    let factor = w.max(h).div_ceil(max_side).max(1);
+    if factor == 1 {
+        return (egui::ColorImage::from_rgb([w, h], rgb.as_raw()), 1);
+    }
+    let (dw, dh) = (w.div_ceil(factor), h.div_ceil(factor));
+    let raw = rgb.as_raw();
+    let mut out = Vec::with_capacity(dw * dh * 3);
+    for dy in 0..dh {
+        for dx in 0..dw {
+            let mut sum = [0u32; 3];
+            let mut n = 0u32;
+            for y in dy * factor..((dy + 1) * factor).min(h) {
+                for x in dx * factor..((dx + 1) * factor).min(w) {
+                    let i = (y * w + x) * 3;
+                    for (s, v) in sum.iter_mut().zip(&raw[i..i + 3]) {
+                        *s += *v as u32;
+                    }
+                    n += 1;
+                }
+            }
+            out.extend(sum.map(|s| (s / n.max(1)) as u8));
+        }
+    }
+    (egui::ColorImage::from_rgb([dw, dh], &out), factor as u32)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn large_images_are_shrunk_to_the_texture_limit_for_display() {
+        let raw: Vec<u8> = (0..30 * 4100)
+            .flat_map(|i| [if i % 2 == 0 { 0u8 } else { 200 }; 3])
+            .collect();
+        let rgb = lilac_core::scene::RgbImage::from_raw(4100, 30, raw).unwrap();
+        let (img, factor) = display_image(&rgb, 2048);
+        assert_eq!(factor, 3);
+        assert_eq!(img.size, [1367, 10]);
+        assert!(img.size[0] <= 2048 && img.size[1] <= 2048);
+        // Blocks of 3 columns alternate 0/200/0 or 200/0/200: averages 66 and 133.
+        assert_eq!(img.pixels[0].r(), 66);
+        assert_eq!(img.pixels[1].r(), 133);
+        let (img, factor) = display_image(&rgb, 8192);
+        assert_eq!((factor, img.size), (1, [4100, 30]));
+    }
+}

@@ -15,7 +15,8 @@ enum BenchWhat {
     Unproject(crate::cmd_scene::BenchUnprojectArgs),
     /// Synthetic episode generation speed (goal ≥ 100 episodes/s at 128 px).
     Synth(crate::cmd_synth::BenchSynthArgs),
-    /// Flow-model inference latency, encode + 8-step decode, p50/p95 (goal ≤ 10 ms).
+    /// Flow-model inference latency, encode + 7 autoregressive decode steps (H = 8, step 0 is
+    /// the query points), p50/p95 (goal ≤ 10 ms).
     Infer(crate::cmd_train::BenchInferArgs),
     /// Whole-body IK success rate and time per solve; rigid-fit accuracy.
     Ik(crate::cmd_bench_ik::BenchIkArgs),

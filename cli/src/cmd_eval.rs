@@ -29,6 +29,10 @@ pub struct EvalArgs {
     /// Print one JSON object instead of the table.
     #[arg(long)]
     json: bool,
+    /// Exit non-zero when any episode was rejected (each is always reported with its reason, and
+    /// the others are scored).
+    #[arg(long)]
+    strict: bool,
 }
 
 /// Loads a trained flow model from a checkpoint. The flow model lives in `lilac_core::model`;
@@ -150,6 +154,16 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string(&v)?);
     } else {
         print!("{}", format_table(&report, &a.data));
+        for r in &report.rejected {
+            println!("  rejected {r}");
+        }
+    }
+    if a.strict && !report.rejected.is_empty() {
+        anyhow::bail!(
+            "--strict: {} episodes rejected ({} scored)",
+            report.rejected.len(),
+            report.episodes
+        );
     }
     Ok(())
 }

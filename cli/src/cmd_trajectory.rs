@@ -63,6 +63,10 @@ pub struct TrajectoryArgs {
     /// With --flow-model: the arrow it gets: mllm (the episode's), oracle or none.
     #[arg(long, default_value = "mllm")]
     prompt: String,
+    /// With --data: exit non-zero when any episode was rejected (each is always reported with
+    /// its reason, and the others are evaluated).
+    #[arg(long)]
+    strict: bool,
 }
 
 /// Seed of the track noise of `--flow-noise-px`.
@@ -302,9 +306,16 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
             obj.insert("ms_per_episode".into(), ms_per_episode.into());
         }
         println!("{}", serde_json::to_string_pretty(&v)?);
-        return Ok(());
+    } else {
+        print_split(a, data, &r, &tracks_desc, ms_per_episode);
     }
-    print_split(a, data, &r, &tracks_desc, ms_per_episode);
+    if a.strict && !r.rejected.is_empty() {
+        bail!(
+            "--strict: {} of {} episodes rejected",
+            r.rejected.len(),
+            r.rejected.len() + r.episodes.len()
+        );
+    }
     Ok(())
 }
 
@@ -338,7 +349,7 @@ fn print_split(
         r.episodes.len(),
         r.rejected.len(),
     );
-    for f in r.rejected.iter().take(5) {
+    for f in &r.rejected {
         println!("  rejected {f}");
     }
     print_summary("motion only (GT grasp)", &r.motion_only);

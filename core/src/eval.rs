@@ -82,6 +82,9 @@ pub struct EvalReport {
     pub episodes: usize,
     /// Episodes of the split without tracks (e.g. imported from RLDS), not scored.
     pub skipped_without_tracks: usize,
+    /// Episodes that could not be loaded or scored, each with its reason (the others are scored).
+    #[serde(default)]
+    pub rejected: Vec<crate::detok::eval::Rejection>,
     /// |M|: evaluated (episode, n, t) entries.
     pub points: u64,
     pub overall: FlowMetrics,
@@ -178,17 +181,30 @@ pub fn evaluate(
     let mut sums = TaggedMetrics::default();
     let mut resolutions = BTreeSet::new();
     let (mut episodes, mut skipped) = (0, 0);
+    let mut rejected = Vec::new();
+    let reject = |id: &str, reason: String| crate::detok::eval::Rejection {
+        id: id.to_string(),
+        reason,
+    };
     for (i, id) in ids.iter().enumerate() {
-        let loaded = dataset.load_episode(id)?;
-        if loaded.episode.tracks.is_empty() {
-            skipped += 1;
-        } else {
-            evaluate_episode(&loaded, predictor, cfg, &mut sums)?;
-            episodes += 1;
-            resolutions.insert(format!(
-                "{}x{}",
-                loaded.scene.camera.width, loaded.scene.camera.height
-            ));
+        match dataset.load_episode(id) {
+            Err(e) => rejected.push(reject(id, format!("cannot load: {e}"))),
+            Ok(loaded) if loaded.episode.tracks.is_empty() => skipped += 1,
+            Ok(loaded) => {
+                // Scored into a copy first, so a failure half-way leaves the sums untouched.
+                let mut with = sums.clone();
+                match evaluate_episode(&loaded, predictor, cfg, &mut with) {
+                    Ok(_) => {
+                        sums = with;
+                        episodes += 1;
+                        resolutions.insert(format!(
+                            "{}x{}",
+                            loaded.scene.camera.width, loaded.scene.camera.height
+                        ));
+                    }
+                    Err(e) => rejected.push(reject(id, e.to_string())),
+                }
+            }
         }
         if let Some(p) = progress.as_mut() {
             p(i + 1, ids.len());
@@ -208,6 +224,7 @@ pub fn evaluate(
         resolutions: resolutions.into_iter().collect(),
         episodes,
         skipped_without_tracks: skipped,
+        rejected,
         points: sums.overall.count,
         overall: sums.overall.finish(),
         per_tag: sums

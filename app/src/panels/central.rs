@@ -17,8 +17,9 @@ pub fn central_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
     };
     let rgb = &cur.loaded.scene.rgb;
     let size = [rgb.width(), rgb.height()];
+    let max_side = ui.ctx().input(|i| i.max_texture_side);
     let texture = cur.texture.get_or_insert_with(|| {
-        let img = egui::ColorImage::from_rgb([size[0] as usize, size[1] as usize], rgb.as_raw());
+        let (img, _) = crate::image_view::display_image(rgb, max_side);
         ui.ctx().load_texture(
             format!("episode-{}", cur.loaded.episode.id),
             img,
@@ -26,6 +27,28 @@ pub fn central_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
         )
     });
     let texture = texture.clone();
+    let shown = texture.size();
+    if shown[0] < size[0] as usize {
+        ui.colored_label(
+            theme::NOTICE_ORANGE,
+            format!(
+                "Image shown at {}x{} (the GPU's texture limit is {max_side} px); the model and the 3D view use the full {}x{}.",
+                shown[0], shown[1], size[0], size[1]
+            ),
+        );
+    }
+    if cur
+        .loaded
+        .scene
+        .depth
+        .as_ref()
+        .is_none_or(|d| d.valid_count() == 0)
+    {
+        ui.colored_label(
+            theme::NOTICE_ORANGE,
+            "No valid depth in this episode: image only (no point cloud, flow without 3D trajectory).",
+        );
+    }
     let gt = cur.loaded.episode.tracks.clone();
     let mut tracks = Vec::new();
     if app.state.show_ground_truth && !gt.is_empty() {

@@ -57,6 +57,15 @@ pub fn flow_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             ui.end_row();
         }
     });
+    for (slot, r) in &app.flow.results {
+        if let Err(e) = &r.tracks {
+            ui.colored_label(theme::NOTICE_ORANGE, format!("{}: {e}", slot.label()));
+        }
+    }
+    if let Some(failure) = app.flow.worker.as_ref().and_then(|w| w.last_failure()) {
+        ui.colored_label(theme::NOTICE_ORANGE, failure.to_string())
+            .on_hover_text("The worker caught the failure and runs on; Generate tries again.");
+    }
     if app
         .current
         .as_ref()

@@ -140,6 +140,24 @@ pub fn order_for_level_of_detail(instances: &[PointInstance]) -> (Vec<PointInsta
     (ordered, ends)
 }
 
+/// How many instances fit one vertex buffer on a device with `limits` (`max_buffer_size`, and the
+/// `u32` instance count of a draw call).
+pub fn instance_budget(limits: &wgpu::Limits) -> usize {
+    let size = std::mem::size_of::<PointInstance>() as u64;
+    (limits.max_buffer_size / size).min(u32::MAX as u64) as usize
+}
+
+/// Keeps the first `budget` instances of a level-of-detail ordering (a uniform subsample, since each
+/// prefix of the ordering is one) and clamps the group ends to it. Returns how many were dropped.
+pub fn fit_to_budget(ordered: &mut Vec<PointInstance>, ends: &mut [u32], budget: usize) -> usize {
+    let dropped = ordered.len().saturating_sub(budget);
+    ordered.truncate(budget);
+    for e in ends.iter_mut() {
+        *e = (*e).min(budget as u32);
+    }
+    dropped
+}
+
 /// A point cloud uploaded to the GPU (in level-of-detail order).
 pub struct GpuPointCloud {
     pub instances: wgpu::Buffer,
@@ -152,6 +170,8 @@ pub struct GpuPointCloud {
     pub lod_ends: Vec<u32>,
     /// CPU copy of the coarsest group's positions, for per-frame visibility estimates.
     pub lod_sample: Vec<[f32; 3]>,
+    /// Points left out because the cloud exceeded the device's buffer limit (0 normally).
+    pub dropped: usize,
 }
 
 impl GpuPointCloud {
@@ -159,7 +179,20 @@ impl GpuPointCloud {
     /// buffer and draws nothing.
     pub fn upload(device: &wgpu::Device, instances: &[PointInstance]) -> Self {
         let spacing_per_depth = estimate_spacing_per_depth(instances);
-        let (instances, lod_ends) = order_for_level_of_detail(instances);
+        let (mut instances, mut lod_ends) = order_for_level_of_detail(instances);
+        // Past the device's buffer limit wgpu panics; keep a uniform subsample that fits.
+        let dropped = fit_to_budget(
+            &mut instances,
+            &mut lod_ends,
+            instance_budget(&device.limits()),
+        );
+        if dropped > 0 {
+            log::warn!(
+                "point cloud: {dropped} of {} points left out to fit the GPU's {} byte buffer limit",
+                instances.len() + dropped,
+                device.limits().max_buffer_size
+            );
+        }
         let instances = instances.as_slice();
         let dummy = [<PointInstance as bytemuck::Zeroable>::zeroed()];
         let contents: &[PointInstance] = if instances.is_empty() {
@@ -196,6 +229,7 @@ impl GpuPointCloud {
                 })
                 .collect(),
             lod_ends,
+            dropped,
         }
     }
 }
@@ -420,5 +454,24 @@ mod tests {
             );
             start = end as usize;
         }
+    }
+
+    #[test]
+    fn clouds_past_the_buffer_limit_keep_a_prefix_that_fits() {
+        let limits = wgpu::Limits {
+            max_buffer_size: 24 * 1000 + 5,
+            ..wgpu::Limits::downlevel_webgl2_defaults()
+        };
+        assert_eq!(instance_budget(&limits), 1000);
+        let cloud = PointCloud {
+            positions_in_camera: (0..5000).map(|i| [i as f32 * 1e-3, 0.0, 1.0]).collect(),
+            colors: vec![[10, 20, 30]; 5000],
+        };
+        let (mut ordered, mut ends) =
+            order_for_level_of_detail(&build_point_instances(&cloud, 0.01));
+        let dropped = fit_to_budget(&mut ordered, &mut ends, instance_budget(&limits));
+        assert_eq!((dropped, ordered.len()), (4000, 1000));
+        assert!(ends.iter().all(|&e| e <= 1000));
+        assert_eq!(*ends.last().unwrap(), 1000);
     }
 }

@@ -174,10 +174,13 @@ pub enum RejectReason {
     NoGroundTruth { id: String },
     #[error(transparent)]
     Detok(#[from] DetokError),
+    /// The episode's files could not be loaded (the message names the file and the problem).
+    #[error("cannot load: {0}")]
+    Load(#[source] crate::format::EpisodeError),
 }
 
 /// A skipped episode and why.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct Rejection {
     pub id: String,
     pub reason: String,
@@ -451,10 +454,14 @@ pub fn evaluate_split(
         if let Some(p) = progress.as_mut() {
             p(k, ids.len());
         }
-        let loaded = ds.load_episode(id).map_err(|source| SplitEvalError::Load {
-            id: id.to_string(),
-            source,
-        })?;
+        let loaded = match ds.load_episode(id) {
+            Ok(l) => l,
+            Err(source) => {
+                // A bad episode is reported with its reason; the split goes on.
+                rejected.push(Rejection::new(id, &RejectReason::Load(source)));
+                continue;
+            }
+        };
         let e = &loaded.episode;
         let mut reject = |reason: RejectReason| rejected.push(Rejection::new(id, &reason));
         let tracks: Cow<'_, [Vec<[f64; 2]>]> = match cfg.tracks {

@@ -65,8 +65,14 @@ impl Dataset {
             path: path.clone(),
             source,
         })?;
+        Self::from_json_str(root, &text)
+    }
+
+    /// Parses and checks `dataset.json` text of the set at `root` (nothing else is read).
+    pub fn from_json_str(root: &Path, text: &str) -> Result<Self, EpisodeError> {
+        let path = root.join("dataset.json");
         let index: DatasetIndex =
-            serde_json::from_str(&text).map_err(|source| EpisodeError::Json {
+            serde_json::from_str(text).map_err(|source| EpisodeError::Json {
                 path: path.clone(),
                 source,
             })?;
