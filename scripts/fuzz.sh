@@ -37,7 +37,7 @@ for p in "${PARSERS[@]}"; do
   (ulimit -v "$MEM_KB"; "$BIN" --exact "fuzz_$p" --nocapture --test-threads 1) >"$log" 2>&1
   rc=$?
   set -e
-  grep -E "^fuzz |panicked|saved to|memory allocation" "$log" || true
+  grep -oE "fuzz [a-z_]+: [0-9]+ inputs.*|panicked.*|.*saved to.*|memory allocation.*" "$log" || true
   [ "$rc" = 0 ] || { status=1; echo "fuzz.sh: $p FAILED (exit $rc), log in $log"; }
   echo "fuzz.sh: $p finished in $(( $(date +%s) - start )) s"
 done

@@ -404,7 +404,7 @@ pub fn fractal_example(steps: usize) -> Example {
     );
     f.insert(
         "steps/action/terminate_episode".into(),
-        Feature::Int64(vec![0, 1, 0].repeat(steps)),
+        Feature::Int64([0, 1, 0].repeat(steps)),
     );
     let first: Vec<i64> = (0..steps).map(|i| (i == 0) as i64).collect();
     let last: Vec<i64> = (0..steps).map(|i| (i + 1 == steps) as i64).collect();

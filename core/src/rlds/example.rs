@@ -55,11 +55,11 @@ mod wire {
     #[derive(Clone, PartialEq, prost::Oneof)]
     pub enum Kind {
         #[prost(message, tag = "1")]
-        BytesList(BytesList),
+        Bytes(BytesList),
         #[prost(message, tag = "2")]
-        FloatList(FloatList),
+        Float(FloatList),
         #[prost(message, tag = "3")]
-        Int64List(Int64List),
+        Int64(Int64List),
     }
 
     #[derive(Clone, PartialEq, prost::Message)]
@@ -105,9 +105,9 @@ impl Example {
             .into_iter()
             .map(|(name, f)| {
                 let v = match f.kind {
-                    Some(wire::Kind::BytesList(l)) => Feature::Bytes(l.value),
-                    Some(wire::Kind::FloatList(l)) => Feature::Float(l.value),
-                    Some(wire::Kind::Int64List(l)) => Feature::Int64(l.value),
+                    Some(wire::Kind::Bytes(l)) => Feature::Bytes(l.value),
+                    Some(wire::Kind::Float(l)) => Feature::Float(l.value),
+                    Some(wire::Kind::Int64(l)) => Feature::Int64(l.value),
                     None => Feature::Bytes(Vec::new()),
                 };
                 (name, v)
@@ -145,15 +145,9 @@ impl Example {
             .iter()
             .map(|(name, f)| {
                 let kind = match f {
-                    Feature::Bytes(v) => {
-                        wire::Kind::BytesList(wire::BytesList { value: v.clone() })
-                    }
-                    Feature::Float(v) => {
-                        wire::Kind::FloatList(wire::FloatList { value: v.clone() })
-                    }
-                    Feature::Int64(v) => {
-                        wire::Kind::Int64List(wire::Int64List { value: v.clone() })
-                    }
+                    Feature::Bytes(v) => wire::Kind::Bytes(wire::BytesList { value: v.clone() }),
+                    Feature::Float(v) => wire::Kind::Float(wire::FloatList { value: v.clone() }),
+                    Feature::Int64(v) => wire::Kind::Int64(wire::Int64List { value: v.clone() }),
                 };
                 (name.clone(), wire::Feature { kind: Some(kind) })
             })
