@@ -487,3 +487,69 @@ fn detok_sidecar_buckets_huge() {
     });
     assert_mentions("detok-buckets", &msg, &["detok.json", "buckets"]);
 }
+
+/// The bundled set's index names twelve episodes but ships three folders: a split with missing and
+/// broken episodes. Batch evaluation reports each bad one with its reason and scores the others.
+fn set_with_bad_episodes(case: &str) -> PathBuf {
+    let ep = episode_copy(case);
+    let root = ep.parent().unwrap().parent().unwrap().to_path_buf();
+    // A second, broken episode: its track point is 1e19.
+    let bad = root.join("episodes").join("synth-000002");
+    std::fs::create_dir_all(&bad).unwrap();
+    let mut v = episode_value(&ep);
+    v["id"] = json!("synth-000002");
+    v["tracks"][1][0] = json!([1e19, 0.0]);
+    std::fs::write(bad.join("episode.json"), v.to_string()).unwrap();
+    root
+}
+
+#[test]
+fn flow_eval_reports_each_bad_episode_and_scores_the_rest() {
+    let root = set_with_bad_episodes("eval-batch");
+    let ds = Dataset::open(&root).unwrap();
+    let cfg = lilac_core::eval::EvalConfig {
+        split: lilac_core::Split::Train,
+        ..Default::default()
+    };
+    let r =
+        lilac_core::eval::evaluate(&ds, &lilac_core::baselines::ZeroBaseline, &cfg, None).unwrap();
+    assert_eq!(r.episodes, 1, "synth-000000 is scored");
+    let ids: Vec<&str> = r.rejected.iter().map(|x| x.id.as_str()).collect();
+    assert_eq!(ids.len(), ds.ids(lilac_core::Split::Train).len() - 1);
+    let bad = r.rejected.iter().find(|x| x.id == "synth-000002").unwrap();
+    assert_mentions(
+        "eval-batch",
+        &bad.reason,
+        &["synth-000002", "episode.json", "tracks[1]"],
+    );
+    let missing = r.rejected.iter().find(|x| x.id == "synth-000003").unwrap();
+    assert_mentions(
+        "eval-batch",
+        &missing.reason,
+        &["synth-000003", "cannot read"],
+    );
+}
+
+#[test]
+fn trajectory_eval_reports_each_bad_episode_and_scores_the_rest() {
+    use lilac_core::detok::eval::{evaluate_split, SplitEvalConfig, TrackSource};
+    let root = set_with_bad_episodes("traj-batch");
+    let ds = Dataset::open(&root).unwrap();
+    let cfg = SplitEvalConfig {
+        split: lilac_core::Split::Train,
+        limit: None,
+        tracks: TrackSource::GroundTruth { noise_px: 0.0 },
+        noise_seed: 0,
+        start: lilac_core::pipeline::default_hsr_start(),
+        refiner: None,
+    };
+    let r = evaluate_split(&ds, &cfg, None).unwrap();
+    assert_eq!(r.episodes.len(), 1, "synth-000000 is de-tokenized");
+    let bad = r.rejected.iter().find(|x| x.id == "synth-000002").unwrap();
+    assert_mentions(
+        "traj-batch",
+        &bad.reason,
+        &["episode.json", "tracks[1]", "1e19"],
+    );
+    assert!(r.rejected.iter().any(|x| x.id == "synth-000011"));
+}
