@@ -197,7 +197,8 @@ pub struct BenchInferArgs {
     json: bool,
 }
 
-/// `lilac bench infer`: p50/p95 of one full query (resize, arrow, encode, 8-step decode).
+/// `lilac bench infer`: p50/p95 of one full query (resize, arrow, encode, 7 autoregressive decode
+/// steps; H = 8 with step 0 the query points).
 pub fn bench_infer(a: BenchInferArgs) -> anyhow::Result<()> {
     let model = match &a.checkpoint {
         Some(p) => LilacModel::load(p)?,
