@@ -20,6 +20,7 @@ pub mod format;
 pub mod geometry;
 pub mod hsr;
 pub mod labels;
+pub mod limits;
 pub mod metrics;
 pub mod mllm;
 pub mod model;
