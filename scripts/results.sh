@@ -125,7 +125,7 @@ out, doc = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2])
 text = doc.read_text()
 for name in ["flow", "trajectory", "latency", "benchmarks"]:
     block = (out / name).read_text().rstrip("\n")
-    pattern = re.compile(r"(<!-- results:%s -->\n).*?(\n<!-- /results:%s -->)" % (name, name), re.S)
+    pattern = re.compile(r"(<!-- results:%s -->\n).*?(\n?<!-- /results:%s -->)" % (name, name), re.S)
     if not pattern.search(text):
         sys.exit("docs/results.md has no block results:%s" % name)
     text = pattern.sub(lambda m: m.group(1) + block + m.group(2), text)
