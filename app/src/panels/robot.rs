@@ -91,12 +91,10 @@ pub fn robot_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             }
             if let Some(gt) = &cur.loaded.episode.ee_trajectory {
                 if let Some(e) = lilac_core::pipeline::ground_truth_error(&traj.ee_poses, gt) {
-                    // Shown as before this refactor (the whole-window snapshot holds it): the
-                    // rotation is in radians although the label says °.
                     ui.small(format!(
                         "vs ground truth: mean {:.1} mm, {:.2}°",
                         1000.0 * e.mean_translation_m,
-                        e.mean_rotation_rad
+                        e.mean_rotation_rad.to_degrees()
                     ));
                 }
             }
