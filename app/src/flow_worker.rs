@@ -387,10 +387,9 @@ impl FlowWorker {
 mod tests {
     use super::*;
 
-    #[test]
-    fn newest_job_per_slot_wins() {
-        let rgb = Arc::new(RgbImage::new(4, 4));
-        let job = |generation, slot| FlowJob {
+    /// A job on a 4 × 4 image with one query point and no arrow.
+    fn test_job(rgb: &Arc<RgbImage>, generation: u64, slot: FlowSlot) -> FlowJob {
+        FlowJob {
             generation,
             slot,
             episode_id: "e".into(),
@@ -402,7 +401,13 @@ mod tests {
             horizon: 8,
             depth: None,
             world_from_camera: None,
-        };
+        }
+    }
+
+    #[test]
+    fn newest_job_per_slot_wins() {
+        let rgb = Arc::new(RgbImage::new(4, 4));
+        let job = |generation, slot| test_job(&rgb, generation, slot);
         let kept = newest_per_slot(vec![
             job(1, FlowSlot::Edited),
             job(3, FlowSlot::Edited),
@@ -436,19 +441,7 @@ mod tests {
     #[test]
     fn a_panicking_job_is_reported_and_the_worker_goes_on() {
         let rgb = Arc::new(RgbImage::new(4, 4));
-        let job = |generation| FlowJob {
-            generation,
-            slot: FlowSlot::Edited,
-            episode_id: "e".into(),
-            rgb: rgb.clone(),
-            camera: PinholeCamera::centred(4, 4, 4.0),
-            instruction: String::new(),
-            arrow: None,
-            query_points: vec![[1.0, 1.0]],
-            horizon: 8,
-            depth: None,
-            world_from_camera: None,
-        };
+        let job = |generation| test_job(&rgb, generation, FlowSlot::Edited);
         let mut w = FlowWorker::new(
             Box::new(PanicsOnce(std::sync::atomic::AtomicBool::new(false))),
             || {},

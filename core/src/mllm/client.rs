@@ -160,17 +160,18 @@ mod native {
         if let Some(k) = key {
             req = req.header("Authorization", k.bearer());
         }
+        let timed_out = || {
+            Attempt::Retry(
+                ClientError::Timeout {
+                    timeout_ms: endpoint.timeout_ms,
+                    attempts: n,
+                },
+                None,
+            )
+        };
         let mut resp = match req.send(body) {
             Ok(r) => r,
-            Err(ureq::Error::Timeout(_)) => {
-                return Attempt::Retry(
-                    ClientError::Timeout {
-                        timeout_ms: endpoint.timeout_ms,
-                        attempts: n,
-                    },
-                    None,
-                )
-            }
+            Err(ureq::Error::Timeout(_)) => return timed_out(),
             Err(e) => {
                 return Attempt::Retry(
                     ClientError::Connection {
@@ -189,15 +190,7 @@ mod native {
             .and_then(parse_retry_after);
         let text = match resp.body_mut().read_to_string() {
             Ok(t) => t,
-            Err(ureq::Error::Timeout(_)) => {
-                return Attempt::Retry(
-                    ClientError::Timeout {
-                        timeout_ms: endpoint.timeout_ms,
-                        attempts: n,
-                    },
-                    None,
-                )
-            }
+            Err(ureq::Error::Timeout(_)) => return timed_out(),
             Err(e) => {
                 return Attempt::Retry(
                     ClientError::BadResponse {
