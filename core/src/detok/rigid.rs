@@ -677,11 +677,12 @@ mod tests {
 
     #[test]
     fn degenerate_input_returns_within_the_iteration_cap() {
-        // All points equal and huge-but-finite pixels: the fit must end with an error or a fit.
+        // All points equal and huge-but-finite pixels: the fit must end, with an error or with a
+        // finite motion (never a NaN pose handed on to the grasp).
         let cam = PinholeCamera::centred(64, 64, 50.0);
         let pts = vec![Some([1e150, -1e150, 1e-150]); 12];
         let obs = vec![[1e6, -1e6]; 12];
-        let _ = fit_step(
+        let result = fit_step(
             &cam,
             &pts,
             &obs,
@@ -691,5 +692,9 @@ mod tests {
             1,
             &mut Rng::new(2),
         );
+        if let Ok(fit) = result {
+            let m = fit.motion.to_homogeneous();
+            assert!(m.iter().all(|v| v.is_finite()), "non-finite motion {m}");
+        }
     }
 }
