@@ -195,6 +195,43 @@ fn joint_panel_with_a_limit_hit() {
     harness.snapshot_options("joint_panel_limit", &options());
 }
 
+/// The step bar's markers over a plan whose step 2 is out of the HSR's reach (red, with the reason
+/// on hover), the current step outlined.
+#[test]
+fn step_bar_with_a_red_waypoint() {
+    use lilac_core::hsr::{ik, plan_from_camera_trajectory, pose_from_isometry};
+    use lilac_core::hsr::{HsrConfiguration, HsrFk, IkConfig};
+    let start = HsrConfiguration {
+        head_tilt: -0.6,
+        ..Default::default()
+    };
+    let cam = HsrFk::new(&start).odom_from_camera();
+    let q = [0.3, 0.0, 0.0, 0.3, -1.5, 0.0, -0.3, 1.0];
+    let hand = ik::forward(&q);
+    let poses: Vec<_> = [0.0, 0.02, 4.0, 0.04]
+        .iter()
+        .map(|dz| {
+            let goal = nalgebra::Translation3::new(0.0, 0.0, *dz) * hand;
+            pose_from_isometry(&(cam.inverse() * goal))
+        })
+        .collect();
+    let plan = plan_from_camera_trajectory(&poses, &start, &IkConfig::default());
+    assert!(
+        plan.execution
+            .issues_of_step(2)
+            .any(|i| i.reason.blocks_execution()),
+        "step 2 (4 m up) is flagged"
+    );
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(120.0, 30.0))
+        .wgpu()
+        .build_ui(|ui| {
+            lilac_studio::panels::step_bar::step_markers_ui(ui, Some(&plan), 4, 1);
+        });
+    harness.run();
+    harness.snapshot_options("step_bar_red_waypoint", &options());
+}
+
 /// A copy of the default set whose episodes have no depth (`"depth"` removed) or an all-invalid
 /// depth map (every reading 0).
 fn set_with_broken_depth(case: &str, all_invalid: bool) -> std::path::PathBuf {

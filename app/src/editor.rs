@@ -20,6 +20,10 @@ pub enum EditKind {
     Draw,
     Reset,
     Delete,
+    /// The arrow became a new MLLM answer ("Ask MLLM").
+    Ask,
+    /// The suspicion ranking's suggested correction was accepted.
+    Suggestion,
 }
 
 impl EditKind {
@@ -31,6 +35,8 @@ impl EditKind {
             EditKind::Draw => "draw",
             EditKind::Reset => "reset",
             EditKind::Delete => "delete",
+            EditKind::Ask => "ask_mllm",
+            EditKind::Suggestion => "accept_suggestion",
         }
     }
 }
@@ -137,6 +143,17 @@ impl ArrowEditor {
     /// Back to the MLLM's arrow.
     pub fn reset(&mut self) -> Option<Edit> {
         self.apply(EditKind::Reset, self.mllm)
+    }
+
+    /// The suggested correction `arrow` becomes the edited arrow (one undoable edit).
+    pub fn accept_suggestion(&mut self, arrow: Arrow) -> Option<Edit> {
+        self.apply(EditKind::Suggestion, Some(arrow))
+    }
+
+    /// A new MLLM answer: `arrow` becomes the MLLM arrow and, as one undoable edit, the edited one.
+    pub fn set_mllm(&mut self, arrow: Option<Arrow>) -> Option<Edit> {
+        self.mllm = arrow;
+        self.apply(EditKind::Ask, arrow)
     }
 
     /// Removes the edited arrow (the "no visual prompt" condition).

@@ -7,6 +7,7 @@ pub mod cli;
 pub mod editor;
 pub mod flow_worker;
 pub mod image_view;
+pub mod inspect;
 pub mod panels;
 pub mod render;
 pub mod scene3d;

@@ -65,6 +65,80 @@ pub fn trajectory_lines(
 
 /// The HSR at whole-body configuration `q` (index `step` of the plan), in the image's camera frame.
 pub fn robot_meshes(traj: &TrajectoryOutput, step: usize) -> Vec<MeshInstance> {
+    robot_shapes(traj, step)
+        .into_iter()
+        .map(|(camera_from_shape, size, mesh, color)| {
+            MeshInstance::scaled(mesh, column_major(&camera_from_shape), size, color)
+        })
+        .collect()
+}
+
+/// The ghost trail: the robot at the plan's other steps (every `every`-th, never the current one)
+/// as thin outlines of its shapes' boxes, so it never hides the current pose.
+pub fn robot_ghost_lines(
+    traj: &TrajectoryOutput,
+    current: usize,
+    every: usize,
+    color: [u8; 4],
+) -> Vec<LineStrip> {
+    let n = traj.plan.trajectory.points.len();
+    let mut out = Vec::new();
+    for step in (0..n).step_by(every.max(1)) {
+        if step == current {
+            continue;
+        }
+        for (camera_from_shape, size, _, _) in robot_shapes(traj, step) {
+            out.extend(box_outline(&camera_from_shape, size, color));
+        }
+    }
+    out
+}
+
+/// The 12 edges of a box of `size` centred at `camera_from_box`, as 4 strips.
+fn box_outline(camera_from_box: &Isometry3<f64>, size: [f32; 3], color: [u8; 4]) -> Vec<LineStrip> {
+    let h = [
+        size[0] as f64 / 2.0,
+        size[1] as f64 / 2.0,
+        size[2] as f64 / 2.0,
+    ];
+    let corner = |sx: f64, sy: f64, sz: f64| {
+        let p = camera_from_box * nalgebra::Point3::new(sx * h[0], sy * h[1], sz * h[2]);
+        [p.x as f32, p.y as f32, p.z as f32]
+    };
+    let strip = |points: Vec<[f32; 3]>| LineStrip {
+        points,
+        color,
+        width_px: 1.0,
+    };
+    vec![
+        // Bottom and top rings.
+        strip(vec![
+            corner(-1.0, -1.0, -1.0),
+            corner(1.0, -1.0, -1.0),
+            corner(1.0, 1.0, -1.0),
+            corner(-1.0, 1.0, -1.0),
+            corner(-1.0, -1.0, -1.0),
+        ]),
+        strip(vec![
+            corner(-1.0, -1.0, 1.0),
+            corner(1.0, -1.0, 1.0),
+            corner(1.0, 1.0, 1.0),
+            corner(-1.0, 1.0, 1.0),
+            corner(-1.0, -1.0, 1.0),
+        ]),
+        // Two zig-zags give the four vertical edges.
+        strip(vec![corner(-1.0, -1.0, -1.0), corner(-1.0, -1.0, 1.0)]),
+        strip(vec![corner(1.0, -1.0, -1.0), corner(1.0, -1.0, 1.0)]),
+        strip(vec![corner(1.0, 1.0, -1.0), corner(1.0, 1.0, 1.0)]),
+        strip(vec![corner(-1.0, 1.0, -1.0), corner(-1.0, 1.0, 1.0)]),
+    ]
+}
+
+/// One shape of the robot: camera-from-shape, size (m), primitive and colour.
+type PlacedShape = (Isometry3<f64>, [f32; 3], MeshShape, [u8; 4]);
+
+/// Each shape of the HSR at plan step `step`.
+fn robot_shapes(traj: &TrajectoryOutput, step: usize) -> Vec<PlacedShape> {
     let Some(wp) = traj
         .plan
         .trajectory
@@ -126,12 +200,7 @@ pub fn robot_meshes(traj: &TrajectoryOutput, step: usize) -> Vec<MeshInstance> {
             }
         };
         let [r, g, b] = shape.color;
-        out.push(MeshInstance::scaled(
-            mesh,
-            column_major(&(camera_from_link * local)),
-            size,
-            [r, g, b, 255],
-        ));
+        out.push((camera_from_link * local, size, mesh, [r, g, b, 255]));
     }
     out
 }
@@ -180,6 +249,15 @@ pub fn build_view_scene(
             .extend(trajectory_lines(&traj.ee_poses, color, robot_slot));
         if robot_slot && state.show_robot {
             scene.meshes.extend(robot_meshes(traj, step));
+            if state.ghost_every > 0 {
+                let [r, g, b, _] = color;
+                scene.lines.extend(robot_ghost_lines(
+                    traj,
+                    step,
+                    state.ghost_every,
+                    [r / 2 + 60, g / 2 + 60, b / 2 + 60, 255],
+                ));
+            }
         }
     }
     scene

@@ -31,6 +31,8 @@ pub fn session_kind(kind: EditKind) -> SessionEditKind {
         EditKind::Draw => SessionEditKind::Draw,
         EditKind::Reset => SessionEditKind::ResetToMllm,
         EditKind::Delete => SessionEditKind::Delete,
+        EditKind::Ask => SessionEditKind::AskMllm,
+        EditKind::Suggestion => SessionEditKind::AcceptSuggestion,
     }
 }
 
@@ -151,4 +153,6 @@ pub enum Change {
     Instruction(String),
     Notes(String),
     Label(Option<lilac_core::visual_prompt::PromptErrorLabel>),
+    /// A new MLLM answer from "Ask MLLM" (its arrow edit included).
+    Asked(lilac_core::session::AskedPrompt),
 }

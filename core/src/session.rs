@@ -126,6 +126,28 @@ pub enum EditKind {
     ResetToMllm,
     /// The instruction text changed (the arrow is unchanged).
     Instruction,
+    /// An MLLM (or the offline proposer) was asked again from the app; its answer became the arrow.
+    AskMllm,
+    /// The suspicion ranking's suggested correction became the arrow.
+    AcceptSuggestion,
+}
+
+/// An answer to "Ask MLLM" asked from the app: it replaces the episode's recorded arrow as the MLLM
+/// arrow of this entry (the episode file itself is not changed).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AskedPrompt {
+    /// `model/prompt_id`, e.g. `gpt-4o/arrow-v1`, or `offline-flow/arrow-v1`.
+    pub source: String,
+    /// The answer's arrow in pixels, `None` when no arrow could be parsed.
+    pub arrow: Option<Arrow>,
+    /// The answer's target box, `[x_min, y_min, x_max, y_max]` pixels, when usable.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bbox: Option<[f64; 4]>,
+    /// The automatic pre-label (`no_visual_prompt`, `invalid`) that a person confirms.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pre_label: Option<PromptErrorLabel>,
+    /// RFC 3339 UTC.
+    pub asked_at: String,
 }
 
 /// One entry of an episode's edit history.
@@ -188,6 +210,9 @@ pub struct EpisodeSession {
     /// from this one's, kept whole so that a merge loses nothing.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub merged_variants: Vec<MergedVariant>,
+    /// The latest "Ask MLLM" answer from the app, when asked; its arrow is then `mllm_arrow`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub asked: Option<AskedPrompt>,
     pub created: String,
     pub modified: String,
 }
@@ -218,6 +243,7 @@ impl EpisodeSession {
             review: None,
             competing_labels: Vec::new(),
             merged_variants: Vec::new(),
+            asked: None,
             created: now.clone(),
             modified: now,
         }
@@ -244,6 +270,15 @@ impl EpisodeSession {
         });
         self.edited_arrow = after;
         self.modified = timestamp;
+    }
+
+    /// Records a new MLLM answer: its arrow becomes both the MLLM arrow and (as one recorded edit)
+    /// the arrow in use, so the flow is regenerated from it and the edit can be traced.
+    pub fn set_asked(&mut self, asked: AskedPrompt) {
+        self.edit_arrow(EditKind::AskMllm, asked.arrow);
+        self.mllm_arrow = asked.arrow;
+        self.modified = asked.asked_at.clone();
+        self.asked = Some(asked);
     }
 
     /// Back to the MLLM's arrow.

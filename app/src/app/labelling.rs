@@ -40,11 +40,13 @@ pub enum LabelAction {
     Previous,
     Accept,
     Reject,
+    /// Replace the edited arrow by the suspicion ranking's suggested correction (undoable).
+    AcceptSuggestion,
 }
 
 impl LabelAction {
     /// All actions, the six categories first in the paper's order.
-    pub const ALL: [LabelAction; 12] = [
+    pub const ALL: [LabelAction; 13] = [
         LabelAction::IncorrectEndPoint,
         LabelAction::OverlyShort,
         LabelAction::IncorrectStartPoint,
@@ -57,6 +59,7 @@ impl LabelAction {
         LabelAction::Previous,
         LabelAction::Accept,
         LabelAction::Reject,
+        LabelAction::AcceptSuggestion,
     ];
 
     /// The category this action labels with, if it is a labelling action.
@@ -87,6 +90,7 @@ impl LabelAction {
             LabelAction::Previous => "previous",
             LabelAction::Accept => "accept",
             LabelAction::Reject => "reject",
+            LabelAction::AcceptSuggestion => "accept suggested arrow",
         }
     }
 
@@ -105,6 +109,7 @@ impl LabelAction {
             LabelAction::Previous => &["P"],
             LabelAction::Accept => &["A"],
             LabelAction::Reject => &["R"],
+            LabelAction::AcceptSuggestion => &["S"],
         }
     }
 }
@@ -477,6 +482,7 @@ impl StudioApp {
                     self.labelling.reject_comment = Some(String::new());
                 }
             }
+            LabelAction::AcceptSuggestion => self.accept_suggestion(),
             _ => {
                 if let Some(label) = action.label() {
                     self.label_current(label);
@@ -626,6 +632,44 @@ impl StudioApp {
         });
         for a in actions {
             self.labelling_action(a);
+        }
+    }
+
+    /// The suspicion of the episode's MLLM arrow, scored here from the flows the app already has
+    /// (with and without the arrow), the same score as `lilac labels rank`; `None` before the
+    /// no-arrow flow has arrived.
+    pub fn current_suspicion(&self) -> Option<lilac_core::labels::suspicion::Suspicion> {
+        use crate::flow_worker::FlowSlot;
+        use lilac_core::labels::suspicion::{score, SuspicionInput};
+        let cur = self.current.as_ref()?;
+        let flow = |slot| {
+            self.flow
+                .results
+                .get(&slot)
+                .and_then(|r: &crate::flow_worker::FlowResult| r.tracks.as_ref().ok())
+        };
+        let without = flow(FlowSlot::NoArrow)?;
+        let ep = &cur.loaded.episode;
+        let with = cur.editor.mllm.and_then(|_| flow(FlowSlot::Mllm));
+        Some(score(&SuspicionInput {
+            arrow: cur.editor.mllm,
+            bbox: ep.mllm_bbox.or(ep.target_bbox),
+            image_size: (cur.rgb.width(), cur.rgb.height()),
+            instruction: &cur.instruction,
+            flow_without_arrow: Some(without),
+            flow_with_arrow: with,
+        }))
+    }
+
+    /// Makes the suggested correction the edited arrow, as one undoable, recorded edit.
+    pub fn accept_suggestion(&mut self) {
+        let Some(s) = self.current_suspicion().and_then(|s| s.suggestion) else {
+            self.labelling.message = "no suggested arrow for this episode".into();
+            return;
+        };
+        let Some(cur) = &mut self.current else { return };
+        if let Some(edit) = cur.editor.accept_suggestion(s) {
+            self.record(vec![crate::sessions::Change::Arrow(edit)]);
         }
     }
 

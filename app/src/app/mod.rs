@@ -7,8 +7,10 @@
 //! - `flow.rs`: asking the flow worker for predictions and collecting them;
 //! - `record.rs`: recording edits in the session file;
 //! - [`labelling`]: the keyboard labelling mode's queue, keys and review actions;
+//! - [`ask`]: "Ask MLLM" on the current episode, off the UI thread;
 //! - [`crate::panels`]: one file per panel, the UI only; [`crate::theme`]: the colours.
 
+pub mod ask;
 mod flow;
 pub mod labelling;
 mod record;
@@ -42,6 +44,8 @@ pub struct StudioApp {
     pub(crate) save_as_dialog: Option<String>,
     /// The keyboard labelling mode (queue, dialogs).
     pub labelling: labelling::Labelling,
+    /// "Ask MLLM": the request in flight, its status, the typed key (memory only).
+    pub ask: ask::Ask,
 }
 
 impl StudioApp {
@@ -66,6 +70,7 @@ impl StudioApp {
         app.errors.extend(warning);
         let ctx = cc.egui_ctx.clone();
         app.flow.worker = Some(FlowWorker::new(predictor, move || ctx.request_repaint()));
+        app.ask.load_named_endpoints();
         match path {
             Some(p) => app.open_path(p),
             None => app.open_bundled(),
@@ -88,6 +93,7 @@ impl StudioApp {
             next_cloud_id: 1,
             status: String::new(),
             labelling: labelling::Labelling::default(),
+            ask: ask::Ask::default(),
         }
     }
 
@@ -105,20 +111,46 @@ impl StudioApp {
             })
     }
 
-    /// Advances playback by `dt_s` seconds at [`PersistedState::play_rate_hz`], wrapping at the
-    /// horizon; does nothing while paused. Returns whether it is playing (to request a repaint).
+    /// Advances playback by `dt_s` seconds × the speed ([`Playback::advance`]); does nothing
+    /// while paused. Returns whether it is playing (to request a repaint).
     pub fn advance_playback(&mut self, dt_s: f64) -> bool {
         if !self.playback.playing {
             return false;
         }
         let h = self.horizon();
-        self.playback.accumulated_s += dt_s;
-        let period = 1.0 / self.state.play_rate_hz.max(0.1) as f64;
-        while self.playback.accumulated_s >= period {
-            self.playback.accumulated_s -= period;
-            self.playback.step = (self.playback.step + 1) % h;
-        }
+        let speed = self.state.play_speed.clamp(0.25, 4.0) as f64;
+        let times = self.step_times_s();
+        self.playback.advance(
+            dt_s * speed,
+            h,
+            self.state.play_rate_hz as f64,
+            times.as_deref(),
+            self.state.play_loop,
+        );
         true
+    }
+
+    /// With real-time playback on, the plan time of each step's waypoint (the robot's slot).
+    pub fn step_times_s(&self) -> Option<Vec<f64>> {
+        if !self.state.play_real_time {
+            return None;
+        }
+        let plan = self.robot_plan()?;
+        (0..self.horizon())
+            .map(|t| {
+                let i = plan.execution.waypoint_of_step(t)?;
+                plan.execution.waypoints.get(i).map(|w| w.time_s)
+            })
+            .collect()
+    }
+
+    /// The plan of the prediction the robot follows, when there is one.
+    pub fn robot_plan(&self) -> Option<&lilac_core::hsr::HsrPlan> {
+        let r = self.flow.results.get(&self.flow.robot_slot)?;
+        match &r.trajectory {
+            Some(Ok(t)) => Some(&t.plan),
+            _ => None,
+        }
     }
 }
 
@@ -126,8 +158,10 @@ impl eframe::App for StudioApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
         self.poll_flow();
-        let mut changes = panels::shortcuts::shortcuts(self, &ctx);
+        let mut changes = self.poll_ask();
+        changes.extend(panels::shortcuts::shortcuts(self, &ctx));
         self.labelling_keys(&ctx);
+        self.ask_keys(&ctx);
         egui::Panel::top("menu").show(ui, |ui| panels::menu::menu_ui(self, ui));
         if !self.errors.is_empty() {
             egui::Panel::top("errors").show(ui, |ui| panels::dialogs::errors_ui(self, ui));
@@ -146,7 +180,9 @@ impl eframe::App for StudioApp {
                 changes.extend(
                     egui::ScrollArea::vertical()
                         .show(ui, |ui| {
-                            let c = panels::inspector::inspector_ui(self, ui);
+                            let mut c = panels::inspector::inspector_ui(self, ui);
+                            c.extend(panels::ask::ask_ui(self, ui));
+                            panels::suspicion::suspicion_ui(self, ui);
                             ui.separator();
                             panels::flow::flow_ui(self, ui);
                             ui.separator();
@@ -165,6 +201,7 @@ impl eframe::App for StudioApp {
         panels::dialogs::open_dialog_ui(self, &ctx);
         panels::dialogs::save_as_dialog_ui(self, &ctx);
         panels::labelling::labelling_dialogs_ui(self, &ctx);
+        panels::ask::ask_settings_ui(self, &ctx);
         panels::stats::stats_window_ui(self, &ctx);
     }
 

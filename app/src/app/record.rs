@@ -28,6 +28,13 @@ impl StudioApp {
                 Change::Arrow(_) | Change::Undo(_) if !regenerate.contains(&FlowSlot::Edited) => {
                     regenerate.push(FlowSlot::Edited)
                 }
+                Change::Asked(_) => {
+                    for slot in [FlowSlot::Mllm, FlowSlot::Edited] {
+                        if !regenerate.contains(&slot) {
+                            regenerate.push(slot);
+                        }
+                    }
+                }
                 Change::Instruction(_) => regenerate = FlowSlot::ALL.to_vec(),
                 _ => {}
             }
@@ -39,6 +46,7 @@ impl StudioApp {
                 Change::Instruction(t) => entry.edit_instruction(&t),
                 Change::Notes(t) => entry.set_notes(&t),
                 Change::Label(l) => entry.set_error_label(l),
+                Change::Asked(a) => entry.set_asked(a),
             }
         }
         self.sessions.save();

@@ -68,9 +68,16 @@ impl StudioApp {
                     Some(d) => unproject(d, &loaded.scene.rgb, &loaded.scene.camera),
                     None => PointCloud::default(),
                 };
-                let mllm = loaded.episode.mllm_arrow();
                 let key = catalog.key();
                 let saved = self.sessions.session().episode(&key, &loaded.episode.id);
+                // An answer asked from the app replaces the episode's recorded arrow (and gives a
+                // box to a loose frame that has none).
+                let asked = saved.and_then(|s| s.asked.as_ref());
+                let mllm = asked.map_or(loaded.episode.mllm_arrow(), |a| a.arrow);
+                let mut loaded = loaded;
+                if let Some(b) = asked.and_then(|a| a.bbox) {
+                    loaded.episode.target_bbox.get_or_insert(b);
+                }
                 let (edited, instruction, notes, label) = match saved {
                     Some(s) => (
                         s.edited_arrow,

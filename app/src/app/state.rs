@@ -31,12 +31,22 @@ pub struct PersistedState {
     pub show_robot: bool,
     /// Show inference and planning times (off in snapshot tests, where they vary).
     pub show_timings: bool,
-    /// Steps per second while playing.
+    /// Steps per second while playing evenly spaced (at speed 1×).
     pub play_rate_hz: f32,
+    /// Playback speed, 0.25×–4×.
+    pub play_speed: f32,
+    /// Start again after the last step (the default: a one-shot playback reads as a partial path).
+    pub play_loop: bool,
+    /// Play at the plan's own timing (its time parameterisation) instead of evenly spaced steps.
+    pub play_real_time: bool,
+    /// The ghost trail: the robot at every n-th other step as outlines (0 = off).
+    pub ghost_every: usize,
     /// The joint panel window (View → Joint panel).
     pub show_joint_panel: bool,
     /// The labelling mode's annotator name, auto-advance and keys.
     pub labelling: super::labelling::LabellingSettings,
+    /// Which proposer "Ask MLLM" asks (never the API key).
+    pub ask: super::ask::AskSettings,
 }
 
 impl Default for PersistedState {
@@ -50,8 +60,13 @@ impl Default for PersistedState {
             show_robot: true,
             show_timings: true,
             play_rate_hz: 3.0,
+            play_speed: 1.0,
+            play_loop: true,
+            play_real_time: false,
             show_joint_panel: false,
+            ghost_every: 0,
             labelling: Default::default(),
+            ask: Default::default(),
         }
     }
 }
@@ -108,5 +123,72 @@ impl Default for FlowPanel {
 pub struct Playback {
     pub step: usize,
     pub playing: bool,
+    /// Evenly spaced: time since the last step change, seconds.
     pub accumulated_s: f64,
+    /// Real time: the plan's clock since step 0's waypoint, seconds.
+    pub time_s: f64,
+}
+
+/// How long the last step is held before a loop starts again, seconds of plan time.
+pub const LOOP_HOLD_S: f64 = 0.5;
+
+impl Playback {
+    /// Advances by `dt_s` seconds (already scaled by the speed) over `horizon` steps: evenly
+    /// spaced at `rate_hz`, or, with `step_times_s` (one per step, non-decreasing), at the plan's
+    /// timing. Wraps to step 0 when `looped`, else stops at the last step.
+    pub fn advance(
+        &mut self,
+        dt_s: f64,
+        horizon: usize,
+        rate_hz: f64,
+        step_times_s: Option<&[f64]>,
+        looped: bool,
+    ) {
+        let last = horizon.max(1) - 1;
+        match step_times_s.filter(|t| t.len() == horizon && horizon > 0) {
+            Some(times) => {
+                let t0 = times[0];
+                let end = times[last] - t0;
+                self.time_s += dt_s.max(0.0);
+                if self.time_s > end + LOOP_HOLD_S {
+                    if looped {
+                        self.time_s = 0.0;
+                    } else {
+                        self.time_s = end;
+                        self.playing = false;
+                    }
+                }
+                self.step = times
+                    .iter()
+                    .rposition(|t| t - t0 <= self.time_s)
+                    .unwrap_or(0);
+            }
+            None => {
+                self.accumulated_s += dt_s.max(0.0);
+                let period = 1.0 / rate_hz.max(0.1);
+                while self.accumulated_s >= period {
+                    self.accumulated_s -= period;
+                    if self.step < last {
+                        self.step += 1;
+                    } else if looped {
+                        self.step = 0;
+                    } else {
+                        self.playing = false;
+                        self.accumulated_s = 0.0;
+                        break;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Jumps to `step` (the slider, the step keys): pauses and puts the plan clock there.
+    pub fn seek(&mut self, step: usize, step_times_s: Option<&[f64]>) {
+        self.step = step;
+        self.playing = false;
+        self.accumulated_s = 0.0;
+        self.time_s = step_times_s
+            .and_then(|t| Some(t.get(step)? - t.first()?))
+            .unwrap_or(0.0);
+    }
 }

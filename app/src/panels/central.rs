@@ -103,7 +103,11 @@ pub fn central_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
             changes.extend(out.edit.map(Change::Arrow));
             live_drag = out.dragging;
             if let Some(px) = out.hover_px {
-                app.status = format!("pixel ({:.1}, {:.1})", px[0], px[1]);
+                app.status = crate::inspect::hover_readout(
+                    cur.depth.as_deref(),
+                    &cur.loaded.scene.camera,
+                    px,
+                );
             }
         });
         ui.allocate_ui(half, |ui| {

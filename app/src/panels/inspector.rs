@@ -58,6 +58,9 @@ pub fn inspector_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
         (Some(_), false) => "As drawn by the MLLM.",
         (Some(_), true) => "Edited (MLLM arrow shown in orange).",
     });
+    for w in crate::inspect::arrow_depth_warnings(cur.depth.as_deref(), ed.edited.as_ref()) {
+        ui.colored_label(theme::NOTICE_ORANGE, w);
+    }
     ui.horizontal_wrapped(|ui| {
         if ui
             .add_enabled(ed.is_modified(), egui::Button::new("Reset to MLLM"))

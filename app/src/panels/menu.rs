@@ -37,6 +37,11 @@ pub fn menu_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             ui.checkbox(&mut app.state.show_robot, "Robot");
             ui.checkbox(&mut app.state.show_timings, "Timings");
             ui.checkbox(&mut app.state.show_joint_panel, "Joint panel");
+            ui.horizontal(|ui| {
+                ui.label("Ghost trail: every");
+                ui.add(egui::DragValue::new(&mut app.state.ghost_every).range(0..=8));
+                ui.label("steps (0 = off)");
+            });
             let mut labelling = app.labelling.enabled;
             if ui.checkbox(&mut labelling, "Labelling mode").changed() {
                 app.set_labelling(labelling);

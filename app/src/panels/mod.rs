@@ -8,6 +8,7 @@
 //! - [`dialogs`]: the error banner and the Open / Save-session-as windows;
 //! - [`episode_list`]: the left list of episodes;
 //! - [`inspector`]: the episode's instruction, arrow, error label and notes (right);
+//! - [`ask`]: "Ask MLLM" under the inspector, and its settings window;
 //! - [`flow`]: the flow predictions and their ADE (right);
 //! - [`robot`]: the trajectory, the robot's plan and the export buttons (right);
 //! - [`joints`]: the joint panel of the current step (a window, View → Joint panel);
@@ -15,8 +16,10 @@
 //! - [`step_bar`]: play / pause and the step slider (bottom);
 //! - [`shortcuts`]: undo / redo keys;
 //! - [`labelling`]: the labelling mode's queue bar, key settings and dialogs (bottom);
-//! - [`stats`]: the label statistics window (the paper's table and a bar chart).
+//! - [`stats`]: the label statistics window (the paper's table and a bar chart);
+//! - [`suspicion`]: the MLLM arrow's suspicion and its suggested correction (right).
 
+pub mod ask;
 pub mod central;
 pub mod dialogs;
 pub mod episode_list;
@@ -29,3 +32,4 @@ pub mod robot;
 pub mod shortcuts;
 pub mod stats;
 pub mod step_bar;
+pub mod suspicion;

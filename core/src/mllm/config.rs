@@ -115,7 +115,8 @@ impl EndpointConfig {
         }
     }
 
-    fn check(&self, name: &str) -> Result<(), ConfigError> {
+    /// Checks the fields (`name` names the endpoint in the error).
+    pub fn check(&self, name: &str) -> Result<(), ConfigError> {
         let invalid = |message: &str| ConfigError::Invalid {
             name: name.to_string(),
             message: message.to_string(),

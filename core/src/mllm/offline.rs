@@ -57,11 +57,27 @@ pub fn offline_answer(
         query_points: &query_points,
         horizon,
     })?;
-    let start = mean(&query_points);
+    Ok(answer_from_prediction(
+        &query_points,
+        &tracks,
+        ep.target_bbox,
+    ))
+}
+
+/// The offline answer from a no-arrow prediction already made: the arrow from the query points'
+/// mean at step 0 to the prediction's mean at its last step, the box `target_bbox` or else the
+/// query points' bounds. The app uses this on the no-arrow flow it has already computed, so asking
+/// the offline proposer there costs nothing.
+pub fn answer_from_prediction(
+    query_points: &[[f64; 2]],
+    tracks: &[Vec<[f64; 2]>],
+    target_bbox: Option<[f64; 4]>,
+) -> String {
+    let start = mean(query_points);
     let end = tracks.last().and_then(|s| mean(s));
-    let bbox = ep.target_bbox.or_else(|| {
+    let bbox = target_bbox.or_else(|| {
         let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-        for p in &query_points {
+        for p in query_points {
             x0 = x0.min(p[0]);
             y0 = y0.min(p[1]);
             x1 = x1.max(p[0]);
@@ -69,5 +85,5 @@ pub fn offline_answer(
         }
         (x1 > x0 && y1 > y0).then_some([x0, y0, x1, y1])
     });
-    Ok(json!({"start": start, "end": end, "bbox": bbox}).to_string())
+    json!({"start": start, "end": end, "bbox": bbox}).to_string()
 }

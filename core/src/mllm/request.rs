@@ -85,6 +85,25 @@ pub fn parameters(endpoint: &EndpointConfig) -> Value {
     })
 }
 
+/// `rgb` as PNG bytes, for a request about an image that has no file (a bundled scene, a frame
+/// decoded elsewhere).
+pub fn encode_png(rgb: &crate::scene::RgbImage) -> Result<Vec<u8>, image::ImageError> {
+    use image::ImageEncoder;
+    let mut out = Vec::new();
+    image::codecs::png::PngEncoder::new_with_quality(
+        &mut out,
+        image::codecs::png::CompressionType::Fast,
+        image::codecs::png::FilterType::Adaptive,
+    )
+    .write_image(
+        rgb.as_raw(),
+        rgb.width(),
+        rgb.height(),
+        image::ExtendedColorType::Rgb8,
+    )?;
+    Ok(out)
+}
+
 /// The full request body.
 pub fn build_request(
     endpoint: &EndpointConfig,

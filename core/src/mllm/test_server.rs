@@ -617,20 +617,40 @@ fn handle(shared: &Shared, stream: TcpStream) -> std::io::Result<()> {
         let _ = stream.shutdown(std::net::Shutdown::Both);
         return Ok(());
     }
-    respond(&stream, 200, "OK", &[], &reply)?;
     // A slow reply usually lands after the client gave up: it is a fault, not an answer.
     if fault == Some(FaultKind::Slow) {
-        return Ok(());
+        return respond(&stream, 200, "OK", &[], &reply);
     }
-    if let Ok(mut s) = shared.state.lock() {
-        s.stats.answered += 1;
-        let n = s.answered_per_episode.entry(key).or_insert(0);
-        *n += 1;
-        if *n > 1 {
-            s.stats.repeated_answers += 1;
+    // Counted before the reply goes out, so that a client which has its answer always sees it
+    // in the stats; taken back if the reply cannot be written.
+    let count = |s: &mut State, up: bool| {
+        let n = s.answered_per_episode.entry(key.clone()).or_insert(0);
+        if up {
+            s.stats.answered += 1;
+            *n += 1;
+            if *n > 1 {
+                s.stats.repeated_answers += 1;
+            } else {
+                s.stats.distinct_answered += 1;
+            }
         } else {
-            s.stats.distinct_answered += 1;
+            s.stats.answered -= 1;
+            if *n > 1 {
+                s.stats.repeated_answers -= 1;
+            } else {
+                s.stats.distinct_answered -= 1;
+            }
+            *n -= 1;
         }
+    };
+    if let Ok(mut s) = shared.state.lock() {
+        count(&mut s, true);
+    }
+    if let Err(e) = respond(&stream, 200, "OK", &[], &reply) {
+        if let Ok(mut s) = shared.state.lock() {
+            count(&mut s, false);
+        }
+        return Err(e);
     }
     Ok(())
 }
