@@ -601,6 +601,7 @@ mod tests {
         )
         .expect("the test server starts");
         let mut totals = Vec::new();
+        let mut answers = Vec::new();
         let mut worst_frame_ms: f64 = 0.0;
         for k in 0..10 {
             let session = root.join(format!("session-{k}.json"));
@@ -610,13 +611,18 @@ mod tests {
                 Some(EndpointConfig::new(server.url(), "test-model")),
             );
             let mut h = harness(app);
-            h.run();
+            // The episode's first three flows (opening it) are done before the ask.
+            run_until(&mut h, |a| a.flow.results.len() == FlowSlot::ALL.len());
             h.key_press(egui::Key::M);
             for _ in 0..2000 {
                 let t = Instant::now();
                 h.step();
                 worst_frame_ms = worst_frame_ms.max(t.elapsed().as_secs_f64() * 1e3);
-                if let AskStatus::Done { flow_ms, .. } = h.state().ask.status {
+                if let AskStatus::Done {
+                    answer_ms, flow_ms, ..
+                } = h.state().ask.status
+                {
+                    answers.push(answer_ms);
                     totals.push(flow_ms);
                     break;
                 }
@@ -624,9 +630,11 @@ mod tests {
             }
         }
         totals.sort_by(f64::total_cmp);
+        answers.sort_by(f64::total_cmp);
         println!(
-            "ask → regenerated flow on a 200 ms server: median {:.0} ms, max {:.0} ms over {} asks; longest frame {:.1} ms",
+            "ask -> regenerated flow on a 200 ms server: median {:.0} ms (answer {:.0} ms), max {:.0} ms over {} asks; longest frame meanwhile {:.1} ms",
             totals[totals.len() / 2],
+            answers[answers.len() / 2],
             totals[totals.len() - 1],
             totals.len(),
             worst_frame_ms
