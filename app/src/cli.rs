@@ -11,6 +11,10 @@ pub struct StudioArgs {
     pub bench_view_points: Option<usize>,
     /// Frames rendered by the benchmark.
     pub bench_frames: usize,
+    /// Run the big-set opening benchmark on this set instead of opening a window.
+    pub bench_open: Option<PathBuf>,
+    /// Episodes visited by `--bench-open`.
+    pub bench_visits: usize,
     /// Loose files to open instead of an episode: `--rgb`, `--depth`, `--depth-format`, `--depth-scale`, `--intrinsics`.
     pub loose: Option<LooseArgs>,
 }
@@ -37,6 +41,7 @@ impl StudioArgs {
     pub fn parse(args: impl IntoIterator<Item = String>) -> anyhow::Result<Self> {
         let mut out = StudioArgs {
             bench_frames: 60,
+            bench_visits: 200,
             ..Default::default()
         };
         let mut it = args.into_iter();
@@ -44,7 +49,7 @@ impl StudioArgs {
             match a.as_str() {
                 "-h" | "--help" => {
                     println!(
-                        "LILAC Studio\n\nUsage: lilac-studio [PATH]\n\n  PATH  an episode folder or a Robot Flow set (folder with dataset.json);\n        without it the bundled default scenes open.\n\nLoose files instead of PATH:\n  --rgb FILE            colour image (PNG, JPEG, PPM)\n  --depth FILE          depth aligned with the colour image\n  --depth-format F      png16 (default), tum, sun or nyu\n  --depth-scale S       metres per raw unit for png16 (default 0.001)\n  --intrinsics I        fx,fy,cx,cy or a JSON file (default: 60 degree horizontal FOV)\n\nOptions:\n  --bench-view POINTS  render the 3D view offscreen and print frame times\n  --frames N           frames for --bench-view (default 60)\n"
+                        "LILAC Studio\n\nUsage: lilac-studio [PATH]\n\n  PATH  an episode folder or a Robot Flow set (folder with dataset.json);\n        without it the bundled default scenes open.\n\nLoose files instead of PATH:\n  --rgb FILE            colour image (PNG, JPEG, PPM)\n  --depth FILE          depth aligned with the colour image\n  --depth-format F      png16 (default), tum, sun or nyu\n  --depth-scale S       metres per raw unit for png16 (default 0.001)\n  --intrinsics I        fx,fy,cx,cy or a JSON file (default: 60 degree horizontal FOV)\n\nOptions:\n  --bench-view POINTS  render the 3D view offscreen and print frame times\n  --frames N           frames for --bench-view (default 60)\n  --bench-open SET     open SET without a window: time to the first episode, episodes visited, peak memory\n  --visits N           episodes visited by --bench-open (default 200)\n"
                     );
                     std::process::exit(0);
                 }
@@ -76,6 +81,20 @@ impl StudioArgs {
                         }
                         _ => l.intrinsics = Some(v),
                     }
+                }
+                "--bench-open" => {
+                    let v = it
+                        .next()
+                        .ok_or_else(|| anyhow::anyhow!("--bench-open needs a set folder"))?;
+                    out.bench_open = Some(PathBuf::from(v));
+                }
+                "--visits" => {
+                    let v = it
+                        .next()
+                        .ok_or_else(|| anyhow::anyhow!("--visits needs a number"))?;
+                    out.bench_visits = v
+                        .parse()
+                        .map_err(|_| anyhow::anyhow!("--visits: {v:?} is not a number"))?;
                 }
                 "--frames" => {
                     let v = it

@@ -2,6 +2,8 @@
 
 pub mod app;
 pub mod bench;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod bench_open;
 pub mod catalog;
 pub mod cli;
 pub mod editor;

@@ -8,6 +8,11 @@ fn main() -> anyhow::Result<()> {
     lilac_core::compute::single_thread_kernels_by_default();
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     let args = lilac_studio::cli::StudioArgs::from_env()?;
+    if let Some(set) = &args.bench_open {
+        let report = lilac_studio::bench_open::run_open_bench(set, args.bench_visits)?;
+        println!("{report}");
+        return Ok(());
+    }
     if let Some(points) = args.bench_view_points {
         let report = lilac_studio::bench::run_view_bench(points, args.bench_frames)?;
         println!("{report}");
