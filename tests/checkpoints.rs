@@ -244,7 +244,9 @@ fn shipped_checkpoints_give_the_recorded_outputs() {
         assert_eq!(g.len(), w.len(), "{name}: length");
         for (i, (a, b)) in g.iter().zip(w).enumerate() {
             let err = (a - b).abs() / b.abs().max(1.0);
-            assert!(err <= 1e-6, "{name}[{i}]: {a} vs recorded {b}");
+            // f32 kernels sum in a CPU-dependent order (SIMD width, FMA), which moves outputs by
+            // about 1e-6; a mis-loaded or renamed weight moves them by orders of magnitude more.
+            assert!(err <= 1e-5, "{name}[{i}]: {a} vs recorded {b}");
             total += 1;
             same += usize::from((*a as f32).to_bits() == (*b as f32).to_bits());
             if err > worst.0 {

@@ -425,6 +425,15 @@ fn overwrite_keeps_the_old_prompt_as_provenance() {
         }
         // Other fields survive.
         assert_eq!(v["tracks"], old["tracks"]);
+        // A tool that reads and rewrites the episode (Episode::write) keeps the extension fields.
+        let dir = ds.episode_dir(id);
+        let ep = lilac_core::format::Episode::read(&dir.join("episode.json")).unwrap();
+        ep.write(&dir).unwrap();
+        let rewritten = episode_json(&ds, id);
+        for k in ["mllm_answer_source", "visual_prompt_previous"] {
+            assert_eq!(rewritten[k], v[k], "{k} after Episode::write");
+        }
+        assert!(!v["mllm_answer_source"].is_null());
     }
 }
 

@@ -149,6 +149,7 @@ impl Catalog {
             visual_prompt_error: None,
             ee_trajectory: None,
             tags: None,
+            extensions: Default::default(),
         };
         let dir = args.rgb.parent().map(Path::to_path_buf).unwrap_or_default();
         let loaded = LoadedEpisode {

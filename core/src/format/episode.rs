@@ -76,6 +76,11 @@ pub struct Episode {
     pub ee_trajectory: Option<Vec<EePose>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tags: Option<BTreeMap<String, String>>,
+    /// Fields this build does not know — extensions other tools wrote, e.g. `lilac prompt`'s
+    /// `mllm_answer_source` and `visual_prompt_previous` — kept as they are, so that reading and
+    /// writing an episode back loses nothing.
+    #[serde(flatten, default)]
+    pub extensions: BTreeMap<String, serde_json::Value>,
 }
 
 /// Everything that can be wrong with an episode, each naming the file.

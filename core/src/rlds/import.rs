@@ -124,6 +124,7 @@ pub fn episode_from_example(
         mllm_bbox: None,
         ee_trajectory: None,
         tags: Some(tags),
+        extensions: Default::default(),
     };
     episode.validate(&PathBuf::from(format!("{id}/episode.json")))?;
     Ok(ImportedEpisode {

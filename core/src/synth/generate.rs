@@ -309,6 +309,7 @@ fn try_episode(rng: &mut Rng, index: u64, cfg: &SynthConfig) -> Option<SynthEpis
         mllm_bbox: Some(answer.bbox),
         ee_trajectory: Some(ee_trajectory),
         tags: Some(tags),
+        extensions: Default::default(),
     };
     Some(SynthEpisode {
         episode,
