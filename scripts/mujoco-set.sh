@@ -71,5 +71,7 @@ MSG
     exit 1
   fi
 fi
+# The camera model must agree with MuJoCo's render before any track is written.
+"$VENV/bin/python" scripts/render-mujoco.py --check-camera >&2 || { echo "camera check failed; no set written" >&2; exit 1; }
 echo "rendering with MUJOCO_GL=$MUJOCO_GL: val $VAL, test $TEST episodes into $OUT_DIR" >&2
 exec "$VENV/bin/python" scripts/render-mujoco.py --out "$OUT_DIR" --val "$VAL" --test "$TEST" "${SEED_ARGS[@]}"

@@ -19,8 +19,9 @@ Method, per episode (episode i of a split with seed s depends only on (s, i)):
      push_left, push_right, rotate, open_drawer, close_drawer) and a rigid motion of the target
      over H = 8 steps (step 0 = the image), eased with smoothstep like the synth's motions.
   3. MuJoCo renders colour, segmentation and depth at 4x resolution without multisampling; the
-     colour image is the 4x4 box average (16 samples per pixel), depth.png is rendered at the
-     final resolution (uint16 millimetres, depth_scale 0.001, planar depth along the optical axis).
+     colour image is the 4x4 box average in linear light (16 samples per pixel); depth.png is the
+     4x depth at the final pixels' centres (uint16 millimetres, depth_scale 0.001, planar depth
+     along the optical axis).
   4. Tracks from segmentation and depth: N = 32 query points are drawn from the target's
      segmentation mask at step 0 (interior pixels of the 4x mask, so sub-pixel positions at 1/4 px
      steps), back-projected with the rendered depth into the camera frame, mapped into the target's
@@ -35,6 +36,9 @@ Method, per episode (episode i of a split with seed s depends only on (s, i)):
 Usage (normally through scripts/mujoco-set.sh, which creates the virtual environment):
   MUJOCO_GL=egl python3 scripts/render-mujoco.py --out DIR [--val 200] [--test 300]
       [--val-seed 24601] [--test-seed 61379] [--overlay-dir DIR]
+  MUJOCO_GL=egl python3 scripts/render-mujoco.py --check-camera
+      (projects markers at known points with this script's camera model and compares them with
+      MuJoCo's segmentation render; fails above 0.1 px)
 
 Headless rendering needs an OpenGL backend: MUJOCO_GL=egl (Debian/Ubuntu: `apt-get install
 libegl1 libgl1 libgles2`, mesa's software EGL works without a GPU) or MUJOCO_GL=osmesa
@@ -796,9 +800,11 @@ def interior(mask):
 
 def visible_at(uv, z, body, depth, target_body, k, size):
     """Per point: inside the image, and a target pixel with matching depth in the 3x3 neighbourhood
-    of its pixel in the k-times render."""
+    of its pixel in the k-times render. Also returns, for the points whose own pixel shows the
+    target, the rendered depth minus the point's depth there (a check of the camera model)."""
     n = uv.shape[0]
     vis = np.zeros(n, bool)
+    residuals = []
     hs = body.shape[0]
     for i in range(n):
         u, v = uv[i]
@@ -810,7 +816,9 @@ def visible_at(uv, z, body, depth, target_body, k, size):
         c, d = max(j0 - 1, 0), min(j0 + 2, hs)
         ok = (body[a:b, c:d] == target_body) & (np.abs(depth[a:b, c:d] - z[i]) <= VIS_TOL_M)
         vis[i] = bool(ok.any())
-    return vis
+        if vis[i] and 0 <= i0 < hs and 0 <= j0 < hs and body[i0, j0] == target_body:
+            residuals.append(depth[i0, j0] - z[i])
+    return vis, residuals
 
 
 def r3(v):
@@ -856,7 +864,7 @@ def try_episode(rng, split, index):
         pos0, q0 = poses[0]
         R0 = quat_to_mat(q0)
         p_obj = (p_world - pos0) @ R0  # R0^T (p - t)
-        tracks, vis = [], []
+        tracks, vis, residuals = [], [], []
         for t, (pos, q) in enumerate(poses):
             pw = p_obj @ quat_to_mat(q).T + pos
             pc = cam.to_cam(pw)
@@ -868,12 +876,19 @@ def try_episode(rng, split, index):
             else:
                 rend.set_pose(target, pos, q)
                 rt = rend.render(rgb=False)
-            v = visible_at(uv, pc[:, 2], rt["body"], rt["depth"], tb, k, SIZE_PX)
+            v, res = visible_at(uv, pc[:, 2], rt["body"], rt["depth"], tb, k, SIZE_PX)
+            if t > 0:
+                residuals.extend(res)
             if t == 0 and not v.all():
                 # The query points were drawn on the visible mask: a miss means a geometry mismatch.
                 raise RuntimeError(f"{split} episode {index}: {int((~v).sum())} query points fail the visibility test at step 0")
             tracks.append([[r3(a), r3(b)] for a, b in uv])
             vis.append([bool(x) for x in v])
+        # Points carried by the motion must land on the rendered surface (a guard against gross
+        # errors; --check-camera measures the camera model's agreement with MuJoCo's to sub-pixel).
+        if residuals and np.median(np.abs(residuals)) > 0.002:
+            raise RuntimeError(f"{split} episode {index}: tracked points lie {np.median(np.abs(residuals)) * 1000:.1f} mm "
+                               "(median) off the rendered depth; the camera model disagrees with MuJoCo's")
         last = np.array(tracks[-1])
         inside = ((last >= 0) & (last <= SIZE_PX - 1)).all(axis=1).sum()
         if inside * 2 < POINTS:
@@ -881,10 +896,8 @@ def try_episode(rng, split, index):
         first = np.array(tracks[0])
         if np.linalg.norm(last - first, axis=1).max() < 2.0:
             return None
-        # Depth at the final resolution (its own render: pixel centres exactly).
-        rend.set_pose(target, *poses[0])
         rgb = srgb_average(r0["rgb"], k)
-        depth_lo = downsample_depth(rend, k)
+        depth_lo = depth_mm_at_centres(r0["depth"], k)
     finally:
         rend.close()
     # The box of the step-0 mask: a pixel j of the k-times render covers [j/k - 0.5, (j+1)/k - 0.5].
@@ -920,15 +933,13 @@ def try_episode(rng, split, index):
     return episode, rgb, depth_lo
 
 
-def downsample_depth(rend, k):
-    """Depth in millimetres at the final resolution: the render at k x, sampled at the centres of
-    the final pixels (a k x k block's centre lies between samples, so its 2x2 middle samples are
-    averaged when they agree within 5 mm, else the nearest one is taken)."""
-    out = rend.render(rgb=False)["depth"]
-    h = out.shape[0] // k
-    blk = out.reshape(h, k, h, k)
-    mid = blk[:, k // 2 - 1:k // 2 + 1, :, k // 2 - 1:k // 2 + 1].reshape(h, 2, h, 2)
-    mid = mid.transpose(0, 2, 1, 3).reshape(h, h, 4)
+def depth_mm_at_centres(depth_hi, k):
+    """Depth in millimetres at the final pixels' centres from the k-times render: a k x k block's
+    centre lies between its 2 x 2 middle samples, averaged where they agree within 5 mm (else the
+    nearest surface of the four is taken, so an edge never gets a depth between two surfaces)."""
+    h = depth_hi.shape[0] // k
+    blk = depth_hi.reshape(h, k, h, k)
+    mid = blk[:, k // 2 - 1:k // 2 + 1, :, k // 2 - 1:k // 2 + 1].transpose(0, 2, 1, 3).reshape(h, h, 4)
     spread = mid.max(axis=2) - mid.min(axis=2)
     d = np.where(spread <= 0.005, mid.mean(axis=2), mid.min(axis=2))
     mm = np.round(d * 1000.0)
@@ -996,15 +1007,61 @@ def draw_overlay(rgb, episode, path, scale=4):
     img.save(path)
 
 
+def check_camera(trials=5, markers=12, k=8):
+    """Projects small spheres at random world points with this script's camera model and compares
+    with the centroids of their masks in MuJoCo's segmentation render at k times the resolution.
+    Returns the largest error in pixels of the final resolution."""
+    errs = []
+    for trial in range(trials):
+        rng = Rng(999, trial)
+        cam = sample_camera(rng, SIZE_PX)
+        pts = [np.array([rng.range(-0.3, 0.3), rng.range(-0.25, 0.25), rng.range(0.0, 0.1)]) for _ in range(markers)]
+        right, down = cam.R[:, 0], cam.R[:, 1]
+        geoms = "".join(f'<geom type="sphere" size="0.0015" pos="{fmt(p)}"/>' for p in pts)
+        size = k * SIZE_PX
+        xml = (f'<mujoco><statistic extent="2" center="0 0 0"/><visual><global offwidth="{size}" offheight="{size}"/>'
+               f'<quality offsamples="0"/><map znear="0.01" zfar="4"/></visual><worldbody>{geoms}'
+               f'<camera name="cam" pos="{fmt(cam.eye)}" xyaxes="{fmt(right)} {fmt(-down)}" '
+               f'fovy="{math.degrees(cam.fov):.6f}"/></worldbody></mujoco>')
+        model = mujoco.MjModel.from_xml_string(xml)
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        try:
+            r = mujoco.Renderer(model, size, size)
+        except Exception as e:  # noqa: BLE001 - any GL failure gets the same advice
+            sys.exit(GL_HELP.format(gl=os.environ.get("MUJOCO_GL"), err=e))
+        r.update_scene(data, "cam")
+        r.enable_segmentation_rendering()
+        seg = r.render()[..., 0]
+        r.close()
+        for gi, p in enumerate(pts):
+            ys, xs = np.nonzero(seg == gi)
+            if len(xs) < 3:
+                continue
+            centroid = np.array([(xs.mean() + 0.5) / k - 0.5, (ys.mean() + 0.5) / k - 0.5])
+            errs.append(np.abs(centroid - cam.project(p[None])[0]).max())
+    if not errs:
+        raise RuntimeError("check-camera: no marker was rendered")
+    print(f"check-camera: {len(errs)} markers, projection vs MuJoCo's render: max {max(errs):.3f} px, "
+          f"median {float(np.median(errs)):.3f} px at {SIZE_PX} px")
+    return max(errs)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", required=True, help="output folder (created; an existing Robot Flow set there is replaced)")
+    ap.add_argument("--out", help="output folder (created; an existing Robot Flow set there is replaced)")
     ap.add_argument("--val", type=int, default=200, help="episodes of the val split (default 200)")
     ap.add_argument("--test", type=int, default=300, help="episodes of the test split (default 300)")
     ap.add_argument("--val-seed", type=int, default=VAL_SEED)
     ap.add_argument("--test-seed", type=int, default=TEST_SEED)
     ap.add_argument("--overlay-dir", help="also write track overlays of the first 8 val episodes here")
+    ap.add_argument("--check-camera", action="store_true",
+                    help="only compare the camera model with MuJoCo's render (markers at known points) and exit")
     args = ap.parse_args()
+    if args.check_camera:
+        sys.exit(0 if check_camera() < 0.1 else 1)
+    if not args.out:
+        ap.error("--out is required")
     if args.val < 0 or args.test < 0 or args.val + args.test == 0:
         sys.exit("render-mujoco.py: --val and --test must be >= 0 and not both 0")
     if args.val_seed == args.test_seed:
