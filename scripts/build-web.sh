@@ -1,8 +1,23 @@
 #!/usr/bin/env bash
-# Builds the web version (WebGPU, with WebGL2 fallback) into web/dist: serve that folder with any static
-# server, e.g. `python3 -m http.server -d web/dist 8080`, and open http://localhost:8080.
+# Builds the web version (WebGPU, with WebGL2 fallback) into web/dist: release, wasm-opt'ed, with a
+# .br and a .gz beside each file. Serve it with scripts/serve-web.py (sends the compressed files with
+# the right Content-Encoding) and open http://127.0.0.1:8080 (?kiosk for the demo booth).
+#
+#   PROFILE=debug    a debug build (no wasm-opt)
+#   SIMD=0           without wasm SIMD (simd128 is on in .cargo/config.toml), in its own target dir
+#   WASM_OPT=-O2     wasm-opt's optimisation flag (-O2 default; WASM_OPT=0 skips wasm-opt)
+#   WASM_OPT_BIN=... the wasm-opt to use (default: wasm-opt on PATH)
+#   BROTLI_Q=9       brotli quality (9 default: 11 saves a few percent for several times the time)
+#
+# Needs wasm-bindgen-cli of the version in Cargo.lock (installed once by this script), brotli (or
+# python3's brotli module) and, for the optimisation, binaryen's wasm-opt version 111 or newer (on
+# PATH, or npm's `binaryen` pinned in web/test/package.json, used when `cd web/test && npm ci` has
+# installed it; version 132 is the one checked in a browser): version 108 (Debian 12's package) writes a
+# module whose externref table (reference types, which rustc enables for wasm32) the browser rejects
+# at start ("WebAssembly.Table.set(): Argument 1 is invalid for table"), so older ones are skipped.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+start_s=$(date +%s)
 rustup target add wasm32-unknown-unknown >/dev/null 2>&1 || true
 version=$(grep -A1 '^name = "wasm-bindgen"$' Cargo.lock | sed -n 's/^version = "\(.*\)"/\1/p')
 if ! wasm-bindgen --version 2>/dev/null | grep -q "$version"; then
@@ -11,10 +26,63 @@ if ! wasm-bindgen --version 2>/dev/null | grep -q "$version"; then
 fi
 profile=${PROFILE:-release}
 flag=$([ "$profile" = release ] && echo --release || echo "")
-cargo build -p lilac-studio --bin lilac-studio --target wasm32-unknown-unknown $flag
 target=${CARGO_TARGET_DIR:-target}
+if [ "${SIMD:-1}" = 0 ]; then
+  # Overrides .cargo/config.toml's rustflags for wasm32 (keeps the getrandom backend, drops simd128).
+  export CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUSTFLAGS='--cfg getrandom_backend="wasm_js"'
+  target="$target/no-simd128"
+fi
+CARGO_TARGET_DIR="$target" cargo build -p lilac-studio --bin lilac-studio --target wasm32-unknown-unknown $flag
+rm -rf web/dist
 mkdir -p web/dist
 wasm-bindgen --target web --no-typescript --out-dir web/dist \
   "$target/wasm32-unknown-unknown/$( [ "$profile" = release ] && echo release || echo debug )/lilac-studio.wasm"
-cp web/index.html web/dist/
-echo "built web/dist (serve it with: python3 -m http.server -d web/dist 8080)"
+wasm=web/dist/lilac-studio_bg.wasm
+opt=${WASM_OPT:--O2}
+if [ "$profile" = release ] && [ "$opt" != 0 ]; then
+  wasm_opt=${WASM_OPT_BIN:-wasm-opt}
+  wasm_opt_version=$("$wasm_opt" --version 2>/dev/null | sed -n 's/.*version \([0-9]*\).*/\1/p' || true)
+  npm_wasm_opt=web/test/node_modules/.bin/wasm-opt
+  if [ -z "${WASM_OPT_BIN:-}" ] && [ "${wasm_opt_version:-0}" -lt 111 ] && [ -x "$npm_wasm_opt" ]; then
+    # binaryen from npm (pinned in web/test/package.json; `cd web/test && npm ci` installs it).
+    wasm_opt=$npm_wasm_opt
+    wasm_opt_version=$("$wasm_opt" --version 2>/dev/null | sed -n 's/.*version \([0-9]*\).*/\1/p' || true)
+  fi
+  if [ -z "$wasm_opt_version" ]; then
+    echo "wasm-opt not found (cargo install wasm-opt, or WASM_OPT_BIN=...); the wasm is not optimised" >&2
+  elif [ "$wasm_opt_version" -lt 111 ]; then
+    echo "wasm-opt $wasm_opt_version is too old for rustc's reference types (needs 111+); the wasm is not optimised" >&2
+  else
+    # The features rustc enables for wasm32-unknown-unknown, plus SIMD.
+    echo "wasm-opt $wasm_opt_version ($wasm_opt) $opt"
+    "$wasm_opt" "$opt" --enable-bulk-memory --enable-nontrapping-float-to-int --enable-sign-ext \
+      --enable-mutable-globals --enable-reference-types --enable-multivalue --enable-simd \
+      "$wasm" -o "$wasm.opt"
+    mv "$wasm.opt" "$wasm"
+  fi
+fi
+cp web/index.html web/favicon.svg web/dist/
+for f in web/dist/*; do
+  case "$f" in *.gz|*.br) continue ;; esac
+  python3 -c 'import gzip,shutil,sys; shutil.copyfileobj(open(sys.argv[1],"rb"), gzip.open(sys.argv[1]+".gz","wb",9))' "$f"
+  if command -v brotli >/dev/null; then
+    brotli -f -k -q "${BROTLI_Q:-9}" -w 24 -o "$f.br" "$f"
+  else
+    python3 -c 'import brotli,sys; open(sys.argv[1]+".br","wb").write(brotli.compress(open(sys.argv[1],"rb").read(), quality=int(sys.argv[2]), lgwin=24))' "$f" "${BROTLI_Q:-9}"
+  fi
+done
+# The transfer size: what a browser downloads (brotli) for the page, the JS, the wasm and the icon.
+python3 - <<'PY'
+import os
+d = "web/dist"
+files = sorted(f for f in os.listdir(d) if not f.endswith((".gz", ".br")))
+tot = {"raw": 0, "gz": 0, "br": 0}
+for f in files:
+    p = os.path.join(d, f)
+    s = {"raw": os.path.getsize(p), "gz": os.path.getsize(p + ".gz"), "br": os.path.getsize(p + ".br")}
+    for k in tot:
+        tot[k] += s[k]
+    print(f"  {f:28s} {s['raw']/1e6:8.2f} MB  gzip {s['gz']/1e6:7.2f} MB  brotli {s['br']/1e6:7.2f} MB")
+print(f"  {'transfer size (all files)':28s} {tot['raw']/1e6:8.2f} MB  gzip {tot['gz']/1e6:7.2f} MB  brotli {tot['br']/1e6:7.2f} MB")
+PY
+echo "built web/dist in $(( $(date +%s) - start_s )) s (serve it with: scripts/serve-web.py, then open http://127.0.0.1:8080)"

@@ -264,3 +264,50 @@ fn episode_without_depth_opens_image_only_with_a_notice() {
 fn episode_with_all_invalid_depth_opens_image_only_with_a_notice() {
     opens_image_only("all-invalid", true);
 }
+
+#[test]
+fn kiosk_first_screen() {
+    // A fresh session file (kiosk mode neither restores nor saves edits, but the app opens one).
+    let session = std::env::temp_dir().join("lilac-kiosk-snapshot-session.json");
+    let _ = std::fs::remove_file(&session);
+    std::env::set_var("LILAC_SESSION", &session);
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(1280.0, 760.0))
+        .wgpu()
+        .build_eframe(|cc| {
+            let mut app = lilac_studio::StudioApp::new(cc, None);
+            app.enable_kiosk(lilac_studio::kiosk::KioskConfig::default(), None);
+            app
+        });
+    harness.state_mut().state.show_timings = false;
+    harness.run_steps(3);
+    let start = std::time::Instant::now();
+    while harness
+        .state()
+        .flow
+        .worker
+        .as_ref()
+        .is_some_and(|w| w.busy())
+    {
+        assert!(start.elapsed().as_secs() < 60, "flow worker did not finish");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        harness.step();
+    }
+    harness.run_steps(2);
+    let app = harness.state();
+    assert!(app.errors.is_empty(), "errors: {:?}", app.errors);
+    assert_eq!(
+        app.kiosk.as_ref().map(|k| k.phase),
+        Some(lilac_studio::kiosk::KioskPhase::Visitor)
+    );
+    assert_eq!(app.current.as_ref().map(|c| c.index), Some(0));
+    assert!(app.state.image_view.touch_mode, "big touch handles");
+    // The one line for a stranger and the scene carousel are on screen; the menus are not.
+    harness.get_by_label_contains("Drag the big red dot");
+    harness.get_by_label("▶");
+    assert!(
+        harness.query_by_label("File").is_none(),
+        "no menus in kiosk mode"
+    );
+    harness.snapshot_options("kiosk_first_screen", &options());
+}

@@ -126,8 +126,20 @@ impl Catalog {
             args.depth.as_deref().map(|d| (d, encoding)),
             intrinsics,
         )?;
-        let id = args
-            .rgb
+        Ok(Self::from_loose_scene(
+            scene,
+            &args.rgb,
+            args.depth.as_ref().map(|d| d.display().to_string()),
+        ))
+    }
+
+    /// A catalog of one loose-files scene (colour file `rgb`, depth file name `depth`).
+    pub fn from_loose_scene(
+        scene: lilac_core::scene::Scene,
+        rgb: &Path,
+        depth: Option<String>,
+    ) -> Self {
+        let id = rgb
             .file_stem()
             .map_or("scene".into(), |s| s.to_string_lossy().to_string());
         let episode = lilac_core::format::Episode {
@@ -136,8 +148,8 @@ impl Catalog {
             id: id.clone(),
             source: "loose files".into(),
             instruction: String::new(),
-            image: args.rgb.display().to_string(),
-            depth: args.depth.as_ref().map(|d| d.display().to_string()),
+            image: rgb.display().to_string(),
+            depth,
             depth_scale: None,
             camera: scene.camera,
             world_from_camera: None,
@@ -150,19 +162,19 @@ impl Catalog {
             ee_trajectory: None,
             tags: None,
         };
-        let dir = args.rgb.parent().map(Path::to_path_buf).unwrap_or_default();
+        let dir = rgb.parent().map(Path::to_path_buf).unwrap_or_default();
         let loaded = LoadedEpisode {
             episode,
             dir,
             scene,
         };
-        Ok(Self {
+        Self {
             source: CatalogSource::Loose(Box::new(loaded)),
             entries: vec![CatalogEntry {
                 id,
                 split: String::new(),
             }],
-        })
+        }
     }
 
     /// A short description for the title bar.

@@ -19,6 +19,13 @@ pub struct ImageViewState {
     pub selected: Option<Handle>,
     /// When on, a drag anywhere draws a new arrow.
     pub draw_mode: bool,
+    /// For touch screens (kiosk mode): big handles, and a one-finger drag off the handles pans.
+    #[serde(skip)]
+    pub touch_mode: bool,
+    /// Where the start and end handles were drawn last frame, in screen points (for the web
+    /// build's test hooks).
+    #[serde(skip)]
+    pub handles_on_screen: Option<[[f32; 2]; 2]>,
     #[serde(skip)]
     drag: Option<DragKind>,
 }
@@ -30,6 +37,8 @@ impl Default for ImageViewState {
             pan: [0.0, 0.0],
             selected: Some(Handle::End),
             draw_mode: false,
+            touch_mode: false,
+            handles_on_screen: None,
             drag: None,
         }
     }
@@ -38,7 +47,11 @@ impl Default for ImageViewState {
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum DragKind {
     Handle(Handle),
-    New { start: [f64; 2] },
+    New {
+        start: [f64; 2],
+    },
+    /// A one-finger pan (touch mode).
+    Pan,
 }
 
 /// Flow drawn over the image: `tracks[t][n]`, coloured by step.
@@ -225,7 +238,7 @@ pub fn image_view_ui(
             draw_arrow(&painter, &m, a, theme::MLLM_ARROW, 2.0);
         }
     }
-    let handle_radius = 7.0;
+    let handle_radius = if state.touch_mode { 22.0 } else { 7.0 };
     let pointer = response.interact_pointer_pos().or(response.hover_pos());
     out.hover_px = response.hover_pos().map(|p| m.to_pixel(p));
 
@@ -253,6 +266,7 @@ pub fn image_view_ui(
                 _ if state.draw_mode || editor.edited.is_none() => Some(DragKind::New {
                     start: m.to_pixel(p),
                 }),
+                _ if state.touch_mode => Some(DragKind::Pan),
                 _ => None,
             };
         }
@@ -263,15 +277,19 @@ pub fn image_view_ui(
             match drag {
                 DragKind::Handle(h) => editor.drag_handle(h, px),
                 DragKind::New { start } => editor.drag_new(start, px),
+                DragKind::Pan => {
+                    let d = response.drag_delta();
+                    state.pan = [state.pan[0] + d.x, state.pan[1] + d.y];
+                }
             }
-            out.dragging = true;
+            out.dragging = drag != DragKind::Pan;
         }
     }
     if response.drag_stopped() {
-        if let Some(drag) = state.drag.take() {
+        if let Some(drag) = state.drag.take().filter(|d| *d != DragKind::Pan) {
             out.edit = editor.end_drag(match drag {
                 DragKind::Handle(Handle::Start) => EditKind::MoveStart,
-                DragKind::Handle(Handle::End) => EditKind::MoveEnd,
+                DragKind::Handle(Handle::End) | DragKind::Pan => EditKind::MoveEnd,
                 DragKind::New { .. } => EditKind::Draw,
             });
             if matches!(drag, DragKind::New { .. }) {
@@ -281,6 +299,10 @@ pub fn image_view_ui(
         }
     }
 
+    state.handles_on_screen = editor.edited.map(|a| {
+        let (s, e) = (m.to_screen(a.start), m.to_screen(a.end));
+        [[s.x, s.y], [e.x, e.y]]
+    });
     if let Some(a) = &editor.edited {
         draw_arrow(&painter, &m, a, theme::EDITED_ARROW, 3.5);
         for (h, pos, col) in [

@@ -4,15 +4,23 @@ pub mod app;
 pub mod bench;
 pub mod catalog;
 pub mod cli;
+pub mod dropped_files;
 pub mod editor;
 pub mod flow_worker;
 pub mod image_view;
+pub mod kiosk;
 pub mod panels;
 pub mod render;
+pub mod renderer;
 pub mod scene3d;
 pub mod sessions;
 pub mod theme;
 pub mod trajectory_export;
 pub mod view3d;
+#[cfg(target_arch = "wasm32")]
+pub mod web_files;
+pub mod web_hooks;
+#[cfg(target_arch = "wasm32")]
+pub mod web_storage;
 
 pub use app::StudioApp;

@@ -19,6 +19,9 @@ fn main() -> anyhow::Result<()> {
             .with_inner_size([1400.0, 860.0])
             .with_min_inner_size([800.0, 500.0]),
         renderer: eframe::Renderer::Wgpu,
+        wgpu_options: lilac_studio::renderer::wgpu_configuration(
+            lilac_studio::renderer::RendererChoice::Auto,
+        ),
         ..Default::default()
     };
     let open_path = args.path.clone();
@@ -41,7 +44,15 @@ fn main() -> anyhow::Result<()> {
 fn main() {
     use wasm_bindgen::JsCast as _;
     eframe::WebLogger::init(log::LevelFilter::Warn).ok();
-    let web_options = eframe::WebOptions::default();
+    let query = lilac_studio::web_hooks::url_query();
+    let renderer = lilac_studio::renderer::RendererChoice::from_query(&query).unwrap_or_else(|e| {
+        log::warn!("{e}; choosing automatically");
+        lilac_studio::renderer::RendererChoice::Auto
+    });
+    let web_options = eframe::WebOptions {
+        wgpu_options: lilac_studio::renderer::wgpu_configuration(renderer),
+        ..Default::default()
+    };
     wasm_bindgen_futures::spawn_local(async {
         let Some(document) = web_sys::window().and_then(|w| w.document()) else {
             log::error!("no document");

@@ -1,5 +1,6 @@
 //! Where the app keeps the user's work: a session file under `sessions/` natively (saved atomically
-//! after every edit), the browser's local storage on the web.
+//! after every edit), the browser's IndexedDB on the web (see [`crate::web_storage`]; a session
+//! left in local storage by older builds is read when IndexedDB holds none).
 
 #[cfg(not(target_arch = "wasm32"))]
 use lilac_core::session::SessionFile;
@@ -16,6 +17,14 @@ pub struct SessionStore {
     file: SessionFile,
     #[cfg(target_arch = "wasm32")]
     session: Session,
+    #[cfg(target_arch = "wasm32")]
+    idb: crate::web_storage::IdbSessions,
+    /// The stored session from IndexedDB was looked at (web).
+    #[cfg(target_arch = "wasm32")]
+    idb_read_applied: bool,
+    /// [`Self::last_error`] is the store's error (cleared when a write succeeds).
+    #[cfg(target_arch = "wasm32")]
+    idb_error_shown: bool,
     /// The last save error, shown in the UI until a save succeeds.
     pub last_error: Option<String>,
     /// Number of successful saves (for the status line and tests).
@@ -61,7 +70,8 @@ impl SessionStore {
         }
     }
 
-    /// The session kept in the browser's local storage (JSON text), or a new one.
+    /// The session kept in the browser: local storage's JSON text (older builds) until IndexedDB's
+    /// is read (see [`Self::poll`]), or a new one.
     #[cfg(target_arch = "wasm32")]
     pub fn from_web_storage(text: Option<String>) -> Self {
         let mut last_error = None;
@@ -77,9 +87,62 @@ impl SessionStore {
         };
         Self {
             session,
+            idb: crate::web_storage::IdbSessions::open(),
+            idb_read_applied: false,
+            idb_error_shown: false,
             last_error,
             saves: 0,
         }
+    }
+
+    /// Takes in what the browser's store finished since the last frame (web; nothing natively):
+    /// the stored session once read (returns true when it replaced the one on screen), and the
+    /// outcome of writes (a full store sets [`Self::last_error`], a later success clears it).
+    pub fn poll(&mut self) -> bool {
+        #[cfg(target_arch = "wasm32")]
+        {
+            let status = self.idb.status();
+            let mut replaced = false;
+            if !self.idb_read_applied {
+                if let Some(loaded) = &status.loaded {
+                    self.idb_read_applied = true;
+                    match loaded {
+                        Ok(Some(text)) if self.saves == 0 => {
+                            match Session::from_json_str(text, std::path::Path::new("IndexedDB")) {
+                                Ok(s) => {
+                                    self.session = s;
+                                    replaced = true;
+                                }
+                                Err(e) => self.last_error = Some(e.to_string()),
+                            }
+                        }
+                        // An edit came first: that session (with the older one's entries read
+                        // from local storage) is the one written next.
+                        Ok(Some(_)) => log::warn!("an edit came before the stored session was read; keeping the edited one"),
+                        Ok(None) | Err(_) => {}
+                    }
+                }
+            }
+            if let Some(e) = status.error {
+                self.last_error = Some(e);
+                self.idb_error_shown = true;
+            } else if self.idb_error_shown {
+                // A write succeeded since.
+                self.last_error = None;
+                self.idb_error_shown = false;
+            }
+            replaced
+        }
+        #[cfg(not(target_arch = "wasm32"))]
+        false
+    }
+
+    /// True when the session is saved in IndexedDB (web), so local storage need not hold it.
+    pub fn uses_indexed_db(&self) -> bool {
+        #[cfg(target_arch = "wasm32")]
+        return self.idb.is_open();
+        #[cfg(not(target_arch = "wasm32"))]
+        false
     }
 
     pub fn session(&self) -> &Session {
@@ -101,10 +164,14 @@ impl SessionStore {
         #[cfg(not(target_arch = "wasm32"))]
         return self.file.path().display().to_string();
         #[cfg(target_arch = "wasm32")]
-        return "browser local storage".into();
+        return if self.idb.is_open() {
+            "browser storage (IndexedDB)".into()
+        } else {
+            "browser local storage".into()
+        };
     }
 
-    /// Saves now (natively atomically to the file; on the web eframe persists it with the app state).
+    /// Saves now (natively atomically to the file; on the web in IndexedDB, asynchronously).
     pub fn save(&mut self) {
         #[cfg(not(target_arch = "wasm32"))]
         match self.file.save() {
@@ -119,6 +186,7 @@ impl SessionStore {
         #[cfg(target_arch = "wasm32")]
         {
             self.session.touch();
+            self.idb.write(self.session.to_json_string());
             self.saves += 1;
         }
     }

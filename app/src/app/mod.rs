@@ -7,9 +7,13 @@
 //! - `flow.rs`: asking the flow worker for predictions and collecting them;
 //! - `record.rs`: recording edits in the session file;
 //! - [`labelling`]: the keyboard labelling mode's queue, keys and review actions;
+//! - `kiosk.rs`: kiosk mode's reset and attract loop (timing in [`crate::kiosk`]);
+//! - `files.rs`: opening dropped or picked files as a scene, downloads on the web;
 //! - [`crate::panels`]: one file per panel, the UI only; [`crate::theme`]: the colours.
 
+mod files;
 mod flow;
+mod kiosk;
 pub mod labelling;
 mod record;
 mod select;
@@ -42,6 +46,8 @@ pub struct StudioApp {
     pub(crate) save_as_dialog: Option<String>,
     /// The keyboard labelling mode (queue, dialogs).
     pub labelling: labelling::Labelling,
+    /// Kiosk mode (a demo booth: `?kiosk` on the web), `None` for the normal app.
+    pub kiosk: Option<crate::kiosk::KioskState>,
 }
 
 impl StudioApp {
@@ -53,6 +59,7 @@ impl StudioApp {
             .unwrap_or_default();
         if let Some(rs) = cc.wgpu_render_state.as_ref() {
             crate::render::install(rs);
+            crate::web_hooks::set_backend(format!("{:?}", rs.adapter.get_info().backend));
         }
         #[cfg(not(target_arch = "wasm32"))]
         let sessions = SessionStore::open_default();
@@ -69,6 +76,10 @@ impl StudioApp {
         match path {
             Some(p) => app.open_path(p),
             None => app.open_bundled(),
+        }
+        if let Some(config) = crate::kiosk::KioskConfig::from_query(&crate::web_hooks::url_query())
+        {
+            app.enable_kiosk(config, None);
         }
         app
     }
@@ -88,6 +99,7 @@ impl StudioApp {
             next_cloud_id: 1,
             status: String::new(),
             labelling: labelling::Labelling::default(),
+            kiosk: None,
         }
     }
 
@@ -125,6 +137,15 @@ impl StudioApp {
 impl eframe::App for StudioApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
+        if self.sessions.poll() {
+            self.reselect();
+        }
+        if self.kiosk.is_some() {
+            panels::kiosk::kiosk_ui(self, ui);
+            crate::web_hooks::publish(self, &ctx);
+            return;
+        }
+        self.open_user_files(&ctx);
         self.poll_flow();
         let mut changes = panels::shortcuts::shortcuts(self, &ctx);
         self.labelling_keys(&ctx);
@@ -166,14 +187,17 @@ impl eframe::App for StudioApp {
         panels::dialogs::save_as_dialog_ui(self, &ctx);
         panels::labelling::labelling_dialogs_ui(self, &ctx);
         panels::stats::stats_window_ui(self, &ctx);
+        crate::web_hooks::publish(self, &ctx);
     }
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
         eframe::set_value(storage, eframe::APP_KEY, &self.state);
         #[cfg(target_arch = "wasm32")]
-        storage.set_string(
-            crate::sessions::WEB_STORAGE_KEY,
-            self.sessions.to_json_string(),
-        );
+        if !self.sessions.uses_indexed_db() {
+            storage.set_string(
+                crate::sessions::WEB_STORAGE_KEY,
+                self.sessions.to_json_string(),
+            );
+        }
     }
 }

@@ -48,7 +48,7 @@ impl StudioApp {
         }
     }
 
-    fn set_catalog(&mut self, catalog: Catalog) {
+    pub(super) fn set_catalog(&mut self, catalog: Catalog) {
         self.current = None;
         let empty = catalog.entries.is_empty();
         self.catalog = Some(catalog);

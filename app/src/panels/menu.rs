@@ -17,6 +17,19 @@ pub fn menu_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 );
                 ui.close();
             }
+            #[cfg(target_arch = "wasm32")]
+            {
+                if ui.button("Open your image… (or drop it here)").clicked() {
+                    if let Err(e) = crate::web_files::pick_files() {
+                        app.errors.push(format!("cannot open the file picker: {e}"));
+                    }
+                    ui.close();
+                }
+                if ui.button("Download session").clicked() {
+                    app.download_session();
+                    ui.close();
+                }
+            }
             #[cfg(not(target_arch = "wasm32"))]
             if ui.button("Save session as…").clicked() {
                 app.save_as_dialog = Some(app.sessions.location());

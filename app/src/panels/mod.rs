@@ -15,7 +15,8 @@
 //! - [`step_bar`]: play / pause and the step slider (bottom);
 //! - [`shortcuts`]: undo / redo keys;
 //! - [`labelling`]: the labelling mode's queue bar, key settings and dialogs (bottom);
-//! - [`stats`]: the label statistics window (the paper's table and a bar chart).
+//! - [`stats`]: the label statistics window (the paper's table and a bar chart);
+//! - [`kiosk`]: the kiosk screen that replaces all of the above in kiosk mode (`?kiosk`).
 
 pub mod central;
 pub mod dialogs;
@@ -23,6 +24,7 @@ pub mod episode_list;
 pub mod flow;
 pub mod inspector;
 pub mod joints;
+pub mod kiosk;
 pub mod labelling;
 pub mod menu;
 pub mod robot;

@@ -108,6 +108,26 @@ pub fn robot_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 if ui.button("Copy CSV").clicked() {
                     ui.ctx().copy_text(csv.clone());
                 }
+                #[cfg(target_arch = "wasm32")]
+                if ui.button("Download JSON + CSV").clicked() {
+                    let ros = crate::trajectory_export::to_joint_trajectory_json(traj);
+                    let results = [
+                        (format!("{id}-trajectory.json"), "application/json", &json),
+                        (format!("{id}-trajectory.csv"), "text/csv", &csv),
+                        (
+                            format!("{id}-joint_trajectory.json"),
+                            "application/json",
+                            &ros,
+                        ),
+                    ]
+                    .map(|(name, mime, text)| crate::web_files::download(&name, mime, text));
+                    app.status = match results.into_iter().find_map(Result::err) {
+                        None => format!(
+                            "downloaded {id}-trajectory.json, .csv and {id}-joint_trajectory.json"
+                        ),
+                        Some(e) => format!("download failed: {e}"),
+                    };
+                }
                 #[cfg(not(target_arch = "wasm32"))]
                 if ui.button("Export JSON + CSV").clicked() {
                     let dir = std::path::Path::new(lilac_core::session::DEFAULT_SESSION_DIR);

@@ -1,0 +1,231 @@
+//! What the web build tells the page, for browser tests and benchmarks: `window.lilacTest`, set
+//! every frame, with
+//! - `frames`: frames drawn;
+//! - `flowRegenerations`: edited-arrow predictions received (one per regeneration);
+//! - `lastFlowMs` and `flowMs` (the last [`RECENT`]): flow inference time per regeneration
+//!   (encode + decode, measured with the wasm clock in the flow worker);
+//! - `endHandle`, `startHandle`: the arrow's handles in CSS pixels (`null` without an arrow);
+//! - `kiosk` (`"off"`, `"visitor"`, `"attract"`), `scene`, `attractCycles`, `errors` (the banner's
+//!   messages), `backend` (the wgpu backend), `flowBusy` (predictions queued or running).
+//!
+//! Natively nothing is published; the counting ([`FlowCounter`]) is plain code, tested natively.
+
+use std::collections::VecDeque;
+
+use crate::flow_worker::FlowSlot;
+use crate::StudioApp;
+
+/// How many recent flow timings `flowMs` keeps.
+pub const RECENT: usize = 256;
+
+/// Counts the edited arrow's regenerations from the flow results the app holds.
+#[derive(Clone, Debug, Default)]
+pub struct FlowCounter {
+    last_generation: Option<u64>,
+    /// Regenerations seen.
+    pub count: u64,
+    /// Flow inference times of the last [`RECENT`] regenerations, oldest first.
+    pub recent_ms: VecDeque<f64>,
+}
+
+impl FlowCounter {
+    /// Looks at the app's edited-arrow result; counts it when it is new and succeeded.
+    pub fn observe(&mut self, app: &StudioApp) {
+        let Some(r) = app.flow.results.get(&FlowSlot::Edited) else {
+            return;
+        };
+        if self.last_generation == Some(r.generation) || r.tracks.is_err() {
+            return;
+        }
+        self.last_generation = Some(r.generation);
+        self.count += 1;
+        if self.recent_ms.len() == RECENT {
+            self.recent_ms.pop_front();
+        }
+        self.recent_ms.push_back(r.duration_ms);
+    }
+
+    /// The newest timing.
+    pub fn last_ms(&self) -> Option<f64> {
+        self.recent_ms.back().copied()
+    }
+}
+
+/// The page's URL query (`?kiosk&renderer=webgl`); empty natively.
+pub fn url_query() -> crate::kiosk::UrlQuery {
+    #[cfg(target_arch = "wasm32")]
+    {
+        let search = web_sys::window()
+            .and_then(|w| w.location().search().ok())
+            .unwrap_or_default();
+        crate::kiosk::UrlQuery::parse(&search)
+    }
+    #[cfg(not(target_arch = "wasm32"))]
+    crate::kiosk::UrlQuery::default()
+}
+
+#[cfg(target_arch = "wasm32")]
+mod imp {
+    use std::cell::RefCell;
+
+    use js_sys::{Array, Object, Reflect};
+    use wasm_bindgen::JsValue;
+
+    use super::FlowCounter;
+    use crate::kiosk::KioskPhase;
+    use crate::StudioApp;
+
+    #[derive(Default)]
+    struct Hooks {
+        backend: String,
+        frames: u64,
+        flow: FlowCounter,
+        object: Option<Object>,
+    }
+
+    thread_local! {
+        static HOOKS: RefCell<Hooks> = RefCell::new(Hooks::default());
+    }
+
+    fn set(o: &Object, key: &str, v: impl Into<JsValue>) {
+        // Setting a property of a plain object cannot fail; a failure only loses one test value.
+        let _ = Reflect::set(o, &JsValue::from_str(key), &v.into());
+    }
+
+    pub fn set_backend(name: String) {
+        HOOKS.with(|h| h.borrow_mut().backend = name);
+    }
+
+    pub fn publish(app: &StudioApp, ctx: &egui::Context) {
+        let Some(window) = web_sys::window() else {
+            return;
+        };
+        // Screen points to CSS pixels (egui's points are CSS pixels times the zoom factor).
+        let css_per_point = ctx.pixels_per_point() as f64 / window.device_pixel_ratio().max(0.1);
+        HOOKS.with(|h| {
+            let mut guard = h.borrow_mut();
+            let h = &mut *guard;
+            h.frames += 1;
+            h.flow.observe(app);
+            let o = h.object.get_or_insert_with(|| {
+                let o = Object::new();
+                let _ = Reflect::set(&window, &JsValue::from_str("lilacTest"), &o);
+                o
+            });
+            set(o, "frames", h.frames as f64);
+            set(o, "flowRegenerations", h.flow.count as f64);
+            set(
+                o,
+                "lastFlowMs",
+                h.flow.last_ms().map_or(JsValue::NULL, JsValue::from_f64),
+            );
+            let recent: Array = h
+                .flow
+                .recent_ms
+                .iter()
+                .map(|v| JsValue::from_f64(*v))
+                .collect();
+            set(o, "flowMs", recent);
+            let handles = app.state.image_view.handles_on_screen;
+            for (i, key) in ["startHandle", "endHandle"].iter().enumerate() {
+                let v = match handles {
+                    Some(hs) => {
+                        let p = Object::new();
+                        set(&p, "x", hs[i][0] as f64 * css_per_point);
+                        set(&p, "y", hs[i][1] as f64 * css_per_point);
+                        p.into()
+                    }
+                    None => JsValue::NULL,
+                };
+                set(o, key, v);
+            }
+            let kiosk = match app.kiosk.as_ref().map(|k| k.phase) {
+                None => "off",
+                Some(KioskPhase::Visitor) => "visitor",
+                Some(KioskPhase::Attract { .. }) => "attract",
+            };
+            set(o, "kiosk", kiosk);
+            set(
+                o,
+                "attractCycles",
+                app.kiosk.as_ref().map_or(0.0, |k| k.attract_cycles as f64),
+            );
+            set(
+                o,
+                "scene",
+                app.current
+                    .as_ref()
+                    .map_or(JsValue::NULL, |c| JsValue::from_f64(c.index as f64)),
+            );
+            let errors: Array = app.errors.iter().map(|e| JsValue::from_str(e)).collect();
+            set(o, "errors", errors);
+            set(o, "backend", h.backend.as_str());
+            set(
+                o,
+                "flowBusy",
+                app.flow.worker.as_ref().is_some_and(|w| w.busy()),
+            );
+        });
+    }
+}
+
+/// Remembers the GPU backend's name for `window.lilacTest.backend` (web only).
+pub fn set_backend(name: String) {
+    #[cfg(target_arch = "wasm32")]
+    imp::set_backend(name);
+    #[cfg(not(target_arch = "wasm32"))]
+    let _ = name;
+}
+
+/// Publishes `window.lilacTest` for this frame (web only; nothing natively).
+pub fn publish(app: &StudioApp, ctx: &egui::Context) {
+    #[cfg(target_arch = "wasm32")]
+    imp::publish(app, ctx);
+    #[cfg(not(target_arch = "wasm32"))]
+    let _ = (app, ctx);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::app::PersistedState;
+    use crate::flow_worker::FlowResult;
+    use crate::sessions::SessionStore;
+
+    fn result(generation: u64, ok: bool) -> FlowResult {
+        FlowResult {
+            generation,
+            slot: FlowSlot::Edited,
+            episode_id: "e".into(),
+            arrow: None,
+            tracks: if ok {
+                Ok(vec![vec![[0.0, 0.0]]])
+            } else {
+                Err("bad".into())
+            },
+            trajectory: None,
+            duration_ms: generation as f64,
+            trajectory_ms: 0.0,
+        }
+    }
+
+    #[test]
+    fn counts_each_new_successful_regeneration_once() {
+        let path =
+            std::env::temp_dir().join(format!("lilac-hooks-session-{}.json", std::process::id()));
+        let mut app = StudioApp::with_state(PersistedState::default(), SessionStore::open(&path));
+        let mut c = FlowCounter::default();
+        c.observe(&app);
+        assert_eq!(c.count, 0);
+        app.flow.results.insert(FlowSlot::Edited, result(3, true));
+        c.observe(&app);
+        c.observe(&app);
+        assert_eq!((c.count, c.last_ms()), (1, Some(3.0)));
+        app.flow.results.insert(FlowSlot::Edited, result(4, false));
+        c.observe(&app);
+        assert_eq!(c.count, 1);
+        app.flow.results.insert(FlowSlot::Edited, result(5, true));
+        c.observe(&app);
+        assert_eq!((c.count, c.last_ms()), (2, Some(5.0)));
+    }
+}

@@ -1,0 +1,91 @@
+// The booth soak (run by scripts/soak-web.sh): kiosk mode in headless Chromium for --minutes, the
+// attract loop sped up (--cycle-s per cycle, --idle-s of idle before it), with a scripted visitor
+// every --visit-every-s (a tap that wakes the booth, drags of the end handle). Every --sample-s it
+// samples the wasm memory (the module's linear memory) and the JS heap (CDP's JSHeapUsedSize) and
+// prints one line; at the end the series' first, max and last, and a JSON line.
+import puppeteer from "puppeteer-core";
+
+const args = process.argv.slice(2);
+const opt = (name, def) => {
+  const i = args.indexOf(`--${name}`);
+  return i >= 0 ? args[i + 1] : def;
+};
+const url = opt("url");
+const chromium = opt("chromium", process.env.CHROMIUM || "/usr/bin/chromium");
+const minutes = Number(opt("minutes", "30"));
+const cycleS = Number(opt("cycle-s", "10"));
+const idleS = Number(opt("idle-s", "10"));
+const sampleS = Number(opt("sample-s", "60"));
+const visitEveryS = Number(opt("visit-every-s", "150"));
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+const t0 = Date.now();
+const elapsedS = () => (Date.now() - t0) / 1000;
+
+const browser = await puppeteer.launch({
+  executablePath: chromium,
+  headless: true,
+  args: ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", "--disable-dev-shm-usage"],
+  protocolTimeout: 120_000,
+});
+const problems = [];
+const page = await browser.newPage();
+await page.setViewport({ width: 1280, height: 800, hasTouch: true });
+page.on("console", (m) => m.type() === "error" && problems.push(m.text()));
+page.on("pageerror", (e) => problems.push(e.message));
+await page.goto(new URL(`./?kiosk&idle_s=${idleS}&attract_cycle_s=${cycleS}`, url).href, { waitUntil: "load", timeout: 60_000 });
+await page.waitForFunction(() => window.lilacTest && window.lilacTest.frames > 0 && window.lilacWasm, { timeout: 60_000, polling: 100 });
+
+async function sample() {
+  const m = await page.metrics();
+  const s = await page.evaluate(() => ({
+    wasm: window.lilacWasm.memory.buffer.byteLength,
+    frames: window.lilacTest.frames,
+    regen: window.lilacTest.flowRegenerations,
+    cycles: window.lilacTest.attractCycles,
+    kiosk: window.lilacTest.kiosk,
+    errors: window.lilacTest.errors.length,
+  }));
+  return { t_s: Math.round(elapsedS()), wasmMB: s.wasm / 1e6, jsHeapMB: m.JSHeapUsedSize / 1e6, ...s };
+}
+
+async function visitor() {
+  await page.touchscreen.tap(640, 320);
+  await page.waitForFunction(() => window.lilacTest.kiosk === "visitor", { timeout: 30_000, polling: 100 });
+  await sleep(500);
+  for (let i = 0; i < 3; i++) {
+    const h = await page.evaluate(() => window.lilacTest.endHandle);
+    if (!h) break;
+    await page.touchscreen.touchStart(h.x, h.y);
+    for (let k = 1; k <= 6; k++) {
+      await page.touchscreen.touchMove(h.x + 5 * k * (i % 2 ? -1 : 1), h.y + 3 * k);
+      await sleep(50);
+    }
+    await page.touchscreen.touchEnd();
+    await sleep(400);
+  }
+}
+
+const series = [];
+let nextSample = 0, nextVisit = visitEveryS;
+while (elapsedS() < minutes * 60) {
+  if (elapsedS() >= nextSample) {
+    const s = await sample();
+    series.push(s);
+    console.log(`t=${String(s.t_s).padStart(5)} s  wasm ${s.wasmMB.toFixed(1)} MB  JS heap ${s.jsHeapMB.toFixed(1)} MB  frames ${s.frames}  flow regenerations ${s.regen}  attract cycles ${s.cycles}  ${s.kiosk}  errors ${s.errors}`);
+    nextSample += sampleS;
+  }
+  if (elapsedS() >= nextVisit) {
+    await visitor();
+    nextVisit += visitEveryS;
+  }
+  await sleep(1000);
+}
+series.push(await sample());
+const stat = (k) => ({ first: series[0][k], max: Math.max(...series.map((s) => s[k])), last: series[series.length - 1][k] });
+const w = stat("wasmMB"), j = stat("jsHeapMB");
+console.log(`wasm memory MB: first ${w.first.toFixed(1)}, max ${w.max.toFixed(1)}, last ${w.last.toFixed(1)}`);
+console.log(`JS heap MB:     first ${j.first.toFixed(1)}, max ${j.max.toFixed(1)}, last ${j.last.toFixed(1)}`);
+console.log(`console/page errors: ${problems.length}${problems.length ? ": " + problems.slice(0, 5).join("; ") : ""}`);
+console.log(JSON.stringify({ minutes, cycleS, series }));
+await browser.close();
+process.exit(problems.length ? 1 : 0);
