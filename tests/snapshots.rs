@@ -247,7 +247,10 @@ fn opens_image_only(case: &str, all_invalid: bool) {
         std::thread::sleep(std::time::Duration::from_millis(20));
         harness.step();
     }
-    harness.run_steps(2);
+    // The robot plays all the time in kiosk mode: back to step 0, so the snapshot does not depend
+    // on how many frames the wait took.
+    harness.state_mut().playback = lilac_studio::app::Playback::default();
+    harness.run_steps(1);
     let app = harness.state();
     assert!(app.errors.is_empty(), "errors: {:?}", app.errors);
     let cur = app.current.as_ref().expect("the episode did not open");
@@ -293,7 +296,10 @@ fn kiosk_first_screen() {
         std::thread::sleep(std::time::Duration::from_millis(20));
         harness.step();
     }
-    harness.run_steps(2);
+    // The robot plays all the time in kiosk mode: back to step 0, so the snapshot does not depend
+    // on how many frames the wait took.
+    harness.state_mut().playback = lilac_studio::app::Playback::default();
+    harness.run_steps(1);
     let app = harness.state();
     assert!(app.errors.is_empty(), "errors: {:?}", app.errors);
     assert_eq!(
@@ -304,7 +310,7 @@ fn kiosk_first_screen() {
     assert!(app.state.image_view.touch_mode, "big touch handles");
     // The one line for a stranger and the scene carousel are on screen; the menus are not.
     harness.get_by_label_contains("Drag the big red dot");
-    harness.get_by_label("▶");
+    harness.get_by_label("Next");
     assert!(
         harness.query_by_label("File").is_none(),
         "no menus in kiosk mode"

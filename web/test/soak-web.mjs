@@ -65,21 +65,32 @@ async function visitor() {
   }
 }
 
+// Sampling and the scripted visitor run side by side, so a slow visit never delays a sample.
 const series = [];
-let nextSample = 0, nextVisit = visitEveryS;
-while (elapsedS() < minutes * 60) {
-  if (elapsedS() >= nextSample) {
+const end = t0 + minutes * 60 * 1000;
+const sampler = (async () => {
+  for (let k = 0; Date.now() < end; k++) {
     const s = await sample();
     series.push(s);
     console.log(`t=${String(s.t_s).padStart(5)} s  wasm ${s.wasmMB.toFixed(1)} MB  JS heap ${s.jsHeapMB.toFixed(1)} MB  frames ${s.frames}  flow regenerations ${s.regen}  attract cycles ${s.cycles}  ${s.kiosk}  errors ${s.errors}`);
-    nextSample += sampleS;
+    const next = t0 + (k + 1) * sampleS * 1000;
+    await sleep(Math.max(0, Math.min(next, end) - Date.now()));
   }
-  if (elapsedS() >= nextVisit) {
+})();
+const visits = (async () => {
+  let visitsDone = 0;
+  for (let k = 1; ; k++) {
+    const next = t0 + k * visitEveryS * 1000;
+    if (next >= end) break;
+    await sleep(Math.max(0, next - Date.now()));
     await visitor();
-    nextVisit += visitEveryS;
+    visitsDone++;
   }
-  await sleep(1000);
-}
+  return visitsDone;
+})();
+const visitsDone = await visits;
+await sampler;
+console.log(`scripted visits: ${visitsDone}`);
 series.push(await sample());
 const stat = (k) => ({ first: series[0][k], max: Math.max(...series.map((s) => s[k])), last: series[series.length - 1][k] });
 const w = stat("wasmMB"), j = stat("jsHeapMB");

@@ -82,7 +82,7 @@ fn carousel_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         if n > 0 {
             let i = current.unwrap_or(0);
             if ui
-                .add_sized([BUTTON_PT * 1.5, BUTTON_PT], big("◀".into()))
+                .add_sized([BUTTON_PT * 2.5, BUTTON_PT], big("Previous".into()))
                 .clicked()
             {
                 pick = Some((i + n - 1) % n);
@@ -94,7 +94,7 @@ fn carousel_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
                 }
             }
             if ui
-                .add_sized([BUTTON_PT * 1.5, BUTTON_PT], big("▶".into()))
+                .add_sized([BUTTON_PT * 2.5, BUTTON_PT], big("Next".into()))
                 .clicked()
             {
                 pick = Some((i + 1) % n);
