@@ -7,7 +7,7 @@
 #   SIMD=0           without wasm SIMD (simd128 is on in .cargo/config.toml), in its own target dir
 #   WASM_OPT=-O2     wasm-opt's optimisation flag (-O2 default; WASM_OPT=0 skips wasm-opt)
 #   WASM_OPT_BIN=... the wasm-opt to use (default: wasm-opt on PATH)
-#   BROTLI_Q=9       brotli quality (9 default: 11 saves a few percent for several times the time)
+#   BROTLI_Q=11      brotli quality (11 default; 9 is several times faster, the wasm about 8 % larger)
 #
 # Needs wasm-bindgen-cli of the version in Cargo.lock (installed once by this script), brotli (or
 # python3's brotli module) and, for the optimisation, binaryen's wasm-opt version 111 or newer (on
@@ -66,9 +66,9 @@ for f in web/dist/*; do
   case "$f" in *.gz|*.br) continue ;; esac
   python3 -c 'import gzip,shutil,sys; shutil.copyfileobj(open(sys.argv[1],"rb"), gzip.open(sys.argv[1]+".gz","wb",9))' "$f"
   if command -v brotli >/dev/null; then
-    brotli -f -k -q "${BROTLI_Q:-9}" -w 24 -o "$f.br" "$f"
+    brotli -f -k -q "${BROTLI_Q:-11}" -w 24 -o "$f.br" "$f"
   else
-    python3 -c 'import brotli,sys; open(sys.argv[1]+".br","wb").write(brotli.compress(open(sys.argv[1],"rb").read(), quality=int(sys.argv[2]), lgwin=24))' "$f" "${BROTLI_Q:-9}"
+    python3 -c 'import brotli,sys; open(sys.argv[1]+".br","wb").write(brotli.compress(open(sys.argv[1],"rb").read(), quality=int(sys.argv[2]), lgwin=24))' "$f" "${BROTLI_Q:-11}"
   fi
 done
 # The transfer size: what a browser downloads (brotli) for the page, the JS, the wasm and the icon.

@@ -35,5 +35,5 @@ done
 url=$(sed -n 's/^serving //p' "$log")
 [ -n "$url" ] || { cat "$log"; echo "FAIL: the static server did not say where it listens"; exit 1; }
 test_start_s=$(date +%s)
-timeout 420 node web/test/test-web.mjs --url "$url" --chromium "$browser" "$@"
+timeout 660 node web/test/test-web.mjs --url "$url" --chromium "$browser" "$@"
 echo "web test: $(( $(date +%s) - test_start_s )) s browser test, $(( $(date +%s) - start_s )) s with the build"

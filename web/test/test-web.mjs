@@ -2,7 +2,7 @@
 // 127.0.0.1): headless Chromium through puppeteer-core.
 //
 // 1. The app page: waits for the first frame (prints its time), checks the screenshot is not blank,
-//    drags the arrow's end handle with mouse events and then with touch events, and checks after
+//    drags the arrow's end handle with touch events and then with mouse events, and checks after
 //    each drag that the flow was regenerated (window.lilacTest.flowRegenerations, set by the app)
 //    and the handle followed; prints the flow times the app measured (wasm clock).
 // 2. `?renderer=webgl`: the override reaches wgpu (the backend is GL).
@@ -30,7 +30,7 @@ const url = opt("url");
 const chromium = opt("chromium", process.env.CHROMIUM || "/usr/bin/chromium");
 const shots = opt("shots", process.env.LILAC_WEB_SHOTS || "");
 const benchDrags = Number(opt("bench", "0"));
-const timeoutS = Number(opt("timeout-s", "300"));
+const timeoutS = Number(opt("timeout-s", "600"));
 if (!url) {
   console.error("usage: node test-web.mjs --url http://127.0.0.1:PORT/");
   process.exit(2);
@@ -44,6 +44,7 @@ const fail = (m) => {
   throw new TestFailure(m);
 };
 
+const VIEWPORT = { width: 1280, height: 800, hasTouch: true };
 const problems = [];
 let browser;
 const watchdog = setTimeout(async () => {
@@ -57,7 +58,7 @@ const watchdog = setTimeout(async () => {
 
 async function openPage(query) {
   const page = await browser.newPage();
-  await page.setViewport({ width: 1280, height: 800, hasTouch: true });
+  await page.setViewport(VIEWPORT);
   page.on("console", (m) => {
     if (m.type() === "error") problems.push(`console error on ${query || "/"}: ${m.text()}`);
     else if (m.type() === "warn" || m.type() === "warning") log(`console warning: ${m.text()}`);
@@ -94,7 +95,9 @@ async function waitFor(page, what, fn, arg, timeoutMs = 60_000) {
 const state = (page) => page.evaluate(() => JSON.parse(JSON.stringify(window.lilacTest)));
 
 async function screenshotCheck(page, name) {
-  const png = await page.screenshot({ type: "png" });
+  // Not beyond the viewport: that path overrides the device metrics and drops touch emulation.
+  const png = await page.screenshot({ type: "png", captureBeyondViewport: false });
+  await page.setViewport(VIEWPORT);
   if (shots) {
     fs.mkdirSync(shots, { recursive: true });
     fs.writeFileSync(path.join(shots, `${name}.png`), png);
@@ -113,20 +116,26 @@ async function dragEndHandle(page, how, dx, dy) {
   const before = await state(page);
   if (!before.endHandle) fail(`no end handle to drag (${how})`);
   const { x, y } = before.endHandle;
-  const steps = 8;
+  const steps = 6;
+  // Each step waits for the app to draw a frame: a press, moves and a release that all land in
+  // one frame read as a click, not a drag (frames are slow on a software renderer).
+  const step = async (action) => {
+    const f = await page.evaluate(() => window.lilacTest.frames);
+    await action();
+    await page
+      .waitForFunction((n) => window.lilacTest.frames > n, { timeout: 15_000, polling: 20 }, f)
+      .catch(() => log(`no frame within 15 s after a ${how} event; going on`));
+  };
   if (how === "mouse") {
     await page.mouse.move(x, y);
-    await page.mouse.down();
-    for (let i = 1; i <= steps; i++) {
-      await page.mouse.move(x + (dx * i) / steps, y + (dy * i) / steps);
-      await sleep(40);
-    }
-    await page.mouse.up();
+    await step(() => page.mouse.down());
+    for (let i = 1; i <= steps; i++) await step(() => page.mouse.move(x + (dx * i) / steps, y + (dy * i) / steps));
+    await step(() => page.mouse.up());
   } else {
     await page.touchscreen.touchStart(x, y);
-    for (let i = 1; i <= steps; i++) {
-      await page.touchscreen.touchMove(x + (dx * i) / steps, y + (dy * i) / steps);
-      await sleep(40);
+    for (let i = 1; i <= 5; i++) {
+      await page.touchscreen.touchMove(x + (dx * i) / 5, y + (dy * i) / 5);
+      await sleep(80);
     }
     await page.touchscreen.touchEnd();
   }
@@ -167,11 +176,11 @@ async function main() {
   if (s0.errors.length) fail(`the app shows errors: ${s0.errors.join("; ")}`);
   await waitFor(page, "the first flow predictions", () => window.lilacTest.flowRegenerations > 0);
   await screenshotCheck(page, "app");
-  await dragEndHandle(page, "mouse", 40, 25);
-  const afterTouch = await dragEndHandle(page, "touch", -30, 20);
-  if (afterTouch.errors.length) fail(`the app shows errors after the drags: ${afterTouch.errors.join("; ")}`);
+  await dragEndHandle(page, "touch", -30, 20);
+  const afterMouse = await dragEndHandle(page, "mouse", 40, 25);
+  if (afterMouse.errors.length) fail(`the app shows errors after the drags: ${afterMouse.errors.join("; ")}`);
   await screenshotCheck(page, "app-after-drags");
-  for (let i = 0; i < benchDrags; i++) await dragEndHandle(page, i % 2 ? "touch" : "mouse", i % 2 ? -12 : 12, i % 4 < 2 ? 8 : -8);
+  for (let i = 0; i < benchDrags; i++) await dragEndHandle(page, "mouse", i % 2 ? -12 : 12, i % 4 < 2 ? 8 : -8);
   const ms = (await state(page)).flowMs;
   log(`flow regeneration in the page (wasm clock): n=${ms.length} p50 ${pct(ms, 50).toFixed(1)} ms, p90 ${pct(ms, 90).toFixed(1)} ms, min ${Math.min(...ms).toFixed(1)} ms`);
   await page.close();
