@@ -8,10 +8,14 @@
 //! - `record.rs`: recording edits in the session file;
 //! - [`labelling`]: the keyboard labelling mode's queue, keys and review actions;
 //! - [`ask`]: "Ask MLLM" on the current episode, off the UI thread;
+//! - `kiosk.rs`: kiosk mode's reset and attract loop (timing in [`crate::kiosk`]);
+//! - `files.rs`: opening dropped or picked files as a scene, downloads on the web;
 //! - [`crate::panels`]: one file per panel, the UI only; [`crate::theme`]: the colours.
 
 pub mod ask;
+mod files;
 mod flow;
+mod kiosk;
 pub mod labelling;
 mod record;
 mod select;
@@ -46,6 +50,8 @@ pub struct StudioApp {
     pub labelling: labelling::Labelling,
     /// "Ask MLLM": the request in flight, its status, the typed key (memory only).
     pub ask: ask::Ask,
+    /// Kiosk mode (a demo booth: `?kiosk` on the web), `None` for the normal app.
+    pub kiosk: Option<crate::kiosk::KioskState>,
 }
 
 impl StudioApp {
@@ -57,6 +63,7 @@ impl StudioApp {
             .unwrap_or_default();
         if let Some(rs) = cc.wgpu_render_state.as_ref() {
             crate::render::install(rs);
+            crate::web_hooks::set_backend(format!("{:?}", rs.adapter.get_info().backend));
         }
         #[cfg(not(target_arch = "wasm32"))]
         let sessions = SessionStore::open_default();
@@ -74,6 +81,10 @@ impl StudioApp {
         match path {
             Some(p) => app.open_path(p),
             None => app.open_bundled(),
+        }
+        if let Some(config) = crate::kiosk::KioskConfig::from_query(&crate::web_hooks::url_query())
+        {
+            app.enable_kiosk(config, None);
         }
         app
     }
@@ -94,6 +105,7 @@ impl StudioApp {
             status: String::new(),
             labelling: labelling::Labelling::default(),
             ask: ask::Ask::default(),
+            kiosk: None,
         }
     }
 
@@ -157,6 +169,15 @@ impl StudioApp {
 impl eframe::App for StudioApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
+        if self.sessions.poll() {
+            self.reselect();
+        }
+        if self.kiosk.is_some() {
+            panels::kiosk::kiosk_ui(self, ui);
+            crate::web_hooks::publish(self, &ctx);
+            return;
+        }
+        self.open_user_files(&ctx);
         self.poll_flow();
         let mut changes = self.poll_ask();
         changes.extend(panels::shortcuts::shortcuts(self, &ctx));
@@ -203,14 +224,17 @@ impl eframe::App for StudioApp {
         panels::labelling::labelling_dialogs_ui(self, &ctx);
         panels::ask::ask_settings_ui(self, &ctx);
         panels::stats::stats_window_ui(self, &ctx);
+        crate::web_hooks::publish(self, &ctx);
     }
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
         eframe::set_value(storage, eframe::APP_KEY, &self.state);
         #[cfg(target_arch = "wasm32")]
-        storage.set_string(
-            crate::sessions::WEB_STORAGE_KEY,
-            self.sessions.to_json_string(),
-        );
+        if !self.sessions.uses_indexed_db() {
+            storage.set_string(
+                crate::sessions::WEB_STORAGE_KEY,
+                self.sessions.to_json_string(),
+            );
+        }
     }
 }

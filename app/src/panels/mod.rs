@@ -17,7 +17,8 @@
 //! - [`shortcuts`]: undo / redo keys;
 //! - [`labelling`]: the labelling mode's queue bar, key settings and dialogs (bottom);
 //! - [`stats`]: the label statistics window (the paper's table and a bar chart);
-//! - [`suspicion`]: the MLLM arrow's suspicion and its suggested correction (right).
+//! - [`suspicion`]: the MLLM arrow's suspicion and its suggested correction (right);
+//! - [`kiosk`]: the kiosk screen that replaces all of the above in kiosk mode (`?kiosk`).
 
 pub mod ask;
 pub mod central;
@@ -26,6 +27,7 @@ pub mod episode_list;
 pub mod flow;
 pub mod inspector;
 pub mod joints;
+pub mod kiosk;
 pub mod labelling;
 pub mod menu;
 pub mod robot;
