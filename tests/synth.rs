@@ -369,6 +369,67 @@ fn baselines_evaluate_as_expected() {
     std::fs::remove_dir_all(root).unwrap();
 }
 
+/// Records whether every image it is shown is flat grey and whether it got an arrow, then predicts
+/// as the arrow baseline.
+struct ImageProbe {
+    grey: std::cell::Cell<usize>,
+    coloured: std::cell::Cell<usize>,
+    with_arrow: std::cell::Cell<usize>,
+}
+
+impl lilac_core::flow::FlowPredictor for ImageProbe {
+    fn name(&self) -> String {
+        "probe".into()
+    }
+    fn predict(
+        &self,
+        q: &lilac_core::flow::FlowQuery<'_>,
+    ) -> Result<lilac_core::flow::Tracks, lilac_core::flow::FlowError> {
+        let flat = q
+            .rgb
+            .pixels()
+            .all(|p| p.0 == [lilac_core::eval::GREY_LEVEL; 3]);
+        let c = if flat { &self.grey } else { &self.coloured };
+        c.set(c.get() + 1);
+        if q.arrow.is_some() {
+            self.with_arrow.set(self.with_arrow.get() + 1);
+        }
+        ArrowBaseline.predict(q)
+    }
+}
+
+#[test]
+fn grey_image_ablation_hides_the_scene_and_keeps_the_arrow() {
+    use lilac_core::flow::FlowPredictor;
+    let root = temp_dir("eval-grey");
+    generate::write_set(&root, 30, 5, &small_cfg(), 0.0, 0.5, |_, _| {}).unwrap();
+    let ds = Dataset::open(&root).unwrap();
+    let run = |grey_images| {
+        let probe = ImageProbe {
+            grey: 0.into(),
+            coloured: 0.into(),
+            with_arrow: 0.into(),
+        };
+        let cfg = EvalConfig {
+            prompt: PromptMode::Oracle,
+            grey_images,
+            ..EvalConfig::default()
+        };
+        let r = evaluate(&ds, &probe, &cfg, None).unwrap();
+        (r, probe)
+    };
+    let (plain, p) = run(false);
+    assert!(!plain.grey_images);
+    assert_eq!((p.grey.get(), p.coloured.get()), (0, plain.episodes));
+    let (grey, p) = run(true);
+    assert!(grey.grey_images);
+    assert_eq!((p.grey.get(), p.coloured.get()), (grey.episodes, 0));
+    assert_eq!(p.with_arrow.get(), grey.episodes, "the arrow is still given");
+    // A predictor that ignores the image scores the same either way.
+    assert_eq!(plain.overall, grey.overall);
+    std::fs::remove_dir_all(root).unwrap();
+}
+
 fn rlds_example(instruction: &str, w: u32, h: u32) -> Example {
     let img = image::RgbImage::from_fn(w, h, |x, y| image::Rgb([(x * 4) as u8, (y * 4) as u8, 90]));
     let mut jpeg = Vec::new();

@@ -26,6 +26,10 @@ pub struct EvalArgs {
     /// Motion threshold δ in pixels: only points that moved more than δ since the previous step count.
     #[arg(long, default_value_t = 1.0)]
     delta: f64,
+    /// Replace every image by flat grey before prediction (the image-reliance ablation; the arrow
+    /// is still given).
+    #[arg(long)]
+    grey_images: bool,
     /// Print one JSON object instead of the table.
     #[arg(long)]
     json: bool,
@@ -93,13 +97,14 @@ fn row(name: &str, m: &FlowMetrics) -> String {
 pub fn format_table(r: &EvalReport, data: &Path) -> String {
     let mut s = String::new();
     s.push_str(&format!(
-        "model {} on {} split {} ({} episodes, {} evaluated points), prompt {}, δ = {} px, pixel errors at {} px\n",
+        "model {} on {} split {} ({} episodes, {} evaluated points), prompt {}{}, δ = {} px, pixel errors at {} px\n",
         r.model,
         data.display(),
         r.split.as_str(),
         r.episodes,
         r.points,
         r.prompt.as_str(),
+        if r.grey_images { ", grey images" } else { "" },
         r.delta_px,
         r.resolutions.join(", ")
     ));
@@ -135,6 +140,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         split: a.split,
         prompt: a.prompt,
         delta_px: a.delta,
+        grey_images: a.grey_images,
         ..EvalConfig::default()
     };
     let total = dataset.ids(a.split).len() as u64;

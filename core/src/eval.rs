@@ -1,5 +1,11 @@
 //! Evaluates any [`FlowPredictor`] on a split of a Robot Flow set with the spec's metrics, overall
 //! and per task tag.
+//!
+//! The grey-image ablation ([`EvalConfig::grey_images`]) replaces every image by a flat grey one of
+//! the same size before the predictor sees it; the arrow is still given (and a model that draws it into
+//! its visual-prompt channels draws it on the grey image). It measures how much a model relies on the
+//! scene: one that follows the object has to lose accuracy without it, one that only reads the arrow
+//! and the instruction does not.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
@@ -56,6 +62,17 @@ pub struct EvalConfig {
     pub delta_px: f64,
     /// The tag results are sliced by.
     pub tag: String,
+    /// Replace every image by flat grey ([`GREY_LEVEL`]) before prediction (the image-reliance
+    /// ablation); the arrow, instruction and query points are unchanged.
+    pub grey_images: bool,
+}
+
+/// The grey value (all three channels) of the grey-image ablation: the middle of the 8-bit range.
+pub const GREY_LEVEL: u8 = 128;
+
+/// A flat grey image of `width` × `height` pixels.
+pub fn grey_image(width: u32, height: u32) -> crate::scene::RgbImage {
+    crate::scene::RgbImage::from_pixel(width, height, image::Rgb([GREY_LEVEL; 3]))
 }
 
 impl Default for EvalConfig {
@@ -65,6 +82,7 @@ impl Default for EvalConfig {
             prompt: PromptMode::Mllm,
             delta_px: DEFAULT_DELTA_PX,
             tag: "task".into(),
+            grey_images: false,
         }
     }
 }
@@ -76,6 +94,9 @@ pub struct EvalReport {
     pub split: Split,
     pub prompt: PromptMode,
     pub delta_px: f64,
+    /// Whether the images were replaced by flat grey (the image-reliance ablation).
+    #[serde(default)]
+    pub grey_images: bool,
     /// Distinct image sizes of the evaluated episodes, e.g. `["128x128"]` (pixel errors are at these).
     pub resolutions: Vec<String>,
     /// Episodes scored.
@@ -140,9 +161,14 @@ pub fn evaluate_episode(
 ) -> Result<u64, EvalError> {
     let ep = &loaded.episode;
     let id = ep.id.clone();
-    let Some(query) = episode_query(loaded, cfg.prompt) else {
+    let Some(mut query) = episode_query(loaded, cfg.prompt) else {
         return Ok(0);
     };
+    let grey;
+    if cfg.grey_images {
+        grey = grey_image(loaded.scene.rgb.width(), loaded.scene.rgb.height());
+        query.rgb = &grey;
+    }
     let pred = predictor
         .predict(&query)
         .map_err(|source| EvalError::Flow {
@@ -221,6 +247,7 @@ pub fn evaluate(
         split: cfg.split,
         prompt: cfg.prompt,
         delta_px: cfg.delta_px,
+        grey_images: cfg.grey_images,
         resolutions: resolutions.into_iter().collect(),
         episodes,
         skipped_without_tracks: skipped,
