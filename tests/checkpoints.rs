@@ -95,7 +95,7 @@ fn flow_model_outputs(out: &mut Reference) {
     out.insert("flow.h_mm".into(), sample(&h_mm, 151));
     out.insert("flow.text_sentence".into(), sample(&text_sentence, 16));
     let train = model.forward_train(&batch).unwrap();
-    out.insert("flow.train.logits_x".into(), sample(&train.logits_x, 97));
+    out.insert("flow.train.logits_x".into(), sample(train.logits_x.as_ref().unwrap(), 97));
     out.insert("flow.train.logits_y".into(), sample(&train.logits_y, 89));
     out.insert(
         "flow.train.cls_sentence".into(),

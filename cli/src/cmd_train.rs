@@ -39,6 +39,14 @@ pub struct TrainArgs {
     /// arrow") instead of relative to zero.
     #[arg(long)]
     arrow_residual: bool,
+    /// Give the decoder each point's local image features (the visual tokens of h_mm sampled
+    /// bilinearly at the point).
+    #[arg(long)]
+    local_features: bool,
+    /// Output head: classes (the paper's per-point classes) or affine (a per-step affine map of the
+    /// points about their centroid plus per-point residuals, regressed in pixels).
+    #[arg(long, default_value = "classes", value_parser = parse_head)]
+    head: lilac_core::model::HeadMode,
     /// Seed of initialisation, shuffling and augmentation.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -72,6 +80,8 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         .with_context(|| format!("unknown --config {:?} (expected small or tiny)", a.config))?;
     model_cfg.use_vp = !a.no_vp;
     model_cfg.arrow_residual = a.arrow_residual;
+    model_cfg.decoder.local_features = a.local_features;
+    model_cfg.decoder.head = a.head;
     let mut cfg = TrainConfig::new(model_cfg);
     cfg.epochs = a.epochs;
     cfg.use_sem = !a.no_sem;
@@ -300,4 +310,12 @@ pub fn bench_infer(a: BenchInferArgs) -> anyhow::Result<()> {
         std::env::var("RAYON_NUM_THREADS").unwrap_or_default()
     );
     Ok(())
+}
+
+fn parse_head(s: &str) -> Result<lilac_core::model::HeadMode, String> {
+    match s {
+        "classes" => Ok(lilac_core::model::HeadMode::Classes),
+        "affine" => Ok(lilac_core::model::HeadMode::Affine),
+        other => Err(format!("unknown head {other:?} (expected classes or affine)")),
+    }
 }

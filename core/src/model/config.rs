@@ -160,6 +160,8 @@ impl LilacConfig {
                 bins_y: input_size,
                 sentence_dim: teacher_dim,
                 prompt_features: super::cross_modal_adapter::PROMPT_FEATURES,
+                local_features: false,
+                head: semantic_alignment_decoder::HeadMode::Classes,
             },
             use_vp: true,
             decode: DecodeMode::Expected,

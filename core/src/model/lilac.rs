@@ -2,7 +2,9 @@
 //!
 //! `h_mm = f_cma(x_img, x_inst, x_vp)`, then the semantic alignment decoder generates the flow
 //! autoregressively from the given step-0 points: at step t it reads the point sets of steps 0..t and
-//! classifies every point's displacement to step t+1.
+//! classifies every point's displacement to step t+1 (or, with the affine head, regresses it; see
+//! [`super::semantic_alignment_decoder`]). With local features the decoder also gets the visual
+//! tokens of `h_mm` sampled at every point's current position.
 
 use candle_core::{DType, Device, Module, Result, Tensor, D};
 use candle_nn::VarBuilder;
@@ -14,20 +16,25 @@ use super::batch::{make_batch, normalize_coord, ArrowChoice, Batch, Example};
 use super::config::{DecodeMode, LilacConfig};
 use super::cross_modal_adapter::CrossModalAdapter;
 use super::image_encoder::ImageEncoder;
-use super::semantic_alignment_decoder::{point_features, SemanticAlignmentDecoder};
+use super::semantic_alignment_decoder::{
+    point_features, sample_local, HeadMode, SemanticAlignmentDecoder,
+};
 use super::text_encoder::TextEncoder;
 
 /// The outputs used by the training losses.
 #[derive(Debug)]
 pub struct TrainOutputs {
-    /// (b, H-1, N, bins_x)
-    pub logits_x: Tensor,
-    /// (b, H-1, N, bins_y)
-    pub logits_y: Tensor,
+    /// (b, H-1, N, bins_x) with the class head (None with the affine head).
+    pub logits_x: Option<Tensor>,
+    /// (b, H-1, N, bins_y) with the class head.
+    pub logits_y: Option<Tensor>,
     /// CLS projection (b, 384).
     pub cls_sentence: Tensor,
     /// The text encoder's sentence vector (b, 384).
     pub text_sentence: Tensor,
+    /// The affine head's displacements (b, H-1, N, 2) in input pixels (None with the class head, whose
+    /// logits are the output).
+    pub displacements: Option<Tensor>,
 }
 
 /// The LILAC flow model.
@@ -100,26 +107,75 @@ impl LilacModel {
         let (_, h, _, _) = points.dims4()?;
         let (h_mm, mem_mask, text_sentence) = self.encode(batch)?;
         let feats = point_features(points, &batch.point_mask)?; // (b, H, N, 6)
+        let local = if self.cfg.decoder.local_features {
+            let size = self.cfg.image.input_size;
+            let (b, _, n, _) = points.dims4()?;
+            let flat = points.flatten_all()?.to_vec1::<f32>()?;
+            let px = |v: f32| (v + 1.0) / 2.0 * (size.max(2) - 1) as f32;
+            let pts: Vec<Vec<Vec<[f32; 2]>>> = (0..b)
+                .map(|i| {
+                    (0..h)
+                        .map(|t| {
+                            (0..n)
+                                .map(|k| {
+                                    let o = ((i * h + t) * n + k) * 2;
+                                    [px(flat[o]), px(flat[o + 1])]
+                                })
+                                .collect()
+                        })
+                        .collect()
+                })
+                .collect();
+            Some(self.local_features(&h_mm, &pts)?)
+        } else {
+            None
+        };
         let out = self.decoder.forward(
             &feats,
             &batch.point_mask,
             &h_mm,
             &mem_mask,
             &batch.prompt,
+            local.as_ref(),
             true,
         )?; // (b, H+1, d)
         let steps = out.narrow(1, 0, h - 1)?; // (b, H-1, d)
-        let logits = self
-            .decoder
-            .point_logits(&steps, &feats.narrow(1, 0, h - 1)?)?; // (b, H-1, N, K)
-        let (logits_x, logits_y) = self.decoder.split_logits(&logits)?;
+        let step_feats = feats.narrow(1, 0, h - 1)?;
+        let step_local = local.as_ref().map(|l| l.narrow(1, 0, h - 1)).transpose()?;
+        let (mut logits_x, mut logits_y, mut displacements) = (None, None, None);
+        match self.cfg.decoder.head {
+            HeadMode::Classes => {
+                let logits = self
+                    .decoder
+                    .point_logits(&steps, &step_feats, step_local.as_ref())?; // (b, H-1, N, K)
+                let (x, y) = self.decoder.split_logits(&logits)?;
+                (logits_x, logits_y) = (Some(x), Some(y));
+            }
+            HeadMode::Affine => {
+                displacements = Some(self.decoder.point_displacements(
+                    &steps,
+                    &step_feats,
+                    step_local.as_ref(),
+                    self.cfg.image.input_size,
+                )?);
+            }
+        }
         let cls = out.narrow(1, h, 1)?.squeeze(1)?; // (b, d)
         Ok(TrainOutputs {
             logits_x,
             logits_y,
             cls_sentence: self.decoder.sentence(&cls)?,
             text_sentence,
+            displacements,
         })
+    }
+
+    /// The visual tokens of `h_mm` (b, P+1+L, d) sampled at `points` (b × T × N, input pixels):
+    /// (b, T, N, d).
+    fn local_features(&self, h_mm: &Tensor, points: &[Vec<Vec<[f32; 2]>>]) -> Result<Tensor> {
+        let icfg = &self.cfg.image;
+        let visual = h_mm.narrow(1, 0, icfg.num_tokens())?;
+        sample_local(&visual, points, icfg.grid(), icfg.patch)
     }
 
     /// Autoregressive inference for a batch: `steps` steps (including step 0) per example, input pixels,
@@ -157,13 +213,41 @@ impl LilacModel {
             let current = to_tensor(&tracks.iter().map(|ex| &ex[t]).collect::<Vec<_>>())?; // (b, 1, N, 2)
             let pair = Tensor::cat(&[&start, &current], 1)?; // (b, 2, N, 2): features need step 0
             let feats = point_features(&pair, &batch.point_mask)?.narrow(1, 1, 1)?; // (b, 1, N, 6)
-            let out = self
-                .decoder
-                .step(&feats, &batch.point_mask, &batch.prompt, &mut cache)?; // (b, 1, d)
-            let logits = self.decoder.point_logits(&out, &feats)?; // (b, 1, N, K)
-            let (lx, ly) = self.decoder.split_logits(&logits)?;
-            let dx = decode_classes(&lx.squeeze(1)?, mode)?; // b × N
-            let dy = decode_classes(&ly.squeeze(1)?, mode)?;
+            let local = if self.cfg.decoder.local_features {
+                let pts: Vec<Vec<Vec<[f32; 2]>>> =
+                    tracks.iter().map(|ex| vec![ex[t].clone()]).collect();
+                Some(self.local_features(&h_mm, &pts)?)
+            } else {
+                None
+            };
+            let out = self.decoder.step(
+                &feats,
+                &batch.point_mask,
+                &batch.prompt,
+                local.as_ref(),
+                &mut cache,
+            )?; // (b, 1, d)
+            // Class coordinates (class bins/2 is zero displacement), b × N each.
+            let (dx, dy) = match self.cfg.decoder.head {
+                HeadMode::Classes => {
+                    let logits = self.decoder.point_logits(&out, &feats, local.as_ref())?; // (b, 1, N, K)
+                    let (lx, ly) = self.decoder.split_logits(&logits)?;
+                    (
+                        decode_classes(&lx.squeeze(1)?, mode)?,
+                        decode_classes(&ly.squeeze(1)?, mode)?,
+                    )
+                }
+                HeadMode::Affine => {
+                    let d = self.decoder.point_displacements(&out, &feats, local.as_ref(), size)?; // (b, 1, N, 2)
+                    let d = d.squeeze(1)?.to_vec3::<f32>()?; // b × N × 2
+                    let to_class = |axis: usize, bins: usize| -> Vec<Vec<f32>> {
+                        d.iter()
+                            .map(|ex| ex.iter().map(|v| v[axis] + (bins / 2) as f32).collect())
+                            .collect()
+                    };
+                    (to_class(0, bx), to_class(1, by))
+                }
+            };
             for (i, ex) in tracks.iter_mut().enumerate() {
                 let offset = batch.step_offset_in.get(i).copied().unwrap_or([0.0; 2]);
                 let next = ex[t]

@@ -25,6 +25,28 @@ pub fn flow_loss(
         + flow_cross_entropy(logits_y, targets_y, weights)?
 }
 
+/// The affine head's `L_flow`: the visibility-weighted mean L1 distance (input pixels, x plus y)
+/// between predicted displacements `pred` (b, T, N, 2) and the targets' expected displacements.
+/// `targets_x` (b, T, N, bins_x), `targets_y` (b, T, N, bins_y) are the two-hot class targets (class
+/// bins/2 is zero displacement; a two-hot target's expectation is its continuous value), `weights`
+/// (b, T, N).
+pub fn displacement_l1(
+    pred: &Tensor,
+    targets_x: &Tensor,
+    targets_y: &Tensor,
+    weights: &Tensor,
+) -> Result<Tensor> {
+    let expect = |t: &Tensor| -> Result<Tensor> {
+        let bins = t.dim(D::Minus1)?;
+        let classes = Tensor::arange(0f32, bins as f32, t.device())?;
+        t.broadcast_mul(&classes)?.sum(D::Minus1)? - (bins / 2) as f64 // (b, T, N)
+    };
+    let target = Tensor::stack(&[expect(targets_x)?, expect(targets_y)?], 3)?; // (b, T, N, 2)
+    let err = (pred - target)?.abs()?.sum(D::Minus1)?; // (b, T, N)
+    let total = weights.sum_all()?.clamp(1e-6, f64::MAX)?;
+    (err * weights)?.sum_all()?.div(&total)
+}
+
 /// `L_sem`: mean absolute difference between the CLS projection (b, D) and the teacher embedding (b, D).
 pub fn semantic_loss(cls_sentence: &Tensor, teacher: &Tensor) -> Result<Tensor> {
     (cls_sentence - teacher)?.abs()?.mean_all()
@@ -83,6 +105,24 @@ mod tests {
         assert!((v.iter().sum::<f32>() - 1.0).abs() < 1e-6);
         two_hot(100.0, 8, &mut v);
         assert_eq!(v[7], 1.0);
+    }
+
+    #[test]
+    fn displacement_l1_is_the_pixel_distance_to_the_two_hot_value() -> Result<()> {
+        let dev = Device::Cpu;
+        let bins = 8;
+        let (mut tx, mut ty) = (vec![0f32; bins], vec![0f32; bins]);
+        two_hot(4.0 + 1.5, bins, &mut tx); // +1.5 px
+        two_hot(4.0 - 2.0, bins, &mut ty); // −2 px
+        let tx = Tensor::from_vec(tx, (1, 1, 1, bins), &dev)?;
+        let ty = Tensor::from_vec(ty, (1, 1, 1, bins), &dev)?;
+        let w = Tensor::new(&[[[1f32]]], &dev)?;
+        let exact = Tensor::new(&[[[[1.5f32, -2.0]]]], &dev)?;
+        let off = Tensor::new(&[[[[1.0f32, -1.0]]]], &dev)?;
+        assert!(displacement_l1(&exact, &tx, &ty, &w)?.to_scalar::<f32>()?.abs() < 1e-6);
+        let l = displacement_l1(&off, &tx, &ty, &w)?.to_scalar::<f32>()?;
+        assert!((l - 1.5).abs() < 1e-5, "{l}");
+        Ok(())
     }
 
     #[test]

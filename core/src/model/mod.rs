@@ -19,6 +19,7 @@ pub mod train;
 pub use checkpoint::CheckpointError;
 pub use config::{ConfigError, DecodeMode, LilacConfig};
 pub use lilac::{InferenceProfile, LilacModel};
+pub use semantic_alignment_decoder::HeadMode;
 
 #[cfg(test)]
 mod tests;

@@ -7,6 +7,21 @@
 //! components). Token H is the CLS token; its projection is aligned with the teacher's sentence
 //! embedding by `L_sem`. Per-point logits combine the token output with an embedding of the point's
 //! own position, so each point gets its own distribution. The layers are [`crate::nn::decoder_layer`]'s.
+//!
+//! Two options beyond the paper (both off in checkpoints that predate them):
+//!
+//! - **Local image features** ([`Config::local_features`]): the visual tokens of `h_mm` form a
+//!   `g × g` grid over the image (patch centres). Each point's feature is that grid sampled bilinearly
+//!   at the point's current position ([`bilinear_weights`]: a (T·N, P) matrix of the four corner
+//!   weights, multiplied with the visual tokens), so the decoder sees the appearance of the scene where
+//!   each point is tracked, not only the attention-pooled summary of its token. The sampled feature is
+//!   projected into the per-point set embedding and into the per-point head.
+//! - **Affine head** ([`HeadMode::Affine`]): instead of independent classes per point, token t regresses
+//!   the step's motion of the whole point set as an affine map about the set's centroid (a translation
+//!   and a 2 × 2 matrix applied to each point's offset from the centroid) plus a small per-point
+//!   residual from the per-point features. A rigid object's image motion over one step is close to such
+//!   a map, so straight motions carry no per-point noise. Trained with an L1 loss on the displacement
+//!   in input pixels ([`super::loss::displacement_l1`]).
 
 use candle_core::{Result, Tensor, D};
 use candle_nn::{layer_norm, linear, LayerNorm, Linear, Module, VarBuilder};
@@ -36,6 +51,95 @@ pub struct Config {
     /// `h_mm` anyway; this direct path makes it usable within a short CPU training.
     #[serde(default)]
     pub prompt_features: usize,
+    /// Sample the visual tokens of `h_mm` at each point (see the module docs).
+    #[serde(default)]
+    pub local_features: bool,
+    /// How the next step's displacements are predicted.
+    #[serde(default)]
+    pub head: HeadMode,
+}
+
+/// The output head of the decoder.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeadMode {
+    /// The paper's head: per-point classification over `bins_x` + `bins_y` displacement classes.
+    #[default]
+    Classes,
+    /// A per-step affine map of the point set about its centroid plus per-point residuals, regressed
+    /// in input pixels.
+    Affine,
+}
+
+/// Scale of the affine head's translation outputs, input pixels per unit.
+pub const AFFINE_TRANSLATION_PX: f64 = 8.0;
+/// Scale of the affine head's matrix outputs (the change of the 2 × 2 map per unit).
+pub const AFFINE_MATRIX_SCALE: f64 = 0.1;
+/// Scale of the affine head's per-point residuals, input pixels per unit.
+pub const AFFINE_RESIDUAL_PX: f64 = 1.0;
+
+/// Bilinear sampling weights of a `grid × grid` map of patch centres at `points` (input pixels, any
+/// count), for input images of `patch · grid` pixels: `points.len() × grid²` row-major, each row the
+/// four corner weights of its point (summing to 1; positions outside the grid are clamped to its edge).
+pub fn bilinear_weights(points: &[[f32; 2]], grid: usize, patch: usize) -> Vec<f32> {
+    let p = grid * grid;
+    let mut w = vec![0f32; points.len() * p];
+    if grid == 0 {
+        return w;
+    }
+    let top = (grid - 1) as f32;
+    // Patch i covers pixels patch·i .. patch·i + patch − 1; its centre is at patch·i + (patch − 1) / 2.
+    let half = (patch as f32 - 1.0) / 2.0;
+    for (row, q) in points.iter().enumerate() {
+        let g = |v: f32| {
+            let u = (v - half) / patch.max(1) as f32;
+            if u.is_finite() {
+                u.clamp(0.0, top)
+            } else {
+                0.0
+            }
+        };
+        let (u, v) = (g(q[0]), g(q[1]));
+        let (x0, y0) = (u.floor() as usize, v.floor() as usize);
+        let (x1, y1) = ((x0 + 1).min(grid - 1), (y0 + 1).min(grid - 1));
+        let (fx, fy) = (u - x0 as f32, v - y0 as f32);
+        let r = &mut w[row * p..(row + 1) * p];
+        r[y0 * grid + x0] += (1.0 - fx) * (1.0 - fy);
+        r[y0 * grid + x1] += fx * (1.0 - fy);
+        r[y1 * grid + x0] += (1.0 - fx) * fy;
+        r[y1 * grid + x1] += fx * fy;
+    }
+    w
+}
+
+/// Local features (b, T, N, d): the visual tokens `visual` (b, P = grid², d) sampled bilinearly at
+/// `points`, b × T × N positions in input pixels.
+pub fn sample_local(
+    visual: &Tensor,
+    points: &[Vec<Vec<[f32; 2]>>],
+    grid: usize,
+    patch: usize,
+) -> Result<Tensor> {
+    let (b, p, d) = visual.dims3()?;
+    let t = points.first().map_or(0, Vec::len);
+    let n = points
+        .first()
+        .and_then(|e| e.first())
+        .map_or(0, Vec::len);
+    let mut w = Vec::with_capacity(b * t * n * p);
+    for ex in points {
+        for step in ex {
+            if step.len() != n {
+                candle_core::bail!("local features: steps have {} and {n} points", step.len());
+            }
+            w.extend(bilinear_weights(step, grid, patch));
+        }
+    }
+    if points.len() != b || w.len() != b * t * n * p {
+        candle_core::bail!("local features: points do not match the batch of {b} examples");
+    }
+    let w = Tensor::from_vec(w, (b, t * n, p), visual.device())?;
+    w.matmul(&visual.contiguous()?)?.reshape((b, t, n, d))
 }
 
 /// The state of incremental decoding: per-layer caches, the memory mask and the next position.
@@ -90,6 +194,11 @@ pub struct SemanticAlignmentDecoder {
     head_point: Linear,
     head_out: Linear,
     sem: Linear,
+    /// Local features into the set embedding and into the head (with `local_features`).
+    local_in: Option<Linear>,
+    local_head: Option<Linear>,
+    /// The affine head's per-step map (6 values) and per-point residual (2 values).
+    affine: Option<(Linear, Linear)>,
 }
 
 impl SemanticAlignmentDecoder {
@@ -123,6 +232,23 @@ impl SemanticAlignmentDecoder {
             head_point: linear(POINT_FEATURES, d, vb.pp("head_point"))?,
             head_out: linear(d, cfg.bins_x + cfg.bins_y, vb.pp("head_out"))?,
             sem: linear(d, cfg.sentence_dim, vb.pp("sem"))?,
+            local_in: if cfg.local_features {
+                Some(linear(d, d, vb.pp("local_in"))?)
+            } else {
+                None
+            },
+            local_head: if cfg.local_features {
+                Some(linear(d, d, vb.pp("local_head"))?)
+            } else {
+                None
+            },
+            affine: match cfg.head {
+                HeadMode::Classes => None,
+                HeadMode::Affine => Some((
+                    linear(d, 6, vb.pp("affine_map"))?,
+                    linear(d, 2, vb.pp("affine_residual"))?,
+                )),
+            },
         })
     }
 
@@ -133,8 +259,10 @@ impl SemanticAlignmentDecoder {
     /// Runs the decoder over the point sets of steps `0..T` (T ≤ H), plus the CLS token when `with_cls`.
     ///
     /// `features` (b, T, N, 6) from [`point_features`], `point_mask` (b, N), `memory` = `h_mm` (b, M, d),
-    /// `memory_mask` (b, M) 0/1, `prompt` the arrow features (b, prompt_features). Returns the output
+    /// `memory_mask` (b, M) 0/1, `prompt` the arrow features (b, prompt_features), `local` the points'
+    /// local features (b, T, N, d) from [`sample_local`] (used with `local_features`). Returns the output
     /// tokens (b, T (+1), d).
+    #[allow(clippy::too_many_arguments)]
     pub fn forward(
         &self,
         features: &Tensor,
@@ -142,6 +270,7 @@ impl SemanticAlignmentDecoder {
         memory: &Tensor,
         memory_mask: &Tensor,
         prompt: &Tensor,
+        local: Option<&Tensor>,
         with_cls: bool,
     ) -> Result<Tensor> {
         let features = &features.contiguous()?;
@@ -153,7 +282,7 @@ impl SemanticAlignmentDecoder {
             );
         }
         let m = point_mask.reshape((b, 1, n, 1))?; // (b, 1, N, 1)
-        let per_point = gelu(&self.set_in.forward(features)?)?; // (b, T, N, d)
+        let per_point = gelu(&self.point_embedding(features, local)?)?; // (b, T, N, d)
         let pooled = per_point
             .broadcast_mul(&m)?
             .sum(2)?
@@ -196,12 +325,14 @@ impl SemanticAlignmentDecoder {
     }
 
     /// Decodes the next point-set token incrementally: `features` (b, 1, N, 6) of step `cache.len`,
-    /// `point_mask` (b, N). Returns its output token (b, 1, d), equal to [`Self::forward`]'s.
+    /// `point_mask` (b, N), `local` (b, 1, N, d) as in [`Self::forward`]. Returns its output token
+    /// (b, 1, d), equal to [`Self::forward`]'s.
     pub fn step(
         &self,
         features: &Tensor,
         point_mask: &Tensor,
         prompt: &Tensor,
+        local: Option<&Tensor>,
         cache: &mut DecoderCache,
     ) -> Result<Tensor> {
         let features = &features.contiguous()?;
@@ -211,7 +342,7 @@ impl SemanticAlignmentDecoder {
             candle_core::bail!("decoder was built for H = {} steps", self.cfg.horizon);
         }
         let m = point_mask.reshape((b, 1, n, 1))?; // (b, 1, N, 1)
-        let per_point = gelu(&self.set_in.forward(features)?)?; // (b, 1, N, d)
+        let per_point = gelu(&self.point_embedding(features, local)?)?; // (b, 1, N, d)
         let pooled = per_point
             .broadcast_mul(&m)?
             .sum(2)?
@@ -236,14 +367,76 @@ impl SemanticAlignmentDecoder {
         }
     }
 
-    /// Per-point flow logits for the next step: `tokens` (b, T, d), `features` (b, T, N, 6) →
-    /// (b, T, N, bins_x + bins_y) (the first `bins_x` are horizontal classes).
-    pub fn point_logits(&self, tokens: &Tensor, features: &Tensor) -> Result<Tensor> {
+    /// The per-point set embedding (b, T, N, d) before its activation: the point features, plus the
+    /// projected local features with `local_features`.
+    fn point_embedding(&self, features: &Tensor, local: Option<&Tensor>) -> Result<Tensor> {
+        let x = self.set_in.forward(features)?;
+        match (&self.local_in, local) {
+            (Some(l), Some(local)) => x + l.forward(&local.contiguous()?)?,
+            (Some(_), None) => candle_core::bail!("this decoder needs local features"),
+            (None, _) => Ok(x),
+        }
+    }
+
+    /// The per-point head's hidden features (b, T, N, d) from `tokens` (b, T, d), `features`
+    /// (b, T, N, 6) and `local` (b, T, N, d, with `local_features`).
+    fn point_hidden(
+        &self,
+        tokens: &Tensor,
+        features: &Tensor,
+        local: Option<&Tensor>,
+    ) -> Result<Tensor> {
         let (tokens, features) = (&tokens.contiguous()?, &features.contiguous()?);
         let tok = self.head_token.forward(tokens)?.unsqueeze(2)?; // (b, T, 1, d)
-        let pt = self.head_point.forward(features)?; // (b, T, N, d)
-        let z = gelu(&pt.broadcast_add(&tok)?)?; // (b, T, N, d)
-        self.head_out.forward(&z)
+        let mut pt = self.head_point.forward(features)?; // (b, T, N, d)
+        match (&self.local_head, local) {
+            (Some(l), Some(local)) => pt = (pt + l.forward(&local.contiguous()?)?)?,
+            (Some(_), None) => candle_core::bail!("this decoder needs local features"),
+            (None, _) => {}
+        }
+        gelu(&pt.broadcast_add(&tok)?) // (b, T, N, d)
+    }
+
+    /// Per-point flow logits for the next step: `tokens` (b, T, d), `features` (b, T, N, 6), `local`
+    /// as in [`Self::forward`] → (b, T, N, bins_x + bins_y) (the first `bins_x` are horizontal classes).
+    pub fn point_logits(
+        &self,
+        tokens: &Tensor,
+        features: &Tensor,
+        local: Option<&Tensor>,
+    ) -> Result<Tensor> {
+        self.head_out
+            .forward(&self.point_hidden(tokens, features, local)?)
+    }
+
+    /// The affine head's displacements to the next step (b, T, N, 2) in input pixels (before the
+    /// arrow offset of `arrow_residual`): `tokens` (b, T, d), `features` (b, T, N, 6) of points in
+    /// `[-1, 1]` for an input of `input_size` pixels, `local` as in [`Self::forward`]. Fails for a
+    /// decoder built with the class head.
+    pub fn point_displacements(
+        &self,
+        tokens: &Tensor,
+        features: &Tensor,
+        local: Option<&Tensor>,
+        input_size: usize,
+    ) -> Result<Tensor> {
+        let Some((map, residual)) = &self.affine else {
+            candle_core::bail!("this decoder has the class head, not the affine head");
+        };
+        let features = &features.contiguous()?;
+        let (b, t, _, _) = features.dims4()?;
+        let params = map.forward(&tokens.contiguous()?)?; // (b, T, 6)
+        let translation = (params.narrow(2, 0, 2)? * AFFINE_TRANSLATION_PX)?.unsqueeze(2)?; // (b, T, 1, 2)
+        let matrix = (params.narrow(2, 2, 4)? * AFFINE_MATRIX_SCALE)?.reshape((b, t, 1, 2, 2))?;
+        // Offsets from the centroid in input pixels: `point_features` stores them × 4 in [-1, 1] units.
+        let px_per_unit = (input_size.max(2) - 1) as f64 / 2.0;
+        let rel = (features.narrow(3, 4, 2)? * (px_per_unit / 4.0))?; // (b, T, N, 2)
+        let mapped = matrix
+            .broadcast_mul(&rel.unsqueeze(3)?)? // (b, T, N, 2, 2): row i, column j
+            .sum(4)?; // (b, T, N, 2)
+        let hidden = self.point_hidden(tokens, features, local)?;
+        let res = (residual.forward(&hidden)? * AFFINE_RESIDUAL_PX)?; // (b, T, N, 2)
+        mapped.broadcast_add(&translation)? + res
     }
 
     /// The CLS projection (b, sentence_dim) from the CLS output token (b, d).

@@ -10,7 +10,9 @@ use super::batch::{make_batch, ArrowChoice, Example};
 use super::checkpoint::{self, CheckpointError};
 use super::config::{ConfigError, DecodeMode, LilacConfig};
 use super::lilac::LilacModel;
-use super::semantic_alignment_decoder::{point_features, SemanticAlignmentDecoder};
+use super::semantic_alignment_decoder::{
+    bilinear_weights, point_features, sample_local, HeadMode, SemanticAlignmentDecoder,
+};
 use super::train::{self, TrainConfig, TrainEvent};
 use crate::camera::PinholeCamera;
 use crate::flow::{FlowPredictor, FlowQuery};
@@ -148,8 +150,9 @@ fn forward_train_shapes() {
     .unwrap();
     assert_eq!(batch.patches.dims3().unwrap(), (3, 16, 8 * 8 * 6));
     let out = model.forward_train(&batch).unwrap();
-    assert_eq!(out.logits_x.dims4().unwrap(), (3, 7, 4, 32));
-    assert_eq!(out.logits_y.dims4().unwrap(), (3, 7, 4, 32));
+    assert_eq!(out.logits_x.as_ref().unwrap().dims4().unwrap(), (3, 7, 4, 32));
+    assert_eq!(out.logits_y.as_ref().unwrap().dims4().unwrap(), (3, 7, 4, 32));
+    assert!(out.displacements.is_none());
     assert_eq!(out.cls_sentence.dims2().unwrap(), (3, 384));
     assert_eq!(out.text_sentence.dims2().unwrap(), (3, 384));
     let (tx, _, w) = batch.targets.as_ref().unwrap();
@@ -182,7 +185,7 @@ fn decoder_is_causal() {
     let prompt = Tensor::randn(0f32, 1.0, (2, cfg.prompt_features), &dev).unwrap();
     let run = |p: &Tensor| {
         let f = point_features(p, &mask).unwrap();
-        dec.forward(&f, &mask, &memory, &mem_mask, &prompt, true)
+        dec.forward(&f, &mask, &memory, &mem_mask, &prompt, None, true)
             .unwrap()
     };
     let a = run(&points);
@@ -440,12 +443,12 @@ fn incremental_decoding_equals_the_full_decoder() {
     let prompt = Tensor::randn(0f32, 1.0, (2, cfg.prompt_features), &dev).unwrap();
     let feats = point_features(&points, &mask).unwrap();
     let full = dec
-        .forward(&feats, &mask, &memory, &mem_mask, &prompt, false)
+        .forward(&feats, &mask, &memory, &mem_mask, &prompt, None, false)
         .unwrap(); // (2, 5, d)
     let mut cache = dec.start_incremental(&memory, &mem_mask).unwrap();
     for t in 0..5 {
         let out = dec
-            .step(&feats.narrow(1, t, 1).unwrap(), &mask, &prompt, &mut cache)
+            .step(&feats.narrow(1, t, 1).unwrap(), &mask, &prompt, None, &mut cache)
             .unwrap();
         let diff = (out - full.narrow(1, t, 1).unwrap())
             .unwrap()
@@ -575,4 +578,124 @@ fn arrow_residual_targets_are_zero_when_the_tracks_follow_the_arrow() {
             if residual { [0.5, -0.25] } else { [0.0, 0.0] }
         );
     }
+}
+
+#[test]
+fn bilinear_weights_pick_the_patch_at_its_centre_and_interpolate_between() {
+    // A 2 × 2 grid of 4 px patches (8 px input): centres at 1.5 and 5.5 px.
+    let w = bilinear_weights(&[[1.5, 1.5], [5.5, 1.5], [3.5, 5.5], [-10.0, 100.0]], 2, 4);
+    assert_eq!(&w[0..4], &[1.0, 0.0, 0.0, 0.0]);
+    assert_eq!(&w[4..8], &[0.0, 1.0, 0.0, 0.0]);
+    assert_eq!(&w[8..12], &[0.0, 0.0, 0.5, 0.5]);
+    // Outside the grid: clamped to the nearest edge patch (bottom left).
+    assert_eq!(&w[12..16], &[0.0, 0.0, 1.0, 0.0]);
+    for row in w.chunks(4) {
+        assert!((row.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+    }
+    let dev = Device::Cpu;
+    let visual = Tensor::new(&[[[1f32, 10.0], [2.0, 20.0], [3.0, 30.0], [4.0, 40.0]]], &dev).unwrap();
+    let pts = vec![vec![vec![[5.5f32, 1.5], [3.5, 3.5]]]];
+    let local = sample_local(&visual, &pts, 2, 4).unwrap(); // (1, 1, 2, 2)
+    let v = local.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    assert_eq!(&v[0..2], &[2.0, 20.0]);
+    assert!((v[2] - 2.5).abs() < 1e-6 && (v[3] - 25.0).abs() < 1e-5, "{v:?}");
+}
+
+fn local_affine_model() -> (VarMap, LilacModel) {
+    let mut cfg = LilacConfig::tiny();
+    cfg.decoder.local_features = true;
+    cfg.decoder.head = HeadMode::Affine;
+    cfg.arrow_residual = true;
+    let varmap = VarMap::new();
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+    let model = LilacModel::new(cfg, vb).unwrap();
+    (varmap, model)
+}
+
+#[test]
+fn affine_head_with_local_features_predicts_what_it_is_trained_on() {
+    let (_, model) = local_affine_model();
+    let cfg = model.config().clone();
+    let exs = tiny_examples(&cfg, 2);
+    let refs: Vec<&Example> = exs.iter().collect();
+    let mut rng = Rng::new(1);
+    let dev = Device::Cpu;
+    let batch = make_batch(&cfg, &refs, &[ArrowChoice::Oracle; 2], true, 0.0, &mut rng, &dev).unwrap();
+    let out = model.forward_train(&batch).unwrap();
+    assert!(out.logits_x.is_none() && out.logits_y.is_none());
+    let d = out.displacements.unwrap();
+    assert_eq!(d.dims4().unwrap(), (2, 7, 4, 2));
+    // The first autoregressive step sees exactly the teacher-forced step 0 (the given points), so it
+    // moves each point by its teacher-forced step-0 displacement (plus the arrow's step).
+    let pred = model
+        .predict_batch(&batch, 2, DecodeMode::Expected)
+        .unwrap();
+    let d0 = d.narrow(1, 0, 1).unwrap().squeeze(1).unwrap().to_vec3::<f32>().unwrap();
+    for (i, ex) in pred.iter().enumerate() {
+        let off = batch.step_offset_in[i];
+        for k in 0..4 {
+            for a in 0..2 {
+                let moved = ex[1][k][a] - ex[0][k][a] - off[a];
+                assert!((moved - d0[i][k][a]).abs() < 1e-4, "{moved} vs {}", d0[i][k][a]);
+            }
+        }
+    }
+    // The configuration travels in the checkpoint, and older configs (without the fields) load as
+    // the paper's class head without local features.
+    let json = serde_json::to_value(&cfg).unwrap();
+    assert_eq!(json["decoder"]["head"], "affine");
+    assert_eq!(json["decoder"]["local_features"], true);
+    let mut old = serde_json::to_value(LilacConfig::tiny()).unwrap();
+    let dec = old["decoder"].as_object_mut().unwrap();
+    dec.remove("head");
+    dec.remove("local_features");
+    let back: LilacConfig = serde_json::from_value(old).unwrap();
+    assert_eq!(back.decoder.head, HeadMode::Classes);
+    assert!(!back.decoder.local_features);
+}
+
+#[test]
+fn affine_head_training_reduces_its_pixel_loss() {
+    let root = temp_dir("train-affine");
+    let data = root.join("data");
+    write_tiny_dataset(&data, 8, 4);
+    let out = root.join("ckpt").join("tiny.safetensors");
+    std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+    let mut model = LilacConfig::tiny();
+    model.decoder.local_features = true;
+    model.decoder.head = HeadMode::Affine;
+    let mut cfg = TrainConfig::new(model);
+    cfg.epochs = 10;
+    cfg.batch_size = 4;
+    cfg.lr = 1e-2;
+    cfg.point_noise_px = 0.0;
+    cfg.warmup_steps = 2;
+    let mut losses = Vec::new();
+    let rep = train::train(&data, &out, &cfg, &mut fake_teacher, &mut |e| {
+        if let TrainEvent::Step { losses: l, .. } = e {
+            losses.push(l.flow)
+        }
+    })
+    .unwrap();
+    assert_eq!(rep.epochs_done, 10);
+    let head: f64 = losses[..2].iter().sum::<f64>() / 2.0;
+    let tail: f64 = losses[losses.len() - 2..].iter().sum::<f64>() / 2.0;
+    assert!(tail < 0.5 * head, "L1 did not fall: {head} -> {tail}");
+    // The checkpoint carries the head and predicts finite tracks.
+    let m = LilacModel::load(&out).unwrap();
+    assert_eq!(m.config().decoder.head, HeadMode::Affine);
+    let (img, tracks, instr) = tiny_episode(3);
+    let cam = PinholeCamera::centred(32, 32, 30.0);
+    let q = FlowQuery {
+        rgb: &img,
+        camera: &cam,
+        instruction: &instr,
+        arrow: oracle_arrow(&tracks),
+        query_points: &tracks[0],
+        horizon: 8,
+    };
+    let p = m.predict(&q).unwrap();
+    assert_eq!(p.len(), 8);
+    assert!(p.iter().flatten().all(|v| v[0].is_finite() && v[1].is_finite()));
+    let _ = std::fs::remove_dir_all(&root);
 }
