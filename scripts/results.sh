@@ -5,8 +5,11 @@
 #
 #   scripts/results.sh [--write] [--train-ablations]
 #
-# --train-ablations trains the w/o VP and w/o L_sem checkpoints (about 5 minutes each on one thread,
-# resumable) into $LILAC_RUNS; without it their rows are evaluated only if those checkpoints exist.
+# --train-ablations trains what the tables need and is missing (resumable) into $LILAC_RUNS: the
+# default model with training seeds 0, 1, 2 (the flow tables give mean ± std over them), the w/o VP
+# and w/o L_sem checkpoints (seed 0) and the refinement decoder trained on the bundled model's
+# predicted flow; without it, rows whose checkpoints are missing are left out (the full model's rows
+# then use the bundled checkpoint alone).
 # Sets go to $LILAC_DATA (default data/, ignored by git). Timings in the tables are what this run
 # measured on the machine that ran it.
 set -euo pipefail
@@ -29,47 +32,125 @@ fi
 OUT=$(mktemp -d)
 trap 'rm -rf "$OUT"' EXIT
 
-# The flow set the bundled model was trained on (train 2400 / val 300 / test 300). Byte-identical
-# for a seed, so regenerating it gives the same episodes.
-FLOW_SET="$DATA/synth-3k-v2"
-[ -f "$FLOW_SET/dataset.json" ] || "$BIN" synth --out "$FLOW_SET" --episodes 3000 --seed 0 >/dev/null
+# The flow model's training set (train 7200 / val 800, no test split). Every choice of the flow
+# model (architecture, head, epochs) was made on its val split. Byte-identical for a seed, so
+# regenerating it gives the same episodes.
+TRAIN_SEED=4242
+FLOW_SET="$DATA/flow-train-$TRAIN_SEED"
+[ -f "$FLOW_SET/dataset.json" ] || "$BIN" synth --out "$FLOW_SET" --episodes 8000 --seed $TRAIN_SEED \
+  --val-frac 0.1 --test-frac 0 >/dev/null
+# The flow tables are measured on a fresh in-domain set (1000 episodes, all in its test split) whose
+# seed was used for nothing else: no choice was made by looking at it.
+TEST_SEED=90917
+TEST_SET="$DATA/flow-test-$TEST_SEED"
+[ -f "$TEST_SET/dataset.json" ] || "$BIN" synth --out "$TEST_SET" --episodes 1000 --seed $TEST_SEED \
+  --val-frac 0 --test-frac 1 >/dev/null
+# The refinement decoder for predicted flow is trained on the flow model's predictions on a set the
+# flow model never saw (its own seed; train 1600 / val 200; its test split is unused).
+DETOK_SEED=5151
+DETOK_SET="$DATA/detok-train-$DETOK_SEED"
+[ -f "$DETOK_SET/dataset.json" ] || "$BIN" synth --out "$DETOK_SET" --episodes 2000 --seed $DETOK_SEED >/dev/null
 # The trajectory figures are measured on a set whose seed was never used for any choice (no
 # threshold, no model, no hyper-parameter was looked at on it). Do not tune anything on it.
 TRAJ_SEED=73331
 TRAJ_SET="$DATA/traj-fresh-$TRAJ_SEED"
 [ -f "$TRAJ_SET/dataset.json" ] || "$BIN" synth --out "$TRAJ_SET" --episodes 2000 --seed $TRAJ_SEED >/dev/null
 
-NOVP="$RUNS/resid-novp/lilac-small.safetensors"
-NOSEM="$RUNS/resid-nosem/lilac-small.safetensors"
+# The default model's recipe; the bundled checkpoint is its training seed 0.
+FLOW_ARGS=(--epochs 4 --arrow-residual --local-features)
+SEEDS=(0 1 2)
+seed_ckpt() { echo "$RUNS/flow-s$1/lilac-small.safetensors"; }
+NOVP="$RUNS/flow-novp/lilac-small.safetensors"
+NOSEM="$RUNS/flow-nosem/lilac-small.safetensors"
+DETOK_PRED="$RUNS/detok-predicted/detok.safetensors"
 if [ "$TRAIN" = 1 ]; then
-  RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$NOVP" --epochs 8 --seed 0 --arrow-residual --no-vp
-  RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$NOSEM" --epochs 8 --seed 0 --arrow-residual --no-sem
+  for s in "${SEEDS[@]}"; do
+    RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$(seed_ckpt "$s")" --seed "$s" "${FLOW_ARGS[@]}"
+  done
+  RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$NOVP" --seed 0 "${FLOW_ARGS[@]}" --no-vp
+  RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$NOSEM" --seed 0 "${FLOW_ARGS[@]}" --no-sem
+  [ -f "$DETOK_PRED" ] || RAYON_NUM_THREADS=1 "$BIN" train-detok --data "$DETOK_SET" --out "$DETOK_PRED" \
+    --flow-model "$FULL" --flow-prompt mllm --flow-prompt oracle
 fi
+FULL_CKPTS=()
+for s in "${SEEDS[@]}"; do
+  if [ -f "$(seed_ckpt "$s")" ]; then FULL_CKPTS+=("$(seed_ckpt "$s")"); fi
+done
+[ "${#FULL_CKPTS[@]}" -gt 0 ] || FULL_CKPTS=("$FULL")
+
+# Every evaluation is kept as JSON under $OUT/eval (NAME.PROMPT.I.json, I = training seed index); the
+# tables are built from those files.
+mkdir -p "$OUT/eval"
+ev() { # name prompt grey(0/1) model...
+  local name=$1 prompt=$2 grey=$3; shift 3
+  local i=0 extra=()
+  if [ "$grey" = 1 ]; then extra=(--grey-images); fi
+  for model in "$@"; do
+    "$BIN" eval --data "$TEST_SET" --split test --model "$model" --prompt "$prompt" ${extra[@]+"${extra[@]}"} \
+      --json > "$OUT/eval/$name.$prompt.$i.json"
+    i=$((i + 1))
+  done
+}
+for prompt in mllm oracle; do
+  ev zero "$prompt" 0 baseline:zero
+  ev arrow "$prompt" 0 baseline:arrow
+  if [ -f "$NOVP" ]; then ev novp "$prompt" 0 "$NOVP"; fi
+  if [ -f "$NOSEM" ]; then ev nosem "$prompt" 0 "$NOSEM"; fi
+  ev full "$prompt" 0 "${FULL_CKPTS[@]}"
+  ev grey "$prompt" 1 "${FULL_CKPTS[@]}"
+done
 
 # --- flow table ---------------------------------------------------------------------------------
-{
-  echo "| method | prompt | ADE↓ [px] | AUC↑ | P@5↑ [%] | P@10↑ [%] | P@20↑ [%] | points |"
-  echo "|---|---|---|---|---|---|---|---|"
-  rows=("zero (points stay put):baseline:zero" "arrow baseline:baseline:arrow")
-  [ -f "$NOVP" ] && rows+=("LILAC w/o VP:$NOVP")
-  [ -f "$NOSEM" ] && rows+=("LILAC w/o L_sem:$NOSEM")
-  rows+=("LILAC (full, bundled):$FULL")
-  for row in "${rows[@]}"; do
-    name="${row%%:*}"; model="${row#*:}"
-    for prompt in mllm oracle; do
-      "$BIN" eval --data "$FLOW_SET" --split test --model "$model" --prompt "$prompt" --json | python3 -c '
-import json, sys
-name, prompt = sys.argv[1], sys.argv[2]
-o = json.load(sys.stdin)["overall"]
-cells = [name, prompt, "%.2f" % o["ade_px"], "%.3f" % o["auc"], "%.1f" % (100 * o["p_at_5"]),
-         "%.1f" % (100 * o["p_at_10"]), "%.1f" % (100 * o["p_at_20"]), str(o["points"])]
-print("| " + " | ".join(cells) + " |")
-' "$name" "$prompt"
-    done
-  done
-  [ -f "$NOVP" ] || echo "(w/o VP row: run with --train-ablations)"
-  [ -f "$NOSEM" ] || echo "(w/o L_sem row: run with --train-ablations)"
-} > "$OUT/flow"
+python3 - "$OUT/eval" "${#FULL_CKPTS[@]}" > "$OUT/flow" <<'PY'
+import glob, json, statistics, sys
+d, seeds = sys.argv[1], int(sys.argv[2])
+def runs(name, prompt):
+    return [json.load(open(f)) for f in sorted(glob.glob("%s/%s.%s.*.json" % (d, name, prompt)))]
+def cell(vals, fmt):
+    if len(vals) > 1:
+        return (fmt + " ± " + fmt) % (statistics.mean(vals), statistics.stdev(vals))
+    return fmt % vals[0]
+full = "%d training seeds, mean ± std" % seeds if seeds > 1 else "1 training seed"
+rows = [("zero (points stay put)", "zero"), ("arrow baseline", "arrow"),
+        ("LILAC w/o VP (1 training seed)", "novp"), ("LILAC w/o L_sem (1 training seed)", "nosem"),
+        ("LILAC (full, %s)" % full, "full"), ("LILAC (full, %s), grey images" % full, "grey")]
+print("| method | prompt | ADE↓ [px] | AUC↑ | P@5↑ [%] | P@10↑ [%] | P@20↑ [%] | points |")
+print("|---|---|---|---|---|---|---|---|")
+for label, name in rows:
+    for prompt in ["mllm", "oracle"]:
+        rs = runs(name, prompt)
+        if not rs:
+            continue
+        o = [r["overall"] for r in rs]
+        cells = [label, prompt, cell([x["ade_px"] for x in o], "%.2f"), cell([x["auc"] for x in o], "%.3f")]
+        cells += [cell([100 * x[k] for x in o], "%.1f") for k in ["p_at_5", "p_at_10", "p_at_20"]]
+        cells.append(str(o[0]["points"]))
+        print("| " + " | ".join(cells) + " |")
+for label, name in rows[2:4]:
+    if not runs(name, "mllm"):
+        print("(%s row: run with --train-ablations)" % label)
+PY
+
+# --- per task tag ---------------------------------------------------------------------------------
+python3 - "$OUT/eval" > "$OUT/pertag" <<'PY'
+import glob, json, statistics, sys
+d = sys.argv[1]
+def runs(name, prompt):
+    return [json.load(open(f)) for f in sorted(glob.glob("%s/%s.%s.*.json" % (d, name, prompt)))]
+def cell(rs, tag):
+    vals = [(r["overall"] if tag == "all" else r["per_tag"][tag])["ade_px"] for r in rs]
+    if len(vals) > 1:
+        return "%.2f ± %.2f" % (statistics.mean(vals), statistics.stdev(vals))
+    return "%.2f" % vals[0]
+cols = [("arrow", "oracle"), ("full", "oracle"), ("grey", "oracle"), ("arrow", "mllm"), ("full", "mllm")]
+rs = {c: runs(*c) for c in cols}
+first = rs[("arrow", "oracle")][0]
+print("| task tag | episodes | arrow baseline, oracle arrow | LILAC, oracle arrow | LILAC, oracle arrow, grey images | arrow baseline, MLLM arrow | LILAC, MLLM arrow |")
+print("|---|---|---|---|---|---|---|")
+for tag in ["all"] + sorted(first["per_tag"]):
+    n = (first["overall"] if tag == "all" else first["per_tag"][tag])["episodes"]
+    print("| %s | %d | " % (tag, n) + " | ".join(cell(rs[c], tag) for c in cols) + " |")
+PY
 
 # --- trajectory table (fresh seed) -----------------------------------------------------------------
 traj_row() { # label, then extra args
@@ -96,6 +177,14 @@ print("| %s | %d (%d rejected) | %s | %s | %s | %s | %.1f %% |" % (label, len(r[
   traj_row "ground truth"
   traj_row "bundled flow model, MLLM arrows" --flow-model "$FULL" --prompt mllm
   traj_row "bundled flow model, oracle arrows" --flow-model "$FULL" --prompt oracle
+  if [ -f "$DETOK_PRED" ]; then
+    traj_row "bundled flow model, MLLM arrows, refinement trained on predicted flow" \
+      --flow-model "$FULL" --prompt mllm --checkpoint "$DETOK_PRED"
+    traj_row "bundled flow model, oracle arrows, refinement trained on predicted flow" \
+      --flow-model "$FULL" --prompt oracle --checkpoint "$DETOK_PRED"
+  else
+    echo "(rows with the refinement trained on predicted flow: run with --train-ablations)"
+  fi
 } > "$OUT/trajectory"
 
 # --- latency ---------------------------------------------------------------------------------------
@@ -114,7 +203,7 @@ print("| %s | %d (%d rejected) | %s | %s | %s | %s | %.1f %% |" % (label, len(r[
   echo '```'
 } > "$OUT/benchmarks"
 
-for name in flow trajectory latency benchmarks; do
+for name in flow pertag trajectory latency benchmarks; do
   echo "## $name"; cat "$OUT/$name"; echo
 done
 
@@ -123,7 +212,7 @@ if [ "$WRITE" = 1 ]; then
 import re, sys, pathlib
 out, doc = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2])
 text = doc.read_text()
-for name in ["flow", "trajectory", "latency", "benchmarks"]:
+for name in ["flow", "pertag", "trajectory", "latency", "benchmarks"]:
     block = (out / name).read_text().rstrip("\n")
     pattern = re.compile(r"(<!-- results:%s -->\n).*?(\n?<!-- /results:%s -->)" % (name, name), re.S)
     if not pattern.search(text):
