@@ -1,6 +1,8 @@
-//! The shipped checkpoints (`assets/models/lilac-small.safetensors`, the flow model, and
-//! `assets/models/detok.safetensors`, the de-tokenizer's refinement decoder) load and give the outputs
-//! recorded in `tests/fixtures/checkpoint_reference.json`.
+//! Checkpoints load and give the outputs recorded in `tests/fixtures/checkpoint_reference.json`: the
+//! first bundled flow model (`tests/fixtures/lilac-small-v1.safetensors`, the paper's class head, kept
+//! so that checkpoints written before the local features and the affine head existed stay loadable and
+//! exact) and the shipped refinement decoder (`assets/models/detok.safetensors`). The shipped flow
+//! model (`assets/models/lilac-small.safetensors`) must load from its bytes and predict finite tracks.
 //!
 //! The reference was recorded with the code before the transformer layers of the two models were
 //! merged into `lilac_core::nn` (commit 635e62e, where the refiner had its own attention with an `o`
@@ -49,7 +51,7 @@ fn sample(t: &Tensor, stride: usize) -> Vec<f64> {
 fn flow_model_outputs(out: &mut Reference) {
     let bytes = std::fs::read(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../assets/models/lilac-small.safetensors"
+        "/../tests/fixtures/lilac-small-v1.safetensors"
     ))
     .unwrap();
     let model = LilacModel::from_bytes(&bytes).unwrap();
@@ -95,8 +97,14 @@ fn flow_model_outputs(out: &mut Reference) {
     out.insert("flow.h_mm".into(), sample(&h_mm, 151));
     out.insert("flow.text_sentence".into(), sample(&text_sentence, 16));
     let train = model.forward_train(&batch).unwrap();
-    out.insert("flow.train.logits_x".into(), sample(train.logits_x.as_ref().unwrap(), 97));
-    out.insert("flow.train.logits_y".into(), sample(&train.logits_y, 89));
+    out.insert(
+        "flow.train.logits_x".into(),
+        sample(train.logits_x.as_ref().unwrap(), 97),
+    );
+    out.insert(
+        "flow.train.logits_y".into(),
+        sample(train.logits_y.as_ref().unwrap(), 89),
+    );
     out.insert(
         "flow.train.cls_sentence".into(),
         sample(&train.cls_sentence, 16),
@@ -259,4 +267,39 @@ fn shipped_checkpoints_give_the_recorded_outputs() {
         "{same} of {total} values identical at f32 precision; largest relative difference {:e} ({})",
         worst.0, worst.1
     );
+}
+
+#[test]
+fn the_shipped_flow_model_loads_and_predicts_finite_tracks() {
+    use lilac_core::flow::{FlowPredictor, FlowQuery};
+    let bytes = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../assets/models/lilac-small.safetensors"
+    ))
+    .unwrap();
+    let model = LilacModel::from_bytes(&bytes).unwrap();
+    let h = model.config().decoder.horizon;
+    let rgb = image(160, 120);
+    let camera = lilac_core::camera::PinholeCamera::centred(160, 120, 150.0);
+    let points: Vec<[f64; 2]> = (0..6).map(|k| [48.0 + 4.0 * k as f64, 66.0]).collect();
+    let q = FlowQuery {
+        rgb: &rgb,
+        camera: &camera,
+        instruction: "push the red block to the right",
+        arrow: Some(Arrow::new([50.0, 70.0], [95.0, 60.0])),
+        query_points: &points,
+        horizon: h,
+    };
+    let tracks = model.predict(&q).unwrap();
+    assert_eq!(tracks.len(), h);
+    assert_eq!(tracks[0], points);
+    assert!(
+        tracks
+            .iter()
+            .all(|s| s.len() == points.len()
+                && s.iter().all(|p| p[0].is_finite() && p[1].is_finite()))
+    );
+    // It follows the arrow's direction (right): the mean x moves right over the horizon.
+    let mean_x = |s: &Vec<[f64; 2]>| s.iter().map(|p| p[0]).sum::<f64>() / s.len() as f64;
+    assert!(mean_x(&tracks[h - 1]) > mean_x(&tracks[0]) + 10.0);
 }

@@ -400,7 +400,6 @@ impl lilac_core::flow::FlowPredictor for ImageProbe {
 
 #[test]
 fn grey_image_ablation_hides_the_scene_and_keeps_the_arrow() {
-    use lilac_core::flow::FlowPredictor;
     let root = temp_dir("eval-grey");
     generate::write_set(&root, 30, 5, &small_cfg(), 0.0, 0.5, |_, _| {}).unwrap();
     let ds = Dataset::open(&root).unwrap();
@@ -424,7 +423,11 @@ fn grey_image_ablation_hides_the_scene_and_keeps_the_arrow() {
     let (grey, p) = run(true);
     assert!(grey.grey_images);
     assert_eq!((p.grey.get(), p.coloured.get()), (grey.episodes, 0));
-    assert_eq!(p.with_arrow.get(), grey.episodes, "the arrow is still given");
+    assert_eq!(
+        p.with_arrow.get(),
+        grey.episodes,
+        "the arrow is still given"
+    );
     // A predictor that ignores the image scores the same either way.
     assert_eq!(plain.overall, grey.overall);
     std::fs::remove_dir_all(root).unwrap();
@@ -498,5 +501,52 @@ fn rlds_shards_import_as_episodes_without_tracks() {
         msg.contains("checksum") && msg.contains("toy_dataset-val"),
         "{msg}"
     );
+    std::fs::remove_dir_all(root).unwrap();
+}
+
+#[test]
+fn detok_samples_can_come_from_a_flow_model_instead_of_the_ground_truth() {
+    use lilac_core::detok::refine::RefineConfig;
+    use lilac_core::detok::train::{prepare_split, SplitSamples};
+    let root = temp_dir("detok-flow");
+    generate::write_set(&root, 12, 9, &SynthConfig::default(), 0.0, 0.0, |_, _| {}).unwrap();
+    let ds = Dataset::open(&root).unwrap();
+    let start = lilac_core::pipeline::default_hsr_start();
+    let prepare = |flow| {
+        let which = SplitSamples {
+            split: Split::Train,
+            limit: None,
+            noise_px: 0.0,
+            noise_seed: 0,
+            flow,
+        };
+        prepare_split(&ds, &which, &RefineConfig::default(), &start, None).unwrap()
+    };
+    let moved = |s: &lilac_core::detok::train::DetokSample| {
+        let p0 = s.coarse[0].position;
+        s.coarse.iter().any(|p| {
+            (0..3)
+                .map(|i| (p.position[i] - p0[i]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+                > 1e-6
+        })
+    };
+    let (truth, _) = prepare(None);
+    assert!(!truth.is_empty());
+    assert!(
+        truth.iter().any(moved),
+        "ground-truth tracks move the object"
+    );
+    // Tracks that stay put (the zero baseline's prediction) give a coarse trajectory that stays put;
+    // the targets are still the episodes' ground truth.
+    let (zero, rejected) = prepare(Some((&ZeroBaseline, PromptMode::Mllm)));
+    assert_eq!(zero.len() + rejected.len(), truth.len());
+    assert!(!zero.is_empty());
+    assert!(!zero.iter().any(moved));
+    for z in &zero {
+        let t = truth.iter().find(|t| t.id == z.id).unwrap();
+        assert_eq!(z.truth, t.truth);
+    }
     std::fs::remove_dir_all(root).unwrap();
 }

@@ -62,7 +62,8 @@ fn proc_status_mib(field: &str) -> Option<f64> {
 
 /// Opens `set` as the app does (no window, no flow model) and visits `visits` episodes.
 pub fn run_open_bench(set: &Path, visits: usize) -> anyhow::Result<OpenBenchReport> {
-    let session = std::env::temp_dir().join(format!("lilac-bench-open-{}.json", std::process::id()));
+    let session =
+        std::env::temp_dir().join(format!("lilac-bench-open-{}.json", std::process::id()));
     let mut app = StudioApp::with_state(PersistedState::default(), SessionStore::open(&session));
     let t0 = Instant::now();
     app.open_path(set.to_path_buf());
@@ -106,7 +107,8 @@ mod tests {
 
     #[test]
     fn the_open_bench_opens_a_set_and_visits_its_episodes() {
-        let root = std::env::temp_dir().join(format!("lilac-bench-open-set-{}", std::process::id()));
+        let root =
+            std::env::temp_dir().join(format!("lilac-bench-open-set-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
         let cfg = lilac_core::synth::SynthConfig {
             size_px: 64,

@@ -316,6 +316,8 @@ fn parse_head(s: &str) -> Result<lilac_core::model::HeadMode, String> {
     match s {
         "classes" => Ok(lilac_core::model::HeadMode::Classes),
         "affine" => Ok(lilac_core::model::HeadMode::Affine),
-        other => Err(format!("unknown head {other:?} (expected classes or affine)")),
+        other => Err(format!(
+            "unknown head {other:?} (expected classes or affine)"
+        )),
     }
 }

@@ -1,6 +1,7 @@
 //! `lilac train-detok`: trains the action de-tokenizer's refinement decoder on a set's train split
 //! and reports it on the val split. Arguments and printing only: sample preparation, training and the
-//! summaries are `lilac_core::detok::train`.
+//! summaries are `lilac_core::detok::train`. With `--flow-model` it trains (and validates) on that
+//! model's predicted flow instead of the ground-truth tracks.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -37,6 +38,13 @@ pub struct TrainDetokArgs {
     /// Also train on copies with this much track noise (px) on steps ≥ 1 (0 = off).
     #[arg(long, default_value_t = 0.0)]
     flow_noise_px: f64,
+    /// Train on this flow model's predicted tracks instead of the ground truth (checkpoint path).
+    #[arg(long)]
+    flow_model: Option<PathBuf>,
+    /// Arrows the flow model is given (with --flow-model): mllm, oracle or none; repeat to train on
+    /// the predictions with each (validation uses the first).
+    #[arg(long = "flow-prompt", default_values = ["mllm"])]
+    flow_prompts: Vec<lilac_core::eval::PromptMode>,
     /// Print one JSON object (counts, the logged steps, the val summaries) instead of text.
     #[arg(long)]
     json: bool,
@@ -53,10 +61,27 @@ pub fn run(a: TrainDetokArgs) -> anyhow::Result<()> {
     let rcfg = RefineConfig::default();
     // Synthetic sets record world_from_camera; others take "up" from the default HSR head camera.
     let start = default_hsr_start();
+    let flow_model = match &a.flow_model {
+        Some(p) => Some(
+            lilac_core::model::LilacModel::load(p).with_context(|| format!("{}", p.display()))?,
+        ),
+        None => None,
+    };
+    let flow = |i: usize| {
+        flow_model.as_ref().map(|m| {
+            let mode = a
+                .flow_prompts
+                .get(i)
+                .copied()
+                .unwrap_or(lilac_core::eval::PromptMode::Mllm);
+            (m as &dyn lilac_core::flow::FlowPredictor, mode)
+        })
+    };
     let prepare = |split: Split,
                    limit: Option<usize>,
                    noise_px: f64,
                    noise_seed: u64,
+                   flow: Option<(&dyn lilac_core::flow::FlowPredictor, _)>,
                    what: &str|
      -> anyhow::Result<(Vec<DetokSample>, Vec<Rejection>)> {
         let bar = crate::progress::bar(0, what);
@@ -69,23 +94,33 @@ pub fn run(a: TrainDetokArgs) -> anyhow::Result<()> {
             limit,
             noise_px,
             noise_seed,
+            flow,
         };
         let prepared = train::prepare_split(&ds, &which, &rcfg, &start, Some(&mut on_progress))?;
         bar.finish_and_clear();
         Ok(prepared)
     };
-    let (mut train_set, rejected) = prepare(Split::Train, a.limit, 0.0, a.seed, "train")?;
+    let (mut train_set, mut rejected) =
+        prepare(Split::Train, a.limit, 0.0, a.seed, flow(0), "train")?;
+    if flow_model.is_some() {
+        for i in 1..a.flow_prompts.len() {
+            let (more, rej) = prepare(Split::Train, a.limit, 0.0, a.seed, flow(i), "train")?;
+            train_set.extend(more);
+            rejected.extend(rej);
+        }
+    }
     if a.flow_noise_px > 0.0 {
         let (noisy, _) = prepare(
             Split::Train,
             a.limit,
             a.flow_noise_px,
             a.seed + 1,
+            flow(0),
             "train+noise",
         )?;
         train_set.extend(noisy);
     }
-    let (val_set, _) = prepare(Split::Val, Some(VAL_LIMIT), 0.0, a.seed, "val")?;
+    let (val_set, _) = prepare(Split::Val, Some(VAL_LIMIT), 0.0, a.seed, flow(0), "val")?;
     if !a.json {
         println!(
             "train-detok: {} training samples ({} episodes rejected), {} val samples",

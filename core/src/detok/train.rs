@@ -1,11 +1,19 @@
 //! Training and evaluation of the refinement decoder (L1 against the ground-truth `ee_trajectory`):
 //! the samples of an episode or a split ([`prepare_sample`], [`prepare_split`]), the optimiser loop
 //! ([`train`]), checkpoints and the validation summaries.
+//!
+//! The decoder can be trained on the tracks it will see at run time: [`SplitSamples::flow`] replaces
+//! each episode's ground-truth tracks by a flow model's prediction (from the episode's image,
+//! instruction, step-0 points and the arrow of a [`PromptMode`]), so the refinement learns to correct
+//! the coarse trajectory of predicted flow instead of that of exact tracks. The targets stay the
+//! episode's ground-truth `ee_trajectory`.
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
 use nalgebra::Vector3;
 
+use crate::eval::{episode_query, PromptMode};
+use crate::flow::FlowPredictor;
 use crate::format::{Dataset, EePose, LoadedEpisode, Split};
 use crate::hsr::{isometry_from_pose, HsrConfiguration};
 use crate::pipeline::hsr_up_in_camera;
@@ -93,8 +101,8 @@ pub fn prepare_sample(
 }
 
 /// Which episodes of a set [`prepare_split`] prepares, and with what tracks.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SplitSamples {
+#[derive(Clone, Copy)]
+pub struct SplitSamples<'a> {
     pub split: Split,
     /// At most this many episodes (the split's first).
     pub limit: Option<usize>,
@@ -102,6 +110,9 @@ pub struct SplitSamples {
     pub noise_px: f64,
     /// Seed of that noise.
     pub noise_seed: u64,
+    /// Use this flow model's predicted tracks (with the arrows of the mode) instead of the
+    /// ground-truth tracks (the noise, if any, is added to the prediction).
+    pub flow: Option<(&'a dyn FlowPredictor, PromptMode)>,
 }
 
 /// Prepares the samples of a split from its ground-truth tracks (with noise as `which` says),
@@ -138,9 +149,32 @@ pub fn prepare_split(
             id: id.to_string(),
             source,
         })?;
-        let noisy = (which.noise_px > 0.0)
-            .then(|| add_track_noise(&ep.episode.tracks, which.noise_px, &mut rng));
-        match prepare_sample(&ep, noisy.as_deref(), rcfg, &dcfg, &fallback_up) {
+        let predicted = match which.flow {
+            None => None,
+            Some((model, mode)) => {
+                let Some(query) = episode_query(&ep, mode) else {
+                    rejected.push(Rejection {
+                        id: id.to_string(),
+                        reason: "no tracks to take the query points from".into(),
+                    });
+                    continue;
+                };
+                match model.predict(&query) {
+                    Ok(t) => Some(t),
+                    Err(e) => {
+                        rejected.push(Rejection {
+                            id: id.to_string(),
+                            reason: format!("flow prediction failed: {e}"),
+                        });
+                        continue;
+                    }
+                }
+            }
+        };
+        let base = predicted.as_ref().unwrap_or(&ep.episode.tracks);
+        let noisy = (which.noise_px > 0.0).then(|| add_track_noise(base, which.noise_px, &mut rng));
+        let tracks = noisy.as_deref().or(predicted.as_deref());
+        match prepare_sample(&ep, tracks, rcfg, &dcfg, &fallback_up) {
             Ok(s) => samples.push(s),
             Err(e) => rejected.push(Rejection::new(id, &e.into())),
         }

@@ -227,7 +227,7 @@ impl LilacModel {
                 local.as_ref(),
                 &mut cache,
             )?; // (b, 1, d)
-            // Class coordinates (class bins/2 is zero displacement), b × N each.
+                // Class coordinates (class bins/2 is zero displacement), b × N each.
             let (dx, dy) = match self.cfg.decoder.head {
                 HeadMode::Classes => {
                     let logits = self.decoder.point_logits(&out, &feats, local.as_ref())?; // (b, 1, N, K)
@@ -238,7 +238,9 @@ impl LilacModel {
                     )
                 }
                 HeadMode::Affine => {
-                    let d = self.decoder.point_displacements(&out, &feats, local.as_ref(), size)?; // (b, 1, N, 2)
+                    let d = self
+                        .decoder
+                        .point_displacements(&out, &feats, local.as_ref(), size)?; // (b, 1, N, 2)
                     let d = d.squeeze(1)?.to_vec3::<f32>()?; // b × N × 2
                     let to_class = |axis: usize, bins: usize| -> Vec<Vec<f32>> {
                         d.iter()

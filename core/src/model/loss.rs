@@ -119,7 +119,12 @@ mod tests {
         let w = Tensor::new(&[[[1f32]]], &dev)?;
         let exact = Tensor::new(&[[[[1.5f32, -2.0]]]], &dev)?;
         let off = Tensor::new(&[[[[1.0f32, -1.0]]]], &dev)?;
-        assert!(displacement_l1(&exact, &tx, &ty, &w)?.to_scalar::<f32>()?.abs() < 1e-6);
+        assert!(
+            displacement_l1(&exact, &tx, &ty, &w)?
+                .to_scalar::<f32>()?
+                .abs()
+                < 1e-6
+        );
         let l = displacement_l1(&off, &tx, &ty, &w)?.to_scalar::<f32>()?;
         assert!((l - 1.5).abs() < 1e-5, "{l}");
         Ok(())

@@ -122,10 +122,7 @@ pub fn sample_local(
 ) -> Result<Tensor> {
     let (b, p, d) = visual.dims3()?;
     let t = points.first().map_or(0, Vec::len);
-    let n = points
-        .first()
-        .and_then(|e| e.first())
-        .map_or(0, Vec::len);
+    let n = points.first().and_then(|e| e.first()).map_or(0, Vec::len);
     let mut w = Vec::with_capacity(b * t * n * p);
     for ex in points {
         for step in ex {

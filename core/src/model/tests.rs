@@ -150,8 +150,14 @@ fn forward_train_shapes() {
     .unwrap();
     assert_eq!(batch.patches.dims3().unwrap(), (3, 16, 8 * 8 * 6));
     let out = model.forward_train(&batch).unwrap();
-    assert_eq!(out.logits_x.as_ref().unwrap().dims4().unwrap(), (3, 7, 4, 32));
-    assert_eq!(out.logits_y.as_ref().unwrap().dims4().unwrap(), (3, 7, 4, 32));
+    assert_eq!(
+        out.logits_x.as_ref().unwrap().dims4().unwrap(),
+        (3, 7, 4, 32)
+    );
+    assert_eq!(
+        out.logits_y.as_ref().unwrap().dims4().unwrap(),
+        (3, 7, 4, 32)
+    );
     assert!(out.displacements.is_none());
     assert_eq!(out.cls_sentence.dims2().unwrap(), (3, 384));
     assert_eq!(out.text_sentence.dims2().unwrap(), (3, 384));
@@ -448,7 +454,13 @@ fn incremental_decoding_equals_the_full_decoder() {
     let mut cache = dec.start_incremental(&memory, &mem_mask).unwrap();
     for t in 0..5 {
         let out = dec
-            .step(&feats.narrow(1, t, 1).unwrap(), &mask, &prompt, None, &mut cache)
+            .step(
+                &feats.narrow(1, t, 1).unwrap(),
+                &mask,
+                &prompt,
+                None,
+                &mut cache,
+            )
             .unwrap();
         let diff = (out - full.narrow(1, t, 1).unwrap())
             .unwrap()
@@ -593,12 +605,19 @@ fn bilinear_weights_pick_the_patch_at_its_centre_and_interpolate_between() {
         assert!((row.iter().sum::<f32>() - 1.0).abs() < 1e-6);
     }
     let dev = Device::Cpu;
-    let visual = Tensor::new(&[[[1f32, 10.0], [2.0, 20.0], [3.0, 30.0], [4.0, 40.0]]], &dev).unwrap();
+    let visual = Tensor::new(
+        &[[[1f32, 10.0], [2.0, 20.0], [3.0, 30.0], [4.0, 40.0]]],
+        &dev,
+    )
+    .unwrap();
     let pts = vec![vec![vec![[5.5f32, 1.5], [3.5, 3.5]]]];
     let local = sample_local(&visual, &pts, 2, 4).unwrap(); // (1, 1, 2, 2)
     let v = local.flatten_all().unwrap().to_vec1::<f32>().unwrap();
     assert_eq!(&v[0..2], &[2.0, 20.0]);
-    assert!((v[2] - 2.5).abs() < 1e-6 && (v[3] - 25.0).abs() < 1e-5, "{v:?}");
+    assert!(
+        (v[2] - 2.5).abs() < 1e-6 && (v[3] - 25.0).abs() < 1e-5,
+        "{v:?}"
+    );
 }
 
 fn local_affine_model() -> (VarMap, LilacModel) {
@@ -620,7 +639,16 @@ fn affine_head_with_local_features_predicts_what_it_is_trained_on() {
     let refs: Vec<&Example> = exs.iter().collect();
     let mut rng = Rng::new(1);
     let dev = Device::Cpu;
-    let batch = make_batch(&cfg, &refs, &[ArrowChoice::Oracle; 2], true, 0.0, &mut rng, &dev).unwrap();
+    let batch = make_batch(
+        &cfg,
+        &refs,
+        &[ArrowChoice::Oracle; 2],
+        true,
+        0.0,
+        &mut rng,
+        &dev,
+    )
+    .unwrap();
     let out = model.forward_train(&batch).unwrap();
     assert!(out.logits_x.is_none() && out.logits_y.is_none());
     let d = out.displacements.unwrap();
@@ -630,13 +658,23 @@ fn affine_head_with_local_features_predicts_what_it_is_trained_on() {
     let pred = model
         .predict_batch(&batch, 2, DecodeMode::Expected)
         .unwrap();
-    let d0 = d.narrow(1, 0, 1).unwrap().squeeze(1).unwrap().to_vec3::<f32>().unwrap();
+    let d0 = d
+        .narrow(1, 0, 1)
+        .unwrap()
+        .squeeze(1)
+        .unwrap()
+        .to_vec3::<f32>()
+        .unwrap();
     for (i, ex) in pred.iter().enumerate() {
         let off = batch.step_offset_in[i];
         for k in 0..4 {
             for a in 0..2 {
                 let moved = ex[1][k][a] - ex[0][k][a] - off[a];
-                assert!((moved - d0[i][k][a]).abs() < 1e-4, "{moved} vs {}", d0[i][k][a]);
+                assert!(
+                    (moved - d0[i][k][a]).abs() < 1e-4,
+                    "{moved} vs {}",
+                    d0[i][k][a]
+                );
             }
         }
     }
@@ -696,6 +734,9 @@ fn affine_head_training_reduces_its_pixel_loss() {
     };
     let p = m.predict(&q).unwrap();
     assert_eq!(p.len(), 8);
-    assert!(p.iter().flatten().all(|v| v[0].is_finite() && v[1].is_finite()));
+    assert!(p
+        .iter()
+        .flatten()
+        .all(|v| v[0].is_finite() && v[1].is_finite()));
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -588,7 +588,11 @@ pub fn train(
             let flow = match (&outs.displacements, &outs.logits_x, &outs.logits_y) {
                 (Some(d), _, _) => loss::displacement_l1(d, tx, ty, w)?,
                 (None, Some(lx), Some(ly)) => loss::flow_loss(lx, ly, tx, ty, w)?,
-                _ => return Err(TrainError::Invalid("the model returned no flow output".into())),
+                _ => {
+                    return Err(TrainError::Invalid(
+                        "the model returned no flow output".into(),
+                    ))
+                }
             };
             let t_flat: Vec<f32> = batch
                 .instruction_indices
