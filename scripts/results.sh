@@ -8,7 +8,8 @@
 # --only runs just the named blocks (flow, pertag, trajectory, other-renderer, latency, benchmarks);
 # with --write only those blocks of docs/results.md are replaced.
 # --train-ablations trains what the tables need and is missing (resumable) into $LILAC_RUNS: the
-# default model with training seeds 0, 1, 2 (the flow tables give mean ± std over them), the w/o VP
+# default model with training seeds 1 and 2 (the bundled checkpoint is seed 0; the flow tables give
+# mean ± std over the three), the w/o VP
 # and w/o L_sem checkpoints (seed 0) and the refinement decoder trained on the bundled model's
 # predicted flow; without it, rows whose checkpoints are missing are left out (the full model's rows
 # then use the bundled checkpoint alone).
@@ -67,9 +68,10 @@ TRAJ_SEED=73331
 TRAJ_SET="$DATA/traj-fresh-$TRAJ_SEED"
 want trajectory && { [ -f "$TRAJ_SET/dataset.json" ] || "$BIN" synth --out "$TRAJ_SET" --episodes 2000 --seed $TRAJ_SEED >/dev/null; }
 
-# The default model's recipe; the bundled checkpoint is its training seed 0.
+# The default model's recipe. The bundled checkpoint is its training seed 0 (written with --f16);
+# seeds 1 and 2 are trained into $RUNS for the spread over training seeds.
 FLOW_ARGS=(--epochs 4 --arrow-residual --local-features)
-SEEDS=(0 1 2)
+SEEDS=(1 2)
 seed_ckpt() { echo "$RUNS/flow-s$1/lilac-small.safetensors"; }
 NOVP="$RUNS/flow-novp/lilac-small.safetensors"
 NOSEM="$RUNS/flow-nosem/lilac-small.safetensors"
@@ -81,15 +83,14 @@ if [ "$TRAIN" = 1 ]; then
   RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$NOVP" --seed 0 "${FLOW_ARGS[@]}" --no-vp
   RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$NOSEM" --seed 0 "${FLOW_ARGS[@]}" --no-sem
   [ -f "$DETOK_PRED" ] || RAYON_NUM_THREADS=1 "$BIN" train-detok --data "$DETOK_SET" --out "$DETOK_PRED" \
-    --flow-model "$(seed_ckpt 0)" --flow-prompt mllm --flow-prompt oracle
+    --flow-model "$FULL" --flow-prompt mllm --flow-prompt oracle
 fi
-FULL_CKPTS=()
+FULL_CKPTS=("$FULL")
 for s in "${SEEDS[@]}"; do
   if [ -f "$(seed_ckpt "$s")" ]; then FULL_CKPTS+=("$(seed_ckpt "$s")"); fi
 done
-[ "${#FULL_CKPTS[@]}" -gt 0 ] || FULL_CKPTS=("$FULL")
-# The single model of the trajectory and latency sections: the bundled checkpoint (the f16 copy of
-# training seed 0, `lilac train ... --f16`), as the app runs it.
+# The single model of the trajectory, other-renderer and latency sections: the bundled checkpoint,
+# as the app runs it.
 PRIMARY=$FULL
 
 # Every evaluation is kept as JSON under $OUT/eval (NAME.PROMPT.I.json, I = training seed index); the
