@@ -271,7 +271,7 @@ for name in sys.argv[3:]:
     pattern = re.compile(r"(<!-- results:%s -->\n).*?(\n?<!-- /results:%s -->)" % (name, name), re.S)
     if not pattern.search(text):
         sys.exit("docs/results.md has no block results:%s" % name)
-    text = pattern.sub(lambda m: m.group(1) + block + m.group(2), text)
+    text = pattern.sub(lambda m: m.group(1) + block + "\n" + m.group(2).lstrip("\n"), text)
 doc.write_text(text)
 print("docs/results.md updated")
 EOF
