@@ -166,6 +166,16 @@ impl StudioApp {
         self.ask.pre_label = None;
         self.ask.flow_wait = None;
         if !settings.use_endpoint {
+            if cur.query_points.is_empty() {
+                // The offline proposer turns the no-arrow flow of the query points into an arrow;
+                // without points (a loose frame with no tracks, box or arrow) there is no flow.
+                self.ask.status = AskStatus::Failed(
+                    "the offline proposer needs query points (tracks, a target box or an arrow): \
+                     draw an arrow, or ask an MLLM endpoint (Settings...)"
+                        .to_string(),
+                );
+                return;
+            }
             self.ask.pending = Some(Pending {
                 episode_id,
                 started: Instant::now(),
@@ -580,6 +590,29 @@ mod tests {
         .arrow;
         assert!(expected.is_some());
         assert_eq!(cur.editor.mllm, expected);
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    #[test]
+    fn the_offline_proposer_without_query_points_says_so_at_once() {
+        let root = temp("offline-nopoints");
+        set(&root);
+        let app = app_on(&root, &root.join("session.json"), None);
+        let mut h = harness(app);
+        h.run();
+        if let Some(cur) = h.state_mut().current.as_mut() {
+            cur.query_points.clear();
+        }
+        h.key_press(egui::Key::M);
+        h.step();
+        let AskStatus::Failed(msg) = &h.state().ask.status else {
+            panic!(
+                "expected an immediate failure, got {:?}",
+                h.state().ask.status
+            )
+        };
+        assert!(msg.contains("needs query points"), "{msg}");
+        assert!(h.state().ask.pending.is_none(), "nothing left in flight");
         let _ = std::fs::remove_dir_all(&root);
     }
 
