@@ -124,6 +124,22 @@ fn view3d_point_cloud() {
     harness.snapshot_options("view3d_point_cloud", &options());
 }
 
+/// Steps the app until its flow worker is idle (predictions arrive asynchronously), at most 60 s.
+fn wait_for_flow_worker(harness: &mut Harness<'_, lilac_studio::StudioApp>) {
+    let start = std::time::Instant::now();
+    while harness
+        .state()
+        .flow
+        .worker
+        .as_ref()
+        .is_some_and(|w| w.busy())
+    {
+        assert!(start.elapsed().as_secs() < 60, "flow worker did not finish");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        harness.step();
+    }
+}
+
 #[test]
 fn whole_window_on_bundled_scene() {
     // A fresh session file, so earlier runs do not change what the window shows. A fixed name: the
@@ -139,18 +155,7 @@ fn whole_window_on_bundled_scene() {
     // Not `run()`: the busy spinner keeps requesting repaints until the worker is done.
     harness.run_steps(3);
     // Wait for the flow worker (predictions arrive asynchronously), so the snapshot is deterministic.
-    let start = std::time::Instant::now();
-    while harness
-        .state()
-        .flow
-        .worker
-        .as_ref()
-        .is_some_and(|w| w.busy())
-    {
-        assert!(start.elapsed().as_secs() < 60, "flow worker did not finish");
-        std::thread::sleep(std::time::Duration::from_millis(20));
-        harness.step();
-    }
+    wait_for_flow_worker(&mut harness);
     harness.run();
     assert!(
         harness.state().errors.is_empty(),
@@ -272,20 +277,8 @@ fn opens_image_only(case: &str, all_invalid: bool) {
         .wgpu()
         .build_eframe(|cc| lilac_studio::StudioApp::new(cc, Some(set)));
     harness.run_steps(3);
-    let start = std::time::Instant::now();
-    while harness
-        .state()
-        .flow
-        .worker
-        .as_ref()
-        .is_some_and(|w| w.busy())
-    {
-        assert!(start.elapsed().as_secs() < 60, "flow worker did not finish");
-        std::thread::sleep(std::time::Duration::from_millis(20));
-        harness.step();
-    }
-    // The robot plays all the time in kiosk mode: back to step 0, so the snapshot does not depend
-    // on how many frames the wait took.
+    wait_for_flow_worker(&mut harness);
+    // Back to step 0, so what is shown does not depend on how many frames the wait took.
     harness.state_mut().playback = lilac_studio::app::Playback::default();
     harness.run_steps(1);
     let app = harness.state();
@@ -321,18 +314,7 @@ fn kiosk_first_screen() {
         });
     harness.state_mut().state.show_timings = false;
     harness.run_steps(3);
-    let start = std::time::Instant::now();
-    while harness
-        .state()
-        .flow
-        .worker
-        .as_ref()
-        .is_some_and(|w| w.busy())
-    {
-        assert!(start.elapsed().as_secs() < 60, "flow worker did not finish");
-        std::thread::sleep(std::time::Duration::from_millis(20));
-        harness.step();
-    }
+    wait_for_flow_worker(&mut harness);
     // The robot plays all the time in kiosk mode: back to step 0, so the snapshot does not depend
     // on how many frames the wait took.
     harness.state_mut().playback = lilac_studio::app::Playback::default();
