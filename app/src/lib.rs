@@ -16,6 +16,8 @@ pub mod panels;
 pub mod render;
 pub mod renderer;
 pub mod scene3d;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod session_writer;
 pub mod sessions;
 pub mod theme;
 pub mod trajectory_export;

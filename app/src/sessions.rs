@@ -1,5 +1,6 @@
 //! Where the app keeps the user's work: a session file under `sessions/` natively (saved atomically
-//! after every edit), the browser's IndexedDB on the web (see [`crate::web_storage`]; a session
+//! after every edit, written off the UI thread by [`crate::session_writer::SessionWriter`]), the
+//! browser's IndexedDB on the web (see [`crate::web_storage`]; a session
 //! left in local storage by older builds is read when IndexedDB holds none).
 
 #[cfg(not(target_arch = "wasm32"))]
@@ -15,6 +16,8 @@ pub const WEB_STORAGE_KEY: &str = "lilac-session";
 pub struct SessionStore {
     #[cfg(not(target_arch = "wasm32"))]
     file: SessionFile,
+    #[cfg(not(target_arch = "wasm32"))]
+    writer: crate::session_writer::SessionWriter,
     #[cfg(target_arch = "wasm32")]
     session: Session,
     #[cfg(target_arch = "wasm32")]
@@ -67,6 +70,7 @@ impl SessionStore {
             .map(|e| format!("{e} — edits are kept in memory only; use Save session as…"));
         Self {
             file,
+            writer: crate::session_writer::SessionWriter::new(),
             last_error,
             saves: 0,
         }
@@ -136,7 +140,47 @@ impl SessionStore {
             replaced
         }
         #[cfg(not(target_arch = "wasm32"))]
-        false
+        {
+            let outcomes = self.writer.poll();
+            self.apply_outcomes(outcomes);
+            false
+        }
+    }
+
+    /// Counts finished writes and shows (or clears) the save error.
+    #[cfg(not(target_arch = "wasm32"))]
+    fn apply_outcomes(
+        &mut self,
+        outcomes: Vec<(u64, Result<(), lilac_core::session::SessionError>)>,
+    ) {
+        for (covered, result) in outcomes {
+            match result {
+                Ok(()) => {
+                    self.saves += covered;
+                    if self.file.load_error().is_none() {
+                        self.last_error = None;
+                    }
+                }
+                Err(e) => self.last_error = Some(e.to_string()),
+            }
+        }
+    }
+
+    /// Waits for the saves in flight (natively; the browser's store finishes on its own).
+    pub fn flush(&mut self) {
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            let outcomes = self.writer.flush();
+            self.apply_outcomes(outcomes);
+        }
+    }
+
+    /// Saves handed to the writer and not yet written (0 on the web).
+    pub fn pending_writes(&self) -> u64 {
+        #[cfg(not(target_arch = "wasm32"))]
+        return self.writer.pending();
+        #[cfg(target_arch = "wasm32")]
+        0
     }
 
     /// True when the session is saved in IndexedDB (web), so local storage need not hold it.
@@ -173,14 +217,14 @@ impl SessionStore {
         };
     }
 
-    /// Saves now (natively atomically to the file; on the web in IndexedDB, asynchronously).
+    /// Saves now: natively the text is prepared here and written atomically by the writer thread
+    /// (its outcome arrives in [`Self::poll`]); on the web in IndexedDB, asynchronously.
     pub fn save(&mut self) {
         #[cfg(not(target_arch = "wasm32"))]
-        match self.file.save() {
-            Ok(()) => {
-                self.saves += 1;
-                if self.file.load_error().is_none() {
-                    self.last_error = None;
+        match self.file.prepare_save() {
+            Ok(prepared) => {
+                if let Some(result) = self.writer.submit(prepared) {
+                    self.apply_outcomes(vec![(1, result)]);
                 }
             }
             Err(e) => self.last_error = Some(e.to_string()),
@@ -196,6 +240,8 @@ impl SessionStore {
     /// Saves under another path and continues there.
     #[cfg(not(target_arch = "wasm32"))]
     pub fn save_as(&mut self, path: &std::path::Path) {
+        // The autosaves of the old path land first.
+        self.flush();
         match self.file.save_as(path) {
             Ok(()) => {
                 self.saves += 1;

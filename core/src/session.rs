@@ -632,44 +632,63 @@ impl Session {
 
     /// Writes atomically: `<path>.tmp` in the same folder, fsync, rename over `path`. Creates parent folders.
     pub fn save_atomic(&self, path: &Path) -> Result<(), SessionError> {
-        let write_err = |p: &Path| {
-            let p = p.to_path_buf();
-            move |source| SessionError::Write { path: p, source }
-        };
-        let parent = path.parent().filter(|p| !p.as_os_str().is_empty());
-        if let Some(parent) = parent {
-            std::fs::create_dir_all(parent).map_err(write_err(parent))?;
+        write_text_atomic(path, &self.to_json_string())
+    }
+}
+
+/// Writes a session's JSON text atomically: `<path>.tmp` in the same folder, fsync, rename over
+/// `path`, then fsync of the folder where the platform allows. Creates parent folders.
+pub fn write_text_atomic(path: &Path, text: &str) -> Result<(), SessionError> {
+    let write_err = |p: &Path| {
+        let p = p.to_path_buf();
+        move |source| SessionError::Write { path: p, source }
+    };
+    let parent = path.parent().filter(|p| !p.as_os_str().is_empty());
+    if let Some(parent) = parent {
+        std::fs::create_dir_all(parent).map_err(write_err(parent))?;
+    }
+    let file_name = path.file_name().ok_or_else(|| SessionError::Write {
+        path: path.to_path_buf(),
+        source: std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "session path has no file name",
+        ),
+    })?;
+    let mut tmp_name = file_name.to_os_string();
+    tmp_name.push(".tmp");
+    let tmp = path.with_file_name(tmp_name);
+    let result = (|| {
+        let mut file = std::fs::File::create(&tmp).map_err(write_err(&tmp))?;
+        file.write_all(text.as_bytes()).map_err(write_err(&tmp))?;
+        file.write_all(b"\n").map_err(write_err(&tmp))?;
+        file.sync_all().map_err(write_err(&tmp))?;
+        drop(file);
+        std::fs::rename(&tmp, path).map_err(write_err(path))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+        return result;
+    }
+    // Make the rename itself durable where the platform allows opening a folder.
+    if let Some(dir) = parent {
+        if let Ok(d) = std::fs::File::open(dir) {
+            let _ = d.sync_all();
         }
-        let file_name = path.file_name().ok_or_else(|| SessionError::Write {
-            path: path.to_path_buf(),
-            source: std::io::Error::new(
-                std::io::ErrorKind::InvalidInput,
-                "session path has no file name",
-            ),
-        })?;
-        let mut tmp_name = file_name.to_os_string();
-        tmp_name.push(".tmp");
-        let tmp = path.with_file_name(tmp_name);
-        let result = (|| {
-            let mut file = std::fs::File::create(&tmp).map_err(write_err(&tmp))?;
-            file.write_all(self.to_json_string().as_bytes())
-                .map_err(write_err(&tmp))?;
-            file.write_all(b"\n").map_err(write_err(&tmp))?;
-            file.sync_all().map_err(write_err(&tmp))?;
-            drop(file);
-            std::fs::rename(&tmp, path).map_err(write_err(path))
-        })();
-        if result.is_err() {
-            let _ = std::fs::remove_file(&tmp);
-            return result;
-        }
-        // Make the rename itself durable where the platform allows opening a folder.
-        if let Some(dir) = parent {
-            if let Ok(d) = std::fs::File::open(dir) {
-                let _ = d.sync_all();
-            }
-        }
-        Ok(())
+    }
+    Ok(())
+}
+
+/// A session's text ready to be written to its file ([`SessionFile::prepare_save`]).
+#[derive(Clone, Debug)]
+pub struct PreparedSave {
+    pub path: PathBuf,
+    text: String,
+}
+
+impl PreparedSave {
+    /// Writes it atomically ([`write_text_atomic`]).
+    pub fn write(&self) -> Result<(), SessionError> {
+        write_text_atomic(&self.path, &self.text)
     }
 }
 
@@ -751,6 +770,12 @@ impl SessionFile {
     /// Saves to the file's path (stamping `modified`), unless loading it failed, or a file appeared there
     /// since we found none.
     pub fn save(&mut self) -> Result<(), SessionError> {
+        self.prepare_save()?.write()
+    }
+
+    /// Everything [`SessionFile::save`] does except the write itself: the refusals, the old schema's
+    /// backup, the `modified` stamp and the JSON text. The app writes the result off its UI thread.
+    pub fn prepare_save(&mut self) -> Result<PreparedSave, SessionError> {
         if let Some(e) = &self.load_error {
             return Err(SessionError::SaveRefused {
                 path: self.path.clone(),
@@ -776,9 +801,11 @@ impl SessionFile {
             self.needs_backup = false;
         }
         self.session.touch();
-        self.session.save_atomic(&self.path)?;
         self.ours = true;
-        Ok(())
+        Ok(PreparedSave {
+            path: self.path.clone(),
+            text: self.session.to_json_string(),
+        })
     }
 
     /// Whether the file on disk is in an older schema that the next save backs up and rewrites.

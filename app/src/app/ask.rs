@@ -14,12 +14,19 @@
 //!    to confirm it. Recording the change regenerates the MLLM and edited flows.
 //! 3. When those flows arrive, the time from the click to the regenerated flow is shown.
 //!
+//! Answers are cached under the same key as `lilac prompt`'s
+//! ([`lilac_core::mllm::cache::cache_key`]: image bytes, instruction, model, prompt id,
+//! parameters): natively in the on-disk cache of `lilac.toml`'s `cache_dir` (default
+//! `.lilac-cache/mllm`), shared with the CLI; in the browser in memory for the tab's lifetime.
+//! Asking again the same question of the same model costs no request.
+//!
 //! The endpoint is persisted with the app's state; the API key never is: it is typed in (kept in
 //! memory only) or, natively, read from the environment variable the endpoint names.
 
+use std::collections::HashMap;
 use std::sync::mpsc;
 
-use lilac_core::mllm::client::{ClientError, Completion};
+use lilac_core::mllm::client::ClientError;
 use lilac_core::mllm::{check_answer, parse_answer, CoordConvention, EndpointConfig, PROMPT_ID};
 use lilac_core::session::AskedPrompt;
 use lilac_core::visual_prompt::PromptErrorLabel;
@@ -37,6 +44,8 @@ pub struct AskSettings {
     /// Ask the endpoint below; otherwise the offline proposer on the bundled flow model.
     pub use_endpoint: bool,
     pub endpoint: EndpointConfig,
+    /// Answer from the cache when the same question was asked before (off: always ask again).
+    pub use_cache: bool,
 }
 
 impl Default for AskSettings {
@@ -47,6 +56,7 @@ impl Default for AskSettings {
                 retries: 2,
                 ..EndpointConfig::new("http://127.0.0.1:8000/v1/chat/completions", "gpt-4o")
             },
+            use_cache: true,
         }
     }
 }
@@ -81,8 +91,16 @@ pub enum AskStatus {
     Failed(String),
 }
 
+/// A remote answer's text and whether it came from a cache.
+#[derive(Clone, Debug, PartialEq)]
+struct RemoteAnswer {
+    content: String,
+    from_cache: bool,
+}
+
 enum PendingKind {
-    Remote(mpsc::Receiver<Result<Completion, ClientError>>),
+    /// The answer to come, and its cache key (so the browser's memory cache can keep it).
+    Remote(mpsc::Receiver<Result<RemoteAnswer, ClientError>>, String),
     /// Waits for the no-arrow flow of the episode.
     Offline,
 }
@@ -109,17 +127,32 @@ pub struct Ask {
     /// The pre-label of the last answer, until a person confirms or dismisses it.
     pub pre_label: Option<PromptErrorLabel>,
     pending: Option<Pending>,
+    /// The on-disk answer cache natively (set from `lilac.toml` at start; `None`: no disk cache).
+    pub cache_dir: Option<std::path::PathBuf>,
+    /// Answers of this run by cache key (the browser's only cache; natively a shortcut past the disk).
+    memory: HashMap<String, String>,
     /// The click's time and the flow generation asked after the answer, until that flow arrives.
     flow_wait: Option<(Instant, u64, f64, String)>,
 }
 
 impl Ask {
-    /// Reads `lilac.toml` from the working directory natively (nothing on the web).
+    /// Reads `lilac.toml` from the working directory natively (nothing on the web): the named
+    /// endpoints and the answer cache's folder.
     pub fn load_named_endpoints(&mut self) {
         #[cfg(not(target_arch = "wasm32"))]
-        match lilac_core::mllm::MllmConfig::load(std::path::Path::new("lilac.toml")) {
-            Ok(cfg) => self.named = cfg.endpoints.into_iter().collect(),
-            Err(e) => self.config_error = Some(e.to_string()),
+        {
+            use lilac_core::mllm::MllmConfig;
+            match MllmConfig::load(std::path::Path::new("lilac.toml")) {
+                Ok(cfg) => {
+                    let dir = cfg
+                        .cache_dir
+                        .as_deref()
+                        .unwrap_or(MllmConfig::DEFAULT_CACHE_DIR);
+                    self.cache_dir = Some(std::path::PathBuf::from(dir));
+                    self.named = cfg.endpoints.into_iter().collect();
+                }
+                Err(e) => self.config_error = Some(e.to_string()),
+            }
         }
     }
 
@@ -168,13 +201,31 @@ impl StudioApp {
         if !settings.use_endpoint {
             if cur.query_points.is_empty() {
                 // The offline proposer turns the no-arrow flow of the query points into an arrow;
-                // without points (a loose frame with no tracks, box or arrow) there is no flow.
-                self.ask.status = AskStatus::Failed(
-                    "the offline proposer needs query points (tracks, a target box or an arrow): \
-                     draw an arrow, or ask an MLLM endpoint (Settings...)"
-                        .to_string(),
-                );
-                return;
+                // a loose frame with no tracks, box or arrow gets its box (and points) from depth.
+                let proposal = match &cur.depth {
+                    Some(depth) => {
+                        lilac_core::scene::objects::propose_object(depth, &cur.loaded.scene.camera)
+                            .map_err(|e| e.to_string())
+                    }
+                    None => Err("the frame has no depth".to_string()),
+                };
+                match proposal {
+                    Ok(p) => {
+                        let Some(cur) = self.current.as_mut() else {
+                            return;
+                        };
+                        cur.loaded.episode.target_bbox = Some(p.bbox);
+                        cur.query_points =
+                            lilac_core::flow::default_query_points(&cur.loaded.episode, 32);
+                    }
+                    Err(why) => {
+                        self.ask.status = AskStatus::Failed(format!(
+                            "the offline proposer found no object to move ({why}): draw an \
+                             arrow, or ask an MLLM endpoint (Settings...)"
+                        ));
+                        return;
+                    }
+                }
             }
             self.ask.pending = Some(Pending {
                 episode_id,
@@ -212,36 +263,95 @@ impl StudioApp {
         let instruction = cur.instruction.clone();
         let (w, h) = (cur.rgb.width(), cur.rgb.height());
         let repaint = ctx.clone();
+        // Natively the request's image is the episode's file (so the CLI's cache and the test server
+        // recognise it); on the web the decoded image as PNG.
         #[cfg(not(target_arch = "wasm32"))]
-        {
-            let file = Some(cur.loaded.dir.join(&cur.loaded.episode.image));
-            let rgb = cur.rgb.clone();
-            let ep = endpoint.clone();
-            std::thread::spawn(move || {
-                let bytes = image_bytes(file, &rgb);
-                let body =
-                    lilac_core::mllm::request::build_request(&ep, &bytes, &instruction, w, h);
-                let out = lilac_core::mllm::client::MllmClient::new(ep, key).complete(&body);
-                let _ = tx.send(out);
-                repaint.request_repaint();
-            });
-        }
+        let bytes = image_bytes(
+            Some(cur.loaded.dir.join(&cur.loaded.episode.image)),
+            &cur.rgb,
+        );
         #[cfg(target_arch = "wasm32")]
+        let bytes = lilac_core::mllm::request::encode_png(&cur.rgb).unwrap_or_default();
+        let cache_key = lilac_core::mllm::cache::cache_key(
+            &bytes,
+            &instruction,
+            &endpoint.model,
+            PROMPT_ID,
+            &lilac_core::mllm::request::parameters(&endpoint),
+        );
+        if let Some(content) = self
+            .ask
+            .memory
+            .get(&cache_key)
+            .filter(|_| settings.use_cache)
         {
-            let bytes = lilac_core::mllm::request::encode_png(&cur.rgb).unwrap_or_default();
-            let body =
-                lilac_core::mllm::request::build_request(&endpoint, &bytes, &instruction, w, h);
-            lilac_core::mllm::client::complete_async(endpoint.clone(), key, body, move |out| {
-                let _ = tx.send(out);
-                repaint.request_repaint();
-            });
+            let _ = tx.send(Ok(RemoteAnswer {
+                content: content.clone(),
+                from_cache: true,
+            }));
+        } else {
+            #[cfg(not(target_arch = "wasm32"))]
+            {
+                let ep = endpoint.clone();
+                let cache = self
+                    .ask
+                    .cache_dir
+                    .clone()
+                    .filter(|_| settings.use_cache)
+                    .map(lilac_core::mllm::cache::AnswerCache::new);
+                std::thread::spawn(move || {
+                    let client = lilac_core::mllm::client::MllmClient::new(ep, key);
+                    let out = match &cache {
+                        Some(cache) => lilac_core::mllm::runner::ask_cached(
+                            &client,
+                            cache,
+                            &bytes,
+                            &instruction,
+                            w,
+                            h,
+                        )
+                        .map(|a| RemoteAnswer {
+                            content: a.content,
+                            from_cache: a.from_cache,
+                        })
+                        .map_err(|(e, _)| e),
+                        None => {
+                            let body = lilac_core::mllm::request::build_request(
+                                client.endpoint(),
+                                &bytes,
+                                &instruction,
+                                w,
+                                h,
+                            );
+                            client.complete(&body).map(|c| RemoteAnswer {
+                                content: c.content,
+                                from_cache: false,
+                            })
+                        }
+                    };
+                    let _ = tx.send(out);
+                    repaint.request_repaint();
+                });
+            }
+            #[cfg(target_arch = "wasm32")]
+            {
+                let body =
+                    lilac_core::mllm::request::build_request(&endpoint, &bytes, &instruction, w, h);
+                lilac_core::mllm::client::complete_async(endpoint.clone(), key, body, move |out| {
+                    let _ = tx.send(out.map(|c| RemoteAnswer {
+                        content: c.content,
+                        from_cache: false,
+                    }));
+                    repaint.request_repaint();
+                });
+            }
         }
         self.ask.pending = Some(Pending {
             episode_id,
             started: Instant::now(),
             source: settings.source(),
             coords: endpoint.coords,
-            kind: PendingKind::Remote(rx),
+            kind: PendingKind::Remote(rx, cache_key),
         });
         self.ask.status = AskStatus::Waiting;
     }
@@ -260,8 +370,11 @@ impl StudioApp {
             return Vec::new();
         }
         let content = match &p.kind {
-            PendingKind::Remote(rx) => match rx.try_recv() {
-                Ok(Ok(c)) => Ok(c.content),
+            PendingKind::Remote(rx, key) => match rx.try_recv() {
+                Ok(Ok(a)) => {
+                    self.ask.memory.insert(key.clone(), a.content.clone());
+                    Ok((a.content, a.from_cache))
+                }
                 Ok(Err(e)) => Err(format!("{} failed: {e}", p.source)),
                 Err(mpsc::TryRecvError::Empty) => return Vec::new(),
                 Err(mpsc::TryRecvError::Disconnected) => {
@@ -275,10 +388,13 @@ impl StudioApp {
                 match self.flow.results.get(&FlowSlot::NoArrow).map(|r| &r.tracks) {
                     None => return Vec::new(),
                     Some(Err(e)) => Err(format!("the offline proposer failed: {e}")),
-                    Some(Ok(tracks)) => Ok(lilac_core::mllm::offline::answer_from_prediction(
-                        &cur.query_points,
-                        tracks,
-                        cur.loaded.episode.target_bbox,
+                    Some(Ok(tracks)) => Ok((
+                        lilac_core::mllm::offline::answer_from_prediction(
+                            &cur.query_points,
+                            tracks,
+                            cur.loaded.episode.target_bbox,
+                        ),
+                        false,
                     )),
                 }
             }
@@ -292,11 +408,17 @@ impl StudioApp {
                 self.ask.status = AskStatus::Failed(e);
                 Vec::new()
             }
-            Ok(text) => self.apply_answer(&text, p, answer_ms),
+            Ok((text, from_cache)) => self.apply_answer(&text, from_cache, p, answer_ms),
         }
     }
 
-    fn apply_answer(&mut self, text: &str, p: Pending, answer_ms: f64) -> Vec<Change> {
+    fn apply_answer(
+        &mut self,
+        text: &str,
+        from_cache: bool,
+        p: Pending,
+        answer_ms: f64,
+    ) -> Vec<Change> {
         let Some(cur) = &mut self.current else {
             return Vec::new();
         };
@@ -319,6 +441,9 @@ impl StudioApp {
             ),
             None => format!("{}: no arrow", p.source),
         };
+        if from_cache {
+            message.push_str(" (cached answer)");
+        }
         for n in &proposal.notes {
             message.push_str("; ");
             message.push_str(n);
@@ -594,7 +719,7 @@ mod tests {
     }
 
     #[test]
-    fn the_offline_proposer_without_query_points_says_so_at_once() {
+    fn the_offline_proposer_without_query_points_or_depth_says_so_at_once() {
         let root = temp("offline-nopoints");
         set(&root);
         let app = app_on(&root, &root.join("session.json"), None);
@@ -602,6 +727,7 @@ mod tests {
         h.run();
         if let Some(cur) = h.state_mut().current.as_mut() {
             cur.query_points.clear();
+            cur.depth = None;
         }
         h.key_press(egui::Key::M);
         h.step();
@@ -611,8 +737,38 @@ mod tests {
                 h.state().ask.status
             )
         };
-        assert!(msg.contains("needs query points"), "{msg}");
+        assert!(msg.contains("no depth"), "{msg}");
         assert!(h.state().ask.pending.is_none(), "nothing left in flight");
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    #[test]
+    fn on_a_loose_frame_the_offline_proposer_boxes_an_object_from_depth() {
+        let root = temp("offline-loose");
+        set(&root);
+        let app = app_on(&root, &root.join("session.json"), None);
+        let mut h = harness(app);
+        h.run();
+        // A frame with nothing but colour and depth: no tracks, no box, no arrow.
+        if let Some(cur) = h.state_mut().current.as_mut() {
+            cur.loaded.episode.tracks.clear();
+            cur.loaded.episode.target_bbox = None;
+            cur.query_points.clear();
+        }
+        h.key_press(egui::Key::M);
+        run_until(&mut h, |a| matches!(a.ask.status, AskStatus::Done { .. }));
+        let cur = h.state().current.as_ref().expect("still open");
+        let b = cur.loaded.episode.target_bbox.expect("a box from depth");
+        let (w, hgt) = (cur.rgb.width() as f64, cur.rgb.height() as f64);
+        assert!(
+            b[0] >= 0.0 && b[1] >= 0.0 && b[2] <= w && b[3] <= hgt && b[2] > b[0] && b[3] > b[1]
+        );
+        assert!(!cur.query_points.is_empty());
+        assert!(cur
+            .query_points
+            .iter()
+            .all(|p| p[0] >= b[0] && p[0] <= b[2] && p[1] >= b[1] && p[1] <= b[3]));
+        assert!(cur.editor.mllm.is_some(), "the answer gave an arrow");
         let _ = std::fs::remove_dir_all(&root);
     }
 

@@ -227,6 +227,12 @@ impl eframe::App for StudioApp {
         crate::web_hooks::publish(self, &ctx);
     }
 
+    /// The session's last autosaves reach the disk before the window closes.
+    #[cfg(not(target_arch = "wasm32"))]
+    fn on_exit(&mut self) {
+        self.sessions.flush();
+    }
+
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
         eframe::set_value(storage, eframe::APP_KEY, &self.state);
         #[cfg(target_arch = "wasm32")]

@@ -80,6 +80,7 @@ mod tests {
             Change::Arrow(edit),
             Change::Notes("end point too short".into()),
         ]);
+        app.sessions.flush();
         assert_eq!(app.sessions.saves, 1);
 
         let saved = lilac_core::session::Session::load(&path).expect("the session was written");

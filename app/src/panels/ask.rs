@@ -115,6 +115,15 @@ pub fn ask_settings_ui(app: &mut StudioApp, ctx: &egui::Context) {
                 if let Err(e) = s.endpoint.check("this endpoint") {
                     ui.colored_label(theme::ERROR_RED, e.to_string());
                 }
+                let where_cached = match &app.ask.cache_dir {
+                    Some(dir) => format!("in {} and in memory", dir.display()),
+                    None => "in memory while the app runs".to_string(),
+                };
+                ui.checkbox(&mut s.use_cache, "Answer from the cache")
+                    .on_hover_text(format!(
+                    "the same image, instruction, model and prompt answered before is not asked \
+                     again (answers are kept {where_cached}); off: always ask the endpoint"
+                ));
             });
         });
     app.ask.show_settings = open;

@@ -349,6 +349,7 @@ mod tests {
         h.run();
         h.key_press(egui::Key::Space);
         h.run();
+        h.state_mut().sessions.flush();
         let saved = lilac_core::session::Session::load(&path).expect("autosaved");
         let key = h.state().catalog.as_ref().expect("open").key();
         let e = saved.episode(&key, &second).expect("saved entry");

@@ -83,12 +83,14 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
         .collect()
 }
 
-/// A cache folder.
+/// A cache folder (native only; the browser keeps answers in memory, keyed by [`cache_key`]).
+#[cfg(not(target_arch = "wasm32"))]
 #[derive(Clone, Debug)]
 pub struct AnswerCache {
     pub dir: PathBuf,
 }
 
+#[cfg(not(target_arch = "wasm32"))]
 impl AnswerCache {
     pub fn new(dir: impl Into<PathBuf>) -> Self {
         Self { dir: dir.into() }
@@ -153,6 +155,7 @@ impl AnswerCache {
 
 /// Writes `bytes` to `path` through a unique temporary file in the same folder and a rename, so
 /// readers (and a rerun after a kill) see the old file or the new one, never half of one.
+#[cfg(not(target_arch = "wasm32"))]
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNTER: AtomicU64 = AtomicU64::new(0);

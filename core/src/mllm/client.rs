@@ -7,8 +7,10 @@
 //! exponential backoff `base · 2^attempt` (capped) with jitter (×0.5–1.0, so clients that failed
 //! together do not retry together). Other statuses (400, 401, 404…) are not retried.
 //!
-//! In the browser [`complete_async`] uses `ehttp` (the fetch API) with a callback and makes a single
-//! attempt (no timers to back off with); natively it runs [`complete_blocking`] on a thread.
+//! In the browser [`complete_async`] uses `ehttp` (the fetch API) with a callback and retries the
+//! same way, waiting with the page's `setTimeout` instead of a sleeping thread; natively it runs
+//! [`complete_blocking`] on a thread. Both read a reply through [`classify_reply`], so a status or
+//! body is judged the same way on both.
 //!
 //! Error messages never contain the API key: server replies quoted in errors are scrubbed of it.
 
@@ -121,18 +123,73 @@ fn snippet(key: Option<&ApiKey>, body: &str) -> String {
     }
 }
 
+/// One attempt's outcome: done, or an error and whether it may be retried (with the server's
+/// `Retry-After` wait, when it sent one).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Attempt {
+    Done(String),
+    Retry(ClientError, Option<u64>),
+    Fail(ClientError),
+}
+
+/// Judges a reply that arrived whole: its status, `Retry-After` (ms) and body text, for attempt `n`.
+pub fn classify_reply(
+    status: u16,
+    retry_after_ms: Option<u64>,
+    text: &str,
+    key: Option<&ApiKey>,
+    n: u32,
+) -> Attempt {
+    match status {
+        200..=299 => {}
+        429 => return Attempt::Retry(ClientError::RateLimited { attempts: n }, retry_after_ms),
+        500..=599 => {
+            return Attempt::Retry(
+                ClientError::Server {
+                    status,
+                    attempts: n,
+                    body: snippet(key, text),
+                },
+                retry_after_ms,
+            )
+        }
+        _ => {
+            return Attempt::Fail(ClientError::Status {
+                status,
+                body: snippet(key, text),
+            })
+        }
+    }
+    let parsed: Result<Value, _> = serde_json::from_str(text);
+    match parsed.ok().as_ref().and_then(content_of) {
+        Some(content) => Attempt::Done(content),
+        None => Attempt::Retry(
+            ClientError::BadResponse {
+                message: format!("not a chat-completions response: {}", snippet(key, text)),
+                attempts: n,
+            },
+            None,
+        ),
+    }
+}
+
+/// What to do after attempt `n` failed with a retryable error: wait this many ms and try again,
+/// or give up (`None`) once `retries` retries are spent. `u` ∈ [0, 1) is the jitter.
+pub fn retry_wait_ms(
+    backoff: &Backoff,
+    retries: u32,
+    n: u32,
+    retry_after_ms: Option<u64>,
+    u: f64,
+) -> Option<u64> {
+    (n <= retries).then(|| retry_after_ms.unwrap_or_else(|| backoff.delay_ms(n, u)))
+}
+
 #[cfg(not(target_arch = "wasm32"))]
 mod native {
     use std::time::Duration;
 
     use super::*;
-
-    /// One attempt's outcome: done, or an error and whether it may be retried (with a wait).
-    enum Attempt {
-        Done(String),
-        Retry(ClientError, Option<u64>),
-        Fail(ClientError),
-    }
 
     fn jitter() -> f64 {
         use std::sync::atomic::{AtomicU64, Ordering};
@@ -201,37 +258,7 @@ mod native {
                 )
             }
         };
-        match status {
-            200..=299 => {}
-            429 => return Attempt::Retry(ClientError::RateLimited { attempts: n }, retry_after),
-            500..=599 => {
-                return Attempt::Retry(
-                    ClientError::Server {
-                        status,
-                        attempts: n,
-                        body: snippet(key, &text),
-                    },
-                    retry_after,
-                )
-            }
-            _ => {
-                return Attempt::Fail(ClientError::Status {
-                    status,
-                    body: snippet(key, &text),
-                })
-            }
-        }
-        let parsed: Result<Value, _> = serde_json::from_str(&text);
-        match parsed.ok().as_ref().and_then(content_of) {
-            Some(content) => Attempt::Done(content),
-            None => Attempt::Retry(
-                ClientError::BadResponse {
-                    message: format!("not a chat-completions response: {}", snippet(key, &text)),
-                    attempts: n,
-                },
-                None,
-            ),
-        }
+        classify_reply(status, retry_after, &text, key, n)
     }
 
     /// A reusable blocking client for one endpoint.
@@ -286,10 +313,11 @@ mod native {
                     }
                     Attempt::Fail(e) => return Err(e),
                     Attempt::Retry(e, wait) => {
-                        if n > self.endpoint.retries {
+                        let Some(ms) =
+                            retry_wait_ms(&self.backoff, self.endpoint.retries, n, wait, jitter())
+                        else {
                             return Err(e);
-                        }
-                        let ms = wait.unwrap_or_else(|| self.backoff.delay_ms(n, jitter()));
+                        };
                         std::thread::sleep(Duration::from_millis(ms));
                     }
                 }
@@ -321,7 +349,9 @@ mod native {
 #[cfg(not(target_arch = "wasm32"))]
 pub use native::{complete_async, complete_blocking, MllmClient};
 
-/// The browser's call: one attempt through `fetch`, the result handed to `on_done`.
+/// The browser's call: attempts through `fetch`, retried as natively (backoff with jitter,
+/// `Retry-After` when the server exposes it to the page), the waits scheduled with `setTimeout`;
+/// the result is handed to `on_done`.
 #[cfg(target_arch = "wasm32")]
 pub fn complete_async(
     endpoint: EndpointConfig,
@@ -329,48 +359,104 @@ pub fn complete_async(
     body: Value,
     on_done: impl FnOnce(Result<Completion, ClientError>) + Send + 'static,
 ) {
-    let mut req = ehttp::Request::post(&endpoint.url, body.to_string().into_bytes());
-    req.headers.insert("Content-Type", "application/json");
-    if let Some(k) = &key {
-        req.headers.insert("Authorization", k.bearer());
+    web::attempt(
+        std::sync::Arc::new(web::Call {
+            body: body.to_string().into_bytes(),
+            endpoint,
+            key,
+            on_done: std::sync::Mutex::new(Some(Box::new(on_done))),
+        }),
+        1,
+    );
+}
+
+#[cfg(target_arch = "wasm32")]
+mod web {
+    use std::sync::{Arc, Mutex};
+
+    use wasm_bindgen::JsCast;
+
+    use super::*;
+
+    type OnDone = Box<dyn FnOnce(Result<Completion, ClientError>) + Send>;
+
+    /// One call and its retries.
+    pub struct Call {
+        pub body: Vec<u8>,
+        pub endpoint: EndpointConfig,
+        pub key: Option<ApiKey>,
+        pub on_done: Mutex<Option<OnDone>>,
     }
-    req.timeout = Some(std::time::Duration::from_millis(endpoint.timeout_ms));
-    ehttp::fetch(req, move |res| {
-        let out = match res {
-            Err(e) => Err(ClientError::Connection {
-                message: snippet(key.as_ref(), &e),
-                attempts: 1,
-            }),
-            Ok(r) => {
-                let text = String::from_utf8_lossy(&r.bytes).into_owned();
-                match r.status {
-                    200..=299 => serde_json::from_str::<Value>(&text)
-                        .ok()
-                        .as_ref()
-                        .and_then(content_of)
-                        .map(|content| Completion {
-                            content,
-                            attempts: 1,
-                        })
-                        .ok_or(ClientError::BadResponse {
-                            message: snippet(key.as_ref(), &text),
-                            attempts: 1,
-                        }),
-                    429 => Err(ClientError::RateLimited { attempts: 1 }),
-                    s @ 500..=599 => Err(ClientError::Server {
-                        status: s,
-                        attempts: 1,
-                        body: snippet(key.as_ref(), &text),
-                    }),
-                    s => Err(ClientError::Status {
-                        status: s,
-                        body: snippet(key.as_ref(), &text),
-                    }),
+
+    impl Call {
+        fn finish(&self, out: Result<Completion, ClientError>) {
+            let f = self.on_done.lock().ok().and_then(|mut f| f.take());
+            if let Some(f) = f {
+                f(out);
+            }
+        }
+    }
+
+    /// Runs `f` after `ms` milliseconds on the page's (or worker's) `setTimeout`; `false` when
+    /// there is no timer to use.
+    fn set_timeout(ms: u64, f: impl FnOnce() + 'static) -> bool {
+        let cb = wasm_bindgen::closure::Closure::once_into_js(f);
+        let global = js_sys::global();
+        let Ok(set) = js_sys::Reflect::get(&global, &"setTimeout".into()) else {
+            return false;
+        };
+        let Some(set) = set.dyn_ref::<js_sys::Function>() else {
+            return false;
+        };
+        set.call2(&global, &cb, &(ms as f64).into()).is_ok()
+    }
+
+    pub fn attempt(call: Arc<Call>, n: u32) {
+        let mut req = ehttp::Request::post(&call.endpoint.url, call.body.clone());
+        req.headers.insert("Content-Type", "application/json");
+        if let Some(k) = &call.key {
+            req.headers.insert("Authorization", k.bearer());
+        }
+        req.timeout = Some(std::time::Duration::from_millis(call.endpoint.timeout_ms));
+        let c = call.clone();
+        ehttp::fetch(req, move |res| {
+            let key = c.key.as_ref();
+            let outcome = match res {
+                // The fetch API reports timeouts, refused and dropped connections alike.
+                Err(e) => Attempt::Retry(
+                    ClientError::Connection {
+                        message: snippet(key, &e),
+                        attempts: n,
+                    },
+                    None,
+                ),
+                Ok(r) => {
+                    let retry_after = r.headers.get("retry-after").and_then(parse_retry_after);
+                    let text = String::from_utf8_lossy(&r.bytes).into_owned();
+                    classify_reply(r.status, retry_after, &text, key, n)
+                }
+            };
+            match outcome {
+                Attempt::Done(content) => c.finish(Ok(Completion {
+                    content,
+                    attempts: n,
+                })),
+                Attempt::Fail(e) => c.finish(Err(e)),
+                Attempt::Retry(e, wait) => {
+                    let u = js_sys::Math::random();
+                    match retry_wait_ms(&Backoff::default(), c.endpoint.retries, n, wait, u) {
+                        None => c.finish(Err(e)),
+                        Some(ms) => {
+                            let again = c.clone();
+                            if !set_timeout(ms, move || attempt(again, n + 1)) {
+                                c.finish(Err(e));
+                            }
+                        }
+                    }
                 }
             }
-        };
-        on_done(out);
-    });
+        });
+    }
 }
 
 #[cfg(test)]
@@ -391,6 +477,51 @@ mod tests {
         assert_eq!(parse_retry_after("0.5"), Some(500));
         assert_eq!(parse_retry_after("9999"), Some(MAX_RETRY_AFTER_MS));
         assert_eq!(parse_retry_after("Wed, 21 Oct 2015 07:28:00 GMT"), None);
+    }
+
+    #[test]
+    fn replies_are_judged_once_for_both_transports() {
+        let ok = r#"{"choices": [{"message": {"content": "{\"start\": [1, 2]}"}}]}"#;
+        assert_eq!(
+            classify_reply(200, None, ok, None, 1),
+            Attempt::Done("{\"start\": [1, 2]}".into())
+        );
+        assert_eq!(
+            classify_reply(429, Some(1500), "", None, 2),
+            Attempt::Retry(ClientError::RateLimited { attempts: 2 }, Some(1500))
+        );
+        assert!(matches!(
+            classify_reply(503, None, "busy", None, 1),
+            Attempt::Retry(ClientError::Server { status: 503, .. }, None)
+        ));
+        assert!(matches!(
+            classify_reply(401, None, "no", None, 1),
+            Attempt::Fail(ClientError::Status { status: 401, .. })
+        ));
+        assert!(matches!(
+            classify_reply(200, None, "{\"choices\": [", None, 1),
+            Attempt::Retry(ClientError::BadResponse { .. }, None)
+        ));
+        // The key is scrubbed from quoted bodies.
+        let key = ApiKey::new("sk-secret-123");
+        let Attempt::Fail(e) = classify_reply(400, None, "bad key sk-secret-123", Some(&key), 1)
+        else {
+            panic!("a 400 is not retried");
+        };
+        assert!(!e.to_string().contains("sk-secret-123"), "{e}");
+    }
+
+    #[test]
+    fn retries_wait_for_retry_after_else_back_off_and_stop_when_spent() {
+        let b = Backoff {
+            base_ms: 100,
+            max_ms: 1000,
+        };
+        assert_eq!(retry_wait_ms(&b, 2, 1, Some(700), 0.0), Some(700));
+        assert_eq!(retry_wait_ms(&b, 2, 1, None, 1.0), Some(100));
+        assert_eq!(retry_wait_ms(&b, 2, 2, None, 1.0), Some(200));
+        assert_eq!(retry_wait_ms(&b, 2, 3, None, 1.0), None);
+        assert_eq!(retry_wait_ms(&b, 0, 1, Some(5), 0.5), None);
     }
 
     #[test]

@@ -21,7 +21,6 @@
 //! chat-completions server answering from the episodes' ground truth with injectable faults, and
 //! [`offline`] derives an arrow from the bundled flow model when no endpoint is configured.
 
-#[cfg(not(target_arch = "wasm32"))]
 pub mod cache;
 pub mod categorize;
 pub mod client;

@@ -7,6 +7,11 @@
 //! ([`crate::visual_prompt::oracle_arrow`]) applied to the prediction instead of the ground truth.
 //! The box is the target box when the episode has one, else the query points' bounds.
 //!
+//! A loose RGB-D frame has none of tracks, box or arrow. There the box comes from depth alone
+//! ([`crate::scene::objects::propose_object`]: the object nearest the image centre standing on the
+//! support plane), and the query points are a grid in it. Without depth, or with nothing found
+//! on a support surface, the answer has no arrow (the pre-label `no_visual_prompt`).
+//!
 //! The answer is produced as the same JSON text an MLLM would return (in pixels), so it goes
 //! through the same parsing, checking and pre-labelling as remote answers.
 
@@ -39,8 +44,14 @@ pub fn offline_answer(
     loaded: &LoadedEpisode,
     horizon: usize,
 ) -> Result<String, FlowError> {
-    let ep = &loaded.episode;
-    let query_points = default_query_points(ep, OFFLINE_GRID_POINTS);
+    let mut ep = loaded.episode.clone();
+    let mut query_points = default_query_points(&ep, OFFLINE_GRID_POINTS);
+    if query_points.is_empty() {
+        if let Some(b) = box_from_depth(loaded) {
+            ep.target_bbox = Some(b);
+            query_points = default_query_points(&ep, OFFLINE_GRID_POINTS);
+        }
+    }
     if query_points.is_empty() {
         return Ok(json!({"start": null, "end": null, "bbox": null}).to_string());
     }
@@ -62,6 +73,15 @@ pub fn offline_answer(
         &tracks,
         ep.target_bbox,
     ))
+}
+
+/// The target box of a frame that has none, from its depth ([`crate::scene::objects`]); `None`
+/// without depth or when no object stands on a support surface.
+pub fn box_from_depth(loaded: &LoadedEpisode) -> Option<[f64; 4]> {
+    let depth = loaded.scene.depth.as_ref()?;
+    crate::scene::objects::propose_object(depth, &loaded.scene.camera)
+        .ok()
+        .map(|p| p.bbox)
 }
 
 /// The offline answer from a no-arrow prediction already made: the arrow from the query points'

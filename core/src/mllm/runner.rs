@@ -155,6 +155,60 @@ fn read_json(path: &Path) -> Result<(Episode, Value), EpisodeError> {
     Ok((ep, v))
 }
 
+/// An answer text and where it came from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CachedAnswer {
+    pub content: String,
+    /// It came from the cache (no request was made).
+    pub from_cache: bool,
+    /// The cache held a corrupt entry for this question (it was asked again and overwritten).
+    pub corrupt_entry: bool,
+}
+
+/// The answer to (image, instruction) from `client`'s endpoint through `cache`: a cached answer
+/// when there is one, else a request whose answer is then cached. `width`/`height` are the
+/// image's size in pixels. The error carries whether a corrupt entry was met on the way. Used by
+/// `lilac prompt` and by the app's "Ask MLLM", so both share one cache.
+pub fn ask_cached(
+    client: &MllmClient,
+    cache: &AnswerCache,
+    image: &[u8],
+    instruction: &str,
+    width: u32,
+    height: u32,
+) -> Result<CachedAnswer, (ClientError, bool)> {
+    let endpoint = client.endpoint();
+    let key = cache_key(
+        image,
+        instruction,
+        &endpoint.model,
+        PROMPT_ID,
+        &parameters(endpoint),
+    );
+    let mut corrupt_entry = false;
+    match cache.get(&key) {
+        Ok(Some(entry)) => {
+            return Ok(CachedAnswer {
+                content: entry.content,
+                from_cache: true,
+                corrupt_entry: false,
+            })
+        }
+        Ok(None) => {}
+        Err(CacheError::Corrupt { .. }) => corrupt_entry = true,
+        Err(CacheError::Io { .. }) => {}
+    }
+    let body = build_request(endpoint, image, instruction, width, height);
+    let completion = client.complete(&body).map_err(|e| (e, corrupt_entry))?;
+    // A cache that cannot be written costs a request next time, nothing more.
+    let _ = cache.put(&key, &endpoint.model, PROMPT_ID, &completion.content);
+    Ok(CachedAnswer {
+        content: completion.content,
+        from_cache: false,
+        corrupt_entry,
+    })
+}
+
 /// The answer text for an episode from a remote source: cache, else the endpoint.
 fn remote_text(
     client: &MllmClient,
@@ -162,32 +216,15 @@ fn remote_text(
     ep: &Episode,
     image: &[u8],
 ) -> Result<(String, bool, bool), (ClientError, bool)> {
-    let endpoint = client.endpoint();
-    let key = cache_key(
-        image,
-        &ep.instruction,
-        &endpoint.model,
-        PROMPT_ID,
-        &parameters(endpoint),
-    );
-    let mut corrupt = false;
-    match cache.get(&key) {
-        Ok(Some(entry)) => return Ok((entry.content, true, false)),
-        Ok(None) => {}
-        Err(CacheError::Corrupt { .. }) => corrupt = true,
-        Err(CacheError::Io { .. }) => {}
-    }
-    let body = build_request(
-        endpoint,
+    ask_cached(
+        client,
+        cache,
         image,
         &ep.instruction,
         ep.camera.width,
         ep.camera.height,
-    );
-    let completion = client.complete(&body).map_err(|e| (e, corrupt))?;
-    // A cache that cannot be written costs a request next time, nothing more.
-    let _ = cache.put(&key, &endpoint.model, PROMPT_ID, &completion.content);
-    Ok((completion.content, false, corrupt))
+    )
+    .map(|a| (a.content, a.from_cache, a.corrupt_entry))
 }
 
 fn has_prompt_record(v: &Value) -> bool {

@@ -7,6 +7,7 @@ use crate::camera::PinholeCamera;
 mod depth_encoding;
 mod intrinsics;
 mod loose;
+pub mod objects;
 
 pub use depth_encoding::{
     decode_nyu_disparity, decode_png16_depth, decode_png16_raw, decode_sun_depth,
