@@ -155,7 +155,7 @@ pub fn support_plane(points: &[[f64; 3]], seed: u64) -> Option<Plane> {
         );
         let nrm = cross(sub(b, a), sub(c, a));
         let len = dot(nrm, nrm).sqrt();
-        if !(len > 1e-9) {
+        if len.is_nan() || len <= 1e-9 {
             continue;
         }
         let normal = [nrm[0] / len, nrm[1] / len, nrm[2] / len];
