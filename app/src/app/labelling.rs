@@ -658,6 +658,9 @@ impl StudioApp {
             instruction: &cur.instruction,
             flow_without_arrow: Some(without),
             flow_with_arrow: with,
+            camera: Some(&cur.loaded.scene.camera),
+            depth: cur.loaded.scene.depth.as_ref(),
+            world_from_camera: ep.world_from_camera.as_ref(),
         }))
     }
 

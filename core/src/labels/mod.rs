@@ -8,6 +8,7 @@
 //! id.
 
 pub mod agreement;
+pub mod cues;
 pub mod merge;
 pub mod queue;
 pub mod summary;

@@ -2,11 +2,13 @@
 //!
 //! Three *hard* signals make an arrow certainly wrong (suspicion 1):
 //! - **no arrow**: the MLLM drew none — the "no visual prompt" category by definition;
-//! - **degenerate**: start and end (almost) coincide;
-//! - **off image**: an endpoint outside the image (an arrow must point at something in it).
+//! - **degenerate**: start and end less than 1 px apart (0.05 px for a rotation in place, whose
+//!   correct arrow is nearly a point);
+//! - **off image**: an endpoint more than 4 % of the image size outside it (an arrow must point at
+//!   something in it; closer to the border it is a graded input, an object may leave the view).
 //!
 //! The others are graded measurements ([`Features`]), each also turned into a readable [`Reason`] with a
-//! suspicion in [0, 1] by a ramp chosen by reasoning:
+//! suspicion in [0, 1] by a ramp chosen by reasoning (for display and ordering of the reasons only):
 //! - **start outside the box**: the arrow must start on the target (0 at 10 % of the box diagonal
 //!   outside the box, 1 at 50 %);
 //! - **overly short**: the length against the expected motion (the no-arrow flow's mean displacement
@@ -18,22 +20,36 @@
 //! - **against the verb**: "left"/"right" in the instruction (not a rotation) fixes the sign of the
 //!   horizontal motion;
 //! - **arrow changes the flow**: the model's last-step prediction with the arrow against without it,
-//!   relative to the expected length (0 below 1, 1 above 2.5).
+//!   relative to the expected length (0 below 1, 1 above 2.5);
+//! - **RGB-D cues** ([`super::cues`]): the instruction's task class gives an expected 3-D direction
+//!   (up for a pick, left/right on the table for a push, towards/away from the camera for a drawer),
+//!   projected with the depth and `world_from_camera`: the arrow **against** it, **short** or long
+//!   along it, or **off** it; for placing tasks, the **end away from every other object** (objects
+//!   found in the depth map as pixels above the support plane); the arrow's length in metres.
 //!
-//! The score is `1 − (1 − h)(1 − p)`: `h` is 1 when a hard signal fires, and `p` a logistic model of the
-//! graded features ([`logistic_features`], weights [`LOGISTIC_WEIGHTS`]). The weights were fitted by
-//! `scripts/fit-suspicion.py` on a training set only (`lilac synth --episodes 400 --seed 7117`, with the
-//! bundled flow checkpoint); every figure reported is measured on sets of other seeds.
+//! The score is `1 − (1 − h)(1 − p)`: `h` is 1 when a hard signal fires, and `p` the logistic model of
+//! the episode's task class over the graded features ([`logistic_features`]: the measurements, some
+//! squared, and hinges, e.g. "the component against the expected motion"), weights [`CLASS_MODELS`].
+//! They were fitted by `scripts/fit-suspicion.py` on a training set only (`lilac synth --episodes 3000
+//! --seed 7117`, with the bundled flow checkpoint); the regularisation was chosen on a validation set
+//! (seed 5353) and every figure reported is measured on a set of a third seed (6161, see
+//! `docs/labels.md`).
 //!
 //! The suggested correction is the arrow of the no-arrow flow: from the mean of the query points at step
 //! 0 to their mean at the last step (only when the model moves them at least 2 px).
 
 use serde::Serialize;
 
+use super::cues::{scene_cues, task_class, CueInput, SceneCues, TaskClass};
+use crate::camera::PinholeCamera;
 use crate::flow::{default_query_points, FlowError, FlowPredictor, FlowQuery, Tracks};
 use crate::format::{Dataset, EpisodeError};
 use crate::metrics::MetricsAccumulator;
+use crate::scene::DepthMap;
 use crate::visual_prompt::{Arrow, PromptErrorLabel};
+
+mod weights;
+pub use weights::CLASS_MODELS;
 
 /// What a signal measured.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -48,6 +64,11 @@ pub enum Signal {
     EndFarFromNoArrowFlow,
     AgainstVerb,
     ArrowChangesFlow,
+    AgainstExpectedMotion,
+    LengthVsExpectedMotion,
+    OffExpectedMotion,
+    EndAwayFromObjects,
+    PastImageBorder,
 }
 
 impl Signal {
@@ -68,6 +89,11 @@ impl Signal {
             Signal::AgainstNoArrowFlow | Signal::AgainstVerb => 0.8,
             Signal::EndFarFromNoArrowFlow => 0.6,
             Signal::ArrowChangesFlow => 0.5,
+            Signal::AgainstExpectedMotion => 0.85,
+            Signal::LengthVsExpectedMotion => 0.75,
+            Signal::OffExpectedMotion => 0.7,
+            Signal::EndAwayFromObjects => 0.7,
+            Signal::PastImageBorder => 0.6,
         }
     }
 }
@@ -97,10 +123,17 @@ pub struct Features {
     pub implied_length_px: Option<f64>,
     /// The arrow end's distance from the no-arrow flow's end (both from the arrow's start) / expected length.
     pub end_rel: Option<f64>,
+    /// How far an endpoint lies outside the image / the image's larger side (set from 1 px on).
+    pub off_image_rel: Option<f64>,
     /// Horizontal component against the instruction's left/right, in [-1, 1].
     pub against_verb: Option<f64>,
     /// Mean last-step distance between the flow with and without the arrow / expected length.
     pub change_rel: Option<f64>,
+    /// The instruction's task class ([`super::cues::task_class`]).
+    pub class: Option<TaskClass>,
+    /// The RGB-D cues ([`super::cues::scene_cues`]).
+    #[serde(flatten)]
+    pub cues: SceneCues,
 }
 
 /// An arrow's score.
@@ -113,6 +146,8 @@ pub struct Suspicion {
     /// The arrow of the model's no-arrow prediction, if it moves the points.
     pub suggestion: Option<Arrow>,
     pub features: Features,
+    /// The logistic model's inputs ([`logistic_features`], named by [`FEATURE_NAMES`]), for fitting.
+    pub model_inputs: [f64; FEATURE_COUNT],
 }
 
 /// What scoring an arrow looks at.
@@ -128,45 +163,122 @@ pub struct SuspicionInput<'a> {
     pub flow_without_arrow: Option<&'a Tracks>,
     /// The flow model's prediction with the arrow, if run.
     pub flow_with_arrow: Option<&'a Tracks>,
+    /// Intrinsics of the depth map (the scene's camera), for the RGB-D cues.
+    pub camera: Option<&'a PinholeCamera>,
+    /// Metric depth aligned with the image, if the episode has one.
+    pub depth: Option<&'a DepthMap>,
+    /// The episode's `world_from_camera` (world z up), if recorded.
+    pub world_from_camera: Option<&'a [[f64; 4]; 4]>,
 }
 
-/// Bias and weights of the logistic part of the score over [`logistic_features`], fitted by
-/// `scripts/fit-suspicion.py` on the training set of seed 7117 (see the module docs).
-pub const LOGISTIC_BIAS: f64 = -1.8;
-pub const LOGISTIC_WEIGHTS: [f64; 8] = [
-    3.9305, 0.0676, 0.2328, 0.2912, -0.617, 0.0626, 0.848, 0.1852,
+/// Number of inputs of the logistic model ([`logistic_features`]).
+pub const FEATURE_COUNT: usize = 26;
+
+/// Names of the logistic model's inputs, in order (for the fitting script and for people).
+pub const FEATURE_NAMES: [&str; FEATURE_COUNT] = [
+    "start_outside",
+    "log_len_over_box",
+    "log_len_over_box_sq",
+    "along",
+    "along_sq",
+    "across",
+    "across_sq",
+    "end_to_object_dm",
+    "mirror_end_to_object_dm",
+    "log_len_over_10cm",
+    "log_len_over_10cm_sq",
+    "cos_no_arrow_flow",
+    "log_len_over_no_arrow_flow",
+    "end_from_no_arrow_flow",
+    "arrow_changes_flow",
+    "against_verb",
+    "against_hinge",
+    "short_along_hinge",
+    "long_along_hinge",
+    "across_hinge",
+    "end_to_object_hinge",
+    "end_farther_than_mirror",
+    "short_in_metres_hinge",
+    "against_beyond_noise_px",
+    "off_image",
+    "log_expected_10cm_px",
 ];
 
-/// The logistic model's inputs (must match `features` in `scripts/fit-suspicion.py`): start outside
-/// the box (capped at 2), log length over box, its square, log length over the implied motion and the
-/// cosine and end distance with it (each times the no-arrow flow's confidence), against the verb, and the
-/// arrow's change of the flow (capped at 3). Missing measurements are neutral.
-pub fn logistic_features(f: &Features) -> [f64; 8] {
+/// The logistic model's inputs: start outside the box (capped at 2); log length over the box diagonal
+/// and its square; the arrow along and across the expected 10 cm motion (capped at ±4) and their
+/// squares; the end's and its mirror image's distance to another object (dm, placing tasks); log of
+/// the length in metres over 10 cm and its square; the cosine, log length ratio and end distance
+/// against the no-arrow flow (each times that flow's confidence); the arrow's change of the flow
+/// (capped at 3); against the instruction's left/right; then hinges (0 on the plausible side) on the
+/// component against the expected motion, below 0.4 and above 2.2 of it, across it beyond 0.8, the end
+/// beyond 5 cm from another object and farther from one than the mirror image's end, the length below
+/// 5 cm (log), the pixels against the expected motion beyond 2 px of pointing noise (per 3 px); an
+/// endpoint slightly off the image (below the hard rule's 4 %, ×10 of the image size); and the log of
+/// the expected 10 cm motion's pixels over 10 (how much the directional cues can be trusted).
+/// Missing measurements are 0.
+pub fn logistic_features(f: &Features) -> [f64; FEATURE_COUNT] {
     let lb = f.length_over_box.unwrap_or(1.0).clamp(0.01, 10.0).ln();
     let li = f.length_over_implied.unwrap_or(1.0).clamp(0.01, 10.0).ln();
     let conf = ramp(f.implied_length_px.unwrap_or(0.0), 2.0, 8.0);
+    let c = &f.cues;
+    let along = c.along.map_or(0.0, |v| v.clamp(-4.0, 4.0));
+    let across = c.across.map_or(0.0, |v| v.min(4.0));
+    let lm = c.length_m.map_or(0.0, |m| (m / 0.1).clamp(0.01, 10.0).ln());
+    let relu = |x: f64| x.max(0.0);
+    let hinge_along = |f: &dyn Fn(f64) -> f64| c.along.map_or(0.0, |a| relu(f(a)));
     [
         f.start_outside_rel.unwrap_or(0.0).min(2.0),
         lb,
         lb * lb,
-        li * conf,
+        along,
+        along * along,
+        across,
+        across * across,
+        c.end_to_object_m.map_or(0.0, |m| 10.0 * m),
+        c.mirror_end_to_object_m.map_or(0.0, |m| 10.0 * m),
+        lm,
+        lm * lm,
         f.cos_implied.unwrap_or(0.0) * conf,
+        li * conf,
         f.end_rel.unwrap_or(0.0).min(3.0) * conf,
-        f.against_verb.unwrap_or(0.0),
         f.change_rel.unwrap_or(0.0).min(3.0),
+        f.against_verb.unwrap_or(0.0),
+        hinge_along(&|a| -a),
+        hinge_along(&|a| 0.4 - a),
+        hinge_along(&|a| a - 2.2),
+        c.across.map_or(0.0, |a| relu(a - 0.8)),
+        c.end_to_object_m.map_or(0.0, |m| 10.0 * relu(m - 0.05)),
+        match (c.end_to_object_m, c.mirror_end_to_object_m) {
+            (Some(e), Some(m)) => 10.0 * relu(e - m),
+            _ => 0.0,
+        },
+        c.length_m.map_or(0.0, |m| relu((0.05 / m.max(1e-3)).ln())),
+        match (c.along, c.expected_10cm_px) {
+            (Some(a), Some(e)) => relu(-a * e - 2.0) / 3.0,
+            _ => 0.0,
+        },
+        10.0 * f.off_image_rel.unwrap_or(0.0).min(0.1),
+        c.expected_10cm_px.map_or(0.0, |e| (e / 10.0).ln()),
     ]
 }
 
-/// The logistic part `p` of the score.
+/// The logistic part `p` of the score: the model of the episode's task class over
+/// [`logistic_features`] ([`CLASS_MODELS`]).
 pub fn logistic_probability(f: &Features) -> f64 {
-    let z = LOGISTIC_BIAS
+    let class = f.class.unwrap_or(TaskClass::Other);
+    let (bias, weights) = CLASS_MODELS[class.index()];
+    let z = bias
         + logistic_features(f)
             .iter()
-            .zip(LOGISTIC_WEIGHTS)
+            .zip(weights)
             .map(|(x, w)| x * w)
             .sum::<f64>();
     1.0 / (1.0 + (-z).exp())
 }
+
+/// An endpoint farther outside the image than this fraction of its larger side makes the arrow
+/// certainly wrong (closer, it is a graded input).
+pub const OFF_IMAGE_HARD: f64 = 0.04;
 
 /// Linear ramp: 0 at `lo`, 1 at `hi` (`lo < hi`), clamped.
 fn ramp(x: f64, lo: f64, hi: f64) -> f64 {
@@ -238,7 +350,11 @@ pub fn verb_direction_x(instruction: &str) -> Option<f64> {
 pub fn score(input: &SuspicionInput<'_>) -> Suspicion {
     let (w, h) = (input.image_size.0 as f64, input.image_size.1 as f64);
     let mut reasons: Vec<Reason> = Vec::new();
-    let mut f = Features::default();
+    let class = task_class(input.instruction);
+    let mut f = Features {
+        class: Some(class),
+        ..Features::default()
+    };
     let mut add = |signal: Signal, suspicion: f64, detail: String| {
         if suspicion > 0.0 && suspicion.is_finite() {
             reasons.push(Reason {
@@ -258,7 +374,14 @@ pub fn score(input: &SuspicionInput<'_>) -> Suspicion {
         None => add(Signal::NoArrow, 1.0, "the MLLM drew no arrow".into()),
         Some(arrow) => {
             let len = arrow.length_px();
-            if len < 1.0 {
+            // A rotation in place moves the object's centre hardly at all: there only coinciding
+            // points make the arrow degenerate.
+            let min_len = if class == TaskClass::Rotate {
+                0.05
+            } else {
+                1.0
+            };
+            if len < min_len {
                 add(
                     Signal::Degenerate,
                     1.0,
@@ -272,12 +395,23 @@ pub fn score(input: &SuspicionInput<'_>) -> Suspicion {
                     .max(p[1] - (h - 1.0))
             };
             let off = outside(arrow.start).max(outside(arrow.end));
+            let size = w.max(h);
             if off > 1.0 {
-                add(
-                    Signal::OffImage,
-                    1.0,
-                    format!("an endpoint lies {off:.0} px outside the image"),
-                );
+                f.off_image_rel = Some(off / size);
+                // An arrow ending just past the border may follow an object leaving the view.
+                if off > OFF_IMAGE_HARD * size {
+                    add(
+                        Signal::OffImage,
+                        1.0,
+                        format!("an endpoint lies {off:.0} px outside the image"),
+                    );
+                } else {
+                    add(
+                        Signal::PastImageBorder,
+                        0.5,
+                        format!("an endpoint lies {off:.0} px past the image border"),
+                    );
+                }
             }
             if let (Some(b), Some(diag)) = (input.bbox, box_diag) {
                 let d = dist_to_box(arrow.start, b) / diag;
@@ -376,6 +510,21 @@ pub fn score(input: &SuspicionInput<'_>) -> Suspicion {
                     }
                 }
             }
+            if let (Some(camera), Some(depth), Some(bbox), true) =
+                (input.camera, input.depth, input.bbox, len >= 1.0)
+            {
+                f.cues = scene_cues(
+                    &arrow,
+                    &CueInput {
+                        class,
+                        bbox,
+                        camera,
+                        depth,
+                        world_from_camera: input.world_from_camera,
+                    },
+                );
+                cue_reasons(class, &f.cues, &mut add);
+            }
         }
     }
     reasons.sort_by(|a, b| {
@@ -400,7 +549,52 @@ pub fn score(input: &SuspicionInput<'_>) -> Suspicion {
         },
         reasons,
         suggestion,
+        model_inputs: logistic_features(&f),
         features: f,
+    }
+}
+
+/// The readable reasons of the RGB-D cues; each ramp is chosen by reasoning (display only, the score
+/// comes from the fitted model).
+fn cue_reasons(class: TaskClass, c: &SceneCues, add: &mut dyn FnMut(Signal, f64, String)) {
+    let what = class.phrase();
+    if let (Some(along), Some(across)) = (c.along, c.across) {
+        add(
+            Signal::AgainstExpectedMotion,
+            ramp(-along, 0.2, 0.8),
+            format!("points against the image direction of {what} ({along:+.1} × a 10 cm motion)"),
+        );
+        if along > 0.0 {
+            add(
+                Signal::LengthVsExpectedMotion,
+                1.0 - ramp(along, 0.2, 0.5),
+                format!("only {along:.2} × the image length of a 10 cm motion for {what}"),
+            );
+        }
+        add(
+            Signal::OffExpectedMotion,
+            ramp(across, 0.7, 1.5),
+            format!("{across:.1} × a 10 cm motion off the direction of {what}"),
+        );
+    }
+    if class == TaskClass::Rotate {
+        if let Some(m) = c.length_m {
+            add(
+                Signal::LengthVsExpectedMotion,
+                ramp(m, 0.04, 0.1),
+                format!("{:.0} cm long for {what}", 100.0 * m),
+            );
+        }
+    }
+    if let Some(m) = c.end_to_object_m {
+        add(
+            Signal::EndAwayFromObjects,
+            ramp(m, 0.03, 0.1),
+            format!(
+                "the end is {:.0} cm from any other object, for {what}",
+                100.0 * m
+            ),
+        );
     }
 }
 
@@ -496,6 +690,9 @@ pub fn rank_dataset(
             instruction: &ep.instruction,
             flow_without_arrow: without.as_ref(),
             flow_with_arrow: with.as_ref(),
+            camera: Some(&loaded.scene.camera),
+            depth: loaded.scene.depth.as_ref(),
+            world_from_camera: ep.world_from_camera.as_ref(),
         });
         let has_tracks = ep.tracks.len() >= 2 && !ep.tracks[0].is_empty();
         let vis = ep.visibility.as_deref();
@@ -668,6 +865,9 @@ mod tests {
             instruction: "push the block to the left",
             flow_without_arrow: None,
             flow_with_arrow: None,
+            camera: None,
+            depth: None,
+            world_from_camera: None,
         }
     }
 
@@ -716,6 +916,33 @@ mod tests {
         let along = score(&inp);
         assert!(along.reasons.is_empty(), "{along:?}");
         assert!(along.score < against, "{} vs {against}", along.score);
+    }
+
+    #[test]
+    fn rotation_and_image_border_exceptions() {
+        let signals = |s: &Suspicion| s.reasons.iter().map(|r| r.signal).collect::<Vec<_>>();
+        let tiny = Some(Arrow::new([50.0, 50.0], [50.5, 50.0]));
+        let push = score(&input(tiny));
+        assert!(signals(&push).contains(&Signal::Degenerate), "{push:?}");
+        assert_eq!(push.score, 1.0);
+        let mut rotate = input(tiny);
+        rotate.instruction = "rotate the block clockwise";
+        let rotate = score(&rotate);
+        assert!(
+            !signals(&rotate).contains(&Signal::Degenerate),
+            "{rotate:?}"
+        );
+        assert!(rotate.score < 1.0, "{rotate:?}");
+        // 2 px past the border of a 128 px image is graded, 20 px is certainly wrong.
+        let near = score(&input(Some(Arrow::new([50.0, 50.0], [-2.0, 50.0]))));
+        assert!(
+            signals(&near).contains(&Signal::PastImageBorder),
+            "{near:?}"
+        );
+        assert!(!signals(&near).contains(&Signal::OffImage), "{near:?}");
+        let far = score(&input(Some(Arrow::new([50.0, 50.0], [-20.0, 50.0]))));
+        assert_eq!(far.reasons[0].signal, Signal::OffImage);
+        assert_eq!(far.score, 1.0);
     }
 
     #[test]
