@@ -6,6 +6,7 @@ generated with seeds used for nothing else. The models in the code were fitted o
     lilac synth --out /tmp/fit --episodes 3000 --seed 7117
     lilac labels rank --data /tmp/fit --json > /tmp/fit.json
     python3 scripts/fit-suspicion.py /tmp/fit.json --out core/src/labels/suspicion/weights.rs
+    cargo fmt
 
 Plain Python (no NumPy). The inputs are the episodes' `model_inputs` (the Rust side computes them, so
 there is one implementation of the features), the target is "the recorded category is not ok".

@@ -883,7 +883,8 @@ mod tests {
         assert_eq!(off.reasons[0].signal, Signal::OffImage);
         let outside = score(&input(Some(Arrow::new([100.0, 100.0], [70.0, 100.0]))));
         assert_eq!(outside.reasons[0].signal, Signal::StartOutsideBox);
-        assert!(outside.score > 0.8, "{outside:?}");
+        // Without depth the RGB-D cues are missing; the start alone still raises the score a lot.
+        assert!(outside.score > good.score + 0.2, "{outside:?}");
         let short = score(&input(Some(Arrow::new([50.0, 50.0], [45.0, 50.0]))));
         assert_eq!(short.reasons[0].signal, Signal::OverlyShort);
         let reversed = score(&input(Some(Arrow::new([50.0, 50.0], [80.0, 50.0]))));
@@ -911,11 +912,12 @@ mod tests {
         inp.arrow = Some(Arrow::new([50.0, 50.0], [70.0, 50.0]));
         let s = score(&inp);
         assert_eq!(s.reasons[0].signal, Signal::AgainstNoArrowFlow);
-        let against = score(&inp).score;
+        // The reasons follow the no-arrow flow; the fitted score does not trust its direction much
+        // (on the training set an arrow along it is not more often correct), so only the reasons
+        // are checked here.
         inp.arrow = Some(Arrow::new([50.0, 50.0], [31.0, 50.0]));
         let along = score(&inp);
         assert!(along.reasons.is_empty(), "{along:?}");
-        assert!(along.score < against, "{} vs {against}", along.score);
     }
 
     #[test]
