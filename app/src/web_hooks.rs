@@ -5,8 +5,9 @@
 //! - `lastFlowMs` and `flowMs` (the last [`RECENT`]): flow inference time per regeneration
 //!   (encode + decode, measured with the wasm clock in the flow worker);
 //! - `endHandle`, `startHandle`: the arrow's handles in CSS pixels (`null` without an arrow);
-//! - `kiosk` (`"off"`, `"visitor"`, `"attract"`), `scene`, `attractCycles`, `errors` (the banner's
-//!   messages), `backend` (the wgpu backend), `flowBusy` (predictions queued or running).
+//! - `kiosk` (`"off"`, `"visitor"`, `"attract"`), `scene`, `attractCycles` (cycles begun, over all
+//!   attract loops), `wakeUps` (visitors who woke the booth from its attract loop), `errors` (the
+//!   banner's messages), `backend` (the wgpu backend), `flowBusy` (predictions queued or running).
 //!
 //! Natively nothing is published; the counting ([`FlowCounter`]) is plain code, tested natively.
 
@@ -145,10 +146,18 @@ mod imp {
                 Some(KioskPhase::Attract { .. }) => "attract",
             };
             set(o, "kiosk", kiosk);
+            let now_s = ctx.input(|i| i.time);
             set(
                 o,
                 "attractCycles",
-                app.kiosk.as_ref().map_or(0.0, |k| k.attract_cycles as f64),
+                app.kiosk
+                    .as_ref()
+                    .map_or(0.0, |k| k.attract_cycles(now_s) as f64),
+            );
+            set(
+                o,
+                "wakeUps",
+                app.kiosk.as_ref().map_or(0.0, |k| k.wake_ups as f64),
             );
             set(
                 o,

@@ -2,7 +2,9 @@
 // attract loop sped up (--cycle-s per cycle, --idle-s of idle before it), with a scripted visitor
 // every --visit-every-s (a tap that wakes the booth, drags of the end handle). Every --sample-s it
 // samples the wasm memory (the module's linear memory) and the JS heap (CDP's JSHeapUsedSize) and
-// prints one line; at the end the series' first, max and last, and a JSON line.
+// prints one line; at the end the series' first, max and last, and a JSON line. For each visit it
+// prints how long the tap took to wake the booth (the app's wake-up counter) and how long after the
+// visitor's last touch the attract loop came back (it must, after --idle-s and at most a frame).
 import puppeteer from "puppeteer-core";
 
 const args = process.argv.slice(2);
@@ -42,15 +44,24 @@ async function sample() {
     frames: window.lilacTest.frames,
     regen: window.lilacTest.flowRegenerations,
     cycles: window.lilacTest.attractCycles,
+    wakeUps: window.lilacTest.wakeUps,
     kiosk: window.lilacTest.kiosk,
     errors: window.lilacTest.errors.length,
   }));
   return { t_s: Math.round(elapsedS()), wasmMB: s.wasm / 1e6, jsHeapMB: m.JSHeapUsedSize / 1e6, ...s };
 }
 
+const visitLog = [];
 async function visitor() {
+  const v = { start_s: Math.round(elapsedS()) };
+  const { wakeUps: before, kiosk: phase } = await page.evaluate(() => ({ wakeUps: window.lilacTest.wakeUps, kiosk: window.lilacTest.kiosk }));
+  v.phase = phase;
+  const tapped = Date.now();
   await page.touchscreen.tap(640, 320);
-  await page.waitForFunction(() => window.lilacTest.kiosk === "visitor", { timeout: 30_000, polling: 100 });
+  v.woke = await page
+    .waitForFunction((n, p) => window.lilacTest.wakeUps > n || (p === "visitor" && window.lilacTest.kiosk === "visitor"), { timeout: 60_000, polling: 100 }, before, phase)
+    .then(() => true, () => false);
+  v.wake_s = (Date.now() - tapped) / 1000;
   await sleep(500);
   for (let i = 0; i < 3; i++) {
     const h = await page.evaluate(() => window.lilacTest.endHandle);
@@ -63,6 +74,15 @@ async function visitor() {
     await page.touchscreen.touchEnd();
     await sleep(400);
   }
+  // The last touch was acknowledged by the page: from now on nobody touches the screen.
+  const left = Date.now();
+  v.visit_s = (left - tapped) / 1000;
+  v.back = await page
+    .waitForFunction(() => window.lilacTest.kiosk === "attract", { timeout: (idleS + 120) * 1000, polling: 100 })
+    .then(() => true, () => false);
+  v.back_s = (Date.now() - left) / 1000;
+  visitLog.push(v);
+  console.log(`visit at t=${v.start_s} s (booth in ${v.phase}): ${v.woke ? `woke in ${v.wake_s.toFixed(1)} s` : "DID NOT WAKE"}, visit ${v.visit_s.toFixed(1)} s, ${v.back ? `attract loop back ${v.back_s.toFixed(1)} s after the last touch` : `NO ATTRACT LOOP within ${idleS + 120} s`}`);
 }
 
 // Sampling and the scripted visitor run side by side, so a slow visit never delays a sample.
@@ -82,6 +102,7 @@ const visits = (async () => {
   for (let k = 1; ; k++) {
     const next = t0 + k * visitEveryS * 1000;
     if (next >= end) break;
+    if (Date.now() > next) continue; // the previous visit ran over this one's time
     await sleep(Math.max(0, next - Date.now()));
     await visitor();
     visitsDone++;
@@ -90,13 +111,18 @@ const visits = (async () => {
 })();
 const visitsDone = await visits;
 await sampler;
-console.log(`scripted visits: ${visitsDone}`);
+const woke = visitLog.filter((v) => v.woke).length, back = visitLog.filter((v) => v.back);
+const backS = back.map((v) => v.back_s).sort((a, b) => a - b);
+console.log(`scripted visits: ${visitsDone}; woke the booth: ${woke}; attract loop came back after: ${back.length}` +
+  (backS.length ? ` (after the last touch: median ${backS[Math.floor(backS.length / 2)].toFixed(1)} s, max ${backS[backS.length - 1].toFixed(1)} s; idle time ${idleS} s)` : ""));
 series.push(await sample());
 const stat = (k) => ({ first: series[0][k], max: Math.max(...series.map((s) => s[k])), last: series[series.length - 1][k] });
 const w = stat("wasmMB"), j = stat("jsHeapMB");
 console.log(`wasm memory MB: first ${w.first.toFixed(1)}, max ${w.max.toFixed(1)}, last ${w.last.toFixed(1)}`);
 console.log(`JS heap MB:     first ${j.first.toFixed(1)}, max ${j.max.toFixed(1)}, last ${j.last.toFixed(1)}`);
+const last = series[series.length - 1];
+console.log(`attract cycles in all: ${last.cycles}; wake-ups: ${last.wakeUps}; samples in the attract loop: ${series.filter((x) => x.kiosk === "attract").length} of ${series.length}`);
 console.log(`console/page errors: ${problems.length}${problems.length ? ": " + problems.slice(0, 5).join("; ") : ""}`);
 console.log(JSON.stringify({ minutes, cycleS, series }));
 await browser.close();
-process.exit(problems.length ? 1 : 0);
+process.exit(problems.length || woke < visitLog.length || back.length < visitLog.length ? 1 : 0);

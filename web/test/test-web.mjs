@@ -7,7 +7,9 @@
 //    and the handle followed; prints the flow times the app measured (wasm clock).
 // 2. `?renderer=webgl`: the override reaches wgpu (the backend is GL).
 // 3. Kiosk mode (`?kiosk&idle_s=..&attract_cycle_s=..`): the first screen, the attract loop after
-//    the idle time, a touch that wakes it up on the first scene, a touch drag of the big handle.
+//    the idle time, a touch that wakes it up on the first scene (the app's wake-up counter), a
+//    finger resting longer than the idle time that does not start the attract loop, a touch drag
+//    of the big handle, and the attract loop coming back after the visitor left.
 // Throughout: no console error, no page error, no failed or 4xx/5xx request.
 //
 // Only waiting is retried (waitForFunction with generous timeouts); every step fails with a message
@@ -204,11 +206,24 @@ async function main() {
     const attract = await state(k);
     log(`attract loop: scene ${attract.scene}, ${attract.flowRegenerations} flow regenerations so far`);
     await screenshotCheck(k, "kiosk-attract-loop");
+    // A tap wakes the booth (counted by the app, so a slow frame cannot hide it) on the first scene.
+    const asleep = await state(k);
     await k.touchscreen.tap(640, 300);
-    await waitFor(k, "a touch to wake the booth on the first scene", () => window.lilacTest.kiosk === "visitor" && window.lilacTest.scene === 0);
+    await waitFor(k, "a touch to wake the booth on the first scene", (n) => window.lilacTest.wakeUps > n && window.lilacTest.kiosk === "visitor" && window.lilacTest.scene === 0, asleep.wakeUps);
+    // A finger resting on the screen longer than the idle time: the visitor is still there.
+    await k.touchscreen.touchStart(640, 300);
+    await sleep(9000);
+    const holding = await state(k);
+    await k.touchscreen.touchEnd();
+    log(`a touch held 9 s (idle time 6 s): ${holding.kiosk}`);
+    if (holding.kiosk !== "visitor") fail(`the attract loop started under a resting finger (${holding.kiosk})`);
     await sleep(300);
     await dragEndHandle(k, "touch", -50, 30);
     await screenshotCheck(k, "kiosk-after-touch-drag");
+    // Nothing a visitor does may keep the booth from its attract loop: it comes back after the idle time.
+    const left = Date.now();
+    await waitFor(k, "the attract loop to come back after the visitor left", (n) => window.lilacTest.kiosk === "attract" && window.lilacTest.attractCycles > n, asleep.attractCycles, 60_000);
+    log(`attract loop back ${((Date.now() - left) / 1000).toFixed(1)} s after the last touch (idle time 6 s); ${(await state(k)).attractCycles} attract cycles in all`);
     await k.close();
   }
 

@@ -7,7 +7,10 @@ use lilac_core::visual_prompt::{oracle_arrow, Arrow, PromptErrorLabel};
 use super::StudioApp;
 use crate::editor::ArrowEditor;
 use crate::flow_worker::FlowSlot;
-use crate::kiosk::{attract_scene, lerp_arrow, KioskConfig, KioskEvent, KioskState};
+use crate::kiosk::{
+    attract_scene, lerp_arrow, KioskConfig, KioskEvent, KioskInput, KioskState,
+    ATTRACT_FLOW_PERIOD_S,
+};
 
 impl StudioApp {
     /// Turns kiosk mode on; the idle timer starts at `now_s` (egui's input time), or at the first
@@ -17,8 +20,9 @@ impl StudioApp {
         self.kiosk_reset();
     }
 
-    /// Advances the kiosk's timer and applies its events and the attract loop (once per frame).
-    pub fn kiosk_tick(&mut self, now_s: f64, input: bool) {
+    /// Advances the kiosk's timer to `now_s` (the frame's wall time) with the frame's `input`, and
+    /// applies its events and the attract loop (once per frame).
+    pub fn kiosk_tick(&mut self, now_s: f64, input: KioskInput) {
         let Some(k) = &mut self.kiosk else { return };
         match k.update(now_s, input) {
             KioskEvent::Nothing => {}
@@ -102,11 +106,11 @@ impl StudioApp {
         let Some(pose) = k.attract_pose(now_s) else {
             return;
         };
-        k.attract_cycles = k.attract_cycles.max(pose.cycle + 1);
         let scene = attract_scene(pose.cycle, k.attract_scenes.as_deref().unwrap_or(&[]));
         if self.current.as_ref().map(|c| c.index) != Some(scene) {
             self.kiosk_select(scene);
         }
+        let Some(k) = &mut self.kiosk else { return };
         let Some(cur) = &mut self.current else { return };
         let (Some(mistake), Some(correction)) = (
             cur.loaded.episode.mllm_arrow(),
@@ -115,13 +119,22 @@ impl StudioApp {
             return;
         };
         let arrow = lerp_arrow(mistake, correction, pose.mix);
-        // Regenerate when the arrow moved by a tenth of a pixel or more.
-        let moved = cur
-            .editor
-            .edited
+        // The arrow follows the pose every frame. The flow is regenerated when the arrow moved by
+        // a tenth of a pixel or more since the last request, at most every ATTRACT_FLOW_PERIOD_S
+        // (on the web a prediction runs on the page's only thread, and a visitor's touch must not
+        // wait behind a prediction per frame), and always at the keyframes, so the mistake's and
+        // the correction's flows are shown exactly.
+        cur.editor.edited = Some(arrow);
+        let moved = k
+            .attract_flow_arrow
             .is_none_or(|a| arrow_distance_px(a, arrow) >= 0.1);
-        if moved {
-            cur.editor.edited = Some(arrow);
+        let keyframe = pose.mix <= 0.0 || pose.mix >= 1.0;
+        let due = k
+            .attract_flow_requested_s
+            .is_none_or(|t| now_s - t >= ATTRACT_FLOW_PERIOD_S || now_s < t);
+        if moved && (keyframe || due) {
+            k.attract_flow_requested_s = Some(now_s);
+            k.attract_flow_arrow = Some(arrow);
             self.request_flow(&[FlowSlot::Edited]);
         }
     }
@@ -148,6 +161,7 @@ mod tests {
             KioskConfig {
                 idle_after_s: 60.0,
                 attract_cycle_s: 10.0,
+                max_hold_s: 120.0,
             },
             Some(0.0),
         );
@@ -163,9 +177,9 @@ mod tests {
             cur.editor.nudge(crate::editor::Handle::End, [5.0, 5.0]);
         }
         app.state.image_view.zoom = 4.0;
-        app.kiosk_tick(1.0, true);
+        app.kiosk_tick(1.0, KioskInput::EVENT);
         // Nobody touches the screen for a minute: the attract loop starts on a mistake scene.
-        app.kiosk_tick(61.0, false);
+        app.kiosk_tick(61.0, KioskInput::NONE);
         let scenes = app
             .kiosk
             .as_ref()
@@ -178,14 +192,14 @@ mod tests {
         let correction = oracle_arrow(&cur.loaded.episode.tracks).unwrap();
         assert_eq!(cur.editor.edited, Some(mistake));
         // Halfway through the cycle the arrow holds the correction.
-        app.kiosk_tick(61.0 + 6.0, false);
+        app.kiosk_tick(61.0 + 6.0, KioskInput::NONE);
         assert_eq!(
             app.current.as_ref().unwrap().editor.edited,
             Some(correction)
         );
         assert!(app.playback.playing);
         // A touch resets to the first scene, the MLLM's arrow and fit-to-view.
-        app.kiosk_tick(70.0, true);
+        app.kiosk_tick(70.0, KioskInput::EVENT);
         let cur = app.current.as_ref().unwrap();
         assert_eq!(cur.index, 0);
         assert_eq!(cur.editor.edited, cur.loaded.episode.mllm_arrow());

@@ -6,7 +6,7 @@
 use egui::RichText;
 
 use crate::flow_worker::FlowSlot;
-use crate::kiosk::{instruction_line, is_visitor_input, KioskPhase};
+use crate::kiosk::{instruction_line, KioskInput, KioskPhase};
 use crate::StudioApp;
 
 /// Size of the kiosk's text and buttons, in points.
@@ -16,8 +16,9 @@ const BUTTON_PT: f32 = 56.0;
 /// The whole kiosk frame.
 pub fn kiosk_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
     let ctx = ui.ctx().clone();
+    // The frame's wall time and input: the idle timer and the attract loop run on wall time only.
     let (now_s, input, dt_s) =
-        ctx.input(|i| (i.time, is_visitor_input(&i.events), i.stable_dt as f64));
+        ctx.input(|i| (i.time, KioskInput::from_egui(i), i.stable_dt as f64));
     app.poll_flow();
     app.kiosk_tick(now_s, input);
     let Some(phase) = app.kiosk.as_ref().map(|k| k.phase) else {
@@ -55,11 +56,12 @@ pub fn kiosk_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         // On the web a queued prediction runs in the next frame: ask for it.
         _ if busy => ctx.request_repaint(),
         KioskPhase::Attract { .. } => ctx.request_repaint(),
+        // A frame when the attract loop is due (and at least every second), whatever the input.
         KioskPhase::Visitor => {
             let wait_s = app
                 .kiosk
                 .as_ref()
-                .map_or(1.0, |k| k.seconds_until_attract(now_s))
+                .map_or(1.0, |k| k.seconds_until_attract(now_s, input.held))
                 .clamp(0.05, 1.0);
             ctx.request_repaint_after(std::time::Duration::from_secs_f64(wait_s));
         }
