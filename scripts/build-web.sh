@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# Builds the web version (WebGPU, with WebGL2 fallback) into web/dist: release, wasm-opt'ed, with a
-# .br and a .gz beside each file. Serve it with scripts/serve-web.py (sends the compressed files with
+# Builds the web version (WebGPU, with WebGL2 fallback) into web/dist: Cargo's `web-release` profile
+# (Cargo.toml: size-optimised, LTO, the model's crates at opt-level 3), wasm-opt'ed, with a .br and a
+# .gz beside each file. Serve it with scripts/serve-web.py (sends the compressed files with
 # the right Content-Encoding) and open http://127.0.0.1:8080 (?kiosk for the demo booth).
 #
-#   PROFILE=debug    a debug build (no wasm-opt)
+#   PROFILE=debug    a debug build (no wasm-opt); PROFILE=release: Cargo's native release profile
 #   SIMD=0           without wasm SIMD (simd128 is on in .cargo/config.toml), in its own target dir
 #   WASM_OPT=-O2     wasm-opt's optimisation flag (-O2 default; WASM_OPT=0 skips wasm-opt)
 #   WASM_OPT_BIN=... the wasm-opt to use (default: wasm-opt on PATH)
@@ -24,22 +25,28 @@ if ! wasm-bindgen --version 2>/dev/null | grep -q "$version"; then
   echo "installing wasm-bindgen-cli $version (once)"
   cargo install wasm-bindgen-cli --version "$version"
 fi
-profile=${PROFILE:-release}
-flag=$([ "$profile" = release ] && echo --release || echo "")
+profile=${PROFILE:-web-release}
+case "$profile" in
+  debug) flag="" out=debug ;;
+  *) flag="--profile $profile" out=$profile ;;
+esac
 target=${CARGO_TARGET_DIR:-target}
 if [ "${SIMD:-1}" = 0 ]; then
   # Overrides .cargo/config.toml's rustflags for wasm32 (keeps the getrandom backend, drops simd128).
   export CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUSTFLAGS='--cfg getrandom_backend="wasm_js"'
   target="$target/no-simd128"
 fi
+cargo_start_s=$(date +%s)
+# shellcheck disable=SC2086
 CARGO_TARGET_DIR="$target" cargo build -p lilac-studio --bin lilac-studio --target wasm32-unknown-unknown $flag
+echo "cargo build ($profile): $(( $(date +%s) - cargo_start_s )) s"
 rm -rf web/dist
 mkdir -p web/dist
 wasm-bindgen --target web --no-typescript --out-dir web/dist \
-  "$target/wasm32-unknown-unknown/$( [ "$profile" = release ] && echo release || echo debug )/lilac-studio.wasm"
+  "$target/wasm32-unknown-unknown/$out/lilac-studio.wasm"
 wasm=web/dist/lilac-studio_bg.wasm
 opt=${WASM_OPT:--O2}
-if [ "$profile" = release ] && [ "$opt" != 0 ]; then
+if [ "$profile" != debug ] && [ "$opt" != 0 ]; then
   wasm_opt=${WASM_OPT_BIN:-wasm-opt}
   wasm_opt_version=$("$wasm_opt" --version 2>/dev/null | sed -n 's/.*version \([0-9]*\).*/\1/p' || true)
   npm_wasm_opt=web/test/node_modules/.bin/wasm-opt
@@ -55,10 +62,12 @@ if [ "$profile" = release ] && [ "$opt" != 0 ]; then
   else
     # The features rustc enables for wasm32-unknown-unknown, plus SIMD.
     echo "wasm-opt $wasm_opt_version ($wasm_opt) $opt"
+    opt_start_s=$(date +%s)
     "$wasm_opt" "$opt" --enable-bulk-memory --enable-nontrapping-float-to-int --enable-sign-ext \
       --enable-mutable-globals --enable-reference-types --enable-multivalue --enable-simd \
       "$wasm" -o "$wasm.opt"
     mv "$wasm.opt" "$wasm"
+    echo "wasm-opt: $(( $(date +%s) - opt_start_s )) s"
   fi
 fi
 cp web/index.html web/favicon.svg web/dist/
