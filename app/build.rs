@@ -1,5 +1,11 @@
-//! Embeds the bundled default scenes (`assets/default-set`) into the binary, so the app (native and
-//! web) opens on them with no filesystem assumptions.
+//! Embeds the bundled default scenes (`assets/default-set`) and the flow checkpoint into the binary,
+//! so the app (native and web) opens on them with no filesystem assumptions. The checkpoint is
+//! embedded as byte planes (`core/src/byte_planes.rs`: it compresses better in the web download) and
+//! joined back into the file's exact bytes when the app first asks for it.
+
+#[allow(dead_code)]
+#[path = "../core/src/byte_planes.rs"]
+mod byte_planes;
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -42,13 +48,22 @@ fn main() {
     code.push_str("];\n");
     let model = assets.join("models").join("lilac-small.safetensors");
     println!("cargo:rerun-if-changed={}", model.display());
-    if model.exists() {
-        let _ = writeln!(code, "/// The bundled default flow checkpoint.\npub static DEFAULT_FLOW_MODEL: Option<&[u8]> = Some(include_bytes!({:?}));", model.canonicalize().unwrap_or(model.clone()));
-    } else {
-        code.push_str("/// The bundled default flow checkpoint (absent in this build).\npub static DEFAULT_FLOW_MODEL: Option<&[u8]> = None;\n");
+    println!("cargo:rerun-if-changed=../core/src/byte_planes.rs");
+    let out_dir = PathBuf::from(std::env::var("OUT_DIR").unwrap_or_else(|_| ".".into()));
+    match std::fs::read(&model) {
+        Ok(bytes) => {
+            // The flow checkpoint's weights are f16: two planes.
+            let planes = out_dir.join("lilac-small.safetensors.planes");
+            if let Err(e) = std::fs::write(&planes, byte_planes::split_safetensors(&bytes, 2)) {
+                panic!("cannot write {}: {e}", planes.display());
+            }
+            let _ = writeln!(code, "/// The bundled default flow checkpoint, as two byte planes.\npub static DEFAULT_FLOW_MODEL_PLANES: Option<(&[u8], usize)> = Some((include_bytes!({planes:?}), 2));");
+        }
+        Err(_) => {
+            code.push_str("/// The bundled default flow checkpoint (absent in this build).\npub static DEFAULT_FLOW_MODEL_PLANES: Option<(&[u8], usize)> = None;\n");
+        }
     }
-    let out = PathBuf::from(std::env::var("OUT_DIR").unwrap_or_else(|_| ".".into()))
-        .join("default_assets.rs");
+    let out = out_dir.join("default_assets.rs");
     if let Err(e) = std::fs::write(&out, code) {
         panic!("cannot write {}: {e}", out.display());
     }

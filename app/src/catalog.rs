@@ -9,9 +9,16 @@ mod bundled {
     include!(concat!(env!("OUT_DIR"), "/default_assets.rs"));
 }
 
-/// The bundled default flow checkpoint, if this build has one.
+/// The bundled default flow checkpoint's safetensors bytes, if this build has one (embedded as
+/// byte planes by `app/build.rs`, joined once here).
 pub fn bundled_flow_model() -> Option<&'static [u8]> {
-    bundled::DEFAULT_FLOW_MODEL
+    static MODEL: std::sync::OnceLock<Option<Vec<u8>>> = std::sync::OnceLock::new();
+    MODEL
+        .get_or_init(|| {
+            bundled::DEFAULT_FLOW_MODEL_PLANES
+                .map(|(planar, n)| lilac_core::byte_planes::join_safetensors(planar, n))
+        })
+        .as_deref()
 }
 
 /// Where the episodes of a [`Catalog`] are read from.
@@ -245,5 +252,21 @@ impl Catalog {
             CatalogSource::Episode(dir) => LoadedEpisode::load(dir)?,
             CatalogSource::Loose(l) => (**l).clone(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_bundled_flow_model_is_the_checkpoint_file_byte_for_byte() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../assets/models/lilac-small.safetensors"
+        );
+        let file = std::fs::read(path).unwrap();
+        assert_eq!(super::bundled_flow_model(), Some(file.as_slice()));
+        // Embedded reordered (the byte planes are in use).
+        let planes = super::bundled::DEFAULT_FLOW_MODEL_PLANES.map(|(p, _)| p);
+        assert!(planes.is_some_and(|p| p != file.as_slice()));
     }
 }

@@ -11,6 +11,7 @@
 //! - [`metrics`]: the Robot Flow evaluation protocol.
 
 pub mod baselines;
+pub mod byte_planes;
 pub mod camera;
 pub mod compute;
 pub mod detok;

@@ -371,11 +371,21 @@ pub fn upgrade_legacy_names(tensors: HashMap<String, Tensor>) -> HashMap<String,
 }
 
 /// The shipped checkpoint (`assets/models/detok.safetensors` + `.json`, trained by `lilac train-detok`
-/// on the synthetic benchmark), embedded so the web build needs no filesystem.
-pub const DEFAULT_WEIGHTS: &[u8] = include_bytes!(concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../assets/models/detok.safetensors"
-));
+/// on the synthetic benchmark), embedded so the web build needs no filesystem. It is embedded as
+/// byte planes (`core/build.rs`, [`crate::byte_planes`]), which compress better in the web
+/// download; [`default_weights`] gives the file's exact bytes.
+const DEFAULT_WEIGHTS_PLANES: &[u8] =
+    include_bytes!(concat!(env!("OUT_DIR"), "/detok.safetensors.planes"));
+/// Bytes per element of the refiner's weights (f32), the planes of [`DEFAULT_WEIGHTS_PLANES`].
+const DEFAULT_WEIGHTS_PLANE_COUNT: usize = 4;
+
+/// The shipped checkpoint's safetensors bytes (joined from its byte planes once).
+pub fn default_weights() -> &'static [u8] {
+    static WEIGHTS: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    WEIGHTS.get_or_init(|| {
+        crate::byte_planes::join_safetensors(DEFAULT_WEIGHTS_PLANES, DEFAULT_WEIGHTS_PLANE_COUNT)
+    })
+}
 pub const DEFAULT_CONFIG: &str = include_str!(concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/../assets/models/detok.json"
@@ -383,7 +393,7 @@ pub const DEFAULT_CONFIG: &str = include_str!(concat!(
 
 /// The shipped refinement decoder.
 pub fn default_refiner() -> std::result::Result<RefineDecoder, DetokError> {
-    RefineDecoder::from_bytes(DEFAULT_WEIGHTS, DEFAULT_CONFIG)
+    RefineDecoder::from_bytes(default_weights(), DEFAULT_CONFIG)
 }
 
 /// What the decoder reads for one trajectory.
@@ -662,8 +672,21 @@ mod tests {
     }
 
     #[test]
+    fn the_embedded_byte_planes_join_to_the_checkpoint_file_exactly() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../assets/models/detok.safetensors"
+        );
+        let file = std::fs::read(path).unwrap();
+        assert_eq!(default_weights(), file.as_slice());
+        // The embedded bytes are reordered (else the planes would not be in use).
+        assert_ne!(DEFAULT_WEIGHTS_PLANES, file.as_slice());
+    }
+
+    #[test]
     fn the_shipped_checkpoint_has_legacy_names_and_upgrades_to_exactly_the_decoders_variables() {
-        let tensors = candle_core::safetensors::load_buffer(DEFAULT_WEIGHTS, &Device::Cpu).unwrap();
+        let tensors =
+            candle_core::safetensors::load_buffer(default_weights(), &Device::Cpu).unwrap();
         let legacy = tensors
             .keys()
             .filter(|k| upgrade_legacy_name(k).is_some())
