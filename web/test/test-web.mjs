@@ -219,11 +219,11 @@ async function main() {
     if (holding.kiosk !== "visitor") fail(`the attract loop started under a resting finger (${holding.kiosk})`);
     await sleep(300);
     await dragEndHandle(k, "touch", -50, 30);
+    const left = Date.now();
     await screenshotCheck(k, "kiosk-after-touch-drag");
     // Nothing a visitor does may keep the booth from its attract loop: it comes back after the idle time.
-    const left = Date.now();
     await waitFor(k, "the attract loop to come back after the visitor left", (n) => window.lilacTest.kiosk === "attract" && window.lilacTest.attractCycles > n, asleep.attractCycles, 60_000);
-    log(`attract loop back ${((Date.now() - left) / 1000).toFixed(1)} s after the last touch (idle time 6 s); ${(await state(k)).attractCycles} attract cycles in all`);
+    log(`attract loop back ${((Date.now() - left) / 1000).toFixed(1)} s after the touch drag's flow came (idle time 6 s; the screenshot in between); ${(await state(k)).attractCycles} attract cycles in all`);
     await k.close();
   }
 
