@@ -671,7 +671,7 @@ mod tests {
         // that never end; after each, nobody touches the screen and frames come every 0-3 s. The
         // loop must start at the first frame at or after idle_after_s past the last input (or
         // past max_hold_s + idle_after_s after the last event of a touch that never ends).
-        let mut seed: u64 = 0x5eed_14;
+        let mut seed: u64 = 0x5eed14;
         let mut rand = move || {
             seed = seed
                 .wrapping_mul(6364136223846793005)
