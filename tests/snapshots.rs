@@ -52,6 +52,7 @@ fn image_view_with_arrow_and_tracks() {
         .collect();
     let mut editor = ArrowEditor::new(Some(Arrow::new([28.0, 32.0], [70.0, 20.0])), None);
     editor.nudge(lilac_studio::editor::Handle::End, [6.0, 4.0]);
+    editor.bbox = Some([20.0, 24.0, 35.0, 39.0]);
     let mut state = ImageViewState::default();
     let mut texture = None;
     let mut harness = Harness::builder()
@@ -65,7 +66,6 @@ fn image_view_with_arrow_and_tracks() {
                 })
                 .clone();
             let overlay = ImageOverlay {
-                target_bbox: Some([20.0, 24.0, 35.0, 39.0]),
                 tracks: vec![TrackOverlay {
                     tracks: &tracks,
                     color: egui::Color32::from_rgb(60, 160, 255),

@@ -1,11 +1,16 @@
-//! The image view: the episode's RGB image with zoom and pan, the target box, the MLLM's arrow,
-//! the editable arrow with draggable handles (keyboard nudges too) and flow overlays.
+//! The image view: the episode's RGB image with zoom and pan, the target box (moved by dragging
+//! its inside, resized by its corner and edge handles, shown when the pointer is near it), the
+//! MLLM's arrow, the editable arrow with draggable handles (keyboard nudges too) and flow overlays.
+//!
+//! What a primary drag holds, first match wins: in draw mode a new arrow; an arrow handle; a box
+//! handle; the inside of the box (while there is an arrow: with none, a drag draws one); in touch
+//! mode a pan.
 
 use egui::{Color32, Pos2, Rect, Sense, Stroke, Vec2};
 use lilac_core::visual_prompt::Arrow;
 use serde::{Deserialize, Serialize};
 
-use crate::editor::{ArrowEditor, Edit, EditKind, Handle};
+use crate::editor::{ArrowEditor, BoxGrip, Edit, EditKind, Handle};
 use crate::theme;
 
 /// Zoom, pan and handle selection of the image view (persisted with the app state).
@@ -26,6 +31,10 @@ pub struct ImageViewState {
     /// build's test hooks).
     #[serde(skip)]
     pub handles_on_screen: Option<[[f32; 2]; 2]>,
+    /// Where the target box was drawn last frame, `[x_min, y_min, x_max, y_max]` screen points
+    /// (for tests and the web build's test hooks).
+    #[serde(skip)]
+    pub box_on_screen: Option<[f32; 4]>,
     #[serde(skip)]
     drag: Option<DragKind>,
 }
@@ -39,6 +48,7 @@ impl Default for ImageViewState {
             draw_mode: false,
             touch_mode: false,
             handles_on_screen: None,
+            box_on_screen: None,
             drag: None,
         }
     }
@@ -49,6 +59,11 @@ enum DragKind {
     Handle(Handle),
     New {
         start: [f64; 2],
+    },
+    /// The target box, from the pixel where the button went down.
+    Box {
+        grip: BoxGrip,
+        press_px: [f64; 2],
     },
     /// A one-finger pan (touch mode).
     Pan,
@@ -63,9 +78,9 @@ pub struct TrackOverlay<'a> {
     pub dashed: bool,
 }
 
-/// Everything the image view draws besides the image.
+/// Everything the image view draws besides the image, the arrow and the box (those are the
+/// editor's).
 pub struct ImageOverlay<'a> {
-    pub target_bbox: Option<[f64; 4]>,
     pub tracks: Vec<TrackOverlay<'a>>,
     /// The current step of the step slider.
     pub step: usize,
@@ -76,7 +91,7 @@ pub struct ImageOverlay<'a> {
 pub struct ImageViewOutput {
     /// A finished, undoable edit.
     pub edit: Option<Edit>,
-    /// A handle is being dragged (for live regeneration).
+    /// An arrow handle is being dragged (for live regeneration).
     pub dragging: bool,
     /// Pixel under the cursor.
     pub hover_px: Option<[f64; 2]>,
@@ -131,6 +146,38 @@ fn draw_arrow(painter: &egui::Painter, m: &PixelMapping, a: &Arrow, color: Color
             color,
             Stroke::NONE,
         ));
+    }
+}
+
+/// The box grip under screen point `p`: a handle within `radius`, else the inside when `inside`
+/// is allowed.
+fn box_grip_at(
+    m: &PixelMapping,
+    bbox: [f64; 4],
+    p: Pos2,
+    radius: f32,
+    inside: bool,
+) -> Option<BoxGrip> {
+    let nearest = BoxGrip::HANDLES
+        .iter()
+        .map(|g| (*g, m.to_screen(g.position(bbox)).distance(p)))
+        .filter(|(_, d)| *d <= radius)
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    if let Some((g, _)) = nearest {
+        return Some(g);
+    }
+    let r = Rect::from_min_max(m.to_screen([bbox[0], bbox[1]]), m.to_screen([bbox[2], bbox[3]]));
+    (inside && r.contains(p)).then_some(BoxGrip::Move)
+}
+
+fn grip_cursor(grip: BoxGrip) -> egui::CursorIcon {
+    use egui::CursorIcon as C;
+    match grip {
+        BoxGrip::Move => C::Move,
+        BoxGrip::Resize { x: None, .. } => C::ResizeVertical,
+        BoxGrip::Resize { y: None, .. } => C::ResizeHorizontal,
+        BoxGrip::Resize { x, y } if x == y => C::ResizeNwSe,
+        BoxGrip::Resize { .. } => C::ResizeNeSw,
     }
 }
 
@@ -196,8 +243,13 @@ pub fn image_view_ui(
         Color32::WHITE,
     );
 
-    // Target box.
-    if let Some(b) = overlay.target_bbox {
+    let handle_radius = if state.touch_mode { 22.0 } else { 7.0 };
+    let box_radius = if state.touch_mode { 22.0 } else { 6.0 };
+
+    // Target box (its handles are drawn over the tracks, below; while it is dragged, all of it,
+    // after the drag has moved it).
+    let box_dragged = matches!(state.drag, Some(DragKind::Box { .. }));
+    if let Some(b) = editor.bbox.filter(|_| !box_dragged) {
         let r = Rect::from_min_max(m.to_screen([b[0], b[1]]), m.to_screen([b[2], b[3]]));
         painter.rect_stroke(
             r,
@@ -238,7 +290,6 @@ pub fn image_view_ui(
             draw_arrow(&painter, &m, a, theme::MLLM_ARROW, 2.0);
         }
     }
-    let handle_radius = if state.touch_mode { 22.0 } else { 7.0 };
     let pointer = response.interact_pointer_pos().or(response.hover_pos());
     out.hover_px = response.hover_pos().map(|p| m.to_pixel(p));
 
@@ -258,11 +309,18 @@ pub fn image_view_ui(
                     None
                 }
             });
-            state.drag = match hit {
-                Some(h) if !state.draw_mode => {
+            let box_hit = editor.bbox.and_then(|b| {
+                box_grip_at(&m, b, p, box_radius, editor.edited.is_some())
+            });
+            state.drag = match (hit, box_hit) {
+                (Some(h), _) if !state.draw_mode => {
                     state.selected = Some(h);
                     Some(DragKind::Handle(h))
                 }
+                (_, Some(grip)) if !state.draw_mode => Some(DragKind::Box {
+                    grip,
+                    press_px: m.to_pixel(p),
+                }),
                 _ if state.draw_mode || editor.edited.is_none() => Some(DragKind::New {
                     start: m.to_pixel(p),
                 }),
@@ -277,19 +335,31 @@ pub fn image_view_ui(
             match drag {
                 DragKind::Handle(h) => editor.drag_handle(h, px),
                 DragKind::New { start } => editor.drag_new(start, px),
+                DragKind::Box { grip, press_px } => {
+                    editor.drag_box(grip, [px[0] - press_px[0], px[1] - press_px[1]], image_size)
+                }
                 DragKind::Pan => {
                     let d = response.drag_delta();
                     state.pan = [state.pan[0] + d.x, state.pan[1] + d.y];
                 }
             }
-            out.dragging = drag != DragKind::Pan;
+            out.dragging = matches!(drag, DragKind::Handle(_) | DragKind::New { .. });
         }
     }
     if response.drag_stopped() {
+        if let Some(DragKind::Box { grip, .. }) = state.drag {
+            state.drag = None;
+            out.edit = editor.end_box_drag(match grip {
+                BoxGrip::Move => EditKind::MoveBox,
+                BoxGrip::Resize { .. } => EditKind::ResizeBox,
+            });
+        }
         if let Some(drag) = state.drag.take().filter(|d| *d != DragKind::Pan) {
             out.edit = editor.end_drag(match drag {
                 DragKind::Handle(Handle::Start) => EditKind::MoveStart,
-                DragKind::Handle(Handle::End) | DragKind::Pan => EditKind::MoveEnd,
+                DragKind::Handle(Handle::End) | DragKind::Pan | DragKind::Box { .. } => {
+                    EditKind::MoveEnd
+                }
                 DragKind::New { .. } => EditKind::Draw,
             });
             if matches!(drag, DragKind::New { .. }) {
@@ -299,6 +369,53 @@ pub fn image_view_ui(
         }
     }
 
+    // The box's handles show while the pointer is near it or it is dragged.
+    if let Some(b) = editor.bbox {
+        let r = Rect::from_min_max(m.to_screen([b[0], b[1]]), m.to_screen([b[2], b[3]]));
+        let box_drag = matches!(state.drag, Some(DragKind::Box { .. }));
+        if box_dragged {
+            painter.rect_stroke(
+                r,
+                0.0,
+                Stroke::new(1.5, theme::TARGET_BOX),
+                egui::StrokeKind::Middle,
+            );
+        }
+        let hover = response.hover_pos().filter(|_| state.drag.is_none());
+        let near = hover.is_some_and(|p| r.expand(box_radius * 2.0).contains(p));
+        if near || box_drag {
+            for g in BoxGrip::HANDLES {
+                let c = m.to_screen(g.position(b));
+                painter.rect(
+                    Rect::from_center_size(c, Vec2::splat(box_radius * 1.2)),
+                    0.0,
+                    theme::TARGET_BOX,
+                    Stroke::new(1.0, theme::HANDLE_OUTLINE),
+                    egui::StrokeKind::Middle,
+                );
+            }
+        }
+        let over_arrow_handle = hover.is_some_and(|p| {
+            editor.edited.is_some_and(|a| {
+                [a.start, a.end]
+                    .iter()
+                    .any(|e| m.to_screen(*e).distance(p) <= handle_radius * 1.8)
+            })
+        });
+        let grip = match state.drag {
+            Some(DragKind::Box { grip, .. }) => Some(grip),
+            _ if state.draw_mode || over_arrow_handle => None,
+            _ => hover.and_then(|p| box_grip_at(&m, b, p, box_radius, editor.edited.is_some())),
+        };
+        if let Some(g) = grip {
+            ui.ctx().set_cursor_icon(grip_cursor(g));
+        }
+    }
+
+    state.box_on_screen = editor.bbox.map(|b| {
+        let (min, max) = (m.to_screen([b[0], b[1]]), m.to_screen([b[2], b[3]]));
+        [min.x, min.y, max.x, max.y]
+    });
     state.handles_on_screen = editor.edited.map(|a| {
         let (s, e) = (m.to_screen(a.start), m.to_screen(a.end));
         [[s.x, s.y], [e.x, e.y]]

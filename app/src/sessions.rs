@@ -42,6 +42,8 @@ pub fn session_kind(kind: EditKind) -> SessionEditKind {
         EditKind::Delete => SessionEditKind::Delete,
         EditKind::Ask => SessionEditKind::AskMllm,
         EditKind::Suggestion => SessionEditKind::AcceptSuggestion,
+        EditKind::MoveBox => SessionEditKind::MoveBox,
+        EditKind::ResizeBox => SessionEditKind::ResizeBox,
     }
 }
 

@@ -26,6 +26,7 @@ pub mod mllm;
 pub mod model;
 pub mod nn;
 pub mod pipeline;
+pub mod query_points;
 pub mod rlds;
 pub mod rng;
 pub mod scene;

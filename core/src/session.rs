@@ -130,6 +130,17 @@ pub enum EditKind {
     AskMllm,
     /// The suspicion ranking's suggested correction became the arrow.
     AcceptSuggestion,
+    /// The target box dragged to a new place (its size kept).
+    MoveBox,
+    /// The target box resized by a corner or edge handle.
+    ResizeBox,
+}
+
+impl EditKind {
+    /// Whether the edit changed the target box (the arrow is unchanged).
+    pub fn is_box_edit(self) -> bool {
+        matches!(self, EditKind::MoveBox | EditKind::ResizeBox)
+    }
 }
 
 /// An answer to "Ask MLLM" asked from the app: it replaces the episode's recorded arrow as the MLLM
@@ -161,6 +172,12 @@ pub struct Edit {
     pub instruction_before: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub instruction_after: Option<String>,
+    /// For box edits ([`EditKind::is_box_edit`]): the target box before and after,
+    /// `[x_min, y_min, x_max, y_max]` pixels (`None` before: the episode's own box).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bbox_before: Option<[f64; 4]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bbox_after: Option<[f64; 4]>,
     /// RFC 3339 UTC.
     pub timestamp: String,
 }
@@ -175,6 +192,10 @@ pub struct EpisodeSession {
     pub mllm_arrow: Option<Arrow>,
     /// The arrow in use after editing, `None` when there is none. Starts equal to `mllm_arrow`.
     pub edited_arrow: Option<Arrow>,
+    /// The target box in use after a box edit, `[x_min, y_min, x_max, y_max]` pixels; `None`
+    /// while the episode's own box is unedited. The query points are resampled inside it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub edited_bbox: Option<[f64; 4]>,
     /// The episode's own instruction.
     pub original_instruction: String,
     /// The instruction in use after editing. Starts equal to `original_instruction`.
@@ -231,6 +252,7 @@ impl EpisodeSession {
             episode_id: episode_id.to_string(),
             mllm_arrow,
             edited_arrow: mllm_arrow,
+            edited_bbox: None,
             original_instruction: instruction.to_string(),
             edited_instruction: instruction.to_string(),
             history: Vec::new(),
@@ -251,7 +273,9 @@ impl EpisodeSession {
 
     /// Whether the arrow or the instruction differs from the episode's.
     pub fn is_edited(&self) -> bool {
-        self.edited_arrow != self.mllm_arrow || self.edited_instruction != self.original_instruction
+        self.edited_arrow != self.mllm_arrow
+            || self.edited_instruction != self.original_instruction
+            || self.edited_bbox.is_some()
     }
 
     /// Sets the arrow, recording the edit (no-op if unchanged).
@@ -266,9 +290,34 @@ impl EpisodeSession {
             after,
             instruction_before: None,
             instruction_after: None,
+            bbox_before: None,
+            bbox_after: None,
             timestamp: timestamp.clone(),
         });
         self.edited_arrow = after;
+        self.modified = timestamp;
+    }
+
+    /// Sets the target box (a box edit, `kind` one of [`EditKind::is_box_edit`]), recording the
+    /// edit; `before` is the box in use until now (the episode's own when never edited). No-op if
+    /// unchanged.
+    pub fn edit_bbox(&mut self, kind: EditKind, before: Option<[f64; 4]>, after: [f64; 4]) {
+        let before = self.edited_bbox.or(before);
+        if before == Some(after) {
+            return;
+        }
+        let timestamp = now_rfc3339();
+        self.history.push(Edit {
+            kind,
+            before: self.edited_arrow,
+            after: self.edited_arrow,
+            instruction_before: None,
+            instruction_after: None,
+            bbox_before: before,
+            bbox_after: Some(after),
+            timestamp: timestamp.clone(),
+        });
+        self.edited_bbox = Some(after);
         self.modified = timestamp;
     }
 
@@ -298,6 +347,8 @@ impl EpisodeSession {
             after: self.edited_arrow,
             instruction_before: Some(self.edited_instruction.clone()),
             instruction_after: Some(text.to_string()),
+            bbox_before: None,
+            bbox_after: None,
             timestamp: timestamp.clone(),
         });
         self.edited_instruction = text.to_string();
@@ -310,6 +361,9 @@ impl EpisodeSession {
         self.edited_arrow = edit.before;
         if let Some(before) = &edit.instruction_before {
             self.edited_instruction = before.clone();
+        }
+        if edit.kind.is_box_edit() {
+            self.edited_bbox = edit.bbox_before;
         }
         self.modified = now_rfc3339();
         Some(edit)
@@ -463,7 +517,7 @@ pub enum SessionError {
 pub enum SessionCheckError {
     #[error("episodes[{index}] has an empty episode_id")]
     EmptyEpisodeId { index: usize },
-    #[error("episodes[{index}] ({episode_id}) holds an arrow with a non-finite point or one beyond ±1e6 px")]
+    #[error("episodes[{index}] ({episode_id}) holds an arrow or box with a non-finite point or one beyond ±1e6 px")]
     NonFiniteArrow { index: usize, episode_id: String },
     #[error("episodes[{index}]: episode {episode_id:?} of set {set_path:?} appears twice")]
     Duplicate {
@@ -599,7 +653,13 @@ impl Session {
                 .into_iter()
                 .chain(e.history.iter().flat_map(|h| [h.before, h.after]))
                 .flatten();
-            if arrows.into_iter().any(|a| !a.is_in_range()) {
+            let boxes = std::iter::once(e.edited_bbox)
+                .chain(e.history.iter().flat_map(|h| [h.bbox_before, h.bbox_after]))
+                .flatten();
+            let bad_box = boxes
+                .into_iter()
+                .any(|b| !b.iter().all(|v| crate::limits::pixel_ok(*v)));
+            if bad_box || arrows.into_iter().any(|a| !a.is_in_range()) {
                 return Err(SessionCheckError::NonFiniteArrow {
                     index: i,
                     episode_id: e.episode_id.clone(),
@@ -994,5 +1054,32 @@ mod tests {
             e.history.last().map(|h| h.kind),
             Some(EditKind::ResetToMllm)
         );
+    }
+
+    #[test]
+    fn box_edits_are_recorded_undone_and_saved() {
+        let mut e = EpisodeSession::new("set", "ep", None, "push it");
+        let own = [10.0, 10.0, 40.0, 30.0];
+        e.edit_bbox(EditKind::ResizeBox, Some(own), own);
+        assert!(e.history.is_empty(), "an unchanged box records nothing");
+        e.edit_bbox(EditKind::ResizeBox, Some(own), [10.0, 10.0, 50.0, 30.0]);
+        e.edit_bbox(EditKind::MoveBox, Some(own), [20.0, 15.0, 60.0, 35.0]);
+        assert!(e.is_edited());
+        assert_eq!(e.history[0].bbox_before, Some(own));
+        assert_eq!(e.history[1].bbox_before, Some([10.0, 10.0, 50.0, 30.0]));
+        let mut s = Session::new();
+        s.episodes.push(e.clone());
+        let back = Session::from_json_str(&s.to_json_string(), Path::new("x")).unwrap();
+        assert_eq!(back.episodes[0].edited_bbox, Some([20.0, 15.0, 60.0, 35.0]));
+        e.undo();
+        assert_eq!(e.edited_bbox, Some([10.0, 10.0, 50.0, 30.0]));
+        e.undo();
+        assert_eq!(e.edited_bbox, Some(own));
+        // A non-finite box is refused when read.
+        let mut bad = Session::new();
+        let mut entry = EpisodeSession::new("set", "ep", None, "x");
+        entry.edited_bbox = Some([0.0, 0.0, 1e9, 1.0]);
+        bad.episodes.push(entry);
+        assert!(Session::from_json_str(&bad.to_json_string(), Path::new("x")).is_err());
     }
 }

@@ -278,7 +278,7 @@ impl StudioApp {
                     Some(Ok(tracks)) => Ok(lilac_core::mllm::offline::answer_from_prediction(
                         &cur.query_points,
                         tracks,
-                        cur.loaded.episode.target_bbox,
+                        cur.editor.bbox,
                     )),
                 }
             }
@@ -303,8 +303,9 @@ impl StudioApp {
         let (w, h) = (cur.rgb.width(), cur.rgb.height());
         let proposal = check_answer(parse_answer(text).as_ref(), p.coords, w, h);
         if let Some(b) = proposal.bbox {
-            if cur.loaded.episode.target_bbox.is_none() {
+            if cur.editor.bbox.is_none() {
                 cur.loaded.episode.target_bbox = Some(b);
+                cur.editor.bbox = Some(b);
                 if cur.loaded.episode.tracks.is_empty() {
                     cur.query_points =
                         lilac_core::flow::default_query_points(&cur.loaded.episode, 32);

@@ -31,7 +31,7 @@ impl StudioApp {
     pub fn request_flow(&mut self, slots: &[FlowSlot]) {
         let horizon = self.horizon();
         if let Some(cur) = &mut self.current {
-            if cur.loaded.episode.tracks.is_empty() && cur.loaded.episode.target_bbox.is_none() {
+            if cur.loaded.episode.tracks.is_empty() && cur.editor.bbox.is_none() {
                 // No tracks and no box: query points follow the arrow's start.
                 let mut ep = cur.loaded.episode.clone();
                 ep.visual_prompt = cur.editor.edited.map(|a| lilac_core::format::PromptRecord {
@@ -100,7 +100,8 @@ impl StudioApp {
     pub fn slot_ade(&self, slot: FlowSlot) -> Option<f64> {
         let cur = self.current.as_ref()?;
         let ep = &cur.loaded.episode;
-        if ep.tracks.is_empty() {
+        // Only for the ground truth's own points (not after a box edit resampled them).
+        if ep.tracks.first() != Some(&cur.query_points) {
             return None;
         }
         let pred = self.flow.results.get(&slot)?.tracks.as_ref().ok()?;

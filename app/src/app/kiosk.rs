@@ -51,9 +51,17 @@ impl StudioApp {
         self.select(i);
         if let Some(cur) = &mut self.current {
             let mllm = cur.loaded.episode.mllm_arrow();
-            if cur.editor.edited != mllm {
+            let own_bbox = cur.loaded.episode.target_bbox;
+            let box_edited = cur.editor.bbox != own_bbox;
+            if cur.editor.edited != mllm || box_edited {
                 cur.editor = ArrowEditor::new(mllm, None);
-                self.request_flow(&[FlowSlot::Edited]);
+                cur.editor.bbox = own_bbox;
+                if box_edited {
+                    self.resample_query_points();
+                    self.request_flow(&FlowSlot::ALL);
+                } else {
+                    self.request_flow(&[FlowSlot::Edited]);
+                }
             }
         }
     }

@@ -1,6 +1,8 @@
-//! Recording the user's edits (arrow, instruction, notes, error label) in the session file:
-//! [`StudioApp::record`] applies the panels' [`Change`]s to the episode's session entry,
-//! autosaves, and asks for the predictions the edits made stale.
+//! Recording the user's edits (arrow, target box, instruction, notes, error label) in the session
+//! file: [`StudioApp::record`] applies the panels' [`Change`]s to the episode's session entry,
+//! autosaves, and asks for the predictions the edits made stale. A box edit (or its undo) first
+//! resamples the query points inside the new box ([`StudioApp::resample_query_points`]), which
+//! makes every prediction stale.
 
 use super::StudioApp;
 use crate::flow_worker::FlowSlot;
@@ -12,9 +14,16 @@ impl StudioApp {
         if changes.is_empty() {
             return;
         }
+        let box_edited = changes.iter().any(|c| {
+            matches!(c, Change::Arrow(e) | Change::Undo(e) if e.kind.is_box_edit())
+        });
+        if box_edited {
+            self.resample_query_points();
+        }
         let (Some(cur), Some(catalog)) = (&self.current, &self.catalog) else {
             return;
         };
+        let own_bbox = cur.loaded.episode.target_bbox;
         let key = catalog.key();
         let entry = self.sessions.session_mut().episode_or_insert(
             &key,
@@ -25,6 +34,9 @@ impl StudioApp {
         let mut regenerate = Vec::new();
         for c in &changes {
             match c {
+                Change::Arrow(e) | Change::Undo(e) if e.kind.is_box_edit() => {
+                    regenerate = FlowSlot::ALL.to_vec()
+                }
                 Change::Arrow(_) | Change::Undo(_) if !regenerate.contains(&FlowSlot::Edited) => {
                     regenerate.push(FlowSlot::Edited)
                 }
@@ -41,6 +53,16 @@ impl StudioApp {
         }
         for c in changes {
             match c {
+                Change::Arrow(e) | Change::Undo(e) if e.kind.is_box_edit() => {
+                    let after = if matches!(c, Change::Undo(_)) {
+                        e.box_before
+                    } else {
+                        e.box_after
+                    };
+                    if let Some(after) = after {
+                        entry.edit_bbox(session_kind(e.kind), own_bbox, after);
+                    }
+                }
                 Change::Arrow(e) => entry.edit_arrow(session_kind(e.kind), e.after),
                 Change::Undo(e) => entry.edit_arrow(session_kind(e.kind), e.before),
                 Change::Instruction(t) => entry.edit_instruction(&t),
@@ -51,6 +73,38 @@ impl StudioApp {
         }
         self.sessions.save();
         self.request_flow(&regenerate);
+    }
+
+    /// Query points for the current target box: the episode's own when the box is its own (the
+    /// ground-truth points, so the error against the ground truth still means something), else as
+    /// many as before resampled inside the box on valid depth
+    /// ([`lilac_core::query_points::resample_in_box`]). When the box holds too few valid-depth
+    /// pixels the previous points stay and [`crate::app::CurrentEpisode::query_warning`] says why.
+    pub fn resample_query_points(&mut self) {
+        let Some(cur) = &mut self.current else { return };
+        let Some(bbox) = cur.editor.bbox else { return };
+        if Some(bbox) == cur.loaded.episode.target_bbox {
+            cur.query_points = lilac_core::flow::default_query_points(&cur.loaded.episode, 32);
+            cur.query_warning = None;
+            return;
+        }
+        let n = if cur.query_points.is_empty() {
+            32
+        } else {
+            cur.query_points.len()
+        };
+        let size = [cur.rgb.width(), cur.rgb.height()];
+        match lilac_core::query_points::resample_in_box(bbox, n, size, cur.depth.as_deref()) {
+            Ok(points) => {
+                cur.query_points = points;
+                cur.query_warning = None;
+            }
+            Err(e) => {
+                cur.query_warning = Some(format!(
+                    "Query points not moved: {e}. The flow shown is for the previous points; enlarge or move the box."
+                ))
+            }
+        }
     }
 }
 

@@ -78,6 +78,7 @@ impl StudioApp {
                 if let Some(b) = asked.and_then(|a| a.bbox) {
                     loaded.episode.target_bbox.get_or_insert(b);
                 }
+                let edited_bbox = saved.and_then(|s| s.edited_bbox);
                 let (edited, instruction, notes, label) = match saved {
                     Some(s) => (
                         s.edited_arrow,
@@ -94,15 +95,18 @@ impl StudioApp {
                 };
                 self.next_cloud_id += 1;
                 let query_points = lilac_core::flow::default_query_points(&loaded.episode, 32);
+                let mut editor = ArrowEditor::restored(mllm, edited);
+                editor.bbox = edited_bbox.or(loaded.episode.target_bbox);
                 self.current = Some(CurrentEpisode {
                     rgb: Arc::new(loaded.scene.rgb.clone()),
                     depth: loaded.scene.depth.clone().map(Arc::new),
                     query_points,
+                    query_warning: None,
                     index: i,
                     cloud: Arc::new(cloud),
                     cloud_id: self.next_cloud_id,
                     texture: None,
-                    editor: ArrowEditor::restored(mllm, edited),
+                    editor,
                     instruction,
                     notes,
                     label,
@@ -120,6 +124,9 @@ impl StudioApp {
                     }
                     _ => crate::render::OrbitCamera::default(),
                 };
+                if edited_bbox.is_some() {
+                    self.resample_query_points();
+                }
                 self.flow.results.clear();
                 self.request_flow(&FlowSlot::ALL);
             }

@@ -85,6 +85,9 @@ pub struct CurrentEpisode {
     pub depth: Option<Arc<lilac_core::scene::DepthMap>>,
     /// Step-0 query points given to the flow model.
     pub query_points: Vec<[f64; 2]>,
+    /// Why the query points could not be resampled in the edited box (shown over the views);
+    /// the previous points stay in use meanwhile.
+    pub query_warning: Option<String>,
     pub instruction: String,
     pub notes: String,
     pub label: Option<PromptErrorLabel>,

@@ -8,7 +8,7 @@ use crate::sessions::Change;
 use crate::theme;
 use crate::StudioApp;
 
-/// The image and 3D views; returns the arrow edits made in the image view this frame.
+/// The image and 3D views; returns the arrow and box edits made in the image view this frame.
 pub fn central_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
     let mut changes = Vec::new();
     let Some(cur) = &mut app.current else {
@@ -49,6 +49,9 @@ pub fn central_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
             "No valid depth in this episode: image only (no point cloud, flow without 3D trajectory).",
         );
     }
+    if let Some(w) = &cur.query_warning {
+        ui.colored_label(theme::NOTICE_ORANGE, w);
+    }
     let gt = cur.loaded.episode.tracks.clone();
     let mut tracks = Vec::new();
     if app.state.show_ground_truth && !gt.is_empty() {
@@ -74,7 +77,6 @@ pub fn central_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
     }
     let mut live_drag = false;
     let overlay = ImageOverlay {
-        target_bbox: cur.loaded.episode.target_bbox,
         tracks,
         step: app.playback.step,
     };
@@ -120,4 +122,106 @@ pub fn central_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
         app.request_flow(&[FlowSlot::Edited]);
     }
     changes
+}
+
+#[cfg(test)]
+mod tests {
+    use egui_kittest::Harness;
+
+    use super::*;
+    use crate::app::PersistedState;
+    use crate::flow_worker::FlowWorker;
+    use crate::sessions::SessionStore;
+
+    /// The bundled scene in the image and 3D views, with the frame loop's polling and recording.
+    fn harness(session: &std::path::Path) -> Harness<'static, StudioApp> {
+        let _ = std::fs::remove_file(session);
+        let mut app = StudioApp::with_state(PersistedState::default(), SessionStore::open(session));
+        let (predictor, _) = crate::app::default_predictor();
+        app.flow.worker = Some(FlowWorker::new(predictor, || {}));
+        app.open_bundled();
+        assert!(app.errors.is_empty(), "{:?}", app.errors);
+        Harness::builder()
+            .with_size(egui::vec2(900.0, 420.0))
+            .build_ui_state(
+                |ui, app: &mut StudioApp| {
+                    app.poll_flow();
+                    let mut changes = crate::panels::shortcuts::shortcuts(app, &ui.ctx().clone());
+                    changes.extend(central_ui(app, ui));
+                    app.record(changes);
+                },
+                app,
+            )
+    }
+
+    /// Steps until the flow worker is idle (at most ~60 s).
+    fn wait_for_flow(h: &mut Harness<'_, StudioApp>) {
+        for _ in 0..3000 {
+            h.step();
+            if !h.state().flow.worker.as_ref().is_some_and(|w| w.busy()) {
+                h.step();
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        panic!("the flow worker did not finish");
+    }
+
+    /// Presses at `from`, moves to `to` in a few steps and releases there.
+    fn drag(h: &mut Harness<'_, StudioApp>, from: egui::Pos2, to: egui::Pos2) {
+        h.hover_at(from);
+        h.step();
+        h.drag_at(from);
+        h.step();
+        for k in 1..=4 {
+            h.hover_at(from + (to - from) * (k as f32 / 4.0));
+            h.step();
+        }
+        h.drop_at(to);
+        h.step();
+    }
+
+    #[test]
+    fn dragging_a_box_corner_resamples_the_query_points_and_regenerates_the_flow() {
+        let session = std::env::temp_dir().join(format!("lilac-box-drag-{}.json", std::process::id()));
+        let mut h = harness(&session);
+        wait_for_flow(&mut h);
+        let cur = h.state().current.as_ref().expect("the bundled scene");
+        let old_box = cur.editor.bbox.expect("the bundled scene has a target box");
+        let old_points = cur.query_points.clone();
+        let generation = h.state().flow.generation;
+        let on_screen = h.state().state.image_view.box_on_screen.expect("the box is drawn");
+        // The top-left corner handle, dragged up and left.
+        let corner = egui::pos2(on_screen[0], on_screen[1]);
+        drag(&mut h, corner, corner + egui::vec2(-25.0, -15.0));
+        let cur = h.state().current.as_ref().expect("still open");
+        let b = cur.editor.bbox.expect("a box");
+        assert!(b[0] < old_box[0] - 5.0 && b[1] < old_box[1] - 5.0, "{old_box:?} -> {b:?}");
+        assert_eq!((b[2], b[3]), (old_box[2], old_box[3]), "the opposite corner stays");
+        assert!(cur.query_warning.is_none(), "{:?}", cur.query_warning);
+        assert_eq!(cur.query_points.len(), old_points.len(), "N stays");
+        assert_ne!(cur.query_points, old_points);
+        let depth = cur.depth.clone().expect("the bundled scene has depth");
+        for p in &cur.query_points {
+            assert!((b[0]..=b[2]).contains(&p[0]) && (b[1]..=b[3]).contains(&p[1]), "{p:?}");
+            assert!(depth.get(p[0] as i64, p[1] as i64).is_some(), "{p:?} on invalid depth");
+        }
+        let points = cur.query_points.clone();
+        assert!(h.state().flow.generation > generation, "no flow was requested");
+        wait_for_flow(&mut h);
+        for (slot, r) in &h.state().flow.results {
+            assert!(r.generation > generation, "{slot:?} not regenerated");
+            let tracks = r.tracks.as_ref().expect("a prediction");
+            assert_eq!(tracks[0], points, "{slot:?} predicted from the old points");
+        }
+        // Saved in the session, and one undo step (Ctrl+Z) puts the box and the points back.
+        let saved = lilac_core::session::Session::load(&session).expect("saved");
+        assert_eq!(saved.episodes[0].edited_bbox, Some(b));
+        h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::Z);
+        h.step();
+        let cur = h.state().current.as_ref().expect("still open");
+        assert_eq!(cur.editor.bbox, Some(old_box));
+        assert_eq!(cur.query_points, old_points);
+        let _ = std::fs::remove_file(&session);
+    }
 }

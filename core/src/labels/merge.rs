@@ -32,6 +32,7 @@ pub struct MergeReport {
 fn same_work(a: &EpisodeSession, b: &EpisodeSession) -> bool {
     a.mllm_arrow == b.mllm_arrow
         && a.edited_arrow == b.edited_arrow
+        && a.edited_bbox == b.edited_bbox
         && a.original_instruction == b.original_instruction
         && a.edited_instruction == b.edited_instruction
         && a.history == b.history
