@@ -72,6 +72,8 @@ fn image_view_with_arrow_and_tracks() {
                     dashed: false,
                 }],
                 step: 3,
+                selected_track: None,
+                marker_px: None,
             };
             image_view_ui(ui, &tex, [96, 64], &mut state, &mut editor, &overlay);
         });

@@ -2,6 +2,10 @@
 //! its inside, resized by its corner and edge handles, shown when the pointer is near it), the
 //! MLLM's arrow, the editable arrow with draggable handles (keyboard nudges too) and flow overlays.
 //!
+//! A primary click (no drag) picks the track whose polyline passes within a few points of it
+//! ([`crate::pick::pick_polyline`]), or nothing when it hits empty space; the caller keeps the
+//! selection and passes it back in [`ImageOverlay::selected_track`], drawn highlighted.
+//!
 //! What a primary drag holds, first match wins: in draw mode a new arrow; an arrow handle; a box
 //! handle; the inside of the box (while there is an arrow: with none, a drag draws one); in touch
 //! mode a pan.
@@ -35,6 +39,9 @@ pub struct ImageViewState {
     /// (for tests and the web build's test hooks).
     #[serde(skip)]
     pub box_on_screen: Option<[f32; 4]>,
+    /// How image pixels mapped to the screen last frame (for tests).
+    #[serde(skip)]
+    pub mapping: Option<PixelMapping>,
     #[serde(skip)]
     drag: Option<DragKind>,
 }
@@ -49,6 +56,7 @@ impl Default for ImageViewState {
             touch_mode: false,
             handles_on_screen: None,
             box_on_screen: None,
+            mapping: None,
             drag: None,
         }
     }
@@ -84,6 +92,10 @@ pub struct ImageOverlay<'a> {
     pub tracks: Vec<TrackOverlay<'a>>,
     /// The current step of the step slider.
     pub step: usize,
+    /// The selected track (index of its query point), drawn highlighted in every overlay.
+    pub selected_track: Option<usize>,
+    /// A pixel to mark (the cloud point under the cursor in the 3D view).
+    pub marker_px: Option<[f64; 2]>,
 }
 
 /// What happened in the image view this frame.
@@ -95,10 +107,12 @@ pub struct ImageViewOutput {
     pub dragging: bool,
     /// Pixel under the cursor.
     pub hover_px: Option<[f64; 2]>,
+    /// A primary click: `Some(Some(n))` on track `n`, `Some(None)` on empty space.
+    pub clicked_track: Option<Option<usize>>,
 }
 
 /// Maps image pixels (centre of top-left pixel at 0,0) to screen points and back.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PixelMapping {
     origin: Pos2,
     scale: f32,
@@ -118,6 +132,9 @@ impl PixelMapping {
         [d.x as f64 - 0.5, d.y as f64 - 0.5]
     }
 }
+
+/// How near (screen points) a click must be to a track's polyline to pick it.
+pub const TRACK_PICK_RADIUS: f32 = 6.0;
 
 /// Colour for step `t` of `h`: from the base colour (early) to white-ish yellow (late).
 pub fn step_color(base: Color32, t: usize, h: usize) -> Color32 {
@@ -284,6 +301,33 @@ pub fn image_view_ui(
         }
     }
 
+    // The selected track over the others, in every overlay, with its current step ringed.
+    if let Some(n) = overlay.selected_track {
+        for ov in &overlay.tracks {
+            let pts: Vec<Pos2> = ov
+                .tracks
+                .iter()
+                .filter_map(|step| step.get(n).map(|p| m.to_screen(*p)))
+                .collect();
+            painter.add(egui::Shape::line(
+                pts.clone(),
+                Stroke::new(3.0, theme::SELECTED_TRACK),
+            ));
+            if let Some(c) = pts.get(overlay.step.min(pts.len().saturating_sub(1))) {
+                painter.circle_stroke(*c, 5.0, Stroke::new(2.0, theme::SELECTED_TRACK));
+            }
+        }
+    }
+    if let Some(px) = overlay.marker_px {
+        let c = m.to_screen(px);
+        let stroke = Stroke::new(1.5, theme::HOVER_MARKER);
+        painter.circle_stroke(c, 6.0, stroke);
+        painter.line_segment([c - Vec2::X * 10.0, c - Vec2::X * 3.0], stroke);
+        painter.line_segment([c + Vec2::X * 3.0, c + Vec2::X * 10.0], stroke);
+        painter.line_segment([c - Vec2::Y * 10.0, c - Vec2::Y * 3.0], stroke);
+        painter.line_segment([c + Vec2::Y * 3.0, c + Vec2::Y * 10.0], stroke);
+    }
+
     // The MLLM's arrow as loaded (thin, orange) and the edited arrow (thick, red, with handles).
     if let Some(a) = &editor.mllm {
         if editor.is_modified() {
@@ -292,6 +336,37 @@ pub fn image_view_ui(
     }
     let pointer = response.interact_pointer_pos().or(response.hover_pos());
     out.hover_px = response.hover_pos().map(|p| m.to_pixel(p));
+    state.mapping = Some(m);
+
+    // A click picks a track (or clears the selection on empty space).
+    if response.clicked_by(egui::PointerButton::Primary) && !state.draw_mode {
+        if let Some(p) = response.interact_pointer_pos() {
+            let n = overlay
+                .tracks
+                .iter()
+                .map(|ov| ov.tracks.first().map_or(0, |s| s.len()))
+                .max()
+                .unwrap_or(0);
+            // One screen polyline per track index, over all overlays (the nearest one counts).
+            let mut best: Option<(usize, f32)> = None;
+            for ov in &overlay.tracks {
+                let lines: Vec<Vec<Pos2>> = (0..n)
+                    .map(|i| {
+                        ov.tracks
+                            .iter()
+                            .filter_map(|step| step.get(i).map(|q| m.to_screen(*q)))
+                            .collect()
+                    })
+                    .collect();
+                if let Some((i, d)) = crate::pick::nearest_polyline(&lines, p, TRACK_PICK_RADIUS) {
+                    if best.is_none_or(|(_, bd)| d < bd) {
+                        best = Some((i, d));
+                    }
+                }
+            }
+            out.clicked_track = Some(best.map(|(i, _)| i));
+        }
+    }
 
     // Start or continue a drag.
     if response.drag_started_by(egui::PointerButton::Primary) {

@@ -1,5 +1,7 @@
 //! What the pointer is over: the pixel under the cursor in the image view, its depth in metres and
-//! the 3D point it unprojects to (camera frame, OpenCV optical axes), or why there is none; and
+//! the 3D point it unprojects to (camera frame, OpenCV optical axes), or why there is none; the
+//! cloud point under the cursor in the 3D view (picked by [`crate::pick`]) with the pixel it
+//! projects to and its depth; and
 //! whether the arrow's endpoints sit on valid depth (an arrow whose start has no depth cannot be
 //! lifted to 3D where it points).
 
@@ -32,6 +34,20 @@ pub fn hover_readout(depth: Option<&DepthMap>, camera: &PinholeCamera, px: [f64;
         }
         None => format!("{pixel} · no depth here"),
     }
+}
+
+/// One line for the status bar about cloud point `p` (camera frame, metres):
+/// `cloud point (X, Y, Z) m · pixel (x, y) · depth d m`.
+pub fn cloud_point_readout(camera: &PinholeCamera, p: [f32; 3]) -> String {
+    let q = [p[0] as f64, p[1] as f64, p[2] as f64];
+    let pixel = match camera.project(q) {
+        Some(px) => format!("pixel ({:.1}, {:.1})", px[0], px[1]),
+        None => "behind the camera".into(),
+    };
+    format!(
+        "cloud point ({:.3}, {:.3}, {:.3}) m · {pixel} · depth {:.3} m",
+        q[0], q[1], q[2], q[2]
+    )
 }
 
 /// Warnings for arrow endpoints on invalid depth (empty when both are fine or there is no depth).
@@ -77,6 +93,16 @@ mod tests {
         assert!(hover_readout(Some(&depth()), &cam, [1.2, 0.1]).ends_with("no depth here"));
         assert!(hover_readout(Some(&depth()), &cam, [9.0, 0.0]).ends_with("no depth here"));
         assert!(hover_readout(None, &cam, [1.0, 1.0]).ends_with("has no depth"));
+    }
+
+    #[test]
+    fn the_cloud_readout_gives_the_pixel_the_point_came_from() {
+        let cam = PinholeCamera::centred(4, 2, 2.0);
+        let p = cam.unproject([3.0, 1.0], 2.0);
+        let text = cloud_point_readout(&cam, [p[0] as f32, p[1] as f32, p[2] as f32]);
+        assert!(text.contains("pixel (3.0, 1.0)"), "{text}");
+        assert!(text.ends_with("depth 2.000 m"), "{text}");
+        assert!(cloud_point_readout(&cam, [0.0, 0.0, -1.0]).contains("behind the camera"));
     }
 
     #[test]

@@ -13,6 +13,7 @@ pub mod image_view;
 pub mod inspect;
 pub mod kiosk;
 pub mod panels;
+pub mod pick;
 pub mod render;
 pub mod renderer;
 pub mod scene3d;

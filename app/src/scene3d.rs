@@ -1,6 +1,7 @@
 //! Builds the 3D view's scene from the current episode and its predictions: the coloured point
-//! cloud, the camera frustum and axes, the 3D tracks, the end-effector trajectory with gripper
-//! frames and the HSR drawn from primitives at the current step.
+//! cloud, the camera frustum and axes, the 3D tracks (the selected one highlighted), the
+//! end-effector trajectory with gripper frames and the HSR drawn from primitives at the current
+//! step.
 
 use lilac_core::hsr::shapes::{Axis, Primitive, SHAPES};
 use lilac_core::hsr::{isometry_from_pose, HsrFk};
@@ -38,6 +39,20 @@ pub fn track_lines(points_in_camera: &[Vec<Option<[f64; 3]>>], color: [u8; 4]) -
             })
         })
         .collect()
+}
+
+/// Track `n`'s 3D polyline, highlighted (the linked selection); `None` with fewer than 2 points.
+pub fn selected_track_line(points_in_camera: &[Vec<Option<[f64; 3]>>], n: usize) -> Option<LineStrip> {
+    let points: Vec<[f32; 3]> = points_in_camera
+        .iter()
+        .filter_map(|step| step.get(n).copied().flatten())
+        .map(f32x3)
+        .collect();
+    (points.len() >= 2).then_some(LineStrip {
+        points,
+        color: rgba(theme::SELECTED_TRACK),
+        width_px: 4.0,
+    })
 }
 
 /// The end-effector path and a small gripper frame (axes) at every pose.
@@ -243,6 +258,9 @@ pub fn build_view_scene(
         scene
             .lines
             .extend(track_lines(&traj.points_in_camera, color));
+        if let Some(n) = cur.selected_track {
+            scene.lines.extend(selected_track_line(&traj.points_in_camera, n));
+        }
         let robot_slot = slot == flow.robot_slot;
         scene
             .lines

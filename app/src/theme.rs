@@ -61,6 +61,10 @@ pub const HANDLE_OUTLINE: Color32 = Color32::WHITE;
 
 /// Background of the 3D view (the default of `render::ViewScene`).
 pub const VIEW3D_BACKGROUND: [u8; 4] = [24, 24, 28, 255];
+/// The selected track, in the image view and the 3D view (a linked selection).
+pub const SELECTED_TRACK: Color32 = Color32::from_rgb(80, 255, 240);
+/// The point under the cursor in the other view (the 3D view's hovered cloud point in the image).
+pub const HOVER_MARKER: Color32 = Color32::WHITE;
 /// The image camera's frustum.
 pub const FRUSTUM_COLOR: [u8; 4] = [235, 200, 70, 255];
 /// Axis colours: x red, y green, z blue.

@@ -52,6 +52,8 @@ pub struct StudioApp {
     pub ask: ask::Ask,
     /// Kiosk mode (a demo booth: `?kiosk` on the web), `None` for the normal app.
     pub kiosk: Option<crate::kiosk::KioskState>,
+    /// Where the 3D view was drawn last frame (for picking in tests).
+    pub view3d_rect: Option<egui::Rect>,
 }
 
 impl StudioApp {
@@ -106,6 +108,7 @@ impl StudioApp {
             labelling: labelling::Labelling::default(),
             ask: ask::Ask::default(),
             kiosk: None,
+            view3d_rect: None,
         }
     }
 
@@ -206,6 +209,7 @@ impl eframe::App for StudioApp {
                             panels::suspicion::suspicion_ui(self, ui);
                             ui.separator();
                             panels::flow::flow_ui(self, ui);
+                            panels::track::track_ui(self, ui);
                             ui.separator();
                             panels::robot::robot_ui(self, ui);
                             c

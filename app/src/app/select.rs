@@ -102,6 +102,8 @@ impl StudioApp {
                     depth: loaded.scene.depth.clone().map(Arc::new),
                     query_points,
                     query_warning: None,
+                    selected_track: None,
+                    cloud_hover_px: None,
                     index: i,
                     cloud: Arc::new(cloud),
                     cloud_id: self.next_cloud_id,

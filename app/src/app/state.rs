@@ -88,6 +88,10 @@ pub struct CurrentEpisode {
     /// Why the query points could not be resampled in the edited box (shown over the views);
     /// the previous points stay in use meanwhile.
     pub query_warning: Option<String>,
+    /// The track selected in the image or 3D view (index of its query point), highlighted in both.
+    pub selected_track: Option<usize>,
+    /// The pixel of the cloud point under the cursor in the 3D view (marked in the image view).
+    pub cloud_hover_px: Option<[f64; 2]>,
     pub instruction: String,
     pub notes: String,
     pub label: Option<PromptErrorLabel>,

@@ -1,6 +1,11 @@
 //! The central panel: the image view (episode image, target box, ground-truth and predicted
 //! tracks, the editable arrow) beside the 3D view (point cloud, trajectories, robot), side by
 //! side when the panel is wide, stacked when it is tall.
+//!
+//! Linked inspection: hovering the image shows the pixel, its depth and 3D point; hovering the 3D
+//! view shows the cloud point under the cursor, its pixel and depth, and marks that pixel in the
+//! image. A click on a track in either view selects it in both (see [`crate::panels::track`]);
+//! a click on empty space clears it.
 
 use crate::flow_worker::FlowSlot;
 use crate::image_view::{image_view_ui, ImageOverlay, TrackOverlay};
@@ -79,6 +84,8 @@ pub fn central_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
     let overlay = ImageOverlay {
         tracks,
         step: app.playback.step,
+        selected_track: cur.selected_track,
+        marker_px: cur.cloud_hover_px,
     };
     let avail = ui.available_size();
     let wide = avail.x >= avail.y * 0.9;
@@ -104,6 +111,9 @@ pub fn central_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
             );
             changes.extend(out.edit.map(Change::Arrow));
             live_drag = out.dragging;
+            if let Some(pick) = out.clicked_track {
+                cur.selected_track = pick;
+            }
             if let Some(px) = out.hover_px {
                 app.status = crate::inspect::hover_readout(
                     cur.depth.as_deref(),
@@ -115,13 +125,60 @@ pub fn central_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
         ui.allocate_ui(half, |ui| {
             let scene =
                 crate::scene3d::build_view_scene(cur, app.playback.step, &app.state, &app.flow);
-            crate::view3d::view3d_ui(ui, &mut app.state.camera, scene);
+            let response = crate::view3d::view3d_ui(ui, &mut app.state.camera, scene);
+            app.view3d_rect = Some(response.rect);
+            let projector = crate::pick::ScreenProjector::new(&app.state.camera, response.rect);
+            cur.cloud_hover_px = None;
+            let cloud_shown = app.state.show_point_cloud && !cur.cloud.is_empty();
+            if let Some(p) = response.hover_pos().filter(|_| cloud_shown && !response.dragged()) {
+                if let Some(i) =
+                    crate::pick::pick_cloud_point(&projector, &cur.cloud, p, CLOUD_PICK_RADIUS)
+                {
+                    let q = cur.cloud.positions_in_camera[i];
+                    let camera = &cur.loaded.scene.camera;
+                    app.status = crate::inspect::cloud_point_readout(camera, q);
+                    cur.cloud_hover_px = camera.project([q[0] as f64, q[1] as f64, q[2] as f64]);
+                    if let Some((s, _)) = projector.to_screen(q) {
+                        ui.painter()
+                            .circle_stroke(s, 5.0, egui::Stroke::new(1.5, theme::HOVER_MARKER));
+                    }
+                }
+            }
+            if response.clicked_by(egui::PointerButton::Primary) {
+                if let Some(p) = response.interact_pointer_pos() {
+                    cur.selected_track = pick_track_3d(&app.flow, &projector, p);
+                }
+            }
         });
     });
     if live_drag && app.flow.live {
         app.request_flow(&[FlowSlot::Edited]);
     }
     changes
+}
+
+/// How near (screen points) the cursor must be to a cloud point to pick it.
+pub const CLOUD_PICK_RADIUS: f32 = 5.0;
+
+/// The track whose 3D polyline (of any shown prediction with a trajectory) passes nearest `p`.
+fn pick_track_3d(
+    flow: &crate::app::FlowPanel,
+    projector: &crate::pick::ScreenProjector,
+    p: egui::Pos2,
+) -> Option<usize> {
+    flow.results
+        .iter()
+        .filter(|(slot, _)| flow.show.get(slot).copied().unwrap_or(false))
+        .filter_map(|(_, r)| match &r.trajectory {
+            Some(Ok(t)) => Some(t),
+            _ => None,
+        })
+        .filter_map(|t| {
+            let lines = crate::pick::track_polylines_3d(projector, &t.points_in_camera);
+            crate::pick::nearest_polyline(&lines, p, crate::image_view::TRACK_PICK_RADIUS)
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(n, _)| n)
 }
 
 #[cfg(test)]
@@ -222,6 +279,106 @@ mod tests {
         let cur = h.state().current.as_ref().expect("still open");
         assert_eq!(cur.editor.bbox, Some(old_box));
         assert_eq!(cur.query_points, old_points);
+        let _ = std::fs::remove_file(&session);
+    }
+
+    /// A primary click (press and release without moving) at `p`.
+    fn click(h: &mut Harness<'_, StudioApp>, p: egui::Pos2) {
+        h.hover_at(p);
+        h.step();
+        h.drag_at(p);
+        h.step();
+        h.event(egui::Event::PointerButton {
+            pos: p,
+            button: egui::PointerButton::Primary,
+            pressed: false,
+            modifiers: egui::Modifiers::NONE,
+        });
+        h.step();
+    }
+
+    /// Of `lines` (screen polylines per track), the track and point of it farthest from every
+    /// other track's polyline, so a click there picks that track alone.
+    fn isolated_point(lines: &[Vec<egui::Pos2>]) -> (usize, egui::Pos2) {
+        let mut best = (0, egui::Pos2::ZERO, -1.0f32);
+        for (n, pts) in lines.iter().enumerate() {
+            for p in pts {
+                let others: Vec<Vec<egui::Pos2>> = lines
+                    .iter()
+                    .enumerate()
+                    .map(|(i, l)| if i == n { Vec::new() } else { l.clone() })
+                    .collect();
+                let d = crate::pick::nearest_polyline(&others, *p, f32::INFINITY)
+                    .map_or(f32::INFINITY, |(_, d)| d);
+                if d > best.2 {
+                    best = (n, *p, d);
+                }
+            }
+        }
+        assert!(best.2 > 1.0, "no track apart from the others");
+        (best.0, best.1)
+    }
+
+    #[test]
+    fn a_track_clicked_in_either_view_is_selected_in_both() {
+        let session =
+            std::env::temp_dir().join(format!("lilac-track-select-{}.json", std::process::id()));
+        let mut h = harness(&session);
+        // Only the edited arrow's prediction, so one set of polylines per view.
+        for slot in FlowSlot::ALL {
+            h.state_mut().flow.show.insert(slot, slot == FlowSlot::Edited);
+        }
+        h.state_mut().state.show_ground_truth = false;
+        wait_for_flow(&mut h);
+        let app = h.state();
+        let r = &app.flow.results[&FlowSlot::Edited];
+        let tracks = r.tracks.clone().expect("a prediction");
+        let traj = match &r.trajectory {
+            Some(Ok(t)) => t.clone(),
+            other => panic!("no trajectory: {other:?}"),
+        };
+
+        // In the image view.
+        let m = app.state.image_view.mapping.expect("the image view was drawn");
+        let lines_2d: Vec<Vec<egui::Pos2>> = (0..tracks[0].len())
+            .map(|n| tracks.iter().map(|step| m.to_screen(step[n])).collect())
+            .collect();
+        let (n, p) = isolated_point(&lines_2d);
+        click(&mut h, p);
+        let app = h.state();
+        let cur = app.current.as_ref().expect("open");
+        assert_eq!(cur.selected_track, Some(n), "the image click did not select track {n}");
+        let scene = crate::scene3d::build_view_scene(cur, app.playback.step, &app.state, &app.flow);
+        let highlight = crate::scene3d::selected_track_line(&traj.points_in_camera, n)
+            .expect("track with 3D points");
+        assert!(
+            scene.lines.contains(&highlight),
+            "the 3D view does not highlight track {n}"
+        );
+        let rows = crate::panels::track::track_rows(app, FlowSlot::Edited, n);
+        assert_eq!(rows.len(), tracks.len(), "one row per step");
+        assert_eq!(rows[0].1, tracks[0][n]);
+        assert_eq!(rows[0].2, traj.points_in_camera[0][n]);
+
+        // In the 3D view: another track.
+        let rect = app.view3d_rect.expect("the 3D view was drawn");
+        let projector = crate::pick::ScreenProjector::new(&app.state.camera, rect);
+        let lines_3d = crate::pick::track_polylines_3d(&projector, &traj.points_in_camera);
+        let (k, q) = isolated_point(&lines_3d);
+        click(&mut h, q);
+        assert_eq!(
+            h.state().current.as_ref().and_then(|c| c.selected_track),
+            Some(k),
+            "the 3D click did not select track {k}"
+        );
+        // Esc clears; so does a click on empty space in the image view (its top-left corner).
+        h.key_press(egui::Key::Escape);
+        h.step();
+        assert_eq!(h.state().current.as_ref().and_then(|c| c.selected_track), None);
+        click(&mut h, q);
+        assert!(h.state().current.as_ref().and_then(|c| c.selected_track).is_some());
+        click(&mut h, m.to_screen([0.0, 0.0]));
+        assert_eq!(h.state().current.as_ref().and_then(|c| c.selected_track), None);
         let _ = std::fs::remove_file(&session);
     }
 }

@@ -10,6 +10,7 @@
 //! - [`inspector`]: the episode's instruction, arrow, error label and notes (right);
 //! - [`ask`]: "Ask MLLM" under the inspector, and its settings window;
 //! - [`flow`]: the flow predictions and their ADE (right);
+//! - [`track`]: the selected track's per-step 2D and 3D positions (right);
 //! - [`robot`]: the trajectory, the robot's plan and the export buttons (right);
 //! - [`joints`]: the joint panel of the current step (a window, View → Joint panel);
 //! - [`central`]: the image view beside the 3D view;
@@ -35,3 +36,4 @@ pub mod shortcuts;
 pub mod stats;
 pub mod step_bar;
 pub mod suspicion;
+pub mod track;

@@ -1,5 +1,6 @@
 //! Keyboard shortcuts of the whole window: undo (Ctrl+Z) and redo (Ctrl+Shift+Z, Ctrl+Y) of
-//! arrow edits, ignored while a text field has the keyboard. (The arrow keys that nudge a handle
+//! arrow and box edits, Esc to clear the selected track; ignored while a text field has the
+//! keyboard. (The arrow keys that nudge a handle
 //! belong to the image view, see [`crate::image_view`].)
 
 use crate::sessions::Change;
@@ -29,6 +30,11 @@ pub fn shortcuts(app: &mut StudioApp, ctx: &egui::Context) -> Vec<Change> {
         ));
         (undo, redo)
     });
+    if cur.selected_track.is_some()
+        && ctx.input_mut(|i| i.consume_key(egui::Modifiers::NONE, egui::Key::Escape))
+    {
+        cur.selected_track = None;
+    }
     if undo {
         changes.extend(cur.editor.undo().map(Change::Undo));
     }
