@@ -79,14 +79,38 @@ pub enum BoxGrip {
 impl BoxGrip {
     /// The eight resize handles.
     pub const HANDLES: [BoxGrip; 8] = [
-        BoxGrip::Resize { x: Some(Side::Min), y: Some(Side::Min) },
-        BoxGrip::Resize { x: None, y: Some(Side::Min) },
-        BoxGrip::Resize { x: Some(Side::Max), y: Some(Side::Min) },
-        BoxGrip::Resize { x: Some(Side::Max), y: None },
-        BoxGrip::Resize { x: Some(Side::Max), y: Some(Side::Max) },
-        BoxGrip::Resize { x: None, y: Some(Side::Max) },
-        BoxGrip::Resize { x: Some(Side::Min), y: Some(Side::Max) },
-        BoxGrip::Resize { x: Some(Side::Min), y: None },
+        BoxGrip::Resize {
+            x: Some(Side::Min),
+            y: Some(Side::Min),
+        },
+        BoxGrip::Resize {
+            x: None,
+            y: Some(Side::Min),
+        },
+        BoxGrip::Resize {
+            x: Some(Side::Max),
+            y: Some(Side::Min),
+        },
+        BoxGrip::Resize {
+            x: Some(Side::Max),
+            y: None,
+        },
+        BoxGrip::Resize {
+            x: Some(Side::Max),
+            y: Some(Side::Max),
+        },
+        BoxGrip::Resize {
+            x: None,
+            y: Some(Side::Max),
+        },
+        BoxGrip::Resize {
+            x: Some(Side::Min),
+            y: Some(Side::Max),
+        },
+        BoxGrip::Resize {
+            x: Some(Side::Min),
+            y: None,
+        },
     ];
 
     /// Where the handle sits on `bbox`, pixels (the centre for [`BoxGrip::Move`]).
@@ -145,10 +169,16 @@ pub fn dragged_box(
                     // Grow away from the side that moved, inside the image.
                     let (min, max) = if i == axis {
                         let max = b[axis + 2];
-                        ((max - MIN_BOX_PX).max(lo), (max - MIN_BOX_PX).max(lo) + MIN_BOX_PX)
+                        (
+                            (max - MIN_BOX_PX).max(lo),
+                            (max - MIN_BOX_PX).max(lo) + MIN_BOX_PX,
+                        )
                     } else {
                         let min = b[axis];
-                        ((min + MIN_BOX_PX).min(hi[axis]) - MIN_BOX_PX, (min + MIN_BOX_PX).min(hi[axis]))
+                        (
+                            (min + MIN_BOX_PX).min(hi[axis]) - MIN_BOX_PX,
+                            (min + MIN_BOX_PX).min(hi[axis]),
+                        )
                     };
                     b[axis] = min;
                     b[axis + 2] = max;
@@ -414,13 +444,19 @@ mod tests {
         ed.drag_box(corner, [5.0, 2.0], [100, 80]);
         ed.drag_box(corner, [10.0, 4.0], [100, 80]);
         assert!(ed.dragging_box());
-        let e = ed.end_box_drag(EditKind::ResizeBox).expect("the box changed");
+        let e = ed
+            .end_box_drag(EditKind::ResizeBox)
+            .expect("the box changed");
         assert_eq!(e.box_before, Some([10.0, 10.0, 30.0, 20.0]));
         assert_eq!(ed.bbox, Some([10.0, 10.0, 40.0, 24.0]));
         ed.nudge(Handle::End, [1.0, 0.0]);
         assert_eq!(ed.history_len(), 2);
         ed.undo();
-        assert_eq!(ed.bbox, Some([10.0, 10.0, 40.0, 24.0]), "an arrow undo keeps the box");
+        assert_eq!(
+            ed.bbox,
+            Some([10.0, 10.0, 40.0, 24.0]),
+            "an arrow undo keeps the box"
+        );
         ed.undo();
         assert_eq!(ed.bbox, Some([10.0, 10.0, 30.0, 20.0]));
         assert_eq!(ed.edited, Some(arrow()));

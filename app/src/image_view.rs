@@ -183,7 +183,10 @@ fn box_grip_at(
     if let Some((g, _)) = nearest {
         return Some(g);
     }
-    let r = Rect::from_min_max(m.to_screen([bbox[0], bbox[1]]), m.to_screen([bbox[2], bbox[3]]));
+    let r = Rect::from_min_max(
+        m.to_screen([bbox[0], bbox[1]]),
+        m.to_screen([bbox[2], bbox[3]]),
+    );
     (inside && r.contains(p)).then_some(BoxGrip::Move)
 }
 
@@ -384,9 +387,9 @@ pub fn image_view_ui(
                     None
                 }
             });
-            let box_hit = editor.bbox.and_then(|b| {
-                box_grip_at(&m, b, p, box_radius, editor.edited.is_some())
-            });
+            let box_hit = editor
+                .bbox
+                .and_then(|b| box_grip_at(&m, b, p, box_radius, editor.edited.is_some()));
             state.drag = match (hit, box_hit) {
                 (Some(h), _) if !state.draw_mode => {
                     state.selected = Some(h);

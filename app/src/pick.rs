@@ -138,7 +138,10 @@ mod tests {
             pitch: 0.0,
             ..OrbitCamera::default()
         };
-        (camera, Rect::from_min_size(Pos2::new(10.0, 20.0), egui::vec2(400.0, 300.0)))
+        (
+            camera,
+            Rect::from_min_size(Pos2::new(10.0, 20.0), egui::vec2(400.0, 300.0)),
+        )
     }
 
     #[test]
@@ -156,8 +159,14 @@ mod tests {
         assert_eq!(pick_cloud_point(&proj, &cloud, c, 4.0), Some(1));
         let (side, _) = proj.to_screen([0.3, 0.0, 1.0]).expect("in front");
         assert!(side.x > c.x, "x right on screen");
-        assert_eq!(pick_cloud_point(&proj, &cloud, side + egui::vec2(2.0, 1.0), 4.0), Some(2));
-        assert_eq!(pick_cloud_point(&proj, &cloud, Pos2::new(12.0, 22.0), 4.0), None);
+        assert_eq!(
+            pick_cloud_point(&proj, &cloud, side + egui::vec2(2.0, 1.0), 4.0),
+            Some(2)
+        );
+        assert_eq!(
+            pick_cloud_point(&proj, &cloud, Pos2::new(12.0, 22.0), 4.0),
+            None
+        );
     }
 
     #[test]
@@ -174,7 +183,10 @@ mod tests {
         let proj = ScreenProjector::new(&camera, rect);
         let lines = track_polylines_3d(
             &proj,
-            &[vec![Some([0.0, 0.0, 1.0]), None], vec![Some([0.1, 0.0, 1.0]), None]],
+            &[
+                vec![Some([0.0, 0.0, 1.0]), None],
+                vec![Some([0.1, 0.0, 1.0]), None],
+            ],
         );
         assert_eq!(lines[0].len(), 2);
         assert!(lines[1].is_empty());

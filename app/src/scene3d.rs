@@ -42,7 +42,10 @@ pub fn track_lines(points_in_camera: &[Vec<Option<[f64; 3]>>], color: [u8; 4]) -
 }
 
 /// Track `n`'s 3D polyline, highlighted (the linked selection); `None` with fewer than 2 points.
-pub fn selected_track_line(points_in_camera: &[Vec<Option<[f64; 3]>>], n: usize) -> Option<LineStrip> {
+pub fn selected_track_line(
+    points_in_camera: &[Vec<Option<[f64; 3]>>],
+    n: usize,
+) -> Option<LineStrip> {
     let points: Vec<[f32; 3]> = points_in_camera
         .iter()
         .filter_map(|step| step.get(n).copied().flatten())
@@ -259,7 +262,9 @@ pub fn build_view_scene(
             .lines
             .extend(track_lines(&traj.points_in_camera, color));
         if let Some(n) = cur.selected_track {
-            scene.lines.extend(selected_track_line(&traj.points_in_camera, n));
+            scene
+                .lines
+                .extend(selected_track_line(&traj.points_in_camera, n));
         }
         let robot_slot = slot == flow.robot_slot;
         scene

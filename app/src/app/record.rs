@@ -14,9 +14,9 @@ impl StudioApp {
         if changes.is_empty() {
             return;
         }
-        let box_edited = changes.iter().any(|c| {
-            matches!(c, Change::Arrow(e) | Change::Undo(e) if e.kind.is_box_edit())
-        });
+        let box_edited = changes
+            .iter()
+            .any(|c| matches!(c, Change::Arrow(e) | Change::Undo(e) if e.kind.is_box_edit()));
         if box_edited {
             self.resample_query_points();
         }

@@ -130,7 +130,10 @@ pub fn central_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
             let projector = crate::pick::ScreenProjector::new(&app.state.camera, response.rect);
             cur.cloud_hover_px = None;
             let cloud_shown = app.state.show_point_cloud && !cur.cloud.is_empty();
-            if let Some(p) = response.hover_pos().filter(|_| cloud_shown && !response.dragged()) {
+            if let Some(p) = response
+                .hover_pos()
+                .filter(|_| cloud_shown && !response.dragged())
+            {
                 if let Some(i) =
                     crate::pick::pick_cloud_point(&projector, &cur.cloud, p, CLOUD_PICK_RADIUS)
                 {
@@ -139,8 +142,11 @@ pub fn central_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
                     app.status = crate::inspect::cloud_point_readout(camera, q);
                     cur.cloud_hover_px = camera.project([q[0] as f64, q[1] as f64, q[2] as f64]);
                     if let Some((s, _)) = projector.to_screen(q) {
-                        ui.painter()
-                            .circle_stroke(s, 5.0, egui::Stroke::new(1.5, theme::HOVER_MARKER));
+                        ui.painter().circle_stroke(
+                            s,
+                            5.0,
+                            egui::Stroke::new(1.5, theme::HOVER_MARKER),
+                        );
                     }
                 }
             }
@@ -240,31 +246,53 @@ mod tests {
 
     #[test]
     fn dragging_a_box_corner_resamples_the_query_points_and_regenerates_the_flow() {
-        let session = std::env::temp_dir().join(format!("lilac-box-drag-{}.json", std::process::id()));
+        let session =
+            std::env::temp_dir().join(format!("lilac-box-drag-{}.json", std::process::id()));
         let mut h = harness(&session);
         wait_for_flow(&mut h);
         let cur = h.state().current.as_ref().expect("the bundled scene");
         let old_box = cur.editor.bbox.expect("the bundled scene has a target box");
         let old_points = cur.query_points.clone();
         let generation = h.state().flow.generation;
-        let on_screen = h.state().state.image_view.box_on_screen.expect("the box is drawn");
+        let on_screen = h
+            .state()
+            .state
+            .image_view
+            .box_on_screen
+            .expect("the box is drawn");
         // The top-left corner handle, dragged up and left.
         let corner = egui::pos2(on_screen[0], on_screen[1]);
         drag(&mut h, corner, corner + egui::vec2(-25.0, -15.0));
         let cur = h.state().current.as_ref().expect("still open");
         let b = cur.editor.bbox.expect("a box");
-        assert!(b[0] < old_box[0] - 5.0 && b[1] < old_box[1] - 5.0, "{old_box:?} -> {b:?}");
-        assert_eq!((b[2], b[3]), (old_box[2], old_box[3]), "the opposite corner stays");
+        assert!(
+            b[0] < old_box[0] - 5.0 && b[1] < old_box[1] - 5.0,
+            "{old_box:?} -> {b:?}"
+        );
+        assert_eq!(
+            (b[2], b[3]),
+            (old_box[2], old_box[3]),
+            "the opposite corner stays"
+        );
         assert!(cur.query_warning.is_none(), "{:?}", cur.query_warning);
         assert_eq!(cur.query_points.len(), old_points.len(), "N stays");
         assert_ne!(cur.query_points, old_points);
         let depth = cur.depth.clone().expect("the bundled scene has depth");
         for p in &cur.query_points {
-            assert!((b[0]..=b[2]).contains(&p[0]) && (b[1]..=b[3]).contains(&p[1]), "{p:?}");
-            assert!(depth.get(p[0] as i64, p[1] as i64).is_some(), "{p:?} on invalid depth");
+            assert!(
+                (b[0]..=b[2]).contains(&p[0]) && (b[1]..=b[3]).contains(&p[1]),
+                "{p:?}"
+            );
+            assert!(
+                depth.get(p[0] as i64, p[1] as i64).is_some(),
+                "{p:?} on invalid depth"
+            );
         }
         let points = cur.query_points.clone();
-        assert!(h.state().flow.generation > generation, "no flow was requested");
+        assert!(
+            h.state().flow.generation > generation,
+            "no flow was requested"
+        );
         wait_for_flow(&mut h);
         for (slot, r) in &h.state().flow.results {
             assert!(r.generation > generation, "{slot:?} not regenerated");
@@ -326,7 +354,10 @@ mod tests {
         let mut h = harness(&session);
         // Only the edited arrow's prediction, so one set of polylines per view.
         for slot in FlowSlot::ALL {
-            h.state_mut().flow.show.insert(slot, slot == FlowSlot::Edited);
+            h.state_mut()
+                .flow
+                .show
+                .insert(slot, slot == FlowSlot::Edited);
         }
         h.state_mut().state.show_ground_truth = false;
         wait_for_flow(&mut h);
@@ -339,7 +370,11 @@ mod tests {
         };
 
         // In the image view.
-        let m = app.state.image_view.mapping.expect("the image view was drawn");
+        let m = app
+            .state
+            .image_view
+            .mapping
+            .expect("the image view was drawn");
         let lines_2d: Vec<Vec<egui::Pos2>> = (0..tracks[0].len())
             .map(|n| tracks.iter().map(|step| m.to_screen(step[n])).collect())
             .collect();
@@ -347,7 +382,11 @@ mod tests {
         click(&mut h, p);
         let app = h.state();
         let cur = app.current.as_ref().expect("open");
-        assert_eq!(cur.selected_track, Some(n), "the image click did not select track {n}");
+        assert_eq!(
+            cur.selected_track,
+            Some(n),
+            "the image click did not select track {n}"
+        );
         let scene = crate::scene3d::build_view_scene(cur, app.playback.step, &app.state, &app.flow);
         let highlight = crate::scene3d::selected_track_line(&traj.points_in_camera, n)
             .expect("track with 3D points");
@@ -374,11 +413,22 @@ mod tests {
         // Esc clears; so does a click on empty space in the image view (its top-left corner).
         h.key_press(egui::Key::Escape);
         h.step();
-        assert_eq!(h.state().current.as_ref().and_then(|c| c.selected_track), None);
+        assert_eq!(
+            h.state().current.as_ref().and_then(|c| c.selected_track),
+            None
+        );
         click(&mut h, q);
-        assert!(h.state().current.as_ref().and_then(|c| c.selected_track).is_some());
+        assert!(h
+            .state()
+            .current
+            .as_ref()
+            .and_then(|c| c.selected_track)
+            .is_some());
         click(&mut h, m.to_screen([0.0, 0.0]));
-        assert_eq!(h.state().current.as_ref().and_then(|c| c.selected_track), None);
+        assert_eq!(
+            h.state().current.as_ref().and_then(|c| c.selected_track),
+            None
+        );
         let _ = std::fs::remove_file(&session);
     }
 }

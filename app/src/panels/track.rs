@@ -12,12 +12,7 @@ pub type TrackRow = (usize, [f64; 2], Option<[f64; 3]>);
 /// Which prediction's positions the list shows: the robot's slot, else the first shown slot with
 /// tracks.
 pub fn listed_slot(app: &StudioApp) -> Option<FlowSlot> {
-    let has_tracks = |s: &FlowSlot| {
-        app.flow
-            .results
-            .get(s)
-            .is_some_and(|r| r.tracks.is_ok())
-    };
+    let has_tracks = |s: &FlowSlot| app.flow.results.get(s).is_some_and(|r| r.tracks.is_ok());
     std::iter::once(app.flow.robot_slot)
         .chain(
             FlowSlot::ALL
@@ -68,7 +63,10 @@ pub fn track_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
         ui.label("No prediction yet.");
         return;
     };
-    ui.small(format!("{} prediction; 3D in the camera frame", slot.label()));
+    ui.small(format!(
+        "{} prediction; 3D in the camera frame",
+        slot.label()
+    ));
     let rows = track_rows(app, slot, n);
     egui::Grid::new("selected_track")
         .num_columns(3)
