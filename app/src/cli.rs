@@ -15,6 +15,8 @@ pub struct StudioArgs {
     pub bench_open: Option<PathBuf>,
     /// Episodes visited by `--bench-open`.
     pub bench_visits: usize,
+    /// Run the arrow-drag stage benchmark with this many drags instead of opening a window.
+    pub bench_drag: Option<usize>,
     /// Loose files to open instead of an episode: `--rgb`, `--depth`, `--depth-format`, `--depth-scale`, `--intrinsics`.
     pub loose: Option<LooseArgs>,
 }
@@ -49,7 +51,7 @@ impl StudioArgs {
             match a.as_str() {
                 "-h" | "--help" => {
                     println!(
-                        "LILAC Studio\n\nUsage: lilac-studio [PATH]\n\n  PATH  an episode folder or a Robot Flow set (folder with dataset.json);\n        without it the bundled default scenes open.\n\nLoose files instead of PATH:\n  --rgb FILE            colour image (PNG, JPEG, PPM)\n  --depth FILE          depth aligned with the colour image\n  --depth-format F      png16 (default), tum, sun or nyu\n  --depth-scale S       metres per raw unit for png16 (default 0.001)\n  --intrinsics I        fx,fy,cx,cy or a JSON file (default: 60 degree horizontal FOV)\n\nOptions:\n  --bench-view POINTS  render the 3D view offscreen and print frame times\n  --frames N           frames for --bench-view (default 60)\n  --bench-open SET     open SET without a window: time to the first episode, episodes visited, peak memory\n  --visits N           episodes visited by --bench-open (default 200)\n"
+                        "LILAC Studio\n\nUsage: lilac-studio [PATH]\n\n  PATH  an episode folder or a Robot Flow set (folder with dataset.json);\n        without it the bundled default scenes open.\n\nLoose files instead of PATH:\n  --rgb FILE            colour image (PNG, JPEG, PPM)\n  --depth FILE          depth aligned with the colour image\n  --depth-format F      png16 (default), tum, sun or nyu\n  --depth-scale S       metres per raw unit for png16 (default 0.001)\n  --intrinsics I        fx,fy,cx,cy or a JSON file (default: 60 degree horizontal FOV)\n\nOptions:\n  --bench-view POINTS  render the 3D view offscreen and print frame times\n  --frames N           frames for --bench-view (default 60)\n  --bench-open SET     open SET without a window: time to the first episode, episodes visited, peak memory\n  --visits N           episodes visited by --bench-open (default 200)\n  --bench-drag N       N arrow drags on the bundled scene: time per stage to the robot pose and joint panel\n"
                     );
                     std::process::exit(0);
                 }
@@ -81,6 +83,15 @@ impl StudioArgs {
                         }
                         _ => l.intrinsics = Some(v),
                     }
+                }
+                "--bench-drag" => {
+                    let v = it
+                        .next()
+                        .ok_or_else(|| anyhow::anyhow!("--bench-drag needs a number of drags"))?;
+                    out.bench_drag = Some(
+                        v.parse()
+                            .map_err(|_| anyhow::anyhow!("--bench-drag: {v:?} is not a number"))?,
+                    );
                 }
                 "--bench-open" => {
                     let v = it

@@ -13,7 +13,7 @@ use lilac_core::camera::PinholeCamera;
 use lilac_core::detok::refine::{default_refiner, RefineDecoder};
 use lilac_core::flow::{FlowPredictor, FlowQuery, Tracks};
 use lilac_core::pipeline::{
-    default_hsr_start, trajectory_from_flow, TrajectoryInput, TrajectoryOutput,
+    default_hsr_start, trajectory_from_flow_timed, PipelineTimes, TrajectoryInput, TrajectoryOutput,
 };
 use lilac_core::scene::{DepthMap, RgbImage};
 use lilac_core::visual_prompt::Arrow;
@@ -73,9 +73,13 @@ pub struct FlowResult {
     pub duration_ms: f64,
     /// Trajectory and IK time.
     pub trajectory_ms: f64,
+    /// The trajectory's stages (lift, trajectory, plan); zero without a trajectory.
+    pub stage_times: PipelineTimes,
 }
 
-fn run_job(
+/// One job, start to end, on the calling thread: the flow, then (with depth) the trajectory and
+/// the robot's plan. The worker runs this; the drag benchmark calls it directly.
+pub fn run_job(
     predictor: &dyn FlowPredictor,
     refiner: Option<&RefineDecoder>,
     job: FlowJob,
@@ -92,9 +96,10 @@ fn run_job(
     let tracks = predictor.predict(&query).map_err(|e| e.to_string());
     let duration_ms = start.elapsed().as_secs_f64() * 1e3;
     let start = web_time::Instant::now();
+    let mut stage_times = PipelineTimes::default();
     let trajectory = match (&tracks, &job.depth) {
         (Ok(t), Some(depth)) => Some(
-            trajectory_from_flow(&TrajectoryInput {
+            trajectory_from_flow_timed(&TrajectoryInput {
                 camera: &job.camera,
                 depth: Some(depth),
                 tracks: t,
@@ -105,7 +110,10 @@ fn run_job(
                 rgb: Some(job.rgb.as_ref()),
                 refiner,
             })
-            .map(Arc::new)
+            .map(|(out, times)| {
+                stage_times = times;
+                Arc::new(out)
+            })
             .map_err(|e| e.to_string()),
         ),
         _ => None,
@@ -119,6 +127,7 @@ fn run_job(
         trajectory,
         duration_ms,
         trajectory_ms: start.elapsed().as_secs_f64() * 1e3,
+        stage_times,
     }
 }
 
@@ -155,6 +164,7 @@ fn run_job_guarded(
                 trajectory: None,
                 duration_ms: 0.0,
                 trajectory_ms: 0.0,
+                stage_times: PipelineTimes::default(),
             }
         })
     }
@@ -180,7 +190,8 @@ fn newest_per_slot(jobs: Vec<FlowJob>) -> Vec<FlowJob> {
 }
 
 /// The bundled refinement decoder of the action de-tokenizer (coarse trajectories only if it fails).
-fn load_refiner() -> Option<RefineDecoder> {
+/// The bundled trajectory refiner, `None` (logged) when it cannot be loaded.
+pub fn load_refiner() -> Option<RefineDecoder> {
     match default_refiner() {
         Ok(r) => Some(r),
         Err(e) => {

@@ -3,6 +3,8 @@
 pub mod app;
 pub mod bench;
 #[cfg(not(target_arch = "wasm32"))]
+pub mod bench_drag;
+#[cfg(not(target_arch = "wasm32"))]
 pub mod bench_open;
 pub mod catalog;
 pub mod cli;

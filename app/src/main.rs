@@ -13,6 +13,11 @@ fn main() -> anyhow::Result<()> {
         println!("{report}");
         return Ok(());
     }
+    if let Some(drags) = args.bench_drag {
+        let report = lilac_studio::bench_drag::run_drag_bench(drags)?;
+        println!("{report}");
+        return Ok(());
+    }
     if let Some(points) = args.bench_view_points {
         let report = lilac_studio::bench::run_view_bench(points, args.bench_frames)?;
         println!("{report}");

@@ -206,6 +206,7 @@ mod tests {
             trajectory: None,
             duration_ms: generation as f64,
             trajectory_ms: 0.0,
+            stage_times: Default::default(),
         }
     }
 

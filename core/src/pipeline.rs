@@ -79,8 +79,29 @@ pub struct TrajectoryOutput {
     pub grasp: GraspKind,
 }
 
+/// How long each stage of [`trajectory_from_flow_timed`] took, milliseconds.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PipelineTimes {
+    /// Lifting the tracks to 3D, the per-step rigid fits and the coarse end-effector poses.
+    pub lift_ms: f64,
+    /// The tracked points carried by the fits, and the refinement decoder when it runs.
+    pub trajectory_ms: f64,
+    /// The robot's plan: IK per waypoint, approach, gripper and time parameterisation.
+    pub plan_ms: f64,
+}
+
 /// Runs flow → 3D → trajectory → robot.
 pub fn trajectory_from_flow(input: &TrajectoryInput<'_>) -> Result<TrajectoryOutput, DetokError> {
+    trajectory_from_flow_timed(input).map(|(out, _)| out)
+}
+
+/// [`trajectory_from_flow`], with the time each stage took (for benchmarks).
+pub fn trajectory_from_flow_timed(
+    input: &TrajectoryInput<'_>,
+) -> Result<(TrajectoryOutput, PipelineTimes), DetokError> {
+    let ms = |t: web_time::Instant| t.elapsed().as_secs_f64() * 1e3;
+    let mut times = PipelineTimes::default();
+    let t = web_time::Instant::now();
     let up = up_in_camera(input.world_from_camera, &input.start);
     let grasp = GraspKind::from_instruction(input.instruction);
     let coarse = coarse_trajectory(
@@ -95,6 +116,8 @@ pub fn trajectory_from_flow(input: &TrajectoryInput<'_>) -> Result<TrajectoryOut
         grasp,
         &DetokConfig::default(),
     )?;
+    times.lift_ms = ms(t);
+    let t = web_time::Instant::now();
     let points_in_camera = coarse
         .fits
         .iter()
@@ -127,18 +150,24 @@ pub fn trajectory_from_flow(input: &TrajectoryInput<'_>) -> Result<TrajectoryOut
         }
         _ => (coarse.poses.clone(), false),
     };
+    times.trajectory_ms = ms(t);
+    let t = web_time::Instant::now();
     let plan = plan_from_camera_trajectory(&ee_poses, &input.start, &IkConfig::default());
+    times.plan_ms = ms(t);
     let camera_from_odom = HsrFk::new(&input.start).odom_from_camera().inverse();
-    Ok(TrajectoryOutput {
-        coarse,
-        points_in_camera,
-        ee_poses,
-        refined,
-        plan,
-        camera_from_odom,
-        start: input.start,
-        grasp,
-    })
+    Ok((
+        TrajectoryOutput {
+            coarse,
+            points_in_camera,
+            ee_poses,
+            refined,
+            plan,
+            camera_from_odom,
+            start: input.start,
+            grasp,
+        },
+        times,
+    ))
 }
 
 /// Mean end-effector error of a trajectory against the episode's ground-truth trajectory.
