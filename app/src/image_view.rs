@@ -324,6 +324,7 @@ pub fn image_view_ui(
     if let Some(px) = overlay.marker_px {
         let c = m.to_screen(px);
         let stroke = Stroke::new(1.5, theme::HOVER_MARKER);
+        painter.circle_stroke(c, 6.0, Stroke::new(3.5, theme::HOVER_MARKER_RIM));
         painter.circle_stroke(c, 6.0, stroke);
         painter.line_segment([c - Vec2::X * 10.0, c - Vec2::X * 3.0], stroke);
         painter.line_segment([c + Vec2::X * 3.0, c + Vec2::X * 10.0], stroke);

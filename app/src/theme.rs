@@ -65,6 +65,8 @@ pub const VIEW3D_BACKGROUND: [u8; 4] = [24, 24, 28, 255];
 pub const SELECTED_TRACK: Color32 = Color32::from_rgb(80, 255, 240);
 /// The point under the cursor in the other view (the 3D view's hovered cloud point in the image).
 pub const HOVER_MARKER: Color32 = Color32::WHITE;
+/// The dark rim under [`HOVER_MARKER`], so the marker shows on light surfaces too.
+pub const HOVER_MARKER_RIM: Color32 = Color32::from_gray(20);
 /// The image camera's frustum.
 pub const FRUSTUM_COLOR: [u8; 4] = [235, 200, 70, 255];
 /// Axis colours: x red, y green, z blue.

@@ -142,11 +142,10 @@ pub fn central_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
                     app.status = crate::inspect::cloud_point_readout(camera, q);
                     cur.cloud_hover_px = camera.project([q[0] as f64, q[1] as f64, q[2] as f64]);
                     if let Some((s, _)) = projector.to_screen(q) {
-                        ui.painter().circle_stroke(
-                            s,
-                            5.0,
-                            egui::Stroke::new(1.5, theme::HOVER_MARKER),
-                        );
+                        let painter = ui.painter();
+                        let rim = egui::Stroke::new(3.5, theme::HOVER_MARKER_RIM);
+                        painter.circle_stroke(s, 5.0, rim);
+                        painter.circle_stroke(s, 5.0, egui::Stroke::new(1.5, theme::HOVER_MARKER));
                     }
                 }
             }
