@@ -79,7 +79,7 @@ pub fn track_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             for (t, px, p3) in rows {
                 let current = t == app.playback.step;
                 let text = |s: String| {
-                    let r = egui::RichText::new(s).monospace();
+                    let r = egui::RichText::new(s).monospace().size(10.5);
                     if current {
                         r.strong()
                     } else {
