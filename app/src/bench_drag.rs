@@ -89,7 +89,7 @@ fn ui_frame(app: &mut StudioApp, ctx: &egui::Context) {
         )),
         ..Default::default()
     };
-    let out = ctx.run_ui(input, |ui| {
+    let mut out = ctx.run_ui(input, |ui| {
         egui::Panel::bottom("steps").show(ui, |ui| crate::panels::step_bar::step_bar_ui(app, ui));
         egui::Panel::right("inspector")
             .default_size(300.0)
@@ -101,7 +101,9 @@ fn ui_frame(app: &mut StudioApp, ctx: &egui::Context) {
             });
         egui::CentralPanel::default().show(ui, |ui| crate::panels::central::central_ui(app, ui));
     });
-    let primitives = ctx.tessellate(out.shapes, out.pixels_per_point);
+    // No renderer takes the texture updates (the fonts' atlas); dropping them unapplied panics.
+    out.textures_delta.clear();
+    let primitives = ctx.tessellate(std::mem::take(&mut out.shapes), out.pixels_per_point);
     std::hint::black_box(primitives);
 }
 
@@ -194,11 +196,7 @@ pub fn run_drag_bench(drags: usize) -> anyhow::Result<DragBenchReport> {
         query_points,
         drags,
         failed,
-        stages: names
-            .iter()
-            .zip(&times)
-            .map(|(n, v)| stage(*n, v))
-            .collect(),
+        stages: names.iter().zip(&times).map(|(n, v)| stage(n, v)).collect(),
         total: stage("total", &totals),
     })
 }
