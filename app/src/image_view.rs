@@ -1,11 +1,20 @@
-//! The image view: the episode's RGB image with zoom and pan, the target box, the MLLM's arrow,
-//! the editable arrow with draggable handles (keyboard nudges too) and flow overlays.
+//! The image view: the episode's RGB image with zoom and pan, the target box (moved by dragging
+//! its inside, resized by its corner and edge handles, shown when the pointer is near it), the
+//! MLLM's arrow, the editable arrow with draggable handles (keyboard nudges too) and flow overlays.
+//!
+//! A primary click (no drag) picks the track whose polyline passes within a few points of it
+//! ([`crate::pick::pick_polyline`]), or nothing when it hits empty space; the caller keeps the
+//! selection and passes it back in [`ImageOverlay::selected_track`], drawn highlighted.
+//!
+//! What a primary drag holds, first match wins: in draw mode a new arrow; an arrow handle; a box
+//! handle; the inside of the box (while there is an arrow: with none, a drag draws one); in touch
+//! mode a pan.
 
 use egui::{Color32, Pos2, Rect, Sense, Stroke, Vec2};
 use lilac_core::visual_prompt::Arrow;
 use serde::{Deserialize, Serialize};
 
-use crate::editor::{ArrowEditor, Edit, EditKind, Handle};
+use crate::editor::{ArrowEditor, BoxGrip, Edit, EditKind, Handle};
 use crate::theme;
 
 /// Zoom, pan and handle selection of the image view (persisted with the app state).
@@ -26,6 +35,13 @@ pub struct ImageViewState {
     /// build's test hooks).
     #[serde(skip)]
     pub handles_on_screen: Option<[[f32; 2]; 2]>,
+    /// Where the target box was drawn last frame, `[x_min, y_min, x_max, y_max]` screen points
+    /// (for tests and the web build's test hooks).
+    #[serde(skip)]
+    pub box_on_screen: Option<[f32; 4]>,
+    /// How image pixels mapped to the screen last frame (for tests).
+    #[serde(skip)]
+    pub mapping: Option<PixelMapping>,
     #[serde(skip)]
     drag: Option<DragKind>,
 }
@@ -39,6 +55,8 @@ impl Default for ImageViewState {
             draw_mode: false,
             touch_mode: false,
             handles_on_screen: None,
+            box_on_screen: None,
+            mapping: None,
             drag: None,
         }
     }
@@ -49,6 +67,11 @@ enum DragKind {
     Handle(Handle),
     New {
         start: [f64; 2],
+    },
+    /// The target box, from the pixel where the button went down.
+    Box {
+        grip: BoxGrip,
+        press_px: [f64; 2],
     },
     /// A one-finger pan (touch mode).
     Pan,
@@ -63,12 +86,16 @@ pub struct TrackOverlay<'a> {
     pub dashed: bool,
 }
 
-/// Everything the image view draws besides the image.
+/// Everything the image view draws besides the image, the arrow and the box (those are the
+/// editor's).
 pub struct ImageOverlay<'a> {
-    pub target_bbox: Option<[f64; 4]>,
     pub tracks: Vec<TrackOverlay<'a>>,
     /// The current step of the step slider.
     pub step: usize,
+    /// The selected track (index of its query point), drawn highlighted in every overlay.
+    pub selected_track: Option<usize>,
+    /// A pixel to mark (the cloud point under the cursor in the 3D view).
+    pub marker_px: Option<[f64; 2]>,
 }
 
 /// What happened in the image view this frame.
@@ -76,14 +103,16 @@ pub struct ImageOverlay<'a> {
 pub struct ImageViewOutput {
     /// A finished, undoable edit.
     pub edit: Option<Edit>,
-    /// A handle is being dragged (for live regeneration).
+    /// An arrow handle is being dragged (for live regeneration).
     pub dragging: bool,
     /// Pixel under the cursor.
     pub hover_px: Option<[f64; 2]>,
+    /// A primary click: `Some(Some(n))` on track `n`, `Some(None)` on empty space.
+    pub clicked_track: Option<Option<usize>>,
 }
 
 /// Maps image pixels (centre of top-left pixel at 0,0) to screen points and back.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PixelMapping {
     origin: Pos2,
     scale: f32,
@@ -103,6 +132,9 @@ impl PixelMapping {
         [d.x as f64 - 0.5, d.y as f64 - 0.5]
     }
 }
+
+/// How near (screen points) a click must be to a track's polyline to pick it.
+pub const TRACK_PICK_RADIUS: f32 = 6.0;
 
 /// Colour for step `t` of `h`: from the base colour (early) to white-ish yellow (late).
 pub fn step_color(base: Color32, t: usize, h: usize) -> Color32 {
@@ -131,6 +163,41 @@ fn draw_arrow(painter: &egui::Painter, m: &PixelMapping, a: &Arrow, color: Color
             color,
             Stroke::NONE,
         ));
+    }
+}
+
+/// The box grip under screen point `p`: a handle within `radius`, else the inside when `inside`
+/// is allowed.
+fn box_grip_at(
+    m: &PixelMapping,
+    bbox: [f64; 4],
+    p: Pos2,
+    radius: f32,
+    inside: bool,
+) -> Option<BoxGrip> {
+    let nearest = BoxGrip::HANDLES
+        .iter()
+        .map(|g| (*g, m.to_screen(g.position(bbox)).distance(p)))
+        .filter(|(_, d)| *d <= radius)
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    if let Some((g, _)) = nearest {
+        return Some(g);
+    }
+    let r = Rect::from_min_max(
+        m.to_screen([bbox[0], bbox[1]]),
+        m.to_screen([bbox[2], bbox[3]]),
+    );
+    (inside && r.contains(p)).then_some(BoxGrip::Move)
+}
+
+fn grip_cursor(grip: BoxGrip) -> egui::CursorIcon {
+    use egui::CursorIcon as C;
+    match grip {
+        BoxGrip::Move => C::Move,
+        BoxGrip::Resize { x: None, .. } => C::ResizeVertical,
+        BoxGrip::Resize { y: None, .. } => C::ResizeHorizontal,
+        BoxGrip::Resize { x, y } if x == y => C::ResizeNwSe,
+        BoxGrip::Resize { .. } => C::ResizeNeSw,
     }
 }
 
@@ -196,8 +263,13 @@ pub fn image_view_ui(
         Color32::WHITE,
     );
 
-    // Target box.
-    if let Some(b) = overlay.target_bbox {
+    let handle_radius = if state.touch_mode { 22.0 } else { 7.0 };
+    let box_radius = if state.touch_mode { 22.0 } else { 6.0 };
+
+    // Target box (its handles are drawn over the tracks, below; while it is dragged, all of it,
+    // after the drag has moved it).
+    let box_dragged = matches!(state.drag, Some(DragKind::Box { .. }));
+    if let Some(b) = editor.bbox.filter(|_| !box_dragged) {
         let r = Rect::from_min_max(m.to_screen([b[0], b[1]]), m.to_screen([b[2], b[3]]));
         painter.rect_stroke(
             r,
@@ -232,15 +304,73 @@ pub fn image_view_ui(
         }
     }
 
+    // The selected track over the others, in every overlay, with its current step ringed.
+    if let Some(n) = overlay.selected_track {
+        for ov in &overlay.tracks {
+            let pts: Vec<Pos2> = ov
+                .tracks
+                .iter()
+                .filter_map(|step| step.get(n).map(|p| m.to_screen(*p)))
+                .collect();
+            painter.add(egui::Shape::line(
+                pts.clone(),
+                Stroke::new(3.0, theme::SELECTED_TRACK),
+            ));
+            if let Some(c) = pts.get(overlay.step.min(pts.len().saturating_sub(1))) {
+                painter.circle_stroke(*c, 5.0, Stroke::new(2.0, theme::SELECTED_TRACK));
+            }
+        }
+    }
+    if let Some(px) = overlay.marker_px {
+        let c = m.to_screen(px);
+        let stroke = Stroke::new(1.5, theme::HOVER_MARKER);
+        painter.circle_stroke(c, 6.0, Stroke::new(3.5, theme::HOVER_MARKER_RIM));
+        painter.circle_stroke(c, 6.0, stroke);
+        painter.line_segment([c - Vec2::X * 10.0, c - Vec2::X * 3.0], stroke);
+        painter.line_segment([c + Vec2::X * 3.0, c + Vec2::X * 10.0], stroke);
+        painter.line_segment([c - Vec2::Y * 10.0, c - Vec2::Y * 3.0], stroke);
+        painter.line_segment([c + Vec2::Y * 3.0, c + Vec2::Y * 10.0], stroke);
+    }
+
     // The MLLM's arrow as loaded (thin, orange) and the edited arrow (thick, red, with handles).
     if let Some(a) = &editor.mllm {
         if editor.is_modified() {
             draw_arrow(&painter, &m, a, theme::MLLM_ARROW, 2.0);
         }
     }
-    let handle_radius = if state.touch_mode { 22.0 } else { 7.0 };
     let pointer = response.interact_pointer_pos().or(response.hover_pos());
     out.hover_px = response.hover_pos().map(|p| m.to_pixel(p));
+    state.mapping = Some(m);
+
+    // A click picks a track (or clears the selection on empty space).
+    if response.clicked_by(egui::PointerButton::Primary) && !state.draw_mode {
+        if let Some(p) = response.interact_pointer_pos() {
+            let n = overlay
+                .tracks
+                .iter()
+                .map(|ov| ov.tracks.first().map_or(0, |s| s.len()))
+                .max()
+                .unwrap_or(0);
+            // One screen polyline per track index, over all overlays (the nearest one counts).
+            let mut best: Option<(usize, f32)> = None;
+            for ov in &overlay.tracks {
+                let lines: Vec<Vec<Pos2>> = (0..n)
+                    .map(|i| {
+                        ov.tracks
+                            .iter()
+                            .filter_map(|step| step.get(i).map(|q| m.to_screen(*q)))
+                            .collect()
+                    })
+                    .collect();
+                if let Some((i, d)) = crate::pick::nearest_polyline(&lines, p, TRACK_PICK_RADIUS) {
+                    if best.is_none_or(|(_, bd)| d < bd) {
+                        best = Some((i, d));
+                    }
+                }
+            }
+            out.clicked_track = Some(best.map(|(i, _)| i));
+        }
+    }
 
     // Start or continue a drag.
     if response.drag_started_by(egui::PointerButton::Primary) {
@@ -258,11 +388,18 @@ pub fn image_view_ui(
                     None
                 }
             });
-            state.drag = match hit {
-                Some(h) if !state.draw_mode => {
+            let box_hit = editor
+                .bbox
+                .and_then(|b| box_grip_at(&m, b, p, box_radius, editor.edited.is_some()));
+            state.drag = match (hit, box_hit) {
+                (Some(h), _) if !state.draw_mode => {
                     state.selected = Some(h);
                     Some(DragKind::Handle(h))
                 }
+                (_, Some(grip)) if !state.draw_mode => Some(DragKind::Box {
+                    grip,
+                    press_px: m.to_pixel(p),
+                }),
                 _ if state.draw_mode || editor.edited.is_none() => Some(DragKind::New {
                     start: m.to_pixel(p),
                 }),
@@ -277,19 +414,31 @@ pub fn image_view_ui(
             match drag {
                 DragKind::Handle(h) => editor.drag_handle(h, px),
                 DragKind::New { start } => editor.drag_new(start, px),
+                DragKind::Box { grip, press_px } => {
+                    editor.drag_box(grip, [px[0] - press_px[0], px[1] - press_px[1]], image_size)
+                }
                 DragKind::Pan => {
                     let d = response.drag_delta();
                     state.pan = [state.pan[0] + d.x, state.pan[1] + d.y];
                 }
             }
-            out.dragging = drag != DragKind::Pan;
+            out.dragging = matches!(drag, DragKind::Handle(_) | DragKind::New { .. });
         }
     }
     if response.drag_stopped() {
+        if let Some(DragKind::Box { grip, .. }) = state.drag {
+            state.drag = None;
+            out.edit = editor.end_box_drag(match grip {
+                BoxGrip::Move => EditKind::MoveBox,
+                BoxGrip::Resize { .. } => EditKind::ResizeBox,
+            });
+        }
         if let Some(drag) = state.drag.take().filter(|d| *d != DragKind::Pan) {
             out.edit = editor.end_drag(match drag {
                 DragKind::Handle(Handle::Start) => EditKind::MoveStart,
-                DragKind::Handle(Handle::End) | DragKind::Pan => EditKind::MoveEnd,
+                DragKind::Handle(Handle::End) | DragKind::Pan | DragKind::Box { .. } => {
+                    EditKind::MoveEnd
+                }
                 DragKind::New { .. } => EditKind::Draw,
             });
             if matches!(drag, DragKind::New { .. }) {
@@ -299,6 +448,53 @@ pub fn image_view_ui(
         }
     }
 
+    // The box's handles show while the pointer is near it or it is dragged.
+    if let Some(b) = editor.bbox {
+        let r = Rect::from_min_max(m.to_screen([b[0], b[1]]), m.to_screen([b[2], b[3]]));
+        let box_drag = matches!(state.drag, Some(DragKind::Box { .. }));
+        if box_dragged {
+            painter.rect_stroke(
+                r,
+                0.0,
+                Stroke::new(1.5, theme::TARGET_BOX),
+                egui::StrokeKind::Middle,
+            );
+        }
+        let hover = response.hover_pos().filter(|_| state.drag.is_none());
+        let near = hover.is_some_and(|p| r.expand(box_radius * 2.0).contains(p));
+        if near || box_drag {
+            for g in BoxGrip::HANDLES {
+                let c = m.to_screen(g.position(b));
+                painter.rect(
+                    Rect::from_center_size(c, Vec2::splat(box_radius * 1.2)),
+                    0.0,
+                    theme::TARGET_BOX,
+                    Stroke::new(1.0, theme::HANDLE_OUTLINE),
+                    egui::StrokeKind::Middle,
+                );
+            }
+        }
+        let over_arrow_handle = hover.is_some_and(|p| {
+            editor.edited.is_some_and(|a| {
+                [a.start, a.end]
+                    .iter()
+                    .any(|e| m.to_screen(*e).distance(p) <= handle_radius * 1.8)
+            })
+        });
+        let grip = match state.drag {
+            Some(DragKind::Box { grip, .. }) => Some(grip),
+            _ if state.draw_mode || over_arrow_handle => None,
+            _ => hover.and_then(|p| box_grip_at(&m, b, p, box_radius, editor.edited.is_some())),
+        };
+        if let Some(g) = grip {
+            ui.ctx().set_cursor_icon(grip_cursor(g));
+        }
+    }
+
+    state.box_on_screen = editor.bbox.map(|b| {
+        let (min, max) = (m.to_screen([b[0], b[1]]), m.to_screen([b[2], b[3]]));
+        [min.x, min.y, max.x, max.y]
+    });
     state.handles_on_screen = editor.edited.map(|a| {
         let (s, e) = (m.to_screen(a.start), m.to_screen(a.end));
         [[s.x, s.y], [e.x, e.y]]

@@ -215,8 +215,18 @@ impl StudioApp {
                             return;
                         };
                         cur.loaded.episode.target_bbox = Some(p.bbox);
-                        cur.query_points =
-                            lilac_core::flow::default_query_points(&cur.loaded.episode, 32);
+                        cur.editor.bbox = Some(p.bbox);
+                        let size = [cur.rgb.width(), cur.rgb.height()];
+                        // Points on the object's valid depth; the box's grid if that fails.
+                        cur.query_points = lilac_core::query_points::resample_in_box(
+                            p.bbox,
+                            32,
+                            size,
+                            cur.depth.as_deref(),
+                        )
+                        .unwrap_or_else(|_| {
+                            lilac_core::flow::default_query_points(&cur.loaded.episode, 32)
+                        });
                     }
                     Err(why) => {
                         self.ask.status = AskStatus::Failed(format!(
@@ -392,7 +402,7 @@ impl StudioApp {
                         lilac_core::mllm::offline::answer_from_prediction(
                             &cur.query_points,
                             tracks,
-                            cur.loaded.episode.target_bbox,
+                            cur.editor.bbox,
                         ),
                         false,
                     )),
@@ -425,8 +435,9 @@ impl StudioApp {
         let (w, h) = (cur.rgb.width(), cur.rgb.height());
         let proposal = check_answer(parse_answer(text).as_ref(), p.coords, w, h);
         if let Some(b) = proposal.bbox {
-            if cur.loaded.episode.target_bbox.is_none() {
+            if cur.editor.bbox.is_none() {
                 cur.loaded.episode.target_bbox = Some(b);
+                cur.editor.bbox = Some(b);
                 if cur.loaded.episode.tracks.is_empty() {
                     cur.query_points =
                         lilac_core::flow::default_query_points(&cur.loaded.episode, 32);

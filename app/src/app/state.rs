@@ -85,6 +85,13 @@ pub struct CurrentEpisode {
     pub depth: Option<Arc<lilac_core::scene::DepthMap>>,
     /// Step-0 query points given to the flow model.
     pub query_points: Vec<[f64; 2]>,
+    /// Why the query points could not be resampled in the edited box (shown over the views);
+    /// the previous points stay in use meanwhile.
+    pub query_warning: Option<String>,
+    /// The track selected in the image or 3D view (index of its query point), highlighted in both.
+    pub selected_track: Option<usize>,
+    /// The pixel of the cloud point under the cursor in the 3D view (marked in the image view).
+    pub cloud_hover_px: Option<[f64; 2]>,
     pub instruction: String,
     pub notes: String,
     pub label: Option<PromptErrorLabel>,
