@@ -764,6 +764,7 @@ mod tests {
         if let Some(cur) = h.state_mut().current.as_mut() {
             cur.loaded.episode.tracks.clear();
             cur.loaded.episode.target_bbox = None;
+            cur.editor.bbox = None;
             cur.query_points.clear();
         }
         h.key_press(egui::Key::M);
