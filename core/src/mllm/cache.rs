@@ -14,7 +14,9 @@
 //! whole entry or none. An unreadable or malformed entry is reported as [`CacheError::Corrupt`];
 //! callers ask again and overwrite it. The API key is never part of an entry.
 
-use std::path::{Path, PathBuf};
+#[cfg(not(target_arch = "wasm32"))]
+use std::path::Path;
+use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
