@@ -289,6 +289,7 @@ fn the_shipped_flow_model_loads_and_predicts_finite_tracks() {
         arrow: Some(Arrow::new([50.0, 70.0], [95.0, 60.0])),
         query_points: &points,
         horizon: h,
+        arrow_trusted: false,
     };
     let tracks = model.predict(&q).unwrap();
     assert_eq!(tracks.len(), h);

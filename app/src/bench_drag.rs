@@ -16,7 +16,7 @@ use std::fmt;
 use web_time::Instant;
 
 use crate::app::PersistedState;
-use crate::flow_worker::{FlowJob, FlowSlot};
+use crate::flow_worker::FlowSlot;
 use crate::sessions::SessionStore;
 use crate::StudioApp;
 
@@ -150,21 +150,8 @@ pub fn run_drag_bench(drags: usize) -> anyhow::Result<DragBenchReport> {
             anyhow::bail!("the episode closed");
         };
         cur.editor.drag_handle(crate::editor::Handle::End, end);
-        let arrow = cur.editor.edited;
         cur.editor.end_drag(crate::editor::EditKind::MoveEnd);
-        let job = FlowJob {
-            generation: k as u64 + 1,
-            slot: FlowSlot::Edited,
-            episode_id: cur.loaded.episode.id.clone(),
-            rgb: cur.rgb.clone(),
-            camera: cur.loaded.scene.camera,
-            instruction: cur.instruction.clone(),
-            arrow,
-            query_points: cur.query_points.clone(),
-            horizon,
-            depth: cur.depth.clone(),
-            world_from_camera: cur.loaded.episode.world_from_camera,
-        };
+        let job = crate::app::flow_job(cur, FlowSlot::Edited, k as u64 + 1, horizon);
         let result = crate::flow_worker::run_job(predictor.as_ref(), refiner.as_ref(), job);
         if !matches!(result.trajectory, Some(Ok(_))) {
             failed += 1;

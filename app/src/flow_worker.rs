@@ -52,6 +52,8 @@ pub struct FlowJob {
     pub camera: PinholeCamera,
     pub instruction: String,
     pub arrow: Option<Arrow>,
+    /// A person drew or changed the arrow (see `FlowQuery::arrow_trusted`).
+    pub arrow_trusted: bool,
     pub query_points: Vec<[f64; 2]>,
     pub horizon: usize,
     /// Depth for lifting the flow to 3D and planning the robot (none: flow only).
@@ -92,6 +94,7 @@ pub fn run_job(
         arrow: job.arrow,
         query_points: &job.query_points,
         horizon: job.horizon,
+        arrow_trusted: job.arrow_trusted,
     };
     let tracks = predictor.predict(&query).map_err(|e| e.to_string());
     let duration_ms = start.elapsed().as_secs_f64() * 1e3;
@@ -408,6 +411,7 @@ mod tests {
             camera: PinholeCamera::centred(4, 4, 4.0),
             instruction: String::new(),
             arrow: None,
+            arrow_trusted: false,
             query_points: vec![[1.0, 1.0]],
             horizon: 8,
             depth: None,

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use lilac_core::baselines::{ArrowBaseline, ZeroBaseline};
+use lilac_core::baselines::{baseline_by_name, BASELINE_NAMES};
 use lilac_core::eval::{self, EvalConfig, EvalReport, PromptMode};
 use lilac_core::flow::FlowPredictor;
 use lilac_core::metrics::FlowMetrics;
@@ -17,7 +17,7 @@ pub struct EvalArgs {
     /// Split to evaluate: train, val or test.
     #[arg(long, default_value = "test")]
     split: Split,
-    /// `baseline:zero`, `baseline:arrow`, or the path of a model checkpoint.
+    /// `baseline:zero`, `baseline:arrow`, `baseline:arrow-eased`, or the path of a model checkpoint.
     #[arg(long)]
     model: String,
     /// Arrow given to the model: mllm (the episode's), oracle (from the ground truth) or none.
@@ -30,6 +30,10 @@ pub struct EvalArgs {
     /// is still given).
     #[arg(long)]
     grey_images: bool,
+    /// Decoding of a checkpoint's classes, overriding the one stored in it (chosen by validation):
+    /// argmax, expected or local_expected.
+    #[arg(long, value_parser = parse_decode)]
+    decode: Option<lilac_core::model::DecodeMode>,
     /// Print one JSON object instead of the table.
     #[arg(long)]
     json: bool,
@@ -41,26 +45,48 @@ pub struct EvalArgs {
 
 /// Loads a trained flow model from a checkpoint. The flow model lives in `lilac_core::model`;
 /// until it provides a loader this reports that checkpoints cannot be evaluated yet.
-fn load_checkpoint_predictor(path: &Path) -> anyhow::Result<Box<dyn FlowPredictor>> {
+fn load_checkpoint_predictor(
+    path: &Path,
+    decode: Option<lilac_core::model::DecodeMode>,
+) -> anyhow::Result<Box<dyn FlowPredictor>> {
     if !path.exists() {
         anyhow::bail!(
-            "{}: no such checkpoint (use baseline:zero, baseline:arrow or a checkpoint file)",
+            "{}: no such checkpoint (use {BASELINE_NAMES} or a checkpoint file)",
             path.display()
         );
     }
-    let model = lilac_core::model::LilacModel::load(path)?;
+    let mut model = lilac_core::model::LilacModel::load(path)?;
+    if let Some(mode) = decode {
+        model.set_decode(mode);
+    }
     Ok(Box::new(model))
 }
 
-fn predictor(model: &str) -> anyhow::Result<Box<dyn FlowPredictor>> {
-    match model {
-        "baseline:zero" => Ok(Box::new(ZeroBaseline)),
-        "baseline:arrow" => Ok(Box::new(ArrowBaseline)),
-        other if other.starts_with("baseline:") => {
-            anyhow::bail!("unknown baseline {other:?} (expected baseline:zero or baseline:arrow)")
-        }
-        path => load_checkpoint_predictor(Path::new(path)),
+/// A baseline by name or a checkpoint by path (shared by `eval` and `labels rank`).
+pub(crate) fn predictor(model: &str) -> anyhow::Result<Box<dyn FlowPredictor>> {
+    predictor_with_decode(model, None)
+}
+
+fn predictor_with_decode(
+    model: &str,
+    decode: Option<lilac_core::model::DecodeMode>,
+) -> anyhow::Result<Box<dyn FlowPredictor>> {
+    if decode.is_some() && model.starts_with("baseline:") {
+        anyhow::bail!("--decode applies to checkpoints, not to {model}")
     }
+    if let Some(baseline) = baseline_by_name(model) {
+        return Ok(baseline);
+    }
+    if model.starts_with("baseline:") {
+        anyhow::bail!("unknown baseline {model:?} (expected {BASELINE_NAMES})")
+    }
+    load_checkpoint_predictor(Path::new(model), decode)
+}
+
+fn parse_decode(s: &str) -> Result<lilac_core::model::DecodeMode, String> {
+    lilac_core::model::DecodeMode::parse(s).ok_or_else(|| {
+        format!("unknown decoding {s:?} (expected argmax, expected or local_expected)")
+    })
 }
 
 fn pct(v: f64) -> String {
@@ -134,7 +160,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             a.delta
         );
     }
-    let model = predictor(&a.model)?;
+    let model = predictor_with_decode(&a.model, a.decode)?;
     let dataset = Dataset::open(&a.data)?;
     let cfg = EvalConfig {
         split: a.split,

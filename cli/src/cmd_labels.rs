@@ -4,8 +4,6 @@
 use std::path::{Path, PathBuf};
 
 use clap::{Args, Subcommand};
-use lilac_core::baselines::{ArrowBaseline, ZeroBaseline};
-use lilac_core::flow::FlowPredictor;
 use lilac_core::labels::{agreement, display_name, merge, summary, suspicion, PAPER_ORDER};
 use lilac_core::session::Session;
 use lilac_core::Dataset;
@@ -71,7 +69,7 @@ pub struct RankArgs {
     /// Robot Flow set (folder holding dataset.json).
     #[arg(long)]
     data: PathBuf,
-    /// Flow model: a checkpoint path, or baseline:arrow / baseline:zero (no flow signals).
+    /// Flow model: a checkpoint path, or a baseline (baseline:arrow, baseline:zero: no flow signals).
     #[arg(long, default_value = "assets/models/lilac-small.safetensors")]
     model: String,
     /// Print only the worst N (all by default).
@@ -219,19 +217,6 @@ fn run_summary(a: SummaryArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn predictor(model: &str) -> anyhow::Result<Box<dyn FlowPredictor>> {
-    match model {
-        "baseline:zero" => Ok(Box::new(ZeroBaseline)),
-        "baseline:arrow" => Ok(Box::new(ArrowBaseline)),
-        other if other.starts_with("baseline:") => {
-            anyhow::bail!("unknown baseline {other:?} (expected baseline:zero or baseline:arrow)")
-        }
-        path => Ok(Box::new(lilac_core::model::LilacModel::load(Path::new(
-            path,
-        ))?)),
-    }
-}
-
 fn run_rank(a: RankArgs) -> anyhow::Result<()> {
     if !(a.worst_fraction > 0.0 && a.worst_fraction <= 1.0) {
         anyhow::bail!(
@@ -239,7 +224,7 @@ fn run_rank(a: RankArgs) -> anyhow::Result<()> {
             a.worst_fraction
         );
     }
-    let model = predictor(&a.model)?;
+    let model = crate::cmd_eval::predictor(&a.model)?;
     let dataset = Dataset::open(&a.data)?;
     let bar = crate::progress::bar(dataset.all_ids().len() as u64, "rank");
     let mut on_progress = |done: usize, _total: usize| bar.set_position(done as u64);

@@ -39,6 +39,14 @@ pub struct TrainArgs {
     /// arrow") instead of relative to zero.
     #[arg(long)]
     arrow_residual: bool,
+    /// Timing of the arrow baseline that --arrow-residual corrects: linear (constant speed, the
+    /// paper's arrow baseline) or smoothstep (rest to rest: slow start and stop).
+    #[arg(long, default_value = "linear", value_parser = parse_profile)]
+    arrow_profile: lilac_core::baselines::ArrowProfile,
+    /// Tell the model whether the arrow is trusted (the error-free arrow in training; at inference
+    /// an arrow a person drew or corrected, or `lilac eval --prompt oracle`) or the MLLM's.
+    #[arg(long)]
+    trust_input: bool,
     /// Give the decoder each point's local image features (the visual tokens of h_mm sampled
     /// bilinearly at the point).
     #[arg(long)]
@@ -59,6 +67,10 @@ pub struct TrainArgs {
     /// Use at most this many training episodes.
     #[arg(long)]
     max_train: Option<usize>,
+    /// Probability that a training example shows the error-free (oracle) arrow instead of the
+    /// episode's simulated-MLLM arrow.
+    #[arg(long, default_value_t = 0.5)]
+    oracle_arrow_prob: f64,
     /// Validate on at most this many val episodes per epoch.
     #[arg(long, default_value_t = 300)]
     val_max: usize,
@@ -80,6 +92,8 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         .with_context(|| format!("unknown --config {:?} (expected small or tiny)", a.config))?;
     model_cfg.use_vp = !a.no_vp;
     model_cfg.arrow_residual = a.arrow_residual;
+    model_cfg.arrow_profile = a.arrow_profile;
+    model_cfg.set_trust_input(a.trust_input);
     model_cfg.decoder.local_features = a.local_features;
     model_cfg.decoder.head = a.head;
     let mut cfg = TrainConfig::new(model_cfg);
@@ -89,6 +103,13 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     cfg.batch_size = a.batch_size;
     cfg.lr = a.lr;
     cfg.max_train_episodes = a.max_train;
+    if !(0.0..=1.0).contains(&a.oracle_arrow_prob) {
+        anyhow::bail!(
+            "--oracle-arrow-prob must be in [0, 1], got {}",
+            a.oracle_arrow_prob
+        );
+    }
+    cfg.oracle_arrow_prob = a.oracle_arrow_prob;
     cfg.val_max_episodes = a.val_max;
     if let Some(parent) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)
@@ -133,8 +154,8 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             bar.set_message(format!("ep {epoch} loss {:.3} flow {:.3} {samples_per_s:.0}/s", losses.total, losses.flow));
         }
         TrainEvent::Epoch(r) => say(&bar, format!(
-            "epoch {:>2}: loss {:.4} (flow {:.4}, sem {:.4}, distill {:.4}) | val ADE argmax {:.3} px, expected {:.3} px | {:.1} samples/s | {:.0} s",
-            r.epoch, r.train.total, r.train.flow, r.train.sem, r.train.distill, r.val_ade_argmax, r.val_ade_expected,
+            "epoch {:>2}: loss {:.4} (flow {:.4}, sem {:.4}, distill {:.4}) | val ADE argmax {:.3} px, expected {:.3} px, local {:.3} px | {:.1} samples/s | {:.0} s",
+            r.epoch, r.train.total, r.train.flow, r.train.sem, r.train.distill, r.val_ade_argmax, r.val_ade_expected, r.val_ade_local,
             r.samples_per_s, r.elapsed_s
         )),
     }
@@ -232,6 +253,7 @@ pub fn bench_infer(a: BenchInferArgs) -> anyhow::Result<()> {
         arrow: Some(Arrow::new([c, c], [c + s as f64 / 4.0, c])),
         query_points: &points,
         horizon,
+        arrow_trusted: false,
     };
     for _ in 0..5 {
         model.predict(&query)?;
@@ -320,4 +342,9 @@ fn parse_head(s: &str) -> Result<lilac_core::model::HeadMode, String> {
             "unknown head {other:?} (expected classes or affine)"
         )),
     }
+}
+
+fn parse_profile(s: &str) -> Result<lilac_core::baselines::ArrowProfile, String> {
+    lilac_core::baselines::ArrowProfile::parse(s)
+        .ok_or_else(|| format!("unknown arrow profile {s:?} (expected linear or smoothstep)"))
 }

@@ -1,6 +1,76 @@
 //! Reference predictors for the benchmark: nothing moves, or everything follows the arrow.
+//!
+//! Following the arrow has a timing: [`ArrowBaseline`] slides the points at constant speed, the
+//! paper's baseline; [`EasedArrowBaseline`] slides them with a smooth start and stop
+//! ([`ArrowProfile::Smoothstep`], `3s² − 2s³`), the way a manipulator moves an object from rest to
+//! rest. The flow model's arrow residual (`LilacConfig::arrow_profile`) is taken relative to one of
+//! these profiles, so that "follow the arrow with this timing" is what it predicts when it has
+//! nothing to correct.
+
+use serde::{Deserialize, Serialize};
 
 use crate::flow::{check_query, FlowError, FlowPredictor, FlowQuery, Tracks};
+
+/// How far along the arrow the points are at normalised time `s ∈ [0, 1]`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ArrowProfile {
+    /// Constant speed: progress `s`.
+    #[default]
+    Linear,
+    /// Rest to rest: progress `3s² − 2s³` (zero speed at both ends).
+    Smoothstep,
+}
+
+impl ArrowProfile {
+    /// Progress along the arrow (0 at the start, 1 at the end) at `s`, clamped to `[0, 1]`.
+    pub fn progress(self, s: f64) -> f64 {
+        let s = s.clamp(0.0, 1.0);
+        match self {
+            ArrowProfile::Linear => s,
+            ArrowProfile::Smoothstep => smoothstep(s),
+        }
+    }
+
+    /// Progress at step `t` of `horizon` steps (step 0 is 0, step `horizon − 1` is 1).
+    pub fn progress_at(self, t: usize, horizon: usize) -> f64 {
+        self.progress(t as f64 / horizon.saturating_sub(1).max(1) as f64)
+    }
+
+    /// Parses `linear` or `smoothstep`.
+    pub fn parse(name: &str) -> Option<Self> {
+        match name {
+            "linear" => Some(ArrowProfile::Linear),
+            "smoothstep" => Some(ArrowProfile::Smoothstep),
+            _ => None,
+        }
+    }
+}
+
+/// `3s² − 2s³` on `[0, 1]` (clamped): the rest-to-rest easing of the synthetic tasks' motions.
+pub fn smoothstep(s: f64) -> f64 {
+    let s = s.clamp(0.0, 1.0);
+    s * s * (3.0 - 2.0 * s)
+}
+
+/// Every query point translated along the arrow with the given timing.
+fn follow_arrow(query: &FlowQuery<'_>, profile: ArrowProfile) -> Result<Tracks, FlowError> {
+    check_query(query)?;
+    let Some(arrow) = query.arrow.filter(|a| a.is_finite()) else {
+        return ZeroBaseline.predict(query);
+    };
+    let (dx, dy) = (arrow.end[0] - arrow.start[0], arrow.end[1] - arrow.start[1]);
+    Ok((0..query.horizon)
+        .map(|t| {
+            let s = profile.progress_at(t, query.horizon);
+            query
+                .query_points
+                .iter()
+                .map(|p| [p[0] + s * dx, p[1] + s * dy])
+                .collect()
+        })
+        .collect())
+}
 
 /// Predicts that no point moves: every step equals the query points.
 #[derive(Clone, Copy, Debug, Default)]
@@ -28,24 +98,37 @@ impl FlowPredictor for ArrowBaseline {
     }
 
     fn predict(&self, query: &FlowQuery<'_>) -> Result<Tracks, FlowError> {
-        check_query(query)?;
-        let Some(arrow) = query.arrow.filter(|a| a.is_finite()) else {
-            return ZeroBaseline.predict(query);
-        };
-        let (dx, dy) = (arrow.end[0] - arrow.start[0], arrow.end[1] - arrow.start[1]);
-        let last = (query.horizon - 1) as f64;
-        Ok((0..query.horizon)
-            .map(|t| {
-                let s = t as f64 / last;
-                query
-                    .query_points
-                    .iter()
-                    .map(|p| [p[0] + s * dx, p[1] + s * dy])
-                    .collect()
-            })
-            .collect())
+        follow_arrow(query, ArrowProfile::Linear)
     }
 }
+
+/// Translates every query point along the arrow with a rest-to-rest timing:
+/// `p(t) = p(0) + smoothstep(t / (H − 1)) · (end − start)`. Without an arrow it predicts no motion.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct EasedArrowBaseline;
+
+impl FlowPredictor for EasedArrowBaseline {
+    fn name(&self) -> String {
+        "arrow-eased".into()
+    }
+
+    fn predict(&self, query: &FlowQuery<'_>) -> Result<Tracks, FlowError> {
+        follow_arrow(query, ArrowProfile::Smoothstep)
+    }
+}
+
+/// A baseline by its CLI name (`baseline:zero`, `baseline:arrow`, `baseline:arrow-eased`), or `None`.
+pub fn baseline_by_name(name: &str) -> Option<Box<dyn FlowPredictor>> {
+    match name {
+        "baseline:zero" => Some(Box::new(ZeroBaseline)),
+        "baseline:arrow" => Some(Box::new(ArrowBaseline)),
+        "baseline:arrow-eased" => Some(Box::new(EasedArrowBaseline)),
+        _ => None,
+    }
+}
+
+/// The names [`baseline_by_name`] knows, for error messages.
+pub const BASELINE_NAMES: &str = "baseline:zero, baseline:arrow or baseline:arrow-eased";
 
 #[cfg(test)]
 mod tests {
@@ -66,6 +149,7 @@ mod tests {
             arrow: Some(Arrow::new([0.0, 0.0], [6.0, -3.0])),
             query_points: &pts,
             horizon: 4,
+            arrow_trusted: false,
         };
         let zero = ZeroBaseline.predict(&q).unwrap();
         assert_eq!(zero.len(), 4);
@@ -74,8 +158,15 @@ mod tests {
         assert_eq!(arrow[0], pts.to_vec());
         assert_eq!(arrow[1][0], [3.0, 1.0]);
         assert_eq!(arrow[3][1], [9.0, 1.0]);
+        let eased = EasedArrowBaseline.predict(&q).unwrap();
+        assert_eq!(eased[0], pts.to_vec());
+        assert_eq!(eased[3], arrow[3]);
+        // One third of the way in time is 7/27 of the way along the arrow (3s² − 2s³).
+        assert!((eased[1][0][0] - (1.0 + 6.0 * 7.0 / 27.0)).abs() < 1e-12);
+        assert!((eased[1][0][1] - (2.0 - 3.0 * 7.0 / 27.0)).abs() < 1e-12);
         q.arrow = None;
         assert_eq!(ArrowBaseline.predict(&q).unwrap(), zero);
+        assert_eq!(EasedArrowBaseline.predict(&q).unwrap(), zero);
         q.horizon = 1;
         assert!(matches!(
             ArrowBaseline.predict(&q),

@@ -139,7 +139,8 @@ pub fn arrow_for(loaded: &LoadedEpisode, mode: PromptMode) -> Option<Arrow> {
 }
 
 /// The query that asks a predictor for an episode's flow: its image, instruction and step-0 track
-/// points over its horizon, with the arrow `mode` gives. `None` when the episode has no tracks.
+/// points over its horizon, with the arrow `mode` gives (the error-free arrow counts as trusted, like
+/// an arrow a person corrected). `None` when the episode has no tracks.
 pub fn episode_query(loaded: &LoadedEpisode, mode: PromptMode) -> Option<FlowQuery<'_>> {
     let ep = &loaded.episode;
     Some(FlowQuery {
@@ -149,6 +150,7 @@ pub fn episode_query(loaded: &LoadedEpisode, mode: PromptMode) -> Option<FlowQue
         arrow: arrow_for(loaded, mode),
         query_points: ep.tracks.first()?,
         horizon: ep.tracks.len(),
+        arrow_trusted: mode == PromptMode::Oracle,
     })
 }
 

@@ -20,6 +20,10 @@ pub struct FlowQuery<'a> {
     pub query_points: &'a [[f64; 2]],
     /// Number of steps H to produce (including step 0).
     pub horizon: usize,
+    /// Whether a person drew or checked the arrow (true), or it comes from an MLLM and may be wrong
+    /// (false). A model trained with a trust input follows a trusted arrow instead of hedging
+    /// against the MLLM's error habits; other predictors ignore it.
+    pub arrow_trusted: bool,
 }
 
 /// Why a prediction failed.

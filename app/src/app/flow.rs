@@ -26,6 +26,38 @@ pub fn default_predictor() -> (BoxedPredictor, Option<String>) {
     }
 }
 
+/// The request for one slot's flow of the current episode: its image, instruction, query points
+/// and depth, with the slot's arrow. The edited arrow counts as trusted once a person changed it
+/// (or drew one where the MLLM gave none); the MLLM's own arrow never does.
+pub fn flow_job(
+    cur: &super::CurrentEpisode,
+    slot: FlowSlot,
+    generation: u64,
+    horizon: usize,
+) -> FlowJob {
+    let arrow = match slot {
+        FlowSlot::NoArrow => None,
+        FlowSlot::Mllm => cur.editor.mllm,
+        FlowSlot::Edited => cur.editor.edited,
+    };
+    let arrow_trusted =
+        slot == FlowSlot::Edited && arrow.is_some() && cur.editor.edited != cur.editor.mllm;
+    FlowJob {
+        generation,
+        slot,
+        episode_id: cur.loaded.episode.id.clone(),
+        rgb: cur.rgb.clone(),
+        camera: cur.loaded.scene.camera,
+        instruction: cur.instruction.clone(),
+        arrow,
+        arrow_trusted,
+        query_points: cur.query_points.clone(),
+        horizon,
+        depth: cur.depth.clone(),
+        world_from_camera: cur.loaded.episode.world_from_camera,
+    }
+}
+
 impl StudioApp {
     /// Asks the worker for new predictions of `slots` for the current episode.
     pub fn request_flow(&mut self, slots: &[FlowSlot]) {
@@ -50,24 +82,7 @@ impl StudioApp {
         }
         for &slot in slots {
             self.flow.generation += 1;
-            let arrow = match slot {
-                FlowSlot::NoArrow => None,
-                FlowSlot::Mllm => cur.editor.mllm,
-                FlowSlot::Edited => cur.editor.edited,
-            };
-            worker.submit(FlowJob {
-                generation: self.flow.generation,
-                slot,
-                episode_id: cur.loaded.episode.id.clone(),
-                rgb: cur.rgb.clone(),
-                camera: cur.loaded.scene.camera,
-                instruction: cur.instruction.clone(),
-                arrow,
-                query_points: cur.query_points.clone(),
-                horizon,
-                depth: cur.depth.clone(),
-                world_from_camera: cur.loaded.episode.world_from_camera,
-            });
+            worker.submit(flow_job(cur, slot, self.flow.generation, horizon));
         }
     }
 

@@ -23,7 +23,7 @@ pub mod state;
 
 use std::path::PathBuf;
 
-pub use flow::default_predictor;
+pub use flow::{default_predictor, flow_job};
 pub use state::{CurrentEpisode, FlowPanel, PersistedState, Playback};
 
 use crate::catalog::Catalog;

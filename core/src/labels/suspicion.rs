@@ -668,6 +668,7 @@ pub fn rank_dataset(
                 arrow,
                 query_points: &points,
                 horizon,
+                arrow_trusted: false,
             };
             predictor
                 .predict(&q)

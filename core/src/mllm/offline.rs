@@ -67,6 +67,7 @@ pub fn offline_answer(
         arrow: None,
         query_points: &query_points,
         horizon,
+        arrow_trusted: false,
     })?;
     Ok(answer_from_prediction(
         &query_points,

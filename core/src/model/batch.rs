@@ -167,7 +167,8 @@ pub fn example_patches(
 pub struct Batch {
     /// (b, P, patch_dim)
     pub patches: Tensor,
-    /// Arrow features (b, PROMPT_FEATURES), all zero without an arrow.
+    /// Arrow features (b, PROMPT_FEATURES), all zero without an arrow; with the trust input one more
+    /// column, 1 for a trusted arrow.
     pub prompt: Tensor,
     pub text: TextBatch,
     /// (b, N) 1 for real points (examples with fewer points are padded).
@@ -180,9 +181,33 @@ pub struct Batch {
     pub targets: Option<(Tensor, Tensor, Tensor)>,
     /// Instruction indices, for teacher embeddings.
     pub instruction_indices: Vec<usize>,
-    /// Per example, the displacement (input pixels) the classes are relative to: the arrow's vector
-    /// over H − 1 steps with `arrow_residual`, else zero.
-    pub step_offset_in: Vec<[f32; 2]>,
+    /// Per example and step t → t + 1, the displacement (input pixels) the classes are relative to:
+    /// with `arrow_residual` the arrow baseline's step under `arrow_profile` (the arrow's vector
+    /// times the progress made in that step), else zero. b × (H − 1).
+    pub step_offset_in: Vec<Vec<[f32; 2]>>,
+}
+
+/// The arrow baseline's displacement for each step t → t + 1 (input pixels), the offsets the
+/// classes are relative to with `arrow_residual`; zeros without it or without a finite arrow.
+pub fn arrow_step_offsets(
+    cfg: &LilacConfig,
+    arrow: Option<&Arrow>,
+    horizon: usize,
+) -> Vec<[f32; 2]> {
+    let steps = horizon.saturating_sub(1);
+    match arrow.filter(|a| cfg.arrow_residual && a.is_finite()) {
+        Some(a) => (0..steps)
+            .map(|t| {
+                let ds = cfg.arrow_profile.progress_at(t + 1, horizon)
+                    - cfg.arrow_profile.progress_at(t, horizon);
+                [
+                    ((a.end[0] - a.start[0]) * ds) as f32,
+                    ((a.end[1] - a.start[1]) * ds) as f32,
+                ]
+            })
+            .collect(),
+        None => vec![[0.0; 2]; steps],
+    }
 }
 
 /// Input pixels → `[-1, 1]`.
@@ -206,9 +231,9 @@ pub fn make_batch(
     let icfg = &cfg.image;
     let size = icfg.input_size;
     let mut patches = Vec::with_capacity(b * icfg.num_tokens() * icfg.patch_dim());
-    let mut prompt = Vec::with_capacity(b * PROMPT_FEATURES);
+    let mut prompt = Vec::with_capacity(b * (PROMPT_FEATURES + 1));
     let mut step_offset_in = Vec::with_capacity(b);
-    let steps = cfg.decoder.horizon.saturating_sub(1).max(1) as f64;
+    let horizon = cfg.decoder.horizon;
     for (ex, choice) in examples.iter().zip(arrows) {
         let arrow = match (cfg.use_vp, choice) {
             (false, _) | (_, ArrowChoice::None) => None,
@@ -217,17 +242,15 @@ pub fn make_batch(
         };
         patches.extend(example_patches(icfg, &ex.image, arrow));
         prompt.extend(prompt_features(arrow, size));
-        step_offset_in.push(
-            match arrow.filter(|a| cfg.arrow_residual && a.is_finite()) {
-                Some(a) => [
-                    ((a.end[0] - a.start[0]) / steps) as f32,
-                    ((a.end[1] - a.start[1]) / steps) as f32,
-                ],
-                None => [0.0, 0.0],
-            },
-        );
+        if cfg.trust_input {
+            // Trusted: the error-free arrow (in training) or an arrow a person drew or checked.
+            let trusted = arrow.is_some() && *choice == ArrowChoice::Oracle;
+            prompt.push(if trusted { 1.0 } else { 0.0 });
+        }
+        step_offset_in.push(arrow_step_offsets(cfg, arrow, horizon));
     }
-    let prompt = Tensor::from_vec(prompt, (b, PROMPT_FEATURES), device)?;
+    let prompt_len = PROMPT_FEATURES + usize::from(cfg.trust_input);
+    let prompt = Tensor::from_vec(prompt, (b, prompt_len), device)?;
     let patches = Tensor::from_vec(patches, (b, icfg.num_tokens(), icfg.patch_dim()), device)?;
     let texts: Vec<&TokenizedText> = examples.iter().map(|e| &e.text).collect();
     let text = TextBatch::new(&cfg.text, &texts, device)?;
@@ -259,7 +282,7 @@ pub fn make_batch(
         let mut ty = vec![0f32; b * (h - 1) * n * by];
         let mut w = vec![0f32; b * (h - 1) * n];
         for (i, ex) in examples.iter().enumerate() {
-            let offset = step_offset_in[i];
+            let offsets = &step_offset_in[i];
             if ex.tracks_in.len() != h {
                 candle_core::bail!(
                     "training example has {} steps, the model expects H = {h}",
@@ -290,6 +313,7 @@ pub fn make_batch(
                 }
             }
             for t in 0..h - 1 {
+                let offset = offsets.get(t).copied().unwrap_or([0.0; 2]);
                 for k in 0..real {
                     let next = ex.tracks_in[t + 1][k];
                     let cur = inp[t * n + k];

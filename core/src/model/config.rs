@@ -7,6 +7,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::baselines::ArrowProfile;
+
 use super::{cross_modal_adapter, image_encoder, semantic_alignment_decoder, text_encoder};
 
 /// Why a [`LilacConfig`] is not a buildable model.
@@ -34,6 +36,16 @@ pub enum ConfigError {
         component: &'static str,
         d_model: usize,
         heads: usize,
+    },
+    /// The prompt inputs of the adapter or the decoder do not match the arrow features the batch
+    /// builds (with or without the trust flag).
+    #[error(
+        "{component}.prompt_features = {value}, but the arrow features have {expected} values"
+    )]
+    PromptFeatures {
+        component: &'static str,
+        value: usize,
+        expected: usize,
     },
     /// A field that sizes memory (or divides) lies outside its accepted range.
     #[error("{field} = {value} is outside the accepted range {min}..={max}")]
@@ -66,8 +78,34 @@ pub fn check_ranges(fields: &[(&'static str, usize, usize, usize)]) -> Result<()
 pub enum DecodeMode {
     /// The most likely class.
     Argmax,
-    /// The expectation of the class under the softmax (sub-pixel).
+    /// The expectation of the class under the softmax (sub-pixel). Where the distribution has two
+    /// modes (follow the arrow, or correct it) this lands between them.
     Expected,
+    /// The expectation within ±[`LOCAL_DECODE_RADIUS`] classes of the most likely class: sub-pixel
+    /// like `Expected`, but it commits to one mode instead of averaging two.
+    LocalExpected,
+}
+
+/// Half-width (classes) of the window of [`DecodeMode::LocalExpected`].
+pub const LOCAL_DECODE_RADIUS: usize = 3;
+
+impl DecodeMode {
+    /// Every decoding, in the order validation tries them.
+    pub const ALL: [DecodeMode; 3] = [
+        DecodeMode::Argmax,
+        DecodeMode::Expected,
+        DecodeMode::LocalExpected,
+    ];
+
+    /// Parses `argmax`, `expected` or `local_expected`.
+    pub fn parse(name: &str) -> Option<Self> {
+        match name {
+            "argmax" => Some(DecodeMode::Argmax),
+            "expected" => Some(DecodeMode::Expected),
+            "local_expected" | "local-expected" => Some(DecodeMode::LocalExpected),
+            _ => None,
+        }
+    }
 }
 
 /// Everything that defines a LILAC model; stored inside every checkpoint.
@@ -88,9 +126,29 @@ pub struct LilacConfig {
     /// and the model learns corrections to it. Off in checkpoints that predate it.
     #[serde(default)]
     pub arrow_residual: bool,
+    /// The timing of the arrow baseline that `arrow_residual` corrects: constant speed (the
+    /// paper's arrow baseline; checkpoints that predate this field) or rest to rest.
+    #[serde(default)]
+    pub arrow_profile: ArrowProfile,
+    /// Whether the model is told if the arrow is trusted (drawn or corrected by a person; in
+    /// training, the error-free arrow) or an MLLM's (possibly wrong): one more prompt feature. A
+    /// trusted arrow is then followed rather than hedged against the MLLM's error habits. Off in
+    /// checkpoints that predate it.
+    #[serde(default)]
+    pub trust_input: bool,
 }
 
 impl LilacConfig {
+    /// Turns the trust input on or off, sizing the prompt inputs of the adapter and the decoder.
+    pub fn set_trust_input(&mut self, on: bool) {
+        let n = super::cross_modal_adapter::PROMPT_FEATURES + usize::from(on);
+        self.trust_input = on;
+        self.adapter.prompt_features = n;
+        if self.decoder.prompt_features > 0 {
+            self.decoder.prompt_features = n;
+        }
+    }
+
     /// The default model: 128 px input, patch 16 (64 visual tokens), d = 128, 3 encoder + 3 decoder layers.
     pub fn small() -> Self {
         Self::preset("small", 128, 16, 128, 4, 3, 3, 1)
@@ -149,6 +207,7 @@ impl LilacConfig {
                 layers: enc_layers,
                 heads,
                 d_ff: 4 * d,
+                prompt_features: super::cross_modal_adapter::PROMPT_FEATURES,
             },
             decoder: semantic_alignment_decoder::Config {
                 d_model: d,
@@ -166,6 +225,8 @@ impl LilacConfig {
             use_vp: true,
             decode: DecodeMode::Expected,
             arrow_residual: false,
+            arrow_profile: ArrowProfile::Linear,
+            trust_input: false,
         }
     }
 
@@ -239,6 +300,19 @@ impl LilacConfig {
             ("decoder.sentence_dim", dc.sentence_dim, 1, 8192),
             ("decoder.prompt_features", dc.prompt_features, 0, 1 << 16),
         ])?;
+        let expected = super::cross_modal_adapter::PROMPT_FEATURES + usize::from(self.trust_input);
+        for (component, value, optional) in [
+            ("adapter", a.prompt_features, false),
+            ("decoder", dc.prompt_features, true),
+        ] {
+            if value != expected && !(optional && value == 0) {
+                return Err(ConfigError::PromptFeatures {
+                    component,
+                    value,
+                    expected,
+                });
+            }
+        }
         Ok(())
     }
 }

@@ -60,6 +60,14 @@ pub struct Config {
     pub layers: usize,
     pub heads: usize,
     pub d_ff: usize,
+    /// Values in the prompt token's input: [`PROMPT_FEATURES`], plus one (the arrow-trusted flag)
+    /// for a model with a trust input. Checkpoints that predate the field have [`PROMPT_FEATURES`].
+    #[serde(default = "default_prompt_features")]
+    pub prompt_features: usize,
+}
+
+fn default_prompt_features() -> usize {
+    PROMPT_FEATURES
 }
 
 /// Joint self-attention over `[visual tokens; instruction tokens]`, each with a modality embedding.
@@ -90,14 +98,14 @@ impl CrossModalAdapter {
                     stdev: 0.02,
                 },
             )?,
-            prompt_in: linear(PROMPT_FEATURES, cfg.d_model, vb.pp("prompt_in"))?,
+            prompt_in: linear(cfg.prompt_features, cfg.d_model, vb.pp("prompt_in"))?,
             prompt_out: linear(cfg.d_model, cfg.d_model, vb.pp("prompt_out"))?,
             layers,
             ln: layer_norm(cfg.d_model, crate::nn::LAYER_NORM_EPS, vb.pp("ln"))?,
         })
     }
 
-    /// `visual` (b, P, d), `prompt` (b, PROMPT_FEATURES) from [`prompt_features`], `text` (b, L, d),
+    /// `visual` (b, P, d), `prompt` (b, cfg.prompt_features) from [`prompt_features`], `text` (b, L, d),
     /// `text_mask` (b, L) with 1 for real tokens. Returns `h_mm` (b, P + 1 + L, d) and its 0/1 key mask
     /// (b, P + 1 + L) for the decoder's cross-attention.
     pub fn forward(

@@ -13,7 +13,7 @@ use crate::flow::{check_query, FlowError, FlowPredictor, FlowQuery, Tracks};
 use crate::rng::Rng;
 
 use super::batch::{make_batch, normalize_coord, ArrowChoice, Batch, Example};
-use super::config::{DecodeMode, LilacConfig};
+use super::config::{DecodeMode, LilacConfig, LOCAL_DECODE_RADIUS};
 use super::cross_modal_adapter::CrossModalAdapter;
 use super::image_encoder::ImageEncoder;
 use super::semantic_alignment_decoder::{
@@ -251,7 +251,12 @@ impl LilacModel {
                 }
             };
             for (i, ex) in tracks.iter_mut().enumerate() {
-                let offset = batch.step_offset_in.get(i).copied().unwrap_or([0.0; 2]);
+                let offset = batch
+                    .step_offset_in
+                    .get(i)
+                    .and_then(|o| o.get(t))
+                    .copied()
+                    .unwrap_or([0.0; 2]);
                 let next = ex[t]
                     .iter()
                     .enumerate()
@@ -270,7 +275,7 @@ impl LilacModel {
 }
 
 /// Class coordinates from logits (b, N, K): b × N.
-fn decode_classes(logits: &Tensor, mode: DecodeMode) -> Result<Vec<Vec<f32>>> {
+pub(super) fn decode_classes(logits: &Tensor, mode: DecodeMode) -> Result<Vec<Vec<f32>>> {
     let logits = &logits.contiguous()?;
     match mode {
         DecodeMode::Argmax => {
@@ -283,6 +288,36 @@ fn decode_classes(logits: &Tensor, mode: DecodeMode) -> Result<Vec<Vec<f32>>> {
             let classes = Tensor::arange(0f32, k as f32, logits.device())?; // (K,)
             p.broadcast_mul(&classes)?.sum(D::Minus1)?.to_vec2::<f32>() // (b, N)
         }
+        DecodeMode::LocalExpected => {
+            let p = candle_nn::ops::softmax_last_dim(logits)?.to_vec3::<f32>()?; // b × N × K
+            Ok(p.iter()
+                .map(|rows| rows.iter().map(|row| local_expectation(row)).collect())
+                .collect())
+        }
+    }
+}
+
+/// The expectation of the class within ±[`LOCAL_DECODE_RADIUS`] of the most likely class.
+fn local_expectation(p: &[f32]) -> f32 {
+    let Some(best) = p
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .map(|(k, _)| k)
+    else {
+        return 0.0;
+    };
+    let lo = best.saturating_sub(LOCAL_DECODE_RADIUS);
+    let hi = (best + LOCAL_DECODE_RADIUS).min(p.len() - 1);
+    let (mut mass, mut moment) = (0f64, 0f64);
+    for (k, &pk) in p.iter().enumerate().take(hi + 1).skip(lo) {
+        mass += pk as f64;
+        moment += pk as f64 * k as f64;
+    }
+    if mass > 0.0 {
+        (moment / mass) as f32
+    } else {
+        best as f32
     }
 }
 
@@ -313,10 +348,12 @@ impl LilacModel {
             &start,
             None,
         );
-        let choice = if query.arrow.is_some() {
-            ArrowChoice::Mllm
-        } else {
-            ArrowChoice::None
+        // A trusted arrow is shown as the error-free one (the trust input says so, where the model
+        // has it); both arrows of the example are the query's.
+        let choice = match (query.arrow.is_some(), query.arrow_trusted) {
+            (false, _) => ArrowChoice::None,
+            (true, true) => ArrowChoice::Oracle,
+            (true, false) => ArrowChoice::Mllm,
         };
         let mut rng = Rng::new(0);
         let batch = make_batch(

@@ -284,6 +284,7 @@ fn training_reduces_loss_resumes_and_checkpoints_round_trip() {
         arrow: oracle_arrow(&tracks),
         query_points: &tracks[0],
         horizon: 8,
+        arrow_trusted: false,
     };
     let pa = a.predict(&q).unwrap();
     let pb = b.predict(&q).unwrap();
@@ -317,6 +318,7 @@ fn checkpoint_round_trip_gives_identical_predictions_at_any_image_size() {
             arrow,
             query_points: &pts,
             horizon: 5,
+            arrow_trusted: false,
         };
         let a = model.predict(&q).unwrap();
         let b = loaded.predict(&q).unwrap();
@@ -333,6 +335,7 @@ fn checkpoint_round_trip_gives_identical_predictions_at_any_image_size() {
         arrow: None,
         query_points: &pts,
         horizon: 8,
+        arrow_trusted: false,
     };
     assert_eq!(m2.predict(&q).unwrap().len(), 8);
     let too_long = FlowQuery { horizon: 9, ..q };
@@ -496,6 +499,7 @@ fn f16_conversion_halves_the_file_and_predicts_nearly_the_same() {
         arrow: oracle_arrow(&tracks),
         query_points: &tracks[0],
         horizon: 8,
+        arrow_trusted: false,
     };
     let (a, b) = (model.predict(&q).unwrap(), loaded.predict(&q).unwrap());
     let max_diff = a
@@ -585,11 +589,105 @@ fn arrow_residual_targets_are_zero_when_the_tracks_follow_the_arrow() {
             "{residual}: {cy:?}"
         );
         // Inference adds the same offset back to the decoded classes.
-        assert_eq!(
-            batch.step_offset_in[0],
-            if residual { [0.5, -0.25] } else { [0.0, 0.0] }
-        );
+        let want = if residual { [0.5, -0.25] } else { [0.0, 0.0] };
+        assert_eq!(batch.step_offset_in[0], vec![want; h - 1]);
     }
+}
+
+#[test]
+fn the_trust_input_marks_the_error_free_arrow_and_sizes_the_prompt_layers() {
+    let mut cfg = LilacConfig::tiny();
+    cfg.set_trust_input(true);
+    assert_eq!(cfg.validate(), Ok(()));
+    let exs = tiny_examples(&cfg, 3);
+    let refs: Vec<&Example> = exs.iter().collect();
+    let mut rng = Rng::new(0);
+    let choices = [ArrowChoice::Oracle, ArrowChoice::Mllm, ArrowChoice::None];
+    let batch = make_batch(&cfg, &refs, &choices, false, 0.0, &mut rng, &Device::Cpu).unwrap();
+    let prompt = batch.prompt.to_vec2::<f32>().unwrap();
+    let n = super::cross_modal_adapter::PROMPT_FEATURES;
+    assert!(prompt.iter().all(|row| row.len() == n + 1));
+    assert_eq!(
+        prompt.iter().map(|row| row[n]).collect::<Vec<_>>(),
+        vec![1.0, 0.0, 0.0]
+    );
+    // A model with the trust input runs on such a batch.
+    let varmap = VarMap::new();
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+    let model = LilacModel::new(cfg.clone(), vb).unwrap();
+    let pred = model
+        .predict_batch(&batch, cfg.decoder.horizon, DecodeMode::LocalExpected)
+        .unwrap();
+    assert_eq!(pred.len(), 3);
+    // A config whose prompt layers disagree with the flag is refused, not a shape error later.
+    let mut bad = cfg.clone();
+    bad.trust_input = false;
+    assert!(matches!(
+        bad.validate(),
+        Err(ConfigError::PromptFeatures { .. })
+    ));
+    // Configs written before the field load without the trust input.
+    let mut old = serde_json::to_value(LilacConfig::tiny()).unwrap();
+    old.as_object_mut().unwrap().remove("trust_input");
+    old["adapter"]
+        .as_object_mut()
+        .unwrap()
+        .remove("prompt_features");
+    let back: LilacConfig = serde_json::from_value(old).unwrap();
+    assert!(!back.trust_input);
+    assert_eq!(back.validate(), Ok(()));
+}
+
+#[test]
+fn local_expected_decoding_commits_to_the_stronger_of_two_modes() {
+    // Classes 0..16; 65 % of the mass around class 4 (peak 0.45), 35 % at class 12. Expected
+    // decoding lands in between; the local expectation stays at the stronger mode.
+    let mut p = vec![0f32; 16];
+    p[3] = 0.1;
+    p[4] = 0.45;
+    p[5] = 0.1;
+    p[12] = 0.35;
+    let logits: Vec<f32> = p.iter().map(|v| (v + 1e-9).ln()).collect();
+    let t = Tensor::from_vec(logits, (1, 1, 16), &Device::Cpu).unwrap();
+    let local = super::lilac::decode_classes(&t, DecodeMode::LocalExpected).unwrap()[0][0];
+    let expected = super::lilac::decode_classes(&t, DecodeMode::Expected).unwrap()[0][0];
+    assert!((local - 4.0).abs() < 1e-3, "{local}");
+    assert!((expected - 6.8).abs() < 1e-3, "{expected}");
+}
+
+#[test]
+fn eased_arrow_offsets_start_and_stop_slowly_and_add_up_to_the_arrow() {
+    let mut cfg = LilacConfig::tiny();
+    cfg.arrow_residual = true;
+    cfg.arrow_profile = crate::baselines::ArrowProfile::Smoothstep;
+    let h = cfg.decoder.horizon;
+    let arrow = Arrow::new([2.0, 3.0], [16.0, -4.0]);
+    let off = super::batch::arrow_step_offsets(&cfg, Some(&arrow), h);
+    assert_eq!(off.len(), h - 1);
+    let sum = off
+        .iter()
+        .fold([0f32; 2], |s, o| [s[0] + o[0], s[1] + o[1]]);
+    assert!(
+        (sum[0] - 14.0).abs() < 1e-4 && (sum[1] + 7.0).abs() < 1e-4,
+        "{sum:?}"
+    );
+    // Rest to rest: the first and last steps are the shortest, the middle ones the longest, and the
+    // profile is symmetric.
+    let linear = 14.0 / (h - 1) as f32;
+    assert!(
+        off[0][0] < 0.5 * linear && off[h - 2][0] < 0.5 * linear,
+        "{off:?}"
+    );
+    assert!(off[(h - 1) / 2][0] > linear, "{off:?}");
+    assert!((off[0][0] - off[h - 2][0]).abs() < 1e-5);
+    // Without the residual, or without an arrow, the classes are relative to zero.
+    assert!(super::batch::arrow_step_offsets(&cfg, None, h)
+        .iter()
+        .all(|o| *o == [0.0, 0.0]));
+    cfg.arrow_residual = false;
+    assert!(super::batch::arrow_step_offsets(&cfg, Some(&arrow), h)
+        .iter()
+        .all(|o| *o == [0.0, 0.0]));
 }
 
 #[test]
@@ -666,7 +764,7 @@ fn affine_head_with_local_features_predicts_what_it_is_trained_on() {
         .to_vec3::<f32>()
         .unwrap();
     for (i, ex) in pred.iter().enumerate() {
-        let off = batch.step_offset_in[i];
+        let off = batch.step_offset_in[i][0];
         for k in 0..4 {
             for a in 0..2 {
                 let moved = ex[1][k][a] - ex[0][k][a] - off[a];
@@ -731,6 +829,7 @@ fn affine_head_training_reduces_its_pixel_loss() {
         arrow: oracle_arrow(&tracks),
         query_points: &tracks[0],
         horizon: 8,
+        arrow_trusted: false,
     };
     let p = m.predict(&q).unwrap();
     assert_eq!(p.len(), 8);

@@ -110,12 +110,20 @@ pub struct Losses {
 pub struct EpochRecord {
     pub epoch: usize,
     pub train: Losses,
-    /// Validation ADE (px at the episodes' resolution, δ = 1 px) with argmax and expected-value decoding.
+    /// Validation ADE (px at the episodes' resolution, δ = 1 px, error-free arrows; states written
+    /// before that hold the MLLM arrows' ADE) with argmax, expected-value and local expected-value
+    /// decoding (NaN in states written before the last existed).
     pub val_ade_argmax: f64,
     pub val_ade_expected: f64,
+    #[serde(default = "nan")]
+    pub val_ade_local: f64,
     pub samples_per_s: f64,
     /// Wall time of the run so far, seconds.
     pub elapsed_s: f64,
+}
+
+fn nan() -> f64 {
+    f64::NAN
 }
 
 /// What a progress callback is told.
@@ -382,23 +390,32 @@ fn lr_at(cfg: &TrainConfig, step: usize, total: usize) -> f64 {
     floor + (cfg.lr - floor) * 0.5 * (1.0 + (std::f64::consts::PI * progress).cos())
 }
 
-/// Validation ADE with both decodings.
+/// Validation ADE with every decoding, in the order of [`DecodeMode::ALL`], with the episodes'
+/// error-free arrows: the app regenerates the flow from an arrow a person corrected, so the stored
+/// epoch and decoding are the ones that follow a correct arrow best.
 fn validate(
     model: &LilacModel,
     val: &[ValExample],
     batch_size: usize,
-) -> Result<(f64, f64), TrainError> {
+) -> Result<[f64; 3], TrainError> {
+    validate_with(model, val, batch_size, ArrowChoice::Oracle)
+}
+
+/// Validation ADE with every decoding and the given arrows.
+fn validate_with(
+    model: &LilacModel,
+    val: &[ValExample],
+    batch_size: usize,
+    choice: ArrowChoice,
+) -> Result<[f64; 3], TrainError> {
     let cfg = model.config();
     let mut rng = Rng::new(0);
-    let mut acc = [MetricsAccumulator::new(), MetricsAccumulator::new()];
+    let mut acc = DecodeMode::ALL.map(|_| MetricsAccumulator::new());
     for chunk in val.chunks(batch_size.max(1)) {
         let exs: Vec<&Example> = chunk.iter().map(|v| &v.example).collect();
-        let arrows = vec![ArrowChoice::Mllm; exs.len()];
+        let arrows = vec![choice; exs.len()];
         let batch = make_batch(cfg, &exs, &arrows, false, 0.0, &mut rng, model.device())?;
-        for (m, mode) in [DecodeMode::Argmax, DecodeMode::Expected]
-            .into_iter()
-            .enumerate()
-        {
+        for (m, mode) in DecodeMode::ALL.into_iter().enumerate() {
             let pred = model.predict_batch(&batch, cfg.decoder.horizon, mode)?;
             for (v, p) in chunk.iter().zip(pred) {
                 let n = v.tracks.first().map_or(0, Vec::len);
@@ -417,7 +434,7 @@ fn validate(
             }
         }
     }
-    Ok((acc[0].finish().ade_px, acc[1].finish().ade_px))
+    Ok(acc.map(|a| a.finish().ade_px))
 }
 
 fn state_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
@@ -639,16 +656,23 @@ pub fn train(
             sem: sums.sem / k,
             distill: sums.distill / k,
         };
-        let (ade_argmax, ade_expected) = if val_set.is_empty() {
-            (f64::NAN, f64::NAN)
+        let ades = if val_set.is_empty() {
+            [f64::NAN; 3]
         } else {
             validate(&model, &val_set, 64)?
         };
-        let (ade, mode) = if ade_argmax < ade_expected {
-            (ade_argmax, DecodeMode::Argmax)
-        } else {
-            (ade_expected, DecodeMode::Expected)
-        };
+        let [ade_argmax, ade_expected, ade_local] = ades;
+        // The decoding with the lowest validation ADE (the first on ties or NaN).
+        let (ade, mode) = ades.into_iter().zip(DecodeMode::ALL).fold(
+            (ades[0], DecodeMode::ALL[0]),
+            |best, cand| {
+                if cand.0 < best.0 {
+                    cand
+                } else {
+                    best
+                }
+            },
+        );
         let improved = val_set.is_empty() || state.best_val_ade.is_none_or(|b| ade < b);
         if improved {
             model.set_decode(mode);
@@ -665,6 +689,7 @@ pub fn train(
             train: mean,
             val_ade_argmax: ade_argmax,
             val_ade_expected: ade_expected,
+            val_ade_local: ade_local,
             samples_per_s,
             elapsed_s: state.elapsed_s,
         };

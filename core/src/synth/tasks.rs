@@ -1,6 +1,7 @@
 //! Tasks of the synthetic benchmark: what scene each needs, the instruction (templates, paraphrases,
 //! free-form variants) and a plausible 6-DoF motion of the target plus the grasp that carries it.
 
+use crate::baselines::smoothstep;
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
 use super::objects::{drawer_handle_in_drawer, ObjectKind, SceneObject};
@@ -142,11 +143,6 @@ pub struct TaskPlan {
     pub target_poses: Vec<Isometry3<f64>>,
     /// Grasp pose in world at step 0 (position = grasp point, z axis = approach direction).
     pub world_from_grasp: Isometry3<f64>,
-}
-
-fn smoothstep(s: f64) -> f64 {
-    let s = s.clamp(0.0, 1.0);
-    s * s * (3.0 - 2.0 * s)
 }
 
 /// A right-handed frame with `z` as its third axis and `x` as close to `x_hint` as possible.
