@@ -311,6 +311,13 @@ impl FlowWorker {
         self.restarts
     }
 
+    /// The predictor, shared with the worker thread (for work that predicts beside it, e.g. the
+    /// Rerun recording's replay of the edit history); hold its lock only briefly.
+    #[cfg(not(target_arch = "wasm32"))]
+    pub fn shared_predictor(&self) -> Arc<std::sync::Mutex<BoxedPredictor>> {
+        self.predictor.clone()
+    }
+
     /// The predictor's name.
     pub fn name(&self) -> &str {
         &self.name

@@ -11,7 +11,8 @@ use lilac_core::mllm::runner::{prompt_set, AnswerSource, PromptOptions, PromptSu
 use lilac_core::{Dataset, Split};
 
 /// The bundled flow model the offline proposer runs.
-const BUNDLED_MODEL: &[u8] = include_bytes!("../../assets/models/lilac-small.safetensors");
+pub(crate) const BUNDLED_MODEL: &[u8] =
+    include_bytes!("../../assets/models/lilac-small.safetensors");
 
 #[derive(Args)]
 pub struct PromptArgs {

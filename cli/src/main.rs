@@ -59,7 +59,8 @@ enum Command {
     MllmServe(cmd_mllm_serve::MllmServeArgs),
     /// Run the benchmarks and print figures.
     Bench(cmd_bench::BenchArgs),
-    /// Write an episode, its flow and trajectory as a Rerun recording (.rrd; feature `rerun`).
+    /// Write an episode, its flow, plan and edit history as a Rerun recording (.rrd file or a
+    /// running viewer; feature `rerun`, on by default).
     #[cfg(feature = "rerun")]
     ExportRrd(cmd_export_rrd::ExportRrdArgs),
 }

@@ -8,7 +8,8 @@
 //! - [`nn`]: the transformer layers of the flow model and of the de-tokenizer's refiner,
 //! - [`detok`]: the action de-tokenizer (3D lifting, rigid fit, refinement),
 //! - [`hsr`]: Toyota HSR-B kinematics and whole-body IK,
-//! - [`metrics`]: the Robot Flow evaluation protocol.
+//! - [`metrics`]: the Robot Flow evaluation protocol,
+//! - [`recording`]: an episode, its flow, plan and edit history as a Rerun recording.
 
 pub mod baselines;
 pub mod camera;
@@ -26,6 +27,7 @@ pub mod mllm;
 pub mod model;
 pub mod nn;
 pub mod pipeline;
+pub mod recording;
 pub mod rlds;
 pub mod rng;
 pub mod scene;

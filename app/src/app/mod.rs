@@ -10,6 +10,8 @@
 //! - [`ask`]: "Ask MLLM" on the current episode, off the UI thread;
 //! - `kiosk.rs`: kiosk mode's reset and attract loop (timing in [`crate::kiosk`]);
 //! - `files.rs`: opening dropped or picked files as a scene, downloads on the web;
+//! - [`rerun_record`]: "Record to Rerun" / "Stream to Rerun" off the UI thread (native, feature
+//!   `rerun`);
 //! - [`crate::panels`]: one file per panel, the UI only; [`crate::theme`]: the colours.
 
 pub mod ask;
@@ -18,6 +20,8 @@ mod flow;
 mod kiosk;
 pub mod labelling;
 mod record;
+#[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
+pub mod rerun_record;
 mod select;
 pub mod state;
 
@@ -52,6 +56,9 @@ pub struct StudioApp {
     pub ask: ask::Ask,
     /// Kiosk mode (a demo booth: `?kiosk` on the web), `None` for the normal app.
     pub kiosk: Option<crate::kiosk::KioskState>,
+    /// "Record to Rerun" / "Stream to Rerun": the window, the job in flight, its outcome.
+    #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
+    pub rerun: rerun_record::RerunRecorder,
 }
 
 impl StudioApp {
@@ -106,6 +113,8 @@ impl StudioApp {
             labelling: labelling::Labelling::default(),
             ask: ask::Ask::default(),
             kiosk: None,
+            #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
+            rerun: Default::default(),
         }
     }
 
@@ -179,6 +188,8 @@ impl eframe::App for StudioApp {
         }
         self.open_user_files(&ctx);
         self.poll_flow();
+        #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
+        self.poll_rerun();
         let mut changes = self.poll_ask();
         changes.extend(panels::shortcuts::shortcuts(self, &ctx));
         self.labelling_keys(&ctx);
@@ -224,6 +235,8 @@ impl eframe::App for StudioApp {
         panels::labelling::labelling_dialogs_ui(self, &ctx);
         panels::ask::ask_settings_ui(self, &ctx);
         panels::stats::stats_window_ui(self, &ctx);
+        #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
+        panels::rerun::rerun_window_ui(self, &ctx);
         crate::web_hooks::publish(self, &ctx);
     }
 

@@ -1,4 +1,4 @@
-//! The menu bar: File (open, save the session as, bundled scenes, quit) and View (what the
+//! The menu bar: File (open, save the session as, Record / Stream to Rerun, bundled scenes, quit) and View (what the
 //! views show, resetting the image zoom and the 3D camera), and the open source's label.
 
 use crate::StudioApp;
@@ -34,6 +34,19 @@ pub fn menu_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             if ui.button("Save session as…").clicked() {
                 app.save_as_dialog = Some(app.sessions.location());
                 ui.close();
+            }
+            #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
+            {
+                let record = ui.button("Record to Rerun…").on_hover_text(
+                    "The episode, flow, plan, robot and edit history as an .rrd file",
+                );
+                let stream = ui
+                    .button("Stream to Rerun…")
+                    .on_hover_text("The same, sent to a running Rerun viewer");
+                if record.clicked() || stream.clicked() {
+                    app.open_rerun_window();
+                    ui.close();
+                }
             }
             if ui.button("Open bundled default scenes").clicked() {
                 app.open_bundled();

@@ -18,6 +18,7 @@
 //! - [`labelling`]: the labelling mode's queue bar, key settings and dialogs (bottom);
 //! - [`stats`]: the label statistics window (the paper's table and a bar chart);
 //! - [`suspicion`]: the MLLM arrow's suspicion and its suggested correction (right);
+//! - [`rerun`]: the Record / Stream to Rerun window (native, feature `rerun`);
 //! - [`kiosk`]: the kiosk screen that replaces all of the above in kiosk mode (`?kiosk`).
 
 pub mod ask;
@@ -30,6 +31,8 @@ pub mod joints;
 pub mod kiosk;
 pub mod labelling;
 pub mod menu;
+#[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
+pub mod rerun;
 pub mod robot;
 pub mod shortcuts;
 pub mod stats;
