@@ -40,12 +40,12 @@ mkdir -p "$(dirname "$out")"
 out=$(cd "$(dirname "$out")" && pwd)/$(basename "$out")
 rm -f "$out"
 echo "== recording through the app's code into $out"
+# --workspace, as scripts/test.sh: the same features as its build, so nothing is compiled again.
+test_name=record_to_rerun_writes_the_episode_the_robot_and_each_edit
 if command -v cargo-nextest >/dev/null 2>&1; then
-  LILAC_RRD_OUT="$out" cargo nextest run -p lilac-studio --test rerun_record \
-    -E 'test(record_to_rerun_writes_the_episode_the_robot_and_each_edit)'
+  LILAC_RRD_OUT="$out" cargo nextest run --workspace -E "binary(rerun_record) & test($test_name)"
 else
-  LILAC_RRD_OUT="$out" cargo test -p lilac-studio --test rerun_record \
-    record_to_rerun_writes_the_episode_the_robot_and_each_edit
+  LILAC_RRD_OUT="$out" cargo test --workspace --test rerun_record -- "$test_name"
 fi
 
 echo "== rerun rrd verify"

@@ -8,6 +8,7 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use egui_kittest::kittest::Queryable;
 use lilac_core::recording::RecordTarget;
 use lilac_studio::app::PersistedState;
 use lilac_studio::editor::Handle;
@@ -137,4 +138,29 @@ fn a_recording_without_a_file_name_is_refused_inline() {
         "{:?}",
         app.rerun.outcome
     );
+}
+
+#[test]
+fn the_rerun_window_shows_a_refusal_inline() {
+    let session =
+        std::env::temp_dir().join(format!("lilac-rerun-window-{}.json", std::process::id()));
+    let _ = std::fs::remove_file(&session);
+    let mut app = StudioApp::with_state(PersistedState::default(), SessionStore::open(&session));
+    app.open_bundled();
+    app.open_rerun_window();
+    assert!(
+        app.rerun.path.ends_with("synth-000000.rrd"),
+        "{}",
+        app.rerun.path
+    );
+    app.rerun.path.clear();
+    let mut harness = egui_kittest::Harness::new_ui_state(
+        |ui, app: &mut StudioApp| lilac_studio::panels::rerun::rerun_window_ui(app, ui.ctx()),
+        app,
+    );
+    harness.run();
+    harness.get_by_label("Record").click();
+    harness.run();
+    harness.get_by_label_contains("Error: type the .rrd file to write");
+    assert!(harness.state().rerun.busy().is_none());
 }

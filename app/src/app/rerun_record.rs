@@ -114,7 +114,11 @@ impl RecordJob {
                 tracks: &tracks,
                 trajectory: trajectory.as_ref(),
                 // Only a history makes a timeline worth scrubbing.
-                edits: if self.history.is_empty() { &[] } else { &edits },
+                edits: if self.history.is_empty() {
+                    &[]
+                } else {
+                    edits.as_slice()
+                },
                 cloud_stride: 1,
             },
         )

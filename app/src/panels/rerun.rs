@@ -57,7 +57,7 @@ pub fn rerun_window_ui(app: &mut StudioApp, ctx: &egui::Context) {
             }
             match &app.rerun.outcome {
                 Some(Ok(line)) => {
-                    ui.label(line);
+                    ui.label(line.as_str());
                 }
                 Some(Err(e)) => {
                     ui.colored_label(theme::ERROR_RED, format!("Error: {e}"));
