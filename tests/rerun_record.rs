@@ -103,8 +103,8 @@ fn record_to_rerun_writes_the_episode_the_robot_and_each_edit() {
         );
     }
     let bytes = std::fs::metadata(&out).expect("the .rrd was written").len();
-    // The 640×480 image and depth alone are over 1 MB.
-    assert!(bytes > 1_000_000, "{bytes} bytes");
+    // The colour image, the depth image and the full cloud alone are several hundred kB.
+    assert!(bytes > 300_000, "{bytes} bytes");
     if std::env::var_os("LILAC_RRD_OUT").is_none() {
         let _ = std::fs::remove_file(&out);
     }

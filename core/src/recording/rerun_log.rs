@@ -122,7 +122,12 @@ pub fn record(
     let builder = rerun::RecordingStreamBuilder::new(APPLICATION_ID);
     let stream = match target {
         RecordTarget::File(path) => builder.save(path),
-        RecordTarget::Viewer { url } => builder.connect_grpc_opts(url.clone()),
+        RecordTarget::Viewer { url } => {
+            // The SDK's gRPC sink blocks its logging calls while no viewer takes the data, so a
+            // missing viewer is found out before anything is logged.
+            check_viewer_listens(url)?;
+            builder.connect_grpc_opts(url.clone())
+        }
     }
     .map_err(|source| RecordError::Create {
         target: target.to_string(),
@@ -144,6 +149,33 @@ pub fn record(
             message: e.to_string(),
         }),
     }
+}
+
+/// How long [`check_viewer_listens`] waits for a TCP connection.
+const VIEWER_CONNECT_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// Whether something accepts TCP connections at the `HOST:PORT` of `url`
+/// (`rerun+http://HOST:PORT/proxy`).
+fn check_viewer_listens(url: &str) -> Result<(), RecordError> {
+    use std::net::ToSocketAddrs;
+    let no_viewer = |message: String| RecordError::NoViewer {
+        url: url.to_string(),
+        message,
+    };
+    let rest = url.split_once("://").map_or(url, |(_, r)| r);
+    let host_port = rest.split('/').next().unwrap_or(rest);
+    let addrs: Vec<_> = host_port
+        .to_socket_addrs()
+        .map_err(|e| no_viewer(format!("cannot resolve {host_port}: {e}")))?
+        .collect();
+    let mut last = format!("{host_port} has no address");
+    for addr in addrs {
+        match std::net::TcpStream::connect_timeout(&addr, VIEWER_CONNECT_TIMEOUT) {
+            Ok(_) => return Ok(()),
+            Err(e) => last = format!("nothing listens on {addr}: {e}"),
+        }
+    }
+    Err(no_viewer(last))
 }
 
 /// The stream and the entity paths logged so far.
