@@ -41,7 +41,11 @@ pub fn rerun_window_ui(app: &mut StudioApp, ctx: &egui::Context) {
             ui.separator();
             ui.label("Stream to Rerun: a running viewer's address (start one with `rerun`):");
             ui.horizontal(|ui| {
-                ui.add(egui::TextEdit::singleline(&mut app.rerun.url).desired_width(360.0));
+                ui.add(
+                    egui::TextEdit::singleline(&mut app.rerun.url)
+                        .desired_width(360.0)
+                        .hint_text(DEFAULT_VIEWER_URL),
+                );
                 if ui.button("Stream").clicked() {
                     start = Some(RecordTarget::Viewer {
                         url: app.rerun.url.trim().to_string(),
