@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use lilac_core::recording::RecordTarget;
+use lilac_core::recording::{RecordTarget, DEFAULT_VIEWER_URL};
 
 use crate::theme;
 use crate::StudioApp;
