@@ -3,6 +3,8 @@
 pub mod app;
 pub mod bench;
 #[cfg(not(target_arch = "wasm32"))]
+pub mod bench_drag;
+#[cfg(not(target_arch = "wasm32"))]
 pub mod bench_open;
 pub mod catalog;
 pub mod cli;
@@ -13,9 +15,12 @@ pub mod image_view;
 pub mod inspect;
 pub mod kiosk;
 pub mod panels;
+pub mod pick;
 pub mod render;
 pub mod renderer;
 pub mod scene3d;
+#[cfg(not(target_arch = "wasm32"))]
+pub mod session_writer;
 pub mod sessions;
 pub mod theme;
 pub mod trajectory_export;

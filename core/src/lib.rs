@@ -12,6 +12,7 @@
 //! - [`recording`]: an episode, its flow, plan and edit history as a Rerun recording.
 
 pub mod baselines;
+pub mod byte_planes;
 pub mod camera;
 pub mod compute;
 pub mod detok;
@@ -27,6 +28,7 @@ pub mod mllm;
 pub mod model;
 pub mod nn;
 pub mod pipeline;
+pub mod query_points;
 pub mod recording;
 pub mod rlds;
 pub mod rng;

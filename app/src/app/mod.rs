@@ -56,6 +56,8 @@ pub struct StudioApp {
     pub ask: ask::Ask,
     /// Kiosk mode (a demo booth: `?kiosk` on the web), `None` for the normal app.
     pub kiosk: Option<crate::kiosk::KioskState>,
+    /// Where the 3D view was drawn last frame (for picking in tests).
+    pub view3d_rect: Option<egui::Rect>,
     /// "Record to Rerun" / "Stream to Rerun": the window, the job in flight, its outcome.
     #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
     pub rerun: rerun_record::RerunRecorder,
@@ -113,6 +115,7 @@ impl StudioApp {
             labelling: labelling::Labelling::default(),
             ask: ask::Ask::default(),
             kiosk: None,
+            view3d_rect: None,
             #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
             rerun: Default::default(),
         }
@@ -217,6 +220,7 @@ impl eframe::App for StudioApp {
                             panels::suspicion::suspicion_ui(self, ui);
                             ui.separator();
                             panels::flow::flow_ui(self, ui);
+                            panels::track::track_ui(self, ui);
                             ui.separator();
                             panels::robot::robot_ui(self, ui);
                             c
@@ -238,6 +242,12 @@ impl eframe::App for StudioApp {
         #[cfg(all(feature = "rerun", not(target_arch = "wasm32")))]
         panels::rerun::rerun_window_ui(self, &ctx);
         crate::web_hooks::publish(self, &ctx);
+    }
+
+    /// The session's last autosaves reach the disk before the window closes.
+    #[cfg(not(target_arch = "wasm32"))]
+    fn on_exit(&mut self) {
+        self.sessions.flush();
     }
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
