@@ -69,7 +69,7 @@ for entity in \
   /world/robot/boxes /world/robot/cylinders /world/robot/links \
   /world/robot_executed/boxes /hsr/joints/arm_lift_joint /hsr/executed/hand_motor_joint \
   /edit/log /edit/instruction /edit/reachable_fraction /world/camera/image/edit/arrow \
-  /world/camera/image/edit/tracks /world/edit/ee_path; do
+  /world/camera/image/edit/tracks /world/camera/image/edit/box /world/edit/ee_path; do
   if ! grep -q -- " - $entity - " "$printed"; then
     echo "missing entity: $entity" >&2
     missing=$((missing + 1))

@@ -26,6 +26,8 @@ fn edit(kind: EditKind, before: Option<Arrow>, after: Option<Arrow>) -> Edit {
         after,
         instruction_before: None,
         instruction_after: None,
+        bbox_before: None,
+        bbox_after: None,
         timestamp: "2026-01-01T00:00:00Z".into(),
     }
 }
@@ -112,6 +114,7 @@ fn a_recording_read_back_has_the_episode_the_robot_and_the_edit_timeline() {
         "/edit/log",
         "/world/camera/image/edit/arrow",
         "/world/camera/image/edit/tracks",
+        "/world/camera/image/edit/box",
         "/world/edit/ee_path",
     ] {
         assert!(

@@ -1,5 +1,5 @@
 //! "Record to Rerun" / "Stream to Rerun" through the app's own code (feature `rerun`): the bundled
-//! scene with two arrow edits is recorded off the UI thread into an `.rrd` file, and streaming to
+//! scene with two arrow edits and a box edit is recorded off the UI thread into an `.rrd` file, and streaming to
 //! an address where no viewer listens ends in an inline error.
 //!
 //! The file is written to `$LILAC_RRD_OUT` when set (`scripts/check-rrd.sh` sets it and then checks
@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use egui_kittest::kittest::Queryable;
 use lilac_core::recording::RecordTarget;
 use lilac_studio::app::PersistedState;
-use lilac_studio::editor::Handle;
+use lilac_studio::editor::{BoxGrip, EditKind, Handle};
 use lilac_studio::flow_worker::FlowWorker;
 use lilac_studio::sessions::{Change, SessionStore};
 use lilac_studio::StudioApp;
@@ -66,6 +66,16 @@ fn record_to_rerun_writes_the_episode_the_robot_and_each_edit() {
         app.record(vec![Change::Arrow(edit)]);
         wait_for_flow(&mut app);
     }
+    // A box edit: the replay moves the query points into the moved box.
+    let cur = app.current.as_mut().expect("the bundled scene opens");
+    let size = [cur.rgb.width(), cur.rgb.height()];
+    cur.editor.drag_box(BoxGrip::Move, [-10.0, 6.0], size);
+    let edit = cur
+        .editor
+        .end_box_drag(EditKind::MoveBox)
+        .expect("the first bundled episode has a target box");
+    app.record(vec![Change::Arrow(edit)]);
+    wait_for_flow(&mut app);
     let out = std::env::var_os("LILAC_RRD_OUT")
         .map(PathBuf::from)
         .unwrap_or_else(|| {
@@ -84,9 +94,9 @@ fn record_to_rerun_writes_the_episode_the_robot_and_each_edit() {
         Some(Ok(line)) => line.clone(),
         other => panic!("the recording failed: {other:?}"),
     };
-    assert!(line.contains("3 edit steps"), "{line}");
+    assert!(line.contains("4 edit steps"), "{line}");
     let summary = app.rerun.last_summary.as_ref().expect("a summary");
-    assert_eq!(summary.edit_steps, 3);
+    assert_eq!(summary.edit_steps, 4);
     assert!(summary.plan_samples > 1);
     for want in [
         "world/camera/image",
@@ -95,6 +105,7 @@ fn record_to_rerun_writes_the_episode_the_robot_and_each_edit() {
         "hsr/executed/hand_motor_joint",
         "edit/log",
         "world/camera/image/edit/tracks",
+        "world/camera/image/edit/box",
     ] {
         assert!(
             summary.entities.iter().any(|e| e == want),

@@ -3,10 +3,10 @@
 //! end-effector trajectory with gripper frames and the HSR drawn from primitives at the current
 //! step.
 
-use lilac_core::hsr::shapes::{Axis, Primitive, SHAPES};
+use lilac_core::hsr::shapes::{placed_shapes, LinkShape, PlacedShape, Primitive};
 use lilac_core::hsr::{isometry_from_pose, HsrFk};
 use lilac_core::pipeline::TrajectoryOutput;
-use nalgebra::{Isometry3, Matrix4, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix4};
 
 use crate::app::state::{CurrentEpisode, FlowPanel, PersistedState};
 use crate::flow_worker::FlowSlot;
@@ -84,9 +84,15 @@ pub fn trajectory_lines(
 /// The HSR at whole-body configuration `q` (index `step` of the plan), in the image's camera frame.
 pub fn robot_meshes(traj: &TrajectoryOutput, step: usize) -> Vec<MeshInstance> {
     robot_shapes(traj, step)
-        .into_iter()
-        .map(|(camera_from_shape, size, mesh, color)| {
-            MeshInstance::scaled(mesh, column_major(&camera_from_shape), size, color)
+        .iter()
+        .map(|p| {
+            let [r, g, b] = p.shape.color;
+            MeshInstance::scaled(
+                mesh_shape(p.shape),
+                column_major(&p.frame_from_shape),
+                size_f32(p),
+                [r, g, b, 255],
+            )
         })
         .collect()
 }
@@ -105,8 +111,8 @@ pub fn robot_ghost_lines(
         if step == current {
             continue;
         }
-        for (camera_from_shape, size, _, _) in robot_shapes(traj, step) {
-            out.extend(box_outline(&camera_from_shape, size, color));
+        for p in robot_shapes(traj, step) {
+            out.extend(box_outline(&p.frame_from_shape, size_f32(&p), color));
         }
     }
     out
@@ -152,10 +158,7 @@ fn box_outline(camera_from_box: &Isometry3<f64>, size: [f32; 3], color: [u8; 4])
     ]
 }
 
-/// One shape of the robot: camera-from-shape, size (m), primitive and colour.
-type PlacedShape = (Isometry3<f64>, [f32; 3], MeshShape, [u8; 4]);
-
-/// Each shape of the HSR at plan step `step`.
+/// Each shape of the HSR at plan step `step`, in the image's camera frame.
 fn robot_shapes(traj: &TrajectoryOutput, step: usize) -> Vec<PlacedShape> {
     let Some(wp) = traj
         .plan
@@ -166,61 +169,20 @@ fn robot_shapes(traj: &TrajectoryOutput, step: usize) -> Vec<PlacedShape> {
         return Vec::new();
     };
     let config = traj.start.with_whole_body(&wp.positions);
-    let fk = HsrFk::new(&config);
-    let mut out = Vec::with_capacity(SHAPES.len());
-    for shape in &SHAPES {
-        let Some(odom_from_link) = fk.odom_from_link(shape.link) else {
-            continue;
-        };
-        let camera_from_link = traj.camera_from_odom * odom_from_link;
-        let (local, size, mesh) = match shape.primitive {
-            Primitive::Box { min, max } => {
-                let c = Vector3::new(
-                    (min[0] + max[0]) / 2.0,
-                    (min[1] + max[1]) / 2.0,
-                    (min[2] + max[2]) / 2.0,
-                );
-                let size = [
-                    (max[0] - min[0]) as f32,
-                    (max[1] - min[1]) as f32,
-                    (max[2] - min[2]) as f32,
-                ];
-                (
-                    Isometry3::from_parts(Translation3::from(c), UnitQuaternion::identity()),
-                    size,
-                    MeshShape::Box,
-                )
-            }
-            Primitive::Cylinder {
-                center,
-                axis,
-                radius,
-                length,
-            } => {
-                let rot = match axis {
-                    Axis::X => UnitQuaternion::from_axis_angle(
-                        &Vector3::y_axis(),
-                        std::f64::consts::FRAC_PI_2,
-                    ),
-                    Axis::Y => UnitQuaternion::from_axis_angle(
-                        &Vector3::x_axis(),
-                        std::f64::consts::FRAC_PI_2,
-                    ),
-                    Axis::Z => UnitQuaternion::identity(),
-                };
-                let c = Vector3::new(center[0], center[1], center[2]);
-                let d = (2.0 * radius) as f32;
-                (
-                    Isometry3::from_parts(Translation3::from(c), rot),
-                    [d, d, length as f32],
-                    MeshShape::Cylinder,
-                )
-            }
-        };
-        let [r, g, b] = shape.color;
-        out.push((camera_from_link * local, size, mesh, [r, g, b, 255]));
+    placed_shapes(&HsrFk::new(&config), &traj.camera_from_odom)
+}
+
+/// The app's mesh for a shape's primitive.
+fn mesh_shape(shape: &LinkShape) -> MeshShape {
+    match shape.primitive {
+        Primitive::Box { .. } => MeshShape::Box,
+        Primitive::Cylinder { .. } => MeshShape::Cylinder,
     }
-    out
+}
+
+/// A shape's size (m) as the renderer takes it.
+fn size_f32(p: &PlacedShape) -> [f32; 3] {
+    p.size_m.map(|s| s as f32)
 }
 
 /// The 3D scene for the current episode at `step`.

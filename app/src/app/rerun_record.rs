@@ -62,6 +62,7 @@ struct RecordJob {
     loaded: LoadedEpisode,
     instruction: String,
     arrow: Option<Arrow>,
+    /// The query points for the episode's own target box (the replay's start).
     query_points: Vec<[f64; 2]>,
     horizon: usize,
     history: Vec<Edit>,
@@ -184,7 +185,12 @@ impl StudioApp {
             loaded: cur.loaded.clone(),
             instruction: cur.instruction.clone(),
             arrow: cur.editor.edited,
-            query_points: cur.query_points.clone(),
+            // The replay starts from the episode's own box; box edits move the points from there.
+            query_points: if cur.editor.bbox == cur.loaded.episode.target_bbox {
+                cur.query_points.clone()
+            } else {
+                lilac_core::flow::default_query_points(&cur.loaded.episode, 32)
+            },
             horizon: self.horizon(),
             history,
             on_screen,

@@ -1,5 +1,6 @@
-//! The menu bar: File (open, save the session as, Record / Stream to Rerun, bundled scenes, quit) and View (what the
-//! views show, resetting the image zoom and the 3D camera), and the open source's label.
+//! The menu bar: File (open, save the session as, Record / Stream to Rerun, bundled scenes, quit)
+//! and View (what the views show, resetting the image zoom and the 3D camera), and the open source's
+//! label.
 
 use crate::StudioApp;
 

@@ -1,7 +1,10 @@
 //! Drawing primitives of the HSR-B, each in its own link frame (the spec's shapes table, approximate).
-//! The app places them with [`super::kinematics::HsrFk`]; no mesh of the robot is shipped.
+//! [`placed_shapes`] places them with [`super::kinematics::HsrFk`] for every view of the robot (the
+//! app's 3D view and its ghost trail, Rerun recordings); no mesh of the robot is shipped.
 
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+
+use super::kinematics::HsrFk;
 
 /// Axis of a cylinder in its link frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -262,6 +265,79 @@ impl LinkShape {
             _ => Vector3::z(),
         }
     }
+
+    /// The primitive's own frame in its link frame, centred on it, and its full size along that
+    /// frame's axes (m): a box's sides; a cylinder's diameter, diameter and length, its axis turned
+    /// onto the local z (the convention of the app's cylinder mesh and of Rerun's `Cylinders3D`).
+    pub fn link_from_shape(&self) -> (Isometry3<f64>, [f64; 3]) {
+        match self.primitive {
+            Primitive::Box { min, max } => (
+                Isometry3::from_parts(
+                    Translation3::new(
+                        (min[0] + max[0]) / 2.0,
+                        (min[1] + max[1]) / 2.0,
+                        (min[2] + max[2]) / 2.0,
+                    ),
+                    UnitQuaternion::identity(),
+                ),
+                [max[0] - min[0], max[1] - min[1], max[2] - min[2]],
+            ),
+            Primitive::Cylinder {
+                center,
+                axis,
+                radius,
+                length,
+            } => {
+                let link_from_axis = match axis {
+                    // z → x: a quarter turn about y.
+                    Axis::X => UnitQuaternion::from_axis_angle(
+                        &Vector3::y_axis(),
+                        std::f64::consts::FRAC_PI_2,
+                    ),
+                    // z → −y (a cylinder is the same either way round): a quarter turn about x.
+                    Axis::Y => UnitQuaternion::from_axis_angle(
+                        &Vector3::x_axis(),
+                        std::f64::consts::FRAC_PI_2,
+                    ),
+                    Axis::Z => UnitQuaternion::identity(),
+                };
+                (
+                    Isometry3::from_parts(
+                        Translation3::new(center[0], center[1], center[2]),
+                        link_from_axis,
+                    ),
+                    [2.0 * radius, 2.0 * radius, length],
+                )
+            }
+        }
+    }
+}
+
+/// One shape of the robot placed in a frame (the camera's, for the views).
+#[derive(Clone, Copy, Debug)]
+pub struct PlacedShape {
+    pub shape: &'static LinkShape,
+    /// The shape's own frame ([`LinkShape::link_from_shape`]) in the target frame.
+    pub frame_from_shape: Isometry3<f64>,
+    /// Full size along the shape's local axes (m), as [`LinkShape::link_from_shape`] gives it.
+    pub size_m: [f64; 3],
+}
+
+/// Every shape of [`SHAPES`] for the configuration `fk` was made from, in the frame
+/// `frame_from_odom` maps the odometry frame into. A shape whose link `fk` does not know is left out.
+pub fn placed_shapes(fk: &HsrFk, frame_from_odom: &Isometry3<f64>) -> Vec<PlacedShape> {
+    SHAPES
+        .iter()
+        .filter_map(|shape| {
+            let odom_from_link = fk.odom_from_link(shape.link)?;
+            let (link_from_shape, size_m) = shape.link_from_shape();
+            Some(PlacedShape {
+                shape,
+                frame_from_shape: frame_from_odom * odom_from_link * link_from_shape,
+                size_m,
+            })
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -291,5 +367,53 @@ mod tests {
         // Floor to the top of the head (≈ 1.0 m at zero pose), nothing below the floor.
         assert!((-1e-9..0.02).contains(&bottom), "{bottom}");
         assert!(top > 0.95 && top < 1.1, "{top}");
+    }
+
+    #[test]
+    fn a_placed_shape_spans_the_same_box_as_its_primitive() {
+        let fk = HsrFk::new(&HsrConfiguration::default());
+        let placed = placed_shapes(&fk, &Isometry3::identity());
+        assert_eq!(placed.len(), SHAPES.len());
+        for p in &placed {
+            let odom_from_link = fk.odom_from_link(p.shape.link).unwrap();
+            // The placed shape's eight corners, from its centre frame and size, against the
+            // primitive's own corners in the link frame: the same set of points.
+            let h = p.size_m.map(|s| s / 2.0);
+            let mut from_placed: Vec<Point3<f64>> = (0..8)
+                .map(|k| {
+                    p.frame_from_shape
+                        * Point3::new(
+                            if k & 1 == 0 { -h[0] } else { h[0] },
+                            if k & 2 == 0 { -h[1] } else { h[1] },
+                            if k & 4 == 0 { -h[2] } else { h[2] },
+                        )
+                })
+                .collect();
+            for c in p.shape.corners(&odom_from_link) {
+                let nearest = from_placed
+                    .iter()
+                    .enumerate()
+                    .min_by(|a, b| (a.1 - c).norm().total_cmp(&(b.1 - c).norm()))
+                    .map(|(i, q)| (i, (q - c).norm()))
+                    .unwrap();
+                assert!(
+                    nearest.1 < 1e-9,
+                    "{}: corner {c} off by {}",
+                    p.shape.part,
+                    nearest.1
+                );
+                from_placed.swap_remove(nearest.0);
+            }
+            // A cylinder's axis is the placed frame's z.
+            if let Primitive::Cylinder { .. } = p.shape.primitive {
+                let axis_in_odom = odom_from_link.rotation * p.shape.axis_vector();
+                let z_in_odom = p.frame_from_shape.rotation * Vector3::z();
+                assert!(
+                    axis_in_odom.cross(&z_in_odom).norm() < 1e-9,
+                    "{}",
+                    p.shape.part
+                );
+            }
+        }
     }
 }

@@ -16,8 +16,11 @@
 //!   share of reachable waypoints — so the corrections can be scrubbed through.
 //!
 //! The edit history's flows are computed again here ([`replay_edits`]): a session keeps the edits,
-//! never their predictions. Each edit is replayed with the same query points and horizon, so the
-//! flows differ only by the arrow and the instruction.
+//! never their predictions. Each edit is replayed with the same horizon and the query points of the
+//! target box in use, as the app places them: the episode's own points for its own box, and after a
+//! box edit as many points resampled inside the new box on valid depth
+//! ([`crate::query_points::resample_in_box`]; when the box holds too few, the previous points stay
+//! and the step says why). So the flows differ only by the arrow, the instruction and the box.
 //!
 //! The Rerun part ([`record`], [`log_recording`]) needs the `rerun` cargo feature and a native
 //! target; [`replay_edits`] is always there.
@@ -53,6 +56,13 @@ pub struct EditStep {
     pub arrow: Option<Arrow>,
     /// The instruction in use after the edit.
     pub instruction: String,
+    /// The target box in use after the edit, `[x_min, y_min, x_max, y_max]` pixels (`None`: the
+    /// episode has none).
+    pub bbox: Option<[f64; 4]>,
+    /// The query points the flow was predicted for.
+    pub query_points: Vec<[f64; 2]>,
+    /// Why a box edit left the query points where they were, when it did.
+    pub query_warning: Option<String>,
     /// The flow predicted from them, or why it failed.
     pub tracks: Result<Tracks, String>,
     /// Flow → 3D → trajectory → robot; `None` without depth or without a flow.
@@ -65,7 +75,10 @@ pub struct ReplayInput<'a> {
     pub camera: &'a PinholeCamera,
     pub depth: Option<&'a DepthMap>,
     pub world_from_camera: Option<&'a [[f64; 4]; 4]>,
+    /// The query points for the episode's own target box (the state before any box edit).
     pub query_points: &'a [[f64; 2]],
+    /// The episode's own target box, `[x_min, y_min, x_max, y_max]` pixels.
+    pub own_bbox: Option<[f64; 4]>,
     pub horizon: usize,
     /// The arrow and instruction before the first edit (the episode's).
     pub initial_arrow: Option<Arrow>,
@@ -88,6 +101,7 @@ impl<'a> ReplayInput<'a> {
             depth: loaded.scene.depth.as_ref(),
             world_from_camera: loaded.episode.world_from_camera.as_ref(),
             query_points,
+            own_bbox: loaded.episode.target_bbox,
             horizon,
             initial_arrow: history
                 .first()
@@ -108,14 +122,24 @@ pub fn replay_edits(
 ) -> Vec<EditStep> {
     let mut arrow = input.initial_arrow;
     let mut instruction = input.initial_instruction.to_string();
+    let mut bbox = input.own_bbox;
+    let mut points = input.query_points.to_vec();
+    let mut warning = None;
     let mut out = Vec::with_capacity(input.history.len() + 1);
-    let mut push = |index: usize, kind, timestamp: &str, arrow, instruction: &str| {
+    let mut push = |index: usize,
+                    kind,
+                    timestamp: &str,
+                    arrow,
+                    instruction: &str,
+                    bbox: Option<[f64; 4]>,
+                    points: &[[f64; 2]],
+                    query_warning: Option<String>| {
         let query = FlowQuery {
             rgb: input.rgb,
             camera: input.camera,
             instruction,
             arrow,
-            query_points: input.query_points,
+            query_points: points,
             horizon: input.horizon,
         };
         let tracks = predictor.predict(&query).map_err(|e| e.to_string());
@@ -142,17 +166,43 @@ pub fn replay_edits(
             timestamp: timestamp.to_string(),
             arrow,
             instruction: instruction.to_string(),
+            bbox,
+            query_points: points.to_vec(),
+            query_warning,
             tracks,
             trajectory,
         });
     };
-    push(0, None, "", arrow, &instruction);
+    push(0, None, "", arrow, &instruction, bbox, &points, None);
     for (i, edit) in input.history.iter().enumerate() {
         arrow = edit.after;
         if let Some(text) = &edit.instruction_after {
             instruction = text.clone();
         }
-        push(i + 1, Some(edit.kind), &edit.timestamp, arrow, &instruction);
+        if let (true, Some(after)) = (edit.kind.is_box_edit(), edit.bbox_after) {
+            bbox = Some(after);
+            warning = None;
+            if Some(after) == input.own_bbox {
+                points = input.query_points.to_vec();
+            } else {
+                let n = if points.is_empty() { 32 } else { points.len() };
+                let size = [input.rgb.width(), input.rgb.height()];
+                match crate::query_points::resample_in_box(after, n, size, input.depth) {
+                    Ok(p) => points = p,
+                    Err(e) => warning = Some(format!("query points not moved: {e}")),
+                }
+            }
+        }
+        push(
+            i + 1,
+            Some(edit.kind),
+            &edit.timestamp,
+            arrow,
+            &instruction,
+            bbox,
+            &points,
+            warning.take(),
+        );
     }
     out
 }
@@ -181,6 +231,8 @@ mod tests {
             after,
             instruction_before: None,
             instruction_after: None,
+            bbox_before: None,
+            bbox_after: None,
             timestamp: "2026-01-01T00:00:00Z".into(),
         }
     }
@@ -215,6 +267,7 @@ mod tests {
                 depth: None,
                 world_from_camera: None,
                 query_points: &query_points,
+                own_bbox: None,
                 horizon: 8,
                 initial_arrow: Some(a),
                 initial_instruction: "pick",
@@ -238,5 +291,69 @@ mod tests {
         assert_ne!(after_a, after_b);
         // No depth: no trajectory.
         assert!(steps.iter().all(|s| s.trajectory.is_none()));
+    }
+
+    #[test]
+    fn a_box_edit_moves_the_query_points_into_the_box_and_back() {
+        let rgb = RgbImage::new(64, 48);
+        let camera = PinholeCamera::centred(64, 48, 60.0);
+        let a = Arrow {
+            start: [10.0, 10.0],
+            end: [30.0, 20.0],
+        };
+        let own = [8.0, 8.0, 14.0, 14.0];
+        let moved = [40.0, 30.0, 50.0, 40.0];
+        let box_edit = |kind, before: Option<[f64; 4]>, after: [f64; 4]| {
+            let mut e = edit(kind, Some(a), Some(a));
+            e.bbox_before = before;
+            e.bbox_after = Some(after);
+            e
+        };
+        let history = [
+            box_edit(EditKind::MoveBox, None, moved),
+            // Too small for 4 points: 1 pixel centre inside.
+            box_edit(EditKind::ResizeBox, Some(moved), [45.5, 35.5, 46.5, 36.5]),
+            box_edit(EditKind::MoveBox, Some([45.5, 35.5, 46.5, 36.5]), own),
+        ];
+        let query_points = [[10.0, 10.0], [12.0, 11.0], [9.0, 13.0], [13.0, 9.0]];
+        let steps = replay_edits(
+            &ArrowBaseline,
+            None,
+            &ReplayInput {
+                rgb: &rgb,
+                camera: &camera,
+                depth: None,
+                world_from_camera: None,
+                query_points: &query_points,
+                own_bbox: Some(own),
+                horizon: 8,
+                initial_arrow: Some(a),
+                initial_instruction: "pick",
+                history: &history,
+            },
+        );
+        assert_eq!(steps.len(), 4);
+        assert_eq!(steps[0].query_points, query_points);
+        assert_eq!(steps[0].bbox, Some(own));
+        // After the move: as many points, all inside the moved box.
+        assert_eq!(steps[1].bbox, Some(moved));
+        assert_eq!(steps[1].query_points.len(), query_points.len());
+        assert!(steps[1]
+            .query_points
+            .iter()
+            .all(|p| p[0] >= moved[0] && p[0] <= moved[2] && p[1] >= moved[1] && p[1] <= moved[3]));
+        assert!(steps[1].query_warning.is_none());
+        // The flow starts at the points it was given.
+        let first = |s: &EditStep| s.tracks.as_ref().map(|t| t[0].clone()).unwrap();
+        assert_eq!(first(&steps[1]), steps[1].query_points);
+        // A box too small keeps the previous points and says why.
+        assert_eq!(steps[2].query_points, steps[1].query_points);
+        assert!(steps[2]
+            .query_warning
+            .as_deref()
+            .is_some_and(|w| w.contains("query points not moved")));
+        // Back to the episode's own box: its own points again.
+        assert_eq!(steps[3].query_points, query_points);
+        assert!(steps[3].query_warning.is_none());
     }
 }

@@ -4,13 +4,13 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
 use super::{edit_kind_name, EditStep};
 use crate::flow::Tracks;
 use crate::format::LoadedEpisode;
 use crate::hsr::kinematics::WHOLE_BODY_JOINTS;
-use crate::hsr::shapes::{Axis, Primitive, SHAPES};
+use crate::hsr::shapes::{placed_shapes, Primitive};
 use crate::hsr::smooth::{executed_joint_names, HAND_MOTOR};
 use crate::hsr::{isometry_from_pose, HsrConfiguration, HsrFk};
 use crate::pipeline::TrajectoryOutput;
@@ -34,6 +34,7 @@ const TRACK_YELLOW: [u8; 3] = [250, 200, 40];
 const EE_PATH_BLUE: [u8; 3] = [80, 200, 255];
 const GROUND_TRUTH_GREEN: [u8; 3] = [120, 220, 120];
 const EDIT_PATH_ORANGE: [u8; 3] = [255, 150, 40];
+const TARGET_BOX_CYAN: [u8; 3] = [60, 220, 230];
 const AXIS_COLOURS: [[u8; 3]; 3] = [[230, 50, 50], [50, 200, 50], [60, 90, 240]];
 
 fn rgb(c: [u8; 3]) -> rerun::Color {
@@ -254,56 +255,26 @@ fn log_robot(
         (vec![], vec![], vec![], vec![]);
     let (mut cyl_centres, mut cyl_lengths, mut cyl_radii, mut cyl_rot, mut cyl_colours) =
         (vec![], vec![], vec![], vec![], vec![]);
-    for shape in &SHAPES {
-        let Some(odom_from_link) = fk.odom_from_link(shape.link) else {
-            continue;
-        };
-        let camera_from_link = camera_from_odom * odom_from_link;
-        let colour = rgb(shape.color);
-        match shape.primitive {
-            Primitive::Box { min, max } => {
-                let centre = camera_from_link
-                    * nalgebra::Point3::new(
-                        (min[0] + max[0]) / 2.0,
-                        (min[1] + max[1]) / 2.0,
-                        (min[2] + max[2]) / 2.0,
-                    );
-                box_centres.push([centre.x as f32, centre.y as f32, centre.z as f32]);
-                box_halves.push([
-                    ((max[0] - min[0]) / 2.0) as f32,
-                    ((max[1] - min[1]) / 2.0) as f32,
-                    ((max[2] - min[2]) / 2.0) as f32,
-                ]);
-                box_rot.push(quaternion(&camera_from_link.rotation));
+    // Rerun's boxes and cylinders are centred on their own frame, a cylinder along its local z,
+    // as the placed shapes are.
+    for placed in placed_shapes(&fk, camera_from_odom) {
+        let c = placed.frame_from_shape.translation.vector;
+        let centre = [c.x as f32, c.y as f32, c.z as f32];
+        let rotation = quaternion(&placed.frame_from_shape.rotation);
+        let colour = rgb(placed.shape.color);
+        let [sx, sy, sz] = placed.size_m;
+        match placed.shape.primitive {
+            Primitive::Box { .. } => {
+                box_centres.push(centre);
+                box_halves.push([(sx / 2.0) as f32, (sy / 2.0) as f32, (sz / 2.0) as f32]);
+                box_rot.push(rotation);
                 box_colours.push(colour);
             }
-            Primitive::Cylinder {
-                center,
-                axis,
-                radius,
-                length,
-            } => {
-                // Rerun's cylinders run along their local z.
-                let link_from_cylinder = Isometry3::from_parts(
-                    Translation3::new(center[0], center[1], center[2]),
-                    match axis {
-                        Axis::X => UnitQuaternion::from_axis_angle(
-                            &Vector3::y_axis(),
-                            std::f64::consts::FRAC_PI_2,
-                        ),
-                        Axis::Y => UnitQuaternion::from_axis_angle(
-                            &Vector3::x_axis(),
-                            -std::f64::consts::FRAC_PI_2,
-                        ),
-                        Axis::Z => UnitQuaternion::identity(),
-                    },
-                );
-                let camera_from_cylinder = camera_from_link * link_from_cylinder;
-                let c = camera_from_cylinder.translation.vector;
-                cyl_centres.push([c.x as f32, c.y as f32, c.z as f32]);
-                cyl_lengths.push(length as f32);
-                cyl_radii.push(radius as f32);
-                cyl_rot.push(quaternion(&camera_from_cylinder.rotation));
+            Primitive::Cylinder { .. } => {
+                cyl_centres.push(centre);
+                cyl_lengths.push(sz as f32);
+                cyl_radii.push((sx / 2.0) as f32);
+                cyl_rot.push(rotation);
                 cyl_colours.push(colour);
             }
         }
@@ -549,6 +520,14 @@ pub fn log_recording(
             None => line.push_str(": no arrow"),
         }
         line.push_str(&format!("; \"{}\"", step.instruction));
+        if let (Some(kind), Some([x0, y0, x1, y1])) = (step.kind, step.bbox) {
+            if kind.is_box_edit() {
+                line.push_str(&format!("; box ({x0:.0}, {y0:.0}) – ({x1:.0}, {y1:.0})"));
+            }
+        }
+        if let Some(w) = &step.query_warning {
+            line.push_str(&format!("; {w}"));
+        }
         match &step.tracks {
             Ok(_) => {}
             Err(err) => line.push_str(&format!("; flow failed: {err}")),
@@ -573,6 +552,18 @@ pub fn log_recording(
                 &rerun::Clear::flat(),
                 false,
             )?,
+        }
+        match step.bbox {
+            Some([x0, y0, x1, y1]) => log.log(
+                "world/camera/image/edit/box",
+                &rerun::Boxes2D::from_mins_and_sizes(
+                    [[x0 as f32, y0 as f32]],
+                    [[(x1 - x0) as f32, (y1 - y0) as f32]],
+                )
+                .with_colors([rgb(TARGET_BOX_CYAN)]),
+                false,
+            )?,
+            None => log.log("world/camera/image/edit/box", &rerun::Clear::flat(), false)?,
         }
         match &step.tracks {
             Ok(t) => log.log(
