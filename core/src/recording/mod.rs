@@ -141,6 +141,8 @@ pub fn replay_edits(
             arrow,
             query_points: points,
             horizon: input.horizon,
+            // As in the app: an arrow a person changed is trusted, the MLLM's is not.
+            arrow_trusted: index > 0 && arrow.is_some() && arrow != input.initial_arrow,
         };
         let tracks = predictor.predict(&query).map_err(|e| e.to_string());
         let trajectory = match (&tracks, input.depth) {
