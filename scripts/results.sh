@@ -70,7 +70,7 @@ want trajectory && { [ -f "$TRAJ_SET/dataset.json" ] || "$BIN" synth --out "$TRA
 
 # The default model's recipe. The bundled checkpoint is its training seed 0 (written with --f16);
 # seeds 1 and 2 are trained into $RUNS for the spread over training seeds.
-FLOW_ARGS=(--epochs 4 --arrow-residual --local-features)
+FLOW_ARGS=(--epochs 4 --arrow-residual --local-features --arrow-profile smoothstep --trust-input)
 SEEDS=(1 2)
 seed_ckpt() { echo "$RUNS/flow-s$1/lilac-small.safetensors"; }
 NOVP="$RUNS/flow-novp/lilac-small.safetensors"
@@ -109,6 +109,7 @@ ev() { # name prompt grey(0/1) model...
 want_flow && for prompt in mllm oracle; do
   ev zero "$prompt" 0 baseline:zero
   ev arrow "$prompt" 0 baseline:arrow
+  ev eased "$prompt" 0 baseline:arrow-eased
   if [ -f "$NOVP" ]; then ev novp "$prompt" 0 "$NOVP"; fi
   if [ -f "$NOSEM" ]; then ev nosem "$prompt" 0 "$NOSEM"; fi
   ev full "$prompt" 0 "${FULL_CKPTS[@]}"
@@ -127,7 +128,7 @@ def cell(vals, fmt):
     return fmt % vals[0]
 full = "%d training seeds, mean ± std" % seeds if seeds > 1 else "1 training seed"
 rows = [("zero (points stay put)", "zero"), ("arrow baseline", "arrow"),
-        ("LILAC w/o VP (1 training seed)", "novp"), ("LILAC w/o L_sem (1 training seed)", "nosem"),
+        ("arrow baseline, rest-to-rest timing", "eased"), ("LILAC w/o VP (1 training seed)", "novp"), ("LILAC w/o L_sem (1 training seed)", "nosem"),
         ("LILAC (full, %s)" % full, "full"), ("LILAC (full, %s), grey images" % full, "grey")]
 print("| method | prompt | ADE↓ [px] | AUC↑ | P@5↑ [%] | P@10↑ [%] | P@20↑ [%] | points |")
 print("|---|---|---|---|---|---|---|---|")
@@ -141,7 +142,7 @@ for label, name in rows:
         cells += [cell([100 * x[k] for x in o], "%.1f") for k in ["p_at_5", "p_at_10", "p_at_20"]]
         cells.append(str(o[0]["points"]))
         print("| " + " | ".join(cells) + " |")
-for label, name in rows[2:4]:
+for label, name in rows[3:5]:
     if not runs(name, "mllm"):
         print("(%s row: run with --train-ablations)" % label)
 PY
@@ -157,11 +158,12 @@ def cell(rs, tag):
     if len(vals) > 1:
         return "%.2f ± %.2f" % (statistics.mean(vals), statistics.stdev(vals))
     return "%.2f" % vals[0]
-cols = [("arrow", "oracle"), ("full", "oracle"), ("grey", "oracle"), ("arrow", "mllm"), ("full", "mllm")]
+cols = [("arrow", "oracle"), ("eased", "oracle"), ("full", "oracle"), ("grey", "oracle"), ("arrow", "mllm"),
+        ("full", "mllm")]
 rs = {c: runs(*c) for c in cols}
 first = rs[("arrow", "oracle")][0]
-print("| task tag | episodes | arrow baseline, oracle arrow | LILAC, oracle arrow | LILAC, oracle arrow, grey images | arrow baseline, MLLM arrow | LILAC, MLLM arrow |")
-print("|---|---|---|---|---|---|---|")
+print("| task tag | episodes | arrow baseline, oracle arrow | arrow baseline (rest to rest), oracle arrow | LILAC, oracle arrow | LILAC, oracle arrow, grey images | arrow baseline, MLLM arrow | LILAC, MLLM arrow |")
+print("|---|---|---|---|---|---|---|---|")
 for tag in ["all"] + sorted(first["per_tag"]):
     n = (first["overall"] if tag == "all" else first["per_tag"][tag])["episodes"]
     print("| %s | %d | " % (tag, n) + " | ".join(cell(rs[c], tag) for c in cols) + " |")
@@ -211,11 +213,13 @@ if want other-renderer; then
 [ -f "$MJ_SET/dataset.json" ] || scripts/mujoco-set.sh "$MJ_SET" >/dev/null
 "$BIN" eval --data "$MJ_SET" --split test --model baseline:zero --prompt oracle --json > "$OUT/mj-zero.json"
 "$BIN" eval --data "$MJ_SET" --split test --model baseline:arrow --prompt oracle --json > "$OUT/mj-arrow.json"
+"$BIN" eval --data "$MJ_SET" --split test --model baseline:arrow-eased --prompt oracle --json > "$OUT/mj-eased.json"
 "$BIN" eval --data "$MJ_SET" --split test --model "$PRIMARY" --prompt oracle --json > "$OUT/mj-model.json"
 python3 - "$OUT" > "$OUT/other-renderer" <<'PY'
 import json, sys, pathlib
 out = pathlib.Path(sys.argv[1])
-rows = [("zero (points stay put)", "zero"), ("arrow baseline", "arrow"), ("LILAC (full, bundled)", "model")]
+rows = [("zero (points stay put)", "zero"), ("arrow baseline", "arrow"),
+        ("arrow baseline, rest-to-rest timing", "eased"), ("LILAC (full, bundled)", "model")]
 reps = {key: json.loads((out / ("mj-%s.json" % key)).read_text()) for _, key in rows}
 arrow = reps["arrow"]
 print("| method | prompt | ADE↓ [px] | ADE ÷ arrow baseline's | AUC↑ | P@5↑ [%] | P@10↑ [%] | P@20↑ [%] | points |")
