@@ -642,7 +642,7 @@ fn the_trust_input_marks_the_error_free_arrow_and_sizes_the_prompt_layers() {
 fn local_expected_decoding_commits_to_the_stronger_of_two_modes() {
     // Classes 0..16; 65 % of the mass around class 4 (peak 0.45), 35 % at class 12. Expected
     // decoding lands in between; the local expectation stays at the stronger mode.
-    let mut p = vec![0f32; 16];
+    let mut p = [0f32; 16];
     p[3] = 0.1;
     p[4] = 0.45;
     p[5] = 0.1;
