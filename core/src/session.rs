@@ -182,6 +182,27 @@ pub struct Edit {
     pub timestamp: String,
 }
 
+impl Edit {
+    /// An edit of the arrow alone (no instruction or box change) at `timestamp` (RFC 3339 UTC).
+    pub fn arrow_change(
+        kind: EditKind,
+        before: Option<Arrow>,
+        after: Option<Arrow>,
+        timestamp: &str,
+    ) -> Self {
+        Self {
+            kind,
+            before,
+            after,
+            instruction_before: None,
+            instruction_after: None,
+            bbox_before: None,
+            bbox_after: None,
+            timestamp: timestamp.to_string(),
+        }
+    }
+}
+
 /// A person's work on one episode, keyed by `set_path` + `episode_id`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeSession {
@@ -284,16 +305,12 @@ impl EpisodeSession {
             return;
         }
         let timestamp = now_rfc3339();
-        self.history.push(Edit {
+        self.history.push(Edit::arrow_change(
             kind,
-            before: self.edited_arrow,
+            self.edited_arrow,
             after,
-            instruction_before: None,
-            instruction_after: None,
-            bbox_before: None,
-            bbox_after: None,
-            timestamp: timestamp.clone(),
-        });
+            &timestamp,
+        ));
         self.edited_arrow = after;
         self.modified = timestamp;
     }

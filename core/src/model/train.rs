@@ -391,29 +391,19 @@ fn lr_at(cfg: &TrainConfig, step: usize, total: usize) -> f64 {
 }
 
 /// Validation ADE with every decoding, in the order of [`DecodeMode::ALL`], with the episodes'
-/// error-free arrows: the app regenerates the flow from an arrow a person corrected, so the stored
-/// epoch and decoding are the ones that follow a correct arrow best.
+/// error-free arrows given as trusted: the app regenerates the flow from an arrow a person corrected,
+/// so the stored epoch and decoding are the ones that follow a correct arrow best.
 fn validate(
     model: &LilacModel,
     val: &[ValExample],
     batch_size: usize,
-) -> Result<[f64; 3], TrainError> {
-    validate_with(model, val, batch_size, ArrowChoice::Oracle)
-}
-
-/// Validation ADE with every decoding and the given arrows.
-fn validate_with(
-    model: &LilacModel,
-    val: &[ValExample],
-    batch_size: usize,
-    choice: ArrowChoice,
 ) -> Result<[f64; 3], TrainError> {
     let cfg = model.config();
     let mut rng = Rng::new(0);
     let mut acc = DecodeMode::ALL.map(|_| MetricsAccumulator::new());
     for chunk in val.chunks(batch_size.max(1)) {
         let exs: Vec<&Example> = chunk.iter().map(|v| &v.example).collect();
-        let arrows = vec![choice; exs.len()];
+        let arrows = vec![ArrowChoice::Oracle; exs.len()];
         let batch = make_batch(cfg, &exs, &arrows, false, 0.0, &mut rng, model.device())?;
         for (m, mode) in DecodeMode::ALL.into_iter().enumerate() {
             let pred = model.predict_batch(&batch, cfg.decoder.horizon, mode)?;

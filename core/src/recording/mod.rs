@@ -227,16 +227,7 @@ mod tests {
     use crate::baselines::ArrowBaseline;
 
     fn edit(kind: EditKind, before: Option<Arrow>, after: Option<Arrow>) -> Edit {
-        Edit {
-            kind,
-            before,
-            after,
-            instruction_before: None,
-            instruction_after: None,
-            bbox_before: None,
-            bbox_after: None,
-            timestamp: "2026-01-01T00:00:00Z".into(),
-        }
+        Edit::arrow_change(kind, before, after, "2026-01-01T00:00:00Z")
     }
 
     #[test]
