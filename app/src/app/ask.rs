@@ -804,6 +804,8 @@ mod tests {
         let mut totals = Vec::new();
         let mut answers = Vec::new();
         let mut worst_frame_ms: f64 = 0.0;
+        // Frames over 1/60 s, by the ask's state when the frame began.
+        let mut slow_frames = std::collections::BTreeMap::new();
         for k in 0..10 {
             let session = root.join(format!("session-{k}.json"));
             let app = app_on(
@@ -816,9 +818,20 @@ mod tests {
             run_until(&mut h, |a| a.flow.results.len() == FlowSlot::ALL.len());
             h.key_press(egui::Key::M);
             for _ in 0..2000 {
+                let status_before = match h.state().ask.status {
+                    AskStatus::Idle => "idle",
+                    AskStatus::Waiting => "waiting",
+                    AskStatus::Answered { .. } => "answered",
+                    AskStatus::Done { .. } => "done",
+                    AskStatus::Failed(_) => "failed",
+                };
                 let t = Instant::now();
                 h.step();
-                worst_frame_ms = worst_frame_ms.max(t.elapsed().as_secs_f64() * 1e3);
+                let frame_ms = t.elapsed().as_secs_f64() * 1e3;
+                worst_frame_ms = worst_frame_ms.max(frame_ms);
+                if frame_ms > 1000.0 / 60.0 {
+                    *slow_frames.entry(status_before).or_insert(0usize) += 1;
+                }
                 if let AskStatus::Done {
                     answer_ms, flow_ms, ..
                 } = h.state().ask.status
@@ -840,6 +853,7 @@ mod tests {
             totals.len(),
             worst_frame_ms
         );
+        println!("frames over 1/60 s, by the ask's state as the frame began: {slow_frames:?}");
         let _ = std::fs::remove_dir_all(&root);
     }
 }

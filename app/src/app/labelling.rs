@@ -17,6 +17,7 @@ use std::collections::{BTreeMap, HashMap};
 use lilac_core::labels::queue::{
     build_queue, next_position, previous_position, QueueFilter, QueueItem,
 };
+use lilac_core::labels::suspicion::Suspicion;
 use lilac_core::session::{LabelState, ReviewOutcome};
 use lilac_core::visual_prompt::PromptErrorLabel;
 use serde::{Deserialize, Serialize};
@@ -154,6 +155,11 @@ pub struct LabellingSettings {
     pub auto_advance: bool,
     /// Remapped keys by action (egui key names); an action not listed has its default keys.
     pub keys: BTreeMap<LabelAction, Vec<String>>,
+    /// Show the categories recorded with the set (the synthetic benchmark's ground truth) while
+    /// labelling. Off by default: labelling is blind, so the statistics' check of human labels
+    /// against the recorded ones, and its honeypots, measure the labeller. Automatic pre-labels
+    /// from `lilac prompt` are always shown.
+    pub show_recorded: bool,
 }
 
 impl Default for LabellingSettings {
@@ -162,6 +168,7 @@ impl Default for LabellingSettings {
             annotator: String::new(),
             auto_advance: true,
             keys: BTreeMap::new(),
+            show_recorded: false,
         }
     }
 }
@@ -297,6 +304,21 @@ pub struct Labelling {
     pub show_stats: bool,
     /// The last problem (bad key, no annotator), shown in the panel.
     pub message: String,
+    /// The current arrow's suspicion, scored once per change of what it depends on (it reads the
+    /// depth map and the flows) instead of in every frame that shows it.
+    pub suspicion_memo: std::cell::RefCell<Option<(SuspicionKey, Option<Suspicion>)>>,
+}
+
+/// What [`StudioApp::current_suspicion`] depends on: the episode, its MLLM arrow and instruction,
+/// and the generations of the two flows it compares.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SuspicionKey {
+    episode_id: String,
+    arrow: Option<lilac_core::visual_prompt::Arrow>,
+    bbox: Option<[f64; 4]>,
+    instruction: String,
+    no_arrow_generation: Option<u64>,
+    mllm_generation: Option<u64>,
 }
 
 impl Default for Labelling {
@@ -319,6 +341,7 @@ impl Default for Labelling {
             show_settings: false,
             show_stats: false,
             message: String::new(),
+            suspicion_memo: std::cell::RefCell::new(None),
         }
     }
 }
@@ -383,6 +406,9 @@ impl StudioApp {
                     pre_label: self.labelling.top_reasons.get(&e.id).cloned().or_else(|| {
                         episode
                             .as_ref()
+                            .filter(|ep| {
+                                ep.prompt_error_is_automatic() || self.state.labelling.show_recorded
+                            })
                             .and_then(|ep| ep.prompt_error())
                             .map(|l| l.as_str().to_string())
                     }),
@@ -638,30 +664,43 @@ impl StudioApp {
     /// The suspicion of the episode's MLLM arrow, scored here from the flows the app already has
     /// (with and without the arrow), the same score as `lilac labels rank`; `None` before the
     /// no-arrow flow has arrived.
-    pub fn current_suspicion(&self) -> Option<lilac_core::labels::suspicion::Suspicion> {
+    /// Scored once per change of its inputs ([`SuspicionKey`]), remembered for the frames after.
+    pub fn current_suspicion(&self) -> Option<Suspicion> {
         use crate::flow_worker::FlowSlot;
         use lilac_core::labels::suspicion::{score, SuspicionInput};
         let cur = self.current.as_ref()?;
-        let flow = |slot| {
-            self.flow
-                .results
-                .get(&slot)
-                .and_then(|r: &crate::flow_worker::FlowResult| r.tracks.as_ref().ok())
-        };
-        let without = flow(FlowSlot::NoArrow)?;
+        let result = |slot| self.flow.results.get(&slot);
         let ep = &cur.loaded.episode;
-        let with = cur.editor.mllm.and_then(|_| flow(FlowSlot::Mllm));
-        Some(score(&SuspicionInput {
+        let bbox = ep.mllm_bbox.or(ep.target_bbox);
+        let key = SuspicionKey {
+            episode_id: ep.id.clone(),
             arrow: cur.editor.mllm,
-            bbox: ep.mllm_bbox.or(ep.target_bbox),
-            image_size: (cur.rgb.width(), cur.rgb.height()),
-            instruction: &cur.instruction,
-            flow_without_arrow: Some(without),
-            flow_with_arrow: with,
-            camera: Some(&cur.loaded.scene.camera),
-            depth: cur.loaded.scene.depth.as_ref(),
-            world_from_camera: ep.world_from_camera.as_ref(),
-        }))
+            bbox,
+            instruction: cur.instruction.clone(),
+            no_arrow_generation: result(FlowSlot::NoArrow).map(|r| r.generation),
+            mllm_generation: result(FlowSlot::Mllm).map(|r| r.generation),
+        };
+        if let Some((k, s)) = self.labelling.suspicion_memo.borrow().as_ref() {
+            if *k == key {
+                return s.clone();
+            }
+        }
+        let tracks = |slot| result(slot).and_then(|r| r.tracks.as_ref().ok());
+        let scored = tracks(FlowSlot::NoArrow).map(|without| {
+            score(&SuspicionInput {
+                arrow: cur.editor.mllm,
+                bbox,
+                image_size: (cur.rgb.width(), cur.rgb.height()),
+                instruction: &cur.instruction,
+                flow_without_arrow: Some(without),
+                flow_with_arrow: cur.editor.mllm.and_then(|_| tracks(FlowSlot::Mllm)),
+                camera: Some(&cur.loaded.scene.camera),
+                depth: cur.loaded.scene.depth.as_ref(),
+                world_from_camera: ep.world_from_camera.as_ref(),
+            })
+        });
+        *self.labelling.suspicion_memo.borrow_mut() = Some((key, scored.clone()));
+        scored
     }
 
     /// Makes the suggested correction the edited arrow, as one undoable, recorded edit.
@@ -757,6 +796,81 @@ mod tests {
             Some("start_outside_box")
         );
         assert!(app.load_ranking_json("{}").is_err());
+        let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
+    fn labelling_is_blind_to_recorded_categories_unless_asked() {
+        let path = std::env::temp_dir().join(format!("lilac-blind-{}.json", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let mut app = StudioApp::with_state(
+            crate::app::PersistedState::default(),
+            crate::sessions::SessionStore::open(&path),
+        );
+        app.open_bundled();
+        app.set_labelling(true);
+        let recorded = app
+            .catalog
+            .as_ref()
+            .and_then(|c| c.load(0).ok())
+            .and_then(|l| l.episode.visual_prompt_error);
+        assert_eq!(recorded.as_deref(), Some("incorrect_start_point"));
+        assert_eq!(app.labelling.items[0].pre_label, None, "blind by default");
+        app.state.labelling.show_recorded = true;
+        app.rebuild_queue();
+        assert_eq!(
+            app.labelling.items[0].pre_label.as_deref(),
+            Some("incorrect_start_point")
+        );
+        let _ = std::fs::remove_file(&path);
+    }
+    #[test]
+    fn the_remembered_suspicion_follows_the_arrow() {
+        use crate::flow_worker::{FlowSlot, FlowWorker};
+        let path = std::env::temp_dir().join(format!("lilac-susp-{}.json", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let mut app = StudioApp::with_state(
+            crate::app::PersistedState::default(),
+            crate::sessions::SessionStore::open(&path),
+        );
+        let (predictor, _) = crate::app::default_predictor();
+        app.flow.worker = Some(FlowWorker::new(predictor, || {}));
+        app.open_bundled();
+        let have = |app: &StudioApp| {
+            [FlowSlot::NoArrow, FlowSlot::Mllm]
+                .iter()
+                .all(|s| app.flow.results.contains_key(s))
+        };
+        for _ in 0..1000 {
+            app.poll_flow();
+            if have(&app) {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        assert!(have(&app), "the flows arrived");
+        let fresh = |app: &StudioApp| {
+            *app.labelling.suspicion_memo.borrow_mut() = None;
+            app.current_suspicion()
+        };
+        let first = app.current_suspicion().expect("scored");
+        assert_eq!(app.current_suspicion().as_ref(), Some(&first), "remembered");
+        assert_eq!(
+            fresh(&app).as_ref(),
+            Some(&first),
+            "the same as scoring again"
+        );
+        // A reversed MLLM arrow is scored again, not answered from memory.
+        let cur = app.current.as_mut().expect("open");
+        let a = cur
+            .editor
+            .mllm
+            .expect("the bundled episode has an MLLM arrow");
+        cur.editor
+            .set_mllm(Some(lilac_core::visual_prompt::Arrow::new(a.end, a.start)));
+        let reversed = app.current_suspicion().expect("scored");
+        assert_ne!(reversed, first);
+        assert_eq!(fresh(&app), Some(reversed));
         let _ = std::fs::remove_file(&path);
     }
 }

@@ -47,7 +47,7 @@ pub fn central_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
         .scene
         .depth
         .as_ref()
-        .is_none_or(|d| d.valid_count() == 0)
+        .is_none_or(|d| !d.has_valid())
     {
         ui.colored_label(
             theme::NOTICE_ORANGE,

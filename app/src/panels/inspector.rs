@@ -106,7 +106,11 @@ pub fn inspector_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
         changes.push(Change::Label(cur.label));
     }
     if let Some(truth) = ep.visual_prompt_error.as_deref() {
-        ui.small(format!("Recorded in the episode: {truth}"));
+        if ep.prompt_error_is_automatic() {
+            ui.small(format!("Automatic pre-label (lilac prompt): {truth}"));
+        } else if !app.labelling.enabled || app.state.labelling.show_recorded {
+            ui.small(format!("Recorded in the episode: {truth}"));
+        }
     }
     let notes_label = ui.label("Notes");
     if ui

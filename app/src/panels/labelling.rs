@@ -56,6 +56,17 @@ pub fn labelling_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             None => ui.label(format!("queue empty ({order})")),
         };
         ui.checkbox(&mut app.state.labelling.auto_advance, "auto-advance");
+        if ui
+            .checkbox(&mut app.state.labelling.show_recorded, "show recorded")
+            .on_hover_text(
+                "Show the categories recorded with the set (the synthetic benchmark's ground \
+                 truth) while labelling. Off: blind labelling, so the check against them and \
+                 the honeypots measure the labeller.",
+            )
+            .changed()
+        {
+            app.rebuild_queue();
+        }
         ui.toggle_value(&mut app.labelling.show_settings, "Keys…");
         ui.label(
             egui::RichText::new(format!("annotator: {}", app.state.labelling.annotator)).weak(),

@@ -86,7 +86,7 @@ impl ImageConfig {
 /// The image as flattened patches, `(num_patches × patch_dim)` values in 0..1, row-major patches.
 pub fn image_patches(cfg: &ImageConfig, rgb: &RgbImage) -> Vec<f32> {
     let s = cfg.input_size as u32;
-    let small = image::imageops::resize(rgb, s, s, image::imageops::FilterType::Triangle);
+    let small = crate::scene::resize_square(rgb, s);
     let g = cfg.input_size / cfg.patch;
     let mut out = Vec::with_capacity(cfg.num_patches() * cfg.patch_dim());
     for py in 0..g {

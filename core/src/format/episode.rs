@@ -161,6 +161,13 @@ impl Episode {
             .and_then(PromptErrorLabel::parse)
     }
 
+    /// Whether [`Self::visual_prompt_error`] is an automatic pre-label that `lilac prompt` wrote
+    /// with a model's answer (`mllm_answer_source` is present) rather than a category recorded with
+    /// the set (the synthetic benchmark's ground truth, or a team's earlier labels).
+    pub fn prompt_error_is_automatic(&self) -> bool {
+        self.extensions.contains_key("mllm_answer_source")
+    }
+
     /// Visibility of point `n` at step `t` (absent visibility means visible).
     pub fn visible(&self, t: usize, n: usize) -> bool {
         self.visibility
@@ -365,5 +372,27 @@ impl LoadedEpisode {
             dir: dir.to_path_buf(),
             scene,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Episode;
+
+    #[test]
+    fn an_answer_source_marks_the_category_as_automatic() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../assets/default-set/episodes/synth-000000/episode.json"
+        );
+        let text = std::fs::read_to_string(path).expect("the bundled episode is there");
+        let mut ep: Episode = serde_json::from_str(&text).expect("a valid episode");
+        assert!(ep.visual_prompt_error.is_some());
+        assert!(!ep.prompt_error_is_automatic(), "recorded with the set");
+        ep.extensions.insert(
+            "mllm_answer_source".into(),
+            serde_json::json!("test-model/arrow-v1"),
+        );
+        assert!(ep.prompt_error_is_automatic());
     }
 }

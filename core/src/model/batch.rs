@@ -54,11 +54,7 @@ impl InputFrame {
 
 /// `rgb` resized to the square model input (a no-op copy when it already has that size).
 pub fn resize_to_input(rgb: &RgbImage, input_size: usize) -> RgbImage {
-    let s = input_size as u32;
-    if rgb.width() == s && rgb.height() == s {
-        return rgb.clone();
-    }
-    image::imageops::resize(rgb, s, s, image::imageops::FilterType::Triangle)
+    crate::scene::resize_square(rgb, input_size as u32)
 }
 
 /// One example in the model's input frame.

@@ -8,6 +8,7 @@ mod depth_encoding;
 mod intrinsics;
 mod loose;
 pub mod objects;
+mod resize;
 
 pub use depth_encoding::{
     decode_nyu_disparity, decode_png16_depth, decode_png16_raw, decode_sun_depth,
@@ -17,6 +18,7 @@ pub use depth_encoding::{
 pub use image::RgbImage;
 pub use intrinsics::Intrinsics;
 pub use loose::{decode_loose, default_camera, load_loose, DEFAULT_HFOV_DEG};
+pub use resize::resize_square;
 
 /// Metric depth aligned with the colour image; `0.0` marks "no reading".
 #[derive(Clone, Debug, PartialEq)]
@@ -35,6 +37,11 @@ impl DepthMap {
         }
         let d = self.depth_m[(y as usize) * self.width as usize + x as usize];
         (d.is_finite() && d > 0.0).then_some(d)
+    }
+
+    /// Whether any pixel has a valid reading (stops at the first one; cheap enough for every frame).
+    pub fn has_valid(&self) -> bool {
+        self.depth_m.iter().any(|d| d.is_finite() && *d > 0.0)
     }
 
     /// Number of pixels with a valid reading.
@@ -192,4 +199,29 @@ pub fn check_same_size(
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::DepthMap;
+
+    #[test]
+    fn has_valid_agrees_with_the_count() {
+        let map = |depth_m: Vec<f32>| DepthMap {
+            width: depth_m.len() as u32,
+            height: 1,
+            depth_m,
+        };
+        for d in [
+            vec![0.0, 0.0, 0.0],
+            vec![0.0, f32::NAN, -1.0, f32::INFINITY],
+            vec![0.0, 0.0, 1.5],
+            vec![2.0],
+        ] {
+            let m = map(d);
+            assert_eq!(m.has_valid(), m.valid_count() > 0, "{:?}", m.depth_m);
+        }
+        assert!(!map(vec![0.0, f32::NAN]).has_valid());
+        assert!(map(vec![0.0, 0.7]).has_valid());
+    }
 }
