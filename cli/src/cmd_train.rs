@@ -11,7 +11,7 @@ use lilac_core::model::train::{self, TrainConfig, TrainEvent};
 use lilac_core::model::{LilacConfig, LilacModel};
 use lilac_core::scene::RgbImage;
 use lilac_core::stats;
-use lilac_core::teacher::{default_teacher_dir, MiniLmTeacher};
+use lilac_core::teacher::{default_teacher_dir, EmbeddingCache, MiniLmTeacher};
 use lilac_core::visual_prompt::Arrow;
 
 #[derive(Args)]
@@ -117,17 +117,45 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     }
 
     let teacher_dir = a.teacher.clone().unwrap_or_else(default_teacher_dir);
+    // Embeddings any earlier run computed with this teacher are reused (see EmbeddingCache).
+    let (mut shared, note) = EmbeddingCache::open(&teacher_dir);
+    if let Some(note) = note {
+        eprintln!("note: {note}");
+    }
     let mut teacher: Option<MiniLmTeacher> = None;
     let mut embed = |sentences: &[String]| -> Result<Vec<Vec<f32>>, String> {
-        if teacher.is_none() {
+        let missing = shared.missing(sentences);
+        if !missing.is_empty() {
             eprintln!(
-                "computing MiniLM embeddings of {} instructions (cached afterwards)",
-                sentences.len()
+                "computing MiniLM embeddings of {} instructions ({} remembered from earlier runs)",
+                missing.len(),
+                sentences.len() - missing.len()
             );
-            teacher = Some(MiniLmTeacher::load(&teacher_dir).map_err(|e| e.to_string())?);
+            if teacher.is_none() {
+                teacher = Some(MiniLmTeacher::load(&teacher_dir).map_err(|e| e.to_string())?);
+            }
+            let t = teacher.as_ref().ok_or("teacher not loaded")?;
+            let bar = crate::progress::bar(missing.len() as u64, "embed");
+            let mut got = Vec::with_capacity(missing.len());
+            for sentence in &missing {
+                got.push(t.embed(sentence).map_err(|e| e.to_string())?);
+                bar.inc(1);
+            }
+            bar.finish_and_clear();
+            shared.insert(&missing, got);
+            if let Err(e) = shared.save() {
+                eprintln!(
+                    "note: cannot keep the embeddings in {} ({e}); the next run embeds them again",
+                    teacher_dir.join(EmbeddingCache::FILE).display()
+                );
+            }
         }
-        let t = teacher.as_ref().ok_or("teacher not loaded")?;
-        t.embed_all(sentences).map_err(|e| e.to_string())
+        shared
+            .lookup(sentences)
+            .into_iter()
+            .zip(sentences)
+            .map(|(e, s)| e.ok_or_else(|| format!("no embedding for {s:?}")))
+            .collect()
     };
 
     let bar = crate::progress::bar(1, "train");

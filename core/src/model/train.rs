@@ -346,13 +346,12 @@ fn teacher_embeddings(
     cache_path: &Path,
     embed: &mut TeacherFn<'_>,
 ) -> Result<Vec<Vec<f32>>, TrainError> {
-    let mut cache: BTreeMap<String, Vec<f32>> = match std::fs::read_to_string(cache_path) {
-        Ok(text) => serde_json::from_str(&text).map_err(|e| TrainError::State {
-            path: cache_path.to_path_buf(),
-            message: format!("bad cache: {e}"),
-        })?,
-        Err(_) => BTreeMap::new(),
-    };
+    // A cache that cannot be read or parsed (a run killed mid-write by an older build) is
+    // recomputed and rewritten: it only saves time.
+    let mut cache: BTreeMap<String, Vec<f32>> = std::fs::read_to_string(cache_path)
+        .ok()
+        .and_then(|text| serde_json::from_str(&text).ok())
+        .unwrap_or_default();
     let missing: Vec<String> = instructions
         .iter()
         .filter(|s| !cache.contains_key(*s))
