@@ -764,14 +764,20 @@ mod tests {
         assert_eq!(back, s);
     }
 
-    #[test]
-    fn a_ranking_orders_the_queue_worst_first_and_sets_pre_labels() {
-        let path = std::env::temp_dir().join(format!("lilac-ranking-{}.json", std::process::id()));
+    /// An app whose session is a fresh temporary file (the caller removes it).
+    fn bundled_app(name: &str) -> (StudioApp, std::path::PathBuf) {
+        let path = std::env::temp_dir().join(format!("lilac-{name}-{}.json", std::process::id()));
         let _ = std::fs::remove_file(&path);
-        let mut app = StudioApp::with_state(
+        let app = StudioApp::with_state(
             crate::app::PersistedState::default(),
             crate::sessions::SessionStore::open(&path),
         );
+        (app, path)
+    }
+
+    #[test]
+    fn a_ranking_orders_the_queue_worst_first_and_sets_pre_labels() {
+        let (mut app, path) = bundled_app("ranking");
         app.open_bundled();
         app.set_labelling(true);
         let ids: Vec<String> = app
@@ -801,12 +807,7 @@ mod tests {
 
     #[test]
     fn labelling_is_blind_to_recorded_categories_unless_asked() {
-        let path = std::env::temp_dir().join(format!("lilac-blind-{}.json", std::process::id()));
-        let _ = std::fs::remove_file(&path);
-        let mut app = StudioApp::with_state(
-            crate::app::PersistedState::default(),
-            crate::sessions::SessionStore::open(&path),
-        );
+        let (mut app, path) = bundled_app("blind");
         app.open_bundled();
         app.set_labelling(true);
         let recorded = app
@@ -827,12 +828,7 @@ mod tests {
     #[test]
     fn the_remembered_suspicion_follows_the_arrow() {
         use crate::flow_worker::{FlowSlot, FlowWorker};
-        let path = std::env::temp_dir().join(format!("lilac-susp-{}.json", std::process::id()));
-        let _ = std::fs::remove_file(&path);
-        let mut app = StudioApp::with_state(
-            crate::app::PersistedState::default(),
-            crate::sessions::SessionStore::open(&path),
-        );
+        let (mut app, path) = bundled_app("susp");
         let (predictor, _) = crate::app::default_predictor();
         app.flow.worker = Some(FlowWorker::new(predictor, || {}));
         app.open_bundled();
