@@ -136,11 +136,9 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             }
             let t = teacher.as_ref().ok_or("teacher not loaded")?;
             let bar = crate::progress::bar(missing.len() as u64, "embed");
-            let mut got = Vec::with_capacity(missing.len());
-            for sentence in &missing {
-                got.push(t.embed(sentence).map_err(|e| e.to_string())?);
-                bar.inc(1);
-            }
+            let got = t
+                .embed_all(&missing, || bar.inc(1))
+                .map_err(|e| e.to_string())?;
             bar.finish_and_clear();
             shared.insert(&missing, got);
             if let Err(e) = shared.save() {

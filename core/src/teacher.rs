@@ -151,9 +151,21 @@ impl MiniLmTeacher {
         Ok(unit.to_vec1::<f32>()?)
     }
 
-    /// Embeddings of many sentences, one after the other (sentences are short; no padding needed).
-    pub fn embed_all(&self, sentences: &[String]) -> Result<Vec<Vec<f32>>, TeacherError> {
-        sentences.iter().map(|s| self.embed(s)).collect()
+    /// Embeddings of many sentences, one after the other (sentences are short; no padding needed);
+    /// `done` is called after each one (a progress bar).
+    pub fn embed_all(
+        &self,
+        sentences: &[String],
+        mut done: impl FnMut(),
+    ) -> Result<Vec<Vec<f32>>, TeacherError> {
+        sentences
+            .iter()
+            .map(|s| {
+                let e = self.embed(s);
+                done();
+                e
+            })
+            .collect()
     }
 }
 

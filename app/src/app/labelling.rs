@@ -407,7 +407,7 @@ impl StudioApp {
                         episode
                             .as_ref()
                             .filter(|ep| {
-                                ep.prompt_error_is_automatic() || self.state.labelling.show_recorded
+                                ep.prompt_error_is_automatic() || !self.labelling_is_blind()
                             })
                             .and_then(|ep| ep.prompt_error())
                             .map(|l| l.as_str().to_string())
@@ -661,9 +661,16 @@ impl StudioApp {
         }
     }
 
+    /// Whether categories recorded with the set are hidden: in the labelling mode unless
+    /// *show recorded* is on ([`LabellingSettings::show_recorded`]).
+    pub fn labelling_is_blind(&self) -> bool {
+        self.labelling.enabled && !self.state.labelling.show_recorded
+    }
+
     /// The suspicion of the episode's MLLM arrow, scored here from the flows the app already has
     /// (with and without the arrow), the same score as `lilac labels rank`; `None` before the
     /// no-arrow flow has arrived.
+    ///
     /// Scored once per change of its inputs ([`SuspicionKey`]), remembered for the frames after.
     pub fn current_suspicion(&self) -> Option<Suspicion> {
         use crate::flow_worker::FlowSlot;
@@ -825,6 +832,7 @@ mod tests {
         );
         let _ = std::fs::remove_file(&path);
     }
+
     #[test]
     fn the_remembered_suspicion_follows_the_arrow() {
         use crate::flow_worker::{FlowSlot, FlowWorker};

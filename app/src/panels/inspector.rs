@@ -11,6 +11,7 @@ use crate::StudioApp;
 /// The inspector; returns the edits made in it this frame.
 pub fn inspector_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
     let mut changes = Vec::new();
+    let blind = app.labelling_is_blind();
     let Some(cur) = &mut app.current else {
         return changes;
     };
@@ -108,7 +109,7 @@ pub fn inspector_ui(app: &mut StudioApp, ui: &mut egui::Ui) -> Vec<Change> {
     if let Some(truth) = ep.visual_prompt_error.as_deref() {
         if ep.prompt_error_is_automatic() {
             ui.small(format!("Automatic pre-label (lilac prompt): {truth}"));
-        } else if !app.labelling.enabled || app.state.labelling.show_recorded {
+        } else if !blind {
             ui.small(format!("Recorded in the episode: {truth}"));
         }
     }
