@@ -8,7 +8,8 @@ use lilac_core::geometry::PointCloud;
 
 #[cfg(not(target_arch = "wasm32"))]
 use crate::render::{
-    LineStrip, OrbitCamera, OutputConfig, ViewRenderer, ViewScene, SOFTWARE_POINT_BUDGET,
+    point_cloud::DiscGeometry, LineStrip, OrbitCamera, OutputConfig, ViewRenderer, ViewScene,
+    SOFTWARE_POINT_BUDGET,
 };
 
 /// Offscreen viewport the benchmark renders into, pixels.
@@ -21,6 +22,8 @@ pub struct ViewBenchRun {
     pub points_drawn: u32,
     /// Whether the renderer chose one-pixel point primitives over discs.
     pub as_pixels: bool,
+    /// Whether discs came from the expanded (non-instanced) buffer.
+    pub expanded: bool,
     /// The first frame, which includes the point cloud upload.
     pub first_frame_ms: f64,
     /// Statistics over the remaining frames (all frames when only one was rendered).
@@ -61,7 +64,11 @@ impl fmt::Display for ViewBenchReport {
                 f,
                 "\n  drawing {} points as {}: first frame (with upload) {:.2} ms; mean {:.2} ms, p50 {:.2} ms, p95 {:.2} ms, min {:.2} ms",
                 run.points_drawn,
-                if run.as_pixels { "pixels" } else { "discs" },
+                match (run.as_pixels, run.expanded) {
+                    (true, _) => "pixels",
+                    (false, true) => "discs (expanded)",
+                    (false, false) => "discs (instanced)",
+                },
                 run.first_frame_ms,
                 run.mean_ms,
                 run.p50_ms,
@@ -121,19 +128,30 @@ pub fn run_view_bench(points: usize, frames: usize) -> anyhow::Result<ViewBenchR
     let mut lines: Vec<LineStrip> =
         crate::view3d::frustum_lines(&intrinsics, crate::view3d::FRUSTUM_DEPTH_M);
     lines.extend(crate::view3d::axes_lines(0.1));
-    let mut budgets = vec![points];
-    if gpu.adapter_info.device_type == wgpu::DeviceType::Cpu && SOFTWARE_POINT_BUDGET < points {
-        budgets.push(SOFTWARE_POINT_BUDGET);
+    // As the app draws on this adapter; on a CPU adapter also its budget, and for comparison
+    // the instanced discs that GPUs get.
+    let cpu = gpu.adapter_info.device_type == wgpu::DeviceType::Cpu;
+    let app_geometry = if cpu {
+        DiscGeometry::Expanded
+    } else {
+        DiscGeometry::Instanced
+    };
+    let mut configs = vec![(points, app_geometry)];
+    if cpu && SOFTWARE_POINT_BUDGET < points {
+        configs.push((SOFTWARE_POINT_BUDGET, app_geometry));
+    }
+    if cpu {
+        configs.push((points, DiscGeometry::Instanced));
     }
     let mut runs = Vec::new();
-    for budget in budgets {
+    for (budget, geometry) in configs {
         let scene = ViewScene {
             point_cloud: Some((1, Arc::clone(&cloud))),
             lines: lines.clone(),
             point_budget: Some(budget),
             ..ViewScene::default()
         };
-        runs.push(bench_run(&gpu, &scene, frames)?);
+        runs.push(bench_run(&gpu, &scene, frames, geometry)?);
     }
     Ok(ViewBenchReport {
         adapter: gpu.adapter_info.name.clone(),
@@ -147,11 +165,17 @@ pub fn run_view_bench(points: usize, frames: usize) -> anyhow::Result<ViewBenchR
 }
 
 #[cfg(not(target_arch = "wasm32"))]
-fn bench_run(gpu: &HeadlessGpu, scene: &ViewScene, frames: usize) -> anyhow::Result<ViewBenchRun> {
+fn bench_run(
+    gpu: &HeadlessGpu,
+    scene: &ViewScene,
+    frames: usize,
+    geometry: DiscGeometry,
+) -> anyhow::Result<ViewBenchRun> {
     let mut renderer = ViewRenderer::new(
         &gpu.device,
         OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm),
     );
+    renderer.set_disc_geometry(geometry);
     let base_camera = match &scene.point_cloud {
         Some((_, cloud)) => OrbitCamera::framing_point_cloud(cloud),
         None => OrbitCamera::default(),
@@ -204,6 +228,7 @@ fn bench_run(gpu: &HeadlessGpu, scene: &ViewScene, frames: usize) -> anyhow::Res
     Ok(ViewBenchRun {
         points_drawn: stats.points_drawn,
         as_pixels: stats.points_as_pixels,
+        expanded: stats.points_expanded,
         first_frame_ms,
         mean_ms: steady.iter().sum::<f64>() / steady.len() as f64,
         p50_ms: percentile(0.5),

@@ -6,6 +6,11 @@
 //! worker records it ([`FlowWorker::last_failure`], shown in the flow panel) and goes on with the
 //! next job; if the thread is gone anyway, the next submit starts a new one. So a bad input can
 //! never leave the UI "busy" for ever.
+//!
+//! On the web the models load after the first frame ([`FlowWorker::new_deferred`], [`StagedLoad`]):
+//! the browser compiles wasm functions lazily, on their first call, so everything that runs before
+//! the first frame is paid twice there (compiled, then run). The checkpoints are decoded in the
+//! second frame, before its predictions, and the page shows the scene sooner.
 
 use std::sync::Arc;
 
@@ -226,11 +231,11 @@ pub struct FlowWorker {
     /// How many times the worker thread was started again.
     restarts: u32,
     #[cfg(target_arch = "wasm32")]
-    predictor: BoxedPredictor,
+    models: StagedLoad<WebModels>,
     #[cfg(target_arch = "wasm32")]
     pending: Vec<FlowJob>,
-    #[cfg(target_arch = "wasm32")]
-    refiner: Option<RefineDecoder>,
+    /// Why the model meant for this worker could not be used (taken once by the app).
+    load_warning: Option<String>,
     /// Newest generation submitted and received per slot; busy while they differ.
     submitted: std::collections::BTreeMap<FlowSlot, u64>,
     received: std::collections::BTreeMap<FlowSlot, u64>,
@@ -252,6 +257,7 @@ impl FlowWorker {
                 predictor,
                 repaint,
                 last_failure: spawn_error,
+                load_warning: None,
                 restarts: 0,
                 submitted: Default::default(),
                 received: Default::default(),
@@ -262,15 +268,63 @@ impl FlowWorker {
             let _ = repaint;
             Self {
                 name,
-                predictor,
+                models: StagedLoad::ready(WebModels {
+                    predictor,
+                    refiner: load_refiner(),
+                }),
                 pending: Vec::new(),
-                refiner: load_refiner(),
+                load_warning: None,
                 last_failure: None,
                 restarts: 0,
                 submitted: Default::default(),
                 received: Default::default(),
             }
         }
+    }
+
+    /// A worker whose predictor comes from `load`, which also says why it fell back (e.g. to the
+    /// arrow baseline; see [`Self::take_load_warning`]). Natively `load` runs now; on the web it
+    /// runs in the second frame, before that frame's predictions ([`StagedLoad`]), so the page's
+    /// first frame does not wait for the checkpoints.
+    pub fn new_deferred(
+        load: impl FnOnce() -> (BoxedPredictor, Option<String>) + 'static,
+        repaint: impl Fn() + Send + Sync + 'static,
+    ) -> Self {
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            let (predictor, warning) = load();
+            let mut worker = Self::new(predictor, repaint);
+            worker.load_warning = warning;
+            worker
+        }
+        #[cfg(target_arch = "wasm32")]
+        {
+            let _ = repaint;
+            Self {
+                name: "loading…".into(),
+                models: StagedLoad::deferred(move || {
+                    let (predictor, warning) = load();
+                    (
+                        WebModels {
+                            predictor,
+                            refiner: load_refiner(),
+                        },
+                        warning,
+                    )
+                }),
+                pending: Vec::new(),
+                load_warning: None,
+                last_failure: None,
+                restarts: 0,
+                submitted: Default::default(),
+                received: Default::default(),
+            }
+        }
+    }
+
+    /// Why the predictor is not the one meant (once; the app shows it as an error).
+    pub fn take_load_warning(&mut self) -> Option<String> {
+        self.load_warning.take()
     }
 
     /// Starts a worker thread; the error says why it could not start.
@@ -384,10 +438,24 @@ impl FlowWorker {
         let results: Vec<FlowResult> = self.rx.try_iter().collect();
         #[cfg(target_arch = "wasm32")]
         let results: Vec<FlowResult> = {
-            let jobs = newest_per_slot(std::mem::take(&mut self.pending));
-            jobs.into_iter()
-                .map(|j| run_job_guarded(self.predictor.as_ref(), self.refiner.as_ref(), j))
-                .collect()
+            let (results, loaded) = match self.models.step() {
+                StageStep::Waiting => (Vec::new(), None),
+                StageStep::Ready(m, note) => {
+                    let jobs = newest_per_slot(std::mem::take(&mut self.pending));
+                    let results = jobs
+                        .into_iter()
+                        .map(|j| run_job_guarded(m.predictor.as_ref(), m.refiner.as_ref(), j))
+                        .collect();
+                    (results, note)
+                }
+            };
+            if let Some(warning) = loaded {
+                self.load_warning = warning;
+                if let Some(m) = self.models.get() {
+                    self.name = m.predictor.name();
+                }
+            }
+            results
         };
         self.mark_received(&results);
         results
@@ -404,9 +472,139 @@ impl FlowWorker {
     }
 }
 
+/// The web's models: the flow predictor and the trajectory refiner.
+#[cfg(target_arch = "wasm32")]
+struct WebModels {
+    predictor: BoxedPredictor,
+    refiner: Option<RefineDecoder>,
+}
+
+/// What one [`StagedLoad::step`] did.
+#[cfg_attr(not(target_arch = "wasm32"), allow(dead_code))]
+pub(crate) enum StageStep<'a, T, W> {
+    /// Not loaded yet: this frame is drawn without it.
+    Waiting,
+    /// Loaded; the loader's note only in the step that loaded it.
+    Ready(&'a mut T, Option<W>),
+}
+
+/// A value loaded after the first frame: the first step only waits (so the first frame is drawn
+/// without it), the second runs the loader and hands the value out, as do all later ones.
+#[cfg_attr(not(target_arch = "wasm32"), allow(dead_code))]
+pub(crate) struct StagedLoad<T, W = Option<String>> {
+    stage: Stage<T, W>,
+}
+
+#[cfg_attr(not(target_arch = "wasm32"), allow(dead_code))]
+enum Stage<T, W> {
+    FirstFrame(Box<dyn FnOnce() -> (T, W)>),
+    Due(Box<dyn FnOnce() -> (T, W)>),
+    Ready(T),
+    /// Only within a step.
+    Taken,
+}
+
+#[cfg_attr(not(target_arch = "wasm32"), allow(dead_code))]
+impl<T, W> StagedLoad<T, W> {
+    /// Loaded after the first frame.
+    pub fn deferred(load: impl FnOnce() -> (T, W) + 'static) -> Self {
+        Self {
+            stage: Stage::FirstFrame(Box::new(load)),
+        }
+    }
+
+    /// Already loaded.
+    pub fn ready(value: T) -> Self {
+        Self {
+            stage: Stage::Ready(value),
+        }
+    }
+
+    /// The value once loaded.
+    pub fn get(&self) -> Option<&T> {
+        match &self.stage {
+            Stage::Ready(v) => Some(v),
+            _ => None,
+        }
+    }
+
+    /// One frame's step (see the type).
+    pub fn step(&mut self) -> StageStep<'_, T, W> {
+        let note = match std::mem::replace(&mut self.stage, Stage::Taken) {
+            Stage::FirstFrame(load) => {
+                self.stage = Stage::Due(load);
+                return StageStep::Waiting;
+            }
+            Stage::Due(load) => {
+                let (value, note) = load();
+                self.stage = Stage::Ready(value);
+                Some(note)
+            }
+            other => {
+                self.stage = other;
+                None
+            }
+        };
+        match &mut self.stage {
+            Stage::Ready(v) => StageStep::Ready(v, note),
+            _ => StageStep::Waiting,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_staged_load_waits_one_frame_then_loads_once_and_hands_out() {
+        let calls = std::rc::Rc::new(std::cell::Cell::new(0));
+        let c = calls.clone();
+        let mut staged: StagedLoad<u32, &str> = StagedLoad::deferred(move || {
+            c.set(c.get() + 1);
+            (7, "fell back")
+        });
+        assert!(matches!(staged.step(), StageStep::Waiting));
+        assert_eq!(calls.get(), 0, "the first frame must not load");
+        assert!(staged.get().is_none());
+        match staged.step() {
+            StageStep::Ready(v, note) => {
+                assert_eq!((*v, note), (7, Some("fell back")));
+                *v += 1;
+            }
+            StageStep::Waiting => panic!("the second step loads"),
+        }
+        assert_eq!(calls.get(), 1);
+        for _ in 0..3 {
+            match staged.step() {
+                StageStep::Ready(v, None) => *v += 1,
+                _ => panic!("loaded values are handed out, the note only once"),
+            }
+        }
+        assert_eq!(staged.get(), Some(&11));
+        assert_eq!(calls.get(), 1, "the loader runs once");
+        let mut ready: StagedLoad<u32, ()> = StagedLoad::ready(3);
+        assert!(matches!(ready.step(), StageStep::Ready(3, None)));
+    }
+
+    #[test]
+    fn a_deferred_worker_loads_natively_at_once_and_keeps_the_loaders_warning() {
+        let mut w = FlowWorker::new_deferred(
+            || {
+                (
+                    Box::new(lilac_core::baselines::ArrowBaseline) as BoxedPredictor,
+                    Some("no model; using the arrow baseline".to_string()),
+                )
+            },
+            || {},
+        );
+        assert_eq!(w.name(), lilac_core::baselines::ArrowBaseline.name());
+        assert_eq!(
+            w.take_load_warning().as_deref(),
+            Some("no model; using the arrow baseline")
+        );
+        assert_eq!(w.take_load_warning(), None, "taken once");
+    }
 
     /// A job on a 4 × 4 image with one query point and no arrow.
     fn test_job(rgb: &Arc<RgbImage>, generation: u64, slot: FlowSlot) -> FlowJob {

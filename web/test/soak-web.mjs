@@ -4,7 +4,8 @@
 // samples the wasm memory (the module's linear memory) and the JS heap (CDP's JSHeapUsedSize) and
 // prints one line; at the end the series' first, max and last, and a JSON line. For each visit it
 // prints how long the tap took to wake the booth (the app's wake-up counter) and how long after the
-// visitor's last touch the attract loop came back (it must, after --idle-s and at most a frame).
+// visitor's last touch the attract loop came back (it must, after --idle-s and at most a frame),
+// and whether its drags regenerated the flow. --shots DIR keeps a screenshot after the first visit.
 import puppeteer from "puppeteer-core";
 
 const args = process.argv.slice(2);
@@ -19,6 +20,8 @@ const cycleS = Number(opt("cycle-s", "10"));
 const idleS = Number(opt("idle-s", "10"));
 const sampleS = Number(opt("sample-s", "60"));
 const visitEveryS = Number(opt("visit-every-s", "150"));
+const shots = opt("shots", "");
+let shotTaken = false;
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 const t0 = Date.now();
 const elapsedS = () => (Date.now() - t0) / 1000;
@@ -63,16 +66,27 @@ async function visitor() {
     .then(() => true, () => false);
   v.wake_s = (Date.now() - tapped) / 1000;
   await sleep(500);
+  // Three drags of the end handle, each event in its own frame (a slow frame that takes a whole
+  // drag at once reads it as a tap); each must regenerate the flow.
+  const regenBefore = await page.evaluate(() => window.lilacTest.flowRegenerations);
+  const inFrame = async (action) => {
+    const f = await page.evaluate(() => window.lilacTest.frames);
+    await action();
+    await page.waitForFunction((n) => window.lilacTest.frames > n, { timeout: 15_000, polling: 20 }, f).catch(() => {});
+  };
   for (let i = 0; i < 3; i++) {
     const h = await page.evaluate(() => window.lilacTest.endHandle);
     if (!h) break;
-    await page.touchscreen.touchStart(h.x, h.y);
-    for (let k = 1; k <= 6; k++) {
-      await page.touchscreen.touchMove(h.x + 5 * k * (i % 2 ? -1 : 1), h.y + 3 * k);
-      await sleep(50);
-    }
-    await page.touchscreen.touchEnd();
-    await sleep(400);
+    await inFrame(() => page.touchscreen.touchStart(h.x, h.y));
+    for (let k = 1; k <= 4; k++) await inFrame(() => page.touchscreen.touchMove(h.x + 6 * k * (i % 2 ? -1 : 1), h.y + 4 * k));
+    await inFrame(() => page.touchscreen.touchEnd());
+  }
+  v.regenerated = await page
+    .waitForFunction((n) => window.lilacTest.flowRegenerations > n, { timeout: 30_000, polling: 100 }, regenBefore)
+    .then(() => true, () => false);
+  if (shots && !shotTaken) {
+    shotTaken = true;
+    await page.screenshot({ path: `${shots}/soak-visitor-after-drags.png` });
   }
   // The last touch was acknowledged by the page: from now on nobody touches the screen.
   const left = Date.now();
@@ -82,7 +96,7 @@ async function visitor() {
     .then(() => true, () => false);
   v.back_s = (Date.now() - left) / 1000;
   visitLog.push(v);
-  console.log(`visit at t=${v.start_s} s (booth in ${v.phase}): ${v.woke ? `woke in ${v.wake_s.toFixed(1)} s` : "DID NOT WAKE"}, visit ${v.visit_s.toFixed(1)} s, ${v.back ? `attract loop back ${v.back_s.toFixed(1)} s after the last touch` : `NO ATTRACT LOOP within ${idleS + 120} s`}`);
+  console.log(`visit at t=${v.start_s} s (booth in ${v.phase}): ${v.woke ? `woke in ${v.wake_s.toFixed(1)} s` : "DID NOT WAKE"}, visit ${v.visit_s.toFixed(1)} s, drags ${v.regenerated ? "regenerated the flow" : "DID NOT REGENERATE THE FLOW"}, ${v.back ? `attract loop back ${v.back_s.toFixed(1)} s after the last touch` : `NO ATTRACT LOOP within ${idleS + 120} s`}`);
 }
 
 // Sampling and the scripted visitor run side by side, so a slow visit never delays a sample.
@@ -112,8 +126,9 @@ const visits = (async () => {
 const visitsDone = await visits;
 await sampler;
 const woke = visitLog.filter((v) => v.woke).length, back = visitLog.filter((v) => v.back);
+const regenerated = visitLog.filter((v) => v.regenerated).length;
 const backS = back.map((v) => v.back_s).sort((a, b) => a - b);
-console.log(`scripted visits: ${visitsDone}; woke the booth: ${woke}; attract loop came back after: ${back.length}` +
+console.log(`scripted visits: ${visitsDone}; woke the booth: ${woke}; drags regenerated the flow: ${regenerated}; attract loop came back after: ${back.length}` +
   (backS.length ? ` (after the last touch: median ${backS[Math.floor(backS.length / 2)].toFixed(1)} s, max ${backS[backS.length - 1].toFixed(1)} s; idle time ${idleS} s)` : ""));
 series.push(await sample());
 const stat = (k) => ({ first: series[0][k], max: Math.max(...series.map((s) => s[k])), last: series[series.length - 1][k] });
@@ -125,4 +140,4 @@ console.log(`attract cycles in all: ${last.cycles}; wake-ups: ${last.wakeUps}; s
 console.log(`console/page errors: ${problems.length}${problems.length ? ": " + problems.slice(0, 5).join("; ") : ""}`);
 console.log(JSON.stringify({ minutes, cycleS, series }));
 await browser.close();
-process.exit(problems.length || woke < visitLog.length || back.length < visitLog.length ? 1 : 0);
+process.exit(problems.length || woke < visitLog.length || regenerated < visitLog.length || back.length < visitLog.length ? 1 : 0);

@@ -134,12 +134,11 @@ async function dragEndHandle(page, how, dx, dy) {
     for (let i = 1; i <= steps; i++) await step(() => page.mouse.move(x + (dx * i) / steps, y + (dy * i) / steps));
     await step(() => page.mouse.up());
   } else {
-    await page.touchscreen.touchStart(x, y);
-    for (let i = 1; i <= 5; i++) {
-      await page.touchscreen.touchMove(x + (dx * i) / 5, y + (dy * i) / 5);
-      await sleep(80);
-    }
-    await page.touchscreen.touchEnd();
+    // Frame by frame as with the mouse: a slow frame that takes the touch start, the moves and
+    // the end together reads as a tap, and the booth then falls asleep with the flow unchanged.
+    await step(() => page.touchscreen.touchStart(x, y));
+    for (let i = 1; i <= steps; i++) await step(() => page.touchscreen.touchMove(x + (dx * i) / steps, y + (dy * i) / steps));
+    await step(() => page.touchscreen.touchEnd());
   }
   await waitFor(
     page,

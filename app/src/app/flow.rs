@@ -92,6 +92,7 @@ impl StudioApp {
             return;
         };
         let results = worker.poll();
+        self.errors.extend(worker.take_load_warning());
         let Some(cur) = &self.current else { return };
         for r in results {
             if r.episode_id != cur.loaded.episode.id {

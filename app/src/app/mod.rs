@@ -63,6 +63,16 @@ pub struct StudioApp {
     pub rerun: rerun_record::RerunRecorder,
 }
 
+/// No "press and hold" on touch screens. egui reads a touch held still for
+/// `max_click_duration` (0.8 s by default) as a long press, a secondary click, and cancels the
+/// drag it began. The app has no context menus, and a finger that rests on an arrow handle
+/// before it moves must still drag it. The time is measured between frames, so on a slow
+/// device (seconds per frame with a software renderer) even a prompt drag read as a long press.
+/// A press now counts as a click however long it is held, until it moves.
+pub fn touch_friendly_input(ctx: &egui::Context) {
+    ctx.options_mut(|o| o.input_options.max_click_duration = 3600.0);
+}
+
 impl StudioApp {
     /// Creates the app; opens `path` if given, else the last path, else the bundled default scenes.
     pub fn new(cc: &eframe::CreationContext<'_>, path: Option<PathBuf>) -> Self {
@@ -70,6 +80,7 @@ impl StudioApp {
             .storage
             .and_then(|s| eframe::get_value(s, eframe::APP_KEY))
             .unwrap_or_default();
+        touch_friendly_input(&cc.egui_ctx);
         if let Some(rs) = cc.wgpu_render_state.as_ref() {
             crate::render::install(rs);
             crate::web_hooks::set_backend(format!("{:?}", rs.adapter.get_info().backend));
@@ -82,10 +93,11 @@ impl StudioApp {
                 .and_then(|s| s.get_string(crate::sessions::WEB_STORAGE_KEY)),
         );
         let mut app = Self::with_state(state, sessions);
-        let (predictor, warning) = default_predictor();
-        app.errors.extend(warning);
         let ctx = cc.egui_ctx.clone();
-        app.flow.worker = Some(FlowWorker::new(predictor, move || ctx.request_repaint()));
+        // On the web the checkpoints load after the first frame (see `FlowWorker::new_deferred`).
+        app.flow.worker = Some(FlowWorker::new_deferred(default_predictor, move || {
+            ctx.request_repaint()
+        }));
         app.ask.load_named_endpoints();
         match path {
             Some(p) => app.open_path(p),

@@ -243,6 +243,70 @@ mod tests {
         h.step();
     }
 
+    /// A finger that rests on the end handle for over a second (five frames of 0.25 s) and then
+    /// moves a few pixels per frame drags it: no long press cancels the drag.
+    #[test]
+    fn a_finger_that_rests_on_a_handle_before_it_moves_still_drags_it() {
+        let session =
+            std::env::temp_dir().join(format!("lilac-touch-rest-{}.json", std::process::id()));
+        let mut h = harness(&session);
+        crate::app::touch_friendly_input(&h.ctx);
+        wait_for_flow(&mut h);
+        let cur = h.state().current.as_ref().expect("the bundled scene");
+        let old_end = cur.editor.edited.expect("an arrow").end;
+        let handles = h
+            .state()
+            .state
+            .image_view
+            .handles_on_screen
+            .expect("the handles are drawn");
+        let from = egui::pos2(handles[1][0], handles[1][1]);
+        let touch = |h: &mut Harness<'_, StudioApp>, phase, pos| {
+            h.event(egui::Event::Touch {
+                device_id: egui::TouchDeviceId(1),
+                id: egui::TouchId(1),
+                phase,
+                pos,
+                force: None,
+            });
+        };
+        touch(&mut h, egui::TouchPhase::Start, from);
+        h.event(egui::Event::PointerButton {
+            pos: from,
+            button: egui::PointerButton::Primary,
+            pressed: true,
+            modifiers: Default::default(),
+        });
+        for _ in 0..5 {
+            h.step();
+        }
+        let mut to = from;
+        for _ in 0..6 {
+            to += egui::vec2(-4.0, 3.0);
+            touch(&mut h, egui::TouchPhase::Move, to);
+            h.event(egui::Event::PointerMoved(to));
+            h.step();
+        }
+        touch(&mut h, egui::TouchPhase::End, to);
+        h.event(egui::Event::PointerButton {
+            pos: to,
+            button: egui::PointerButton::Primary,
+            pressed: false,
+            modifiers: Default::default(),
+        });
+        h.step();
+        h.step();
+        let cur = h.state().current.as_ref().expect("still open");
+        let new_end = cur.editor.edited.expect("an arrow").end;
+        let moved_px =
+            ((new_end[0] - old_end[0]).powi(2) + (new_end[1] - old_end[1]).powi(2)).sqrt();
+        assert!(
+            moved_px > 5.0 && new_end[0] < old_end[0] && new_end[1] > old_end[1],
+            "the end handle did not follow the finger: {old_end:?} -> {new_end:?}"
+        );
+        let _ = std::fs::remove_file(&session);
+    }
+
     #[test]
     fn dragging_a_box_corner_resamples_the_query_points_and_regenerates_the_flow() {
         let session =

@@ -200,6 +200,8 @@ pub struct ViewFrameStats {
     pub points_total: u32,
     pub points_drawn: u32,
     pub points_as_pixels: bool,
+    /// Whether the discs (when not pixels) came from the expanded buffer.
+    pub points_expanded: bool,
     pub line_segments: u32,
     pub mesh_instances: u32,
 }
@@ -404,6 +406,7 @@ pub struct ViewRenderer {
     render_count: u64,
     point_cloud_uploads: u64,
     default_point_budget: Option<usize>,
+    disc_geometry: point_cloud::DiscGeometry,
     last_stats: ViewFrameStats,
 }
 
@@ -438,6 +441,7 @@ impl ViewRenderer {
             render_count: 0,
             point_cloud_uploads: 0,
             default_point_budget: None,
+            disc_geometry: point_cloud::DiscGeometry::Instanced,
             last_stats: ViewFrameStats::default(),
         }
     }
@@ -445,6 +449,24 @@ impl ViewRenderer {
     /// Sets the point budget used when a scene has none (`None`: draw all points).
     pub fn set_default_point_budget(&mut self, budget: Option<usize>) {
         self.default_point_budget = budget;
+    }
+
+    /// How discs are drawn from now on (clouds already on the GPU are uploaded again).
+    pub fn set_disc_geometry(&mut self, geometry: point_cloud::DiscGeometry) {
+        if geometry != self.disc_geometry {
+            self.disc_geometry = geometry;
+            self.point_clouds.clear();
+        }
+    }
+
+    /// Settings for `adapter`: on a CPU adapter (lavapipe natively, SwiftShader in a browser
+    /// without a GPU) the default point budget is [`SOFTWARE_POINT_BUDGET`] and discs are drawn
+    /// from the expanded buffer (see `point_cloud`).
+    pub fn configure_for_adapter(&mut self, adapter: &wgpu::AdapterInfo) {
+        if adapter.device_type == wgpu::DeviceType::Cpu {
+            self.set_default_point_budget(Some(SOFTWARE_POINT_BUDGET));
+            self.set_disc_geometry(point_cloud::DiscGeometry::Expanded);
+        }
     }
 
     /// The budget used when a scene has none.
@@ -522,6 +544,7 @@ impl ViewRenderer {
             points_total: cloud.map_or(0, |c| c.count),
             points_drawn: point_draw.map_or(0, |d| d.count),
             points_as_pixels: point_draw.is_some_and(|d| d.as_pixels),
+            points_expanded: cloud.is_some_and(|c| c.expanded.is_some()),
             line_segments: instances.line_segments,
             mesh_instances: instances.mesh_instances,
         };
@@ -545,7 +568,7 @@ impl ViewRenderer {
         }
         let instances =
             point_cloud::build_point_instances(cloud, point_cloud::DEFAULT_RADIUS_PER_DEPTH);
-        let gpu = point_cloud::GpuPointCloud::upload(device, &instances);
+        let gpu = point_cloud::GpuPointCloud::upload(device, &instances, self.disc_geometry);
         self.point_clouds.insert(
             cloud_id,
             CachedPointCloud {
@@ -618,7 +641,7 @@ fn evict_oldest<V>(map: &mut HashMap<u64, V>, last_used: impl Fn(&V) -> u64) {
 
 /// Creates the [`ViewRenderer`] for egui's default render pass (no MSAA, no depth buffer) and
 /// stores it in egui-wgpu's callback resources. Call once, e.g. from the eframe creation context.
-/// On a CPU adapter the default point budget is [`SOFTWARE_POINT_BUDGET`].
+/// Configured for the adapter ([`ViewRenderer::configure_for_adapter`]).
 pub fn install(render_state: &egui_wgpu::RenderState) {
     install_with_output(render_state, OutputConfig::new(render_state.target_format));
 }
@@ -627,9 +650,7 @@ pub fn install(render_state: &egui_wgpu::RenderState) {
 /// same values (e.g. `depth_stencil_format: egui_wgpu::depth_format_from_bits(depth, stencil)`).
 pub fn install_with_output(render_state: &egui_wgpu::RenderState, output: OutputConfig) {
     let mut renderer = ViewRenderer::new(&render_state.device, output);
-    if render_state.adapter.get_info().device_type == wgpu::DeviceType::Cpu {
-        renderer.set_default_point_budget(Some(SOFTWARE_POINT_BUDGET));
-    }
+    renderer.configure_for_adapter(&render_state.adapter.get_info());
     render_state
         .renderer
         .write()

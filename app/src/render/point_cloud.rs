@@ -2,7 +2,11 @@
 //!
 //! Instance data lives in a vertex buffer uploaded once per cloud version (WebGL2 has no
 //! storage buffers in vertex shaders); each instance is expanded to one 3-vertex triangle
-//! around its disc. Colours are converted to linear on upload (unorm16) so the vertex shader,
+//! around its disc. On software rasterisers the discs can come from an *expanded* buffer instead
+//! ([`DiscGeometry::Expanded`]): every point written three times and drawn as a plain triangle
+//! list, without instancing. Same shader, same pixels; three times the memory. WebGL2 on
+//! SwiftShader (a browser without a GPU) pays several times more for an instanced draw than for
+//! the same triangles drawn plainly. Colours are converted to linear on upload (unorm16) so the vertex shader,
 //! does no colour maths.
 //!
 //! Level of detail: instances are uploaded in nested random groups (1/32 of the points, another
@@ -158,9 +162,27 @@ pub fn fit_to_budget(ordered: &mut Vec<PointInstance>, ends: &mut [u32], budget:
     dropped
 }
 
+/// How discs reach the rasteriser.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DiscGeometry {
+    /// One instance per point, three vertices each (GPUs).
+    #[default]
+    Instanced,
+    /// Each point written three times into a vertex buffer, drawn as a triangle list.
+    Expanded,
+}
+
+/// `instances` with each written three times (one per corner of its triangle), in order, so that
+/// the first `3 k` vertices are the first `k` points.
+pub fn expand_for_triangle_list(instances: &[PointInstance]) -> Vec<PointInstance> {
+    instances.iter().flat_map(|p| [*p; 3]).collect()
+}
+
 /// A point cloud uploaded to the GPU (in level-of-detail order).
 pub struct GpuPointCloud {
     pub instances: wgpu::Buffer,
+    /// The same points three times each ([`DiscGeometry::Expanded`]), when uploaded so.
+    pub expanded: Option<wgpu::Buffer>,
     pub count: u32,
     /// Mean position (metres) and typical neighbour spacing per metre of depth, for choosing
     /// how to draw it.
@@ -175,9 +197,13 @@ pub struct GpuPointCloud {
 }
 
 impl GpuPointCloud {
-    /// Orders `instances` for level of detail and uploads them. An empty cloud gets a dummy
-    /// buffer and draws nothing.
-    pub fn upload(device: &wgpu::Device, instances: &[PointInstance]) -> Self {
+    /// Orders `instances` for level of detail and uploads them (also expanded, for
+    /// [`DiscGeometry::Expanded`]). An empty cloud gets a dummy buffer and draws nothing.
+    pub fn upload(
+        device: &wgpu::Device,
+        instances: &[PointInstance],
+        geometry: DiscGeometry,
+    ) -> Self {
         let spacing_per_depth = estimate_spacing_per_depth(instances);
         let (mut instances, mut lod_ends) = order_for_level_of_detail(instances);
         // Past the device's buffer limit wgpu panics; keep a uniform subsample that fits.
@@ -205,6 +231,17 @@ impl GpuPointCloud {
             contents: bytemuck::cast_slice(contents),
             usage: wgpu::BufferUsages::VERTEX,
         });
+        // Three times the instances must also fit the buffer limit; past it, draw instanced.
+        let expanded_bytes = 3 * std::mem::size_of_val(contents) as u64;
+        let expanded = (geometry == DiscGeometry::Expanded
+            && expanded_bytes <= device.limits().max_buffer_size)
+            .then(|| {
+                device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("point_cloud_expanded"),
+                    contents: bytemuck::cast_slice(&expand_for_triangle_list(contents)),
+                    usage: wgpu::BufferUsages::VERTEX,
+                })
+            });
         let mut centroid = [0.0f64; 3];
         for instance in instances {
             for (c, p) in centroid.iter_mut().zip(instance.position_radius) {
@@ -214,6 +251,7 @@ impl GpuPointCloud {
         let n = instances.len().max(1) as f64;
         Self {
             instances: buffer,
+            expanded,
             count: instances.len() as u32,
             centroid: centroid.map(|c| (c / n) as f32),
             spacing_per_depth,
@@ -259,16 +297,20 @@ impl PointDraw {
         clip_from_world: &nalgebra::Matrix4<f32>,
         focal_length_px: f32,
     ) -> Self {
-        // depth-in-source-camera / depth-in-view of visible sample points.
+        // depth-in-source-camera / depth-in-view of visible sample points. Plain arithmetic on
+        // the matrix rows: this runs every frame over thousands of points, in debug builds too.
+        let row = |r: usize| -> [f32; 4] { std::array::from_fn(|c| clip_from_world[(r, c)]) };
+        let (row_x, row_y, row_w) = (row(0), row(1), row(3));
+        let dot = |m: &[f32; 4], p: &[f32; 3]| m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3];
         let mut depth_ratios: Vec<f32> = cloud
             .lod_sample
             .iter()
             .filter_map(|p| {
-                let clip = clip_from_world * nalgebra::Vector4::new(p[0], p[1], p[2], 1.0);
-                let visible = clip.w > super::OrbitCamera::NEAR_PLANE_M
-                    && clip.x.abs() <= clip.w
-                    && clip.y.abs() <= clip.w;
-                visible.then(|| p[2].abs() / clip.w)
+                let w = dot(&row_w, p);
+                let visible = w > super::OrbitCamera::NEAR_PLANE_M
+                    && dot(&row_x, p).abs() <= w
+                    && dot(&row_y, p).abs() <= w;
+                visible.then(|| p[2].abs() / w)
             })
             .collect();
         let visible_fraction = if cloud.lod_sample.is_empty() {
@@ -303,11 +345,12 @@ impl PointDraw {
         };
         // One-pixel points when (nearly) all visible neighbours are under a pixel apart: no
         // holes, and a fraction of the cost of discs on software rasterisers.
-        depth_ratios.sort_by(f32::total_cmp);
-        let near_ratio = depth_ratios
-            .get(depth_ratios.len() * 98 / 100)
-            .copied()
-            .unwrap_or(f32::INFINITY);
+        let near_ratio = if depth_ratios.is_empty() {
+            f32::INFINITY
+        } else {
+            let k = depth_ratios.len() * 98 / 100;
+            *depth_ratios.select_nth_unstable_by(k, f32::total_cmp).1
+        };
         let spacing_px = cloud.spacing_per_depth * subsample_scale * near_ratio * focal_length_px;
         Self {
             count,
@@ -320,6 +363,7 @@ impl PointDraw {
 /// Pipeline drawing [`GpuPointCloud`]s into a view target.
 pub struct PointCloudRenderer {
     discs: wgpu::RenderPipeline,
+    discs_expanded: wgpu::RenderPipeline,
     pixels: wgpu::RenderPipeline,
 }
 
@@ -367,6 +411,14 @@ impl PointCloudRenderer {
             wgpu::VertexStepMode::Instance,
             wgpu::PrimitiveTopology::TriangleList,
         );
+        // The same vertex shader: `vertex_index % 3` is still the corner.
+        let discs_expanded = create(
+            "point_cloud_discs_expanded",
+            "vs_main",
+            "fs_main",
+            wgpu::VertexStepMode::Vertex,
+            wgpu::PrimitiveTopology::TriangleList,
+        );
         let pixels = create(
             "point_cloud_pixels",
             "vs_pixel",
@@ -374,7 +426,11 @@ impl PointCloudRenderer {
             wgpu::VertexStepMode::Vertex,
             wgpu::PrimitiveTopology::PointList,
         );
-        Self { discs, pixels }
+        Self {
+            discs,
+            discs_expanded,
+            pixels,
+        }
     }
 
     /// Records the draw of `cloud` as chosen by `how` (its radius scale must already be in the
@@ -384,13 +440,22 @@ impl PointCloudRenderer {
         if count == 0 {
             return;
         }
-        pass.set_vertex_buffer(0, cloud.instances.slice(..));
-        if how.as_pixels {
-            pass.set_pipeline(&self.pixels);
-            pass.draw(0..count, 0..1);
-        } else {
-            pass.set_pipeline(&self.discs);
-            pass.draw(0..3, 0..count);
+        match (&cloud.expanded, how.as_pixels) {
+            (_, true) => {
+                pass.set_vertex_buffer(0, cloud.instances.slice(..));
+                pass.set_pipeline(&self.pixels);
+                pass.draw(0..count, 0..1);
+            }
+            (Some(expanded), false) => {
+                pass.set_vertex_buffer(0, expanded.slice(..));
+                pass.set_pipeline(&self.discs_expanded);
+                pass.draw(0..3 * count, 0..1);
+            }
+            (None, false) => {
+                pass.set_vertex_buffer(0, cloud.instances.slice(..));
+                pass.set_pipeline(&self.discs);
+                pass.draw(0..3, 0..count);
+            }
         }
     }
 }

@@ -340,3 +340,74 @@ fn dense_far_clouds_are_drawn_as_pixels_without_holes() {
         }
     }
 }
+
+#[test]
+fn expanded_discs_draw_the_same_pixels_as_instanced_ones() {
+    let gpu = HeadlessGpu::new().expect("a wgpu adapter (install mesa-vulkan-drivers)");
+    // Points 3 cm apart (a few pixels), each its own colour, with the test scene's box and line.
+    let mut cloud = PointCloud::default();
+    for i in 0..15 {
+        for j in 0..15 {
+            cloud.positions_in_camera.push([
+                -0.21 + 0.03 * j as f32,
+                -0.21 + 0.03 * i as f32,
+                1.0 + 0.01 * i as f32,
+            ]);
+            cloud
+                .colors
+                .push([40 + 14 * i as u8, 40 + 14 * j as u8, 200]);
+        }
+    }
+    let mut scene = ViewScene {
+        point_cloud: Some((11, Arc::new(cloud))),
+        ..test_scene()
+    };
+    let mut images = Vec::new();
+    for geometry in [
+        point_cloud::DiscGeometry::Instanced,
+        point_cloud::DiscGeometry::Expanded,
+    ] {
+        let mut renderer = ViewRenderer::new(
+            &gpu.device,
+            OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm),
+        );
+        renderer.set_disc_geometry(geometry);
+        for budget in [None, Some(60)] {
+            scene.point_budget = budget;
+            let pixels = render(&gpu, &mut renderer, &scene);
+            let stats = renderer.last_stats();
+            assert!(
+                !stats.points_as_pixels,
+                "the patch's discs are larger than a pixel"
+            );
+            assert_eq!(
+                stats.points_expanded,
+                geometry == point_cloud::DiscGeometry::Expanded
+            );
+            let drawn = pixels.chunks(4).filter(|c| *c != BACKGROUND).count();
+            assert!(drawn > 500, "budget {budget:?}: only {drawn} pixels drawn");
+            images.push((budget, stats.points_drawn, pixels));
+        }
+    }
+    let (instanced, expanded) = images.split_at(2);
+    for ((budget, drawn_i, a), (_, drawn_e, b)) in instanced.iter().zip(expanded) {
+        assert_eq!(drawn_i, drawn_e, "budget {budget:?}");
+        let differing = a.chunks(4).zip(b.chunks(4)).filter(|(p, q)| p != q).count();
+        assert_eq!(differing, 0, "budget {budget:?}: {differing} pixels differ");
+    }
+}
+
+#[test]
+fn the_expanded_buffer_repeats_each_point_for_its_three_corners_in_order() {
+    let points: Vec<point_cloud::PointInstance> = (0..5)
+        .map(|i| point_cloud::PointInstance {
+            position_radius: [i as f32, 0.0, 1.0, 0.01],
+            color_linear: [i as u16, 0, 0, u16::MAX],
+        })
+        .collect();
+    let expanded = point_cloud::expand_for_triangle_list(&points);
+    assert_eq!(expanded.len(), 15);
+    for (v, vertex) in expanded.iter().enumerate() {
+        assert_eq!(*vertex, points[v / 3], "vertex {v}");
+    }
+}

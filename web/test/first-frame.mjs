@@ -1,0 +1,60 @@
+// Time to the first frame of the web build in headless Chromium (run by scripts/bench-web.sh):
+// opens the page --loads times, each in a fresh browser context (no HTTP or code cache), and prints
+// per load the time from navigation start to the app's first published frame and to its first
+// flow prediction, then the median, min and max of each.
+//
+// Usage: node first-frame.mjs --url http://127.0.0.1:PORT/ [--chromium PATH] [--loads N] [--query Q]
+import puppeteer from "puppeteer-core";
+
+const args = process.argv.slice(2);
+const opt = (name, def) => {
+  const i = args.indexOf(`--${name}`);
+  return i >= 0 ? args[i + 1] : def;
+};
+const url = opt("url");
+const chromium = opt("chromium", process.env.CHROMIUM || "/usr/bin/chromium");
+const loads = Number(opt("loads", "5"));
+const query = opt("query", "");
+if (!url) {
+  console.error("usage: node first-frame.mjs --url http://127.0.0.1:PORT/ [--loads N]");
+  process.exit(2);
+}
+
+const browser = await puppeteer.launch({
+  executablePath: chromium,
+  headless: true,
+  args: ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", "--disable-dev-shm-usage"],
+});
+const firstFrame = [];
+const firstFlow = [];
+try {
+  for (let i = 0; i < loads; i++) {
+    const context = await browser.createBrowserContext();
+    const page = await context.newPage();
+    await page.setViewport({ width: 1280, height: 800 });
+    await page.evaluateOnNewDocument(() => {
+      const poll = () => {
+        const t = window.lilacTest;
+        if (t && t.frames > 0 && window.lilacFirstFrameMs === undefined) window.lilacFirstFrameMs = performance.now();
+        if (t && t.flowRegenerations > 0) window.lilacFirstFlowMs = performance.now();
+        else requestAnimationFrame(poll);
+      };
+      requestAnimationFrame(poll);
+    });
+    await page.goto(new URL(query, url).href, { waitUntil: "load", timeout: 60_000 });
+    await page.waitForFunction(() => window.lilacFirstFlowMs !== undefined, { timeout: 120_000, polling: 50 });
+    const t = await page.evaluate(() => [window.lilacFirstFrameMs, window.lilacFirstFlowMs]);
+    firstFrame.push(t[0] / 1000);
+    firstFlow.push(t[1] / 1000);
+    console.log(`load ${i + 1}: first frame ${firstFrame.at(-1).toFixed(2)} s, first flow ${firstFlow.at(-1).toFixed(2)} s`);
+    await context.close();
+  }
+} finally {
+  await browser.close();
+}
+const summary = (xs) => {
+  const s = [...xs].sort((a, b) => a - b);
+  return `median ${s[Math.floor(s.length / 2)].toFixed(2)} s, min ${s[0].toFixed(2)} s, max ${s.at(-1).toFixed(2)} s`;
+};
+console.log(`first frame over ${loads} loads: ${summary(firstFrame)}`);
+console.log(`first flow over ${loads} loads: ${summary(firstFlow)}`);
