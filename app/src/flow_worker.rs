@@ -9,8 +9,9 @@
 //!
 //! On the web the models load after the first frame ([`FlowWorker::new_deferred`], [`StagedLoad`]):
 //! the browser compiles wasm functions lazily, on their first call, so everything that runs before
-//! the first frame is paid twice there (compiled, then run). The checkpoints are decoded in the
-//! second frame, before its predictions, and the page shows the scene sooner.
+//! the first frame is paid twice there (compiled, then run). The checkpoints are decoded in a
+//! frame at least 0.1 s after the first, before its predictions, and the page shows the scene
+//! sooner.
 
 use std::sync::Arc;
 
@@ -284,8 +285,8 @@ impl FlowWorker {
 
     /// A worker whose predictor comes from `load`, which also says why it fell back (e.g. to the
     /// arrow baseline; see [`Self::take_load_warning`]). Natively `load` runs now; on the web it
-    /// runs in the second frame, before that frame's predictions ([`StagedLoad`]), so the page's
-    /// first frame does not wait for the checkpoints.
+    /// runs in the first frame at least [`STAGED_LOAD_DELAY`] after the first, before that frame's
+    /// predictions ([`StagedLoad`]), so the page's first frame does not wait for the checkpoints.
     pub fn new_deferred(
         load: impl FnOnce() -> (BoxedPredictor, Option<String>) + 'static,
         repaint: impl Fn() + Send + Sync + 'static,
@@ -489,16 +490,22 @@ pub(crate) enum StageStep<'a, T, W> {
 }
 
 /// A value loaded after the first frame: the first step only waits (so the first frame is drawn
-/// without it), the second runs the loader and hands the value out, as do all later ones.
+/// without it), and the first step at least [`STAGED_LOAD_DELAY`] after it runs the loader and
+/// hands the value out, as do all later ones. The delay lets the browser show the first frame
+/// before the loading frame starts (a frame requested at once can follow it without a break).
 #[cfg_attr(not(target_arch = "wasm32"), allow(dead_code))]
 pub(crate) struct StagedLoad<T, W = Option<String>> {
     stage: Stage<T, W>,
 }
 
+/// See [`StagedLoad`].
+#[cfg_attr(not(target_arch = "wasm32"), allow(dead_code))]
+pub(crate) const STAGED_LOAD_DELAY: std::time::Duration = std::time::Duration::from_millis(100);
+
 #[cfg_attr(not(target_arch = "wasm32"), allow(dead_code))]
 enum Stage<T, W> {
     FirstFrame(Box<dyn FnOnce() -> (T, W)>),
-    Due(Box<dyn FnOnce() -> (T, W)>),
+    Due(Box<dyn FnOnce() -> (T, W)>, web_time::Instant),
     Ready(T),
     /// Only within a step.
     Taken,
@@ -530,12 +537,21 @@ impl<T, W> StagedLoad<T, W> {
 
     /// One frame's step (see the type).
     pub fn step(&mut self) -> StageStep<'_, T, W> {
+        self.step_at(web_time::Instant::now())
+    }
+
+    /// [`Self::step`] at `now`.
+    pub fn step_at(&mut self, now: web_time::Instant) -> StageStep<'_, T, W> {
         let note = match std::mem::replace(&mut self.stage, Stage::Taken) {
             Stage::FirstFrame(load) => {
-                self.stage = Stage::Due(load);
+                self.stage = Stage::Due(load, now + STAGED_LOAD_DELAY);
                 return StageStep::Waiting;
             }
-            Stage::Due(load) => {
+            Stage::Due(load, due) if now < due => {
+                self.stage = Stage::Due(load, due);
+                return StageStep::Waiting;
+            }
+            Stage::Due(load, _) => {
                 let (value, note) = load();
                 self.stage = Stage::Ready(value);
                 Some(note)
@@ -557,22 +573,30 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_staged_load_waits_one_frame_then_loads_once_and_hands_out() {
+    fn a_staged_load_waits_past_the_first_frame_then_loads_once_and_hands_out() {
         let calls = std::rc::Rc::new(std::cell::Cell::new(0));
         let c = calls.clone();
         let mut staged: StagedLoad<u32, &str> = StagedLoad::deferred(move || {
             c.set(c.get() + 1);
             (7, "fell back")
         });
-        assert!(matches!(staged.step(), StageStep::Waiting));
+        let t0 = web_time::Instant::now();
+        assert!(matches!(staged.step_at(t0), StageStep::Waiting));
         assert_eq!(calls.get(), 0, "the first frame must not load");
         assert!(staged.get().is_none());
-        match staged.step() {
+        let early = t0 + STAGED_LOAD_DELAY / 2;
+        assert!(matches!(staged.step_at(early), StageStep::Waiting));
+        assert_eq!(
+            calls.get(),
+            0,
+            "a frame right after the first must not load"
+        );
+        match staged.step_at(t0 + STAGED_LOAD_DELAY) {
             StageStep::Ready(v, note) => {
                 assert_eq!((*v, note), (7, Some("fell back")));
                 *v += 1;
             }
-            StageStep::Waiting => panic!("the second step loads"),
+            StageStep::Waiting => panic!("the first step after the delay loads"),
         }
         assert_eq!(calls.get(), 1);
         for _ in 0..3 {

@@ -1,6 +1,8 @@
 //! What the web build tells the page, for browser tests and benchmarks: `window.lilacTest`, set
 //! every frame, with
 //! - `frames`: frames drawn;
+//! - `firstFrameMs`, `firstFlowMs`: `performance.now()` (from navigation start) when the first
+//!   frame and the first flow were published (`null` until then);
 //! - `flowRegenerations`: edited-arrow predictions received (one per regeneration);
 //! - `lastFlowMs` and `flowMs` (the last [`RECENT`]): flow inference time per regeneration
 //!   (encode + decode, measured with the wasm clock in the flow worker);
@@ -82,6 +84,9 @@ mod imp {
         frames: u64,
         flow: FlowCounter,
         object: Option<Object>,
+        /// `performance.now()` when the first frame and the first flow were published.
+        first_frame_ms: Option<f64>,
+        first_flow_ms: Option<f64>,
     }
 
     thread_local! {
@@ -108,12 +113,25 @@ mod imp {
             let h = &mut *guard;
             h.frames += 1;
             h.flow.observe(app);
+            let now_ms = window.performance().map(|p| p.now());
+            if h.first_frame_ms.is_none() {
+                h.first_frame_ms = now_ms;
+            }
+            if h.first_flow_ms.is_none() && h.flow.count > 0 {
+                h.first_flow_ms = now_ms;
+            }
             let o = h.object.get_or_insert_with(|| {
                 let o = Object::new();
                 let _ = Reflect::set(&window, &JsValue::from_str("lilacTest"), &o);
                 o
             });
             set(o, "frames", h.frames as f64);
+            for (key, v) in [
+                ("firstFrameMs", h.first_frame_ms),
+                ("firstFlowMs", h.first_flow_ms),
+            ] {
+                set(o, key, v.map_or(JsValue::NULL, JsValue::from_f64));
+            }
             set(o, "flowRegenerations", h.flow.count as f64);
             set(
                 o,

@@ -1,9 +1,10 @@
 // Time to the first frame of the web build in headless Chromium (run by scripts/bench-web.sh):
 // opens the page --loads times, each in a fresh browser context (no HTTP or code cache), and prints
 // per load the time from navigation start to the app's first published frame and to its first
-// flow prediction, then the median, min and max of each.
+// flow prediction (the app's own stamps, window.lilacTest.firstFrameMs and firstFlowMs), then the
+// median, min and max of each.
 //
-// Usage: node first-frame.mjs --url http://127.0.0.1:PORT/ [--chromium PATH] [--loads N] [--query Q]
+// Usage: node first-frame.mjs --url http://127.0.0.1:PORT/ [--chromium PATH] [--loads N] [--query Q] [--seen]
 import puppeteer from "puppeteer-core";
 
 const args = process.argv.slice(2);
@@ -15,6 +16,9 @@ const url = opt("url");
 const chromium = opt("chromium", process.env.CHROMIUM || "/usr/bin/chromium");
 const loads = Number(opt("loads", "5"));
 const query = opt("query", "");
+// --seen: the times as the rAF loop saw them even where the app stamps its own (to compare with
+// builds that do not).
+const seenOnly = args.includes("--seen");
 if (!url) {
   console.error("usage: node first-frame.mjs --url http://127.0.0.1:PORT/ [--loads N]");
   process.exit(2);
@@ -32,18 +36,24 @@ try {
     const context = await browser.createBrowserContext();
     const page = await context.newPage();
     await page.setViewport({ width: 1280, height: 800 });
+    // Builds without their own stamps: seen from a requestAnimationFrame loop (which a slow frame
+    // right after the first can delay).
     await page.evaluateOnNewDocument(() => {
       const poll = () => {
         const t = window.lilacTest;
-        if (t && t.frames > 0 && window.lilacFirstFrameMs === undefined) window.lilacFirstFrameMs = performance.now();
-        if (t && t.flowRegenerations > 0) window.lilacFirstFlowMs = performance.now();
+        if (t && t.frames > 0 && window.seenFirstFrameMs === undefined) window.seenFirstFrameMs = performance.now();
+        if (t && t.flowRegenerations > 0) window.seenFirstFlowMs = performance.now();
         else requestAnimationFrame(poll);
       };
       requestAnimationFrame(poll);
     });
     await page.goto(new URL(query, url).href, { waitUntil: "load", timeout: 60_000 });
-    await page.waitForFunction(() => window.lilacFirstFlowMs !== undefined, { timeout: 120_000, polling: 50 });
-    const t = await page.evaluate(() => [window.lilacFirstFrameMs, window.lilacFirstFlowMs]);
+    // The app stamps both times itself (performance.now() when the frame was published).
+    await page.waitForFunction(() => window.lilacTest && (window.lilacTest.firstFlowMs ?? window.seenFirstFlowMs ?? null) !== null, { timeout: 120_000, polling: 50 });
+    await page.waitForFunction((seen) => !seen || window.seenFirstFlowMs !== undefined, { timeout: 120_000, polling: 50 }, seenOnly);
+    const t = await page.evaluate((seen) => (seen
+      ? [window.seenFirstFrameMs, window.seenFirstFlowMs]
+      : [window.lilacTest.firstFrameMs ?? window.seenFirstFrameMs, window.lilacTest.firstFlowMs ?? window.seenFirstFlowMs]), seenOnly);
     firstFrame.push(t[0] / 1000);
     firstFlow.push(t[1] / 1000);
     console.log(`load ${i + 1}: first frame ${firstFrame.at(-1).toFixed(2)} s, first flow ${firstFlow.at(-1).toFixed(2)} s`);

@@ -171,7 +171,8 @@ async function main() {
   // 1. The app.
   const { page } = await openPage("./");
   await waitFor(page, "the first frame with the arrow", () => window.lilacTest && window.lilacTest.frames > 0 && window.lilacTest.endHandle);
-  const firstFrameMs = await page.evaluate(() => window.lilacFirstFrameMs);
+  // The app's own stamp (performance.now() when it published its first frame) where it has one.
+  const firstFrameMs = await page.evaluate(() => window.lilacTest.firstFrameMs ?? window.lilacFirstFrameMs);
   const s0 = await state(page);
   log(`first frame ${(firstFrameMs / 1000).toFixed(2)} s after navigation start (backend ${s0.backend})`);
   if (s0.errors.length) fail(`the app shows errors: ${s0.errors.join("; ")}`);
