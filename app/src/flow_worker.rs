@@ -267,19 +267,28 @@ impl FlowWorker {
         #[cfg(target_arch = "wasm32")]
         {
             let _ = repaint;
-            Self {
+            Self::on_the_web(
                 name,
-                models: StagedLoad::ready(WebModels {
+                StagedLoad::ready(WebModels {
                     predictor,
                     refiner: load_refiner(),
                 }),
-                pending: Vec::new(),
-                load_warning: None,
-                last_failure: None,
-                restarts: 0,
-                submitted: Default::default(),
-                received: Default::default(),
-            }
+            )
+        }
+    }
+
+    /// The web's worker: `models` run in the UI thread's frames, a few jobs each.
+    #[cfg(target_arch = "wasm32")]
+    fn on_the_web(name: String, models: StagedLoad<WebModels>) -> Self {
+        Self {
+            name,
+            models,
+            pending: Vec::new(),
+            load_warning: None,
+            last_failure: None,
+            restarts: 0,
+            submitted: Default::default(),
+            received: Default::default(),
         }
     }
 
@@ -301,25 +310,14 @@ impl FlowWorker {
         #[cfg(target_arch = "wasm32")]
         {
             let _ = repaint;
-            Self {
-                name: "loading…".into(),
-                models: StagedLoad::deferred(move || {
+            Self::on_the_web(
+                "loading…".into(),
+                StagedLoad::deferred(move || {
                     let (predictor, warning) = load();
-                    (
-                        WebModels {
-                            predictor,
-                            refiner: load_refiner(),
-                        },
-                        warning,
-                    )
+                    let refiner = load_refiner();
+                    (WebModels { predictor, refiner }, warning)
                 }),
-                pending: Vec::new(),
-                load_warning: None,
-                last_failure: None,
-                restarts: 0,
-                submitted: Default::default(),
-                received: Default::default(),
-            }
+            )
         }
     }
 

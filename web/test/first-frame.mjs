@@ -2,7 +2,7 @@
 // opens the page --loads times, each in a fresh browser context (no HTTP or code cache), and prints
 // per load the time from navigation start to the app's first published frame and to its first
 // flow prediction (the app's own stamps, window.lilacTest.firstFrameMs and firstFlowMs), then the
-// median, min and max of each.
+// median, min and max of each; and the frame time while the pointer moves over the page.
 //
 // Usage: node first-frame.mjs --url http://127.0.0.1:PORT/ [--chromium PATH] [--loads N] [--query Q] [--seen]
 import puppeteer from "puppeteer-core";
@@ -31,6 +31,7 @@ const browser = await puppeteer.launch({
 });
 const firstFrame = [];
 const firstFlow = [];
+const frameMs = [];
 try {
   for (let i = 0; i < loads; i++) {
     const context = await browser.createBrowserContext();
@@ -56,7 +57,17 @@ try {
       : [window.lilacTest.firstFrameMs ?? window.seenFirstFrameMs, window.lilacTest.firstFlowMs ?? window.seenFirstFlowMs]), seenOnly);
     firstFrame.push(t[0] / 1000);
     firstFlow.push(t[1] / 1000);
-    console.log(`load ${i + 1}: first frame ${firstFrame.at(-1).toFixed(2)} s, first flow ${firstFlow.at(-1).toFixed(2)} s`);
+    // Then the frame time while the pointer moves over the 3D view (each move asks for a frame).
+    await page.waitForFunction(() => !window.lilacTest.flowBusy, { timeout: 60_000, polling: 50 });
+    const f0 = await page.evaluate(() => window.lilacTest.frames);
+    const m0 = Date.now();
+    for (let k = 0; k < 8; k++) {
+      await page.mouse.move(700 + (k % 2) * 3, 500);
+      await new Promise((r) => setTimeout(r, 100));
+    }
+    const frames = (await page.evaluate(() => window.lilacTest.frames)) - f0;
+    frameMs.push((Date.now() - m0) / Math.max(frames, 1));
+    console.log(`load ${i + 1}: first frame ${firstFrame.at(-1).toFixed(2)} s, first flow ${firstFlow.at(-1).toFixed(2)} s, then ${frameMs.at(-1).toFixed(0)} ms a frame (${frames} frames while the pointer moved)`);
     await context.close();
   }
 } finally {
@@ -68,3 +79,4 @@ const summary = (xs) => {
 };
 console.log(`first frame over ${loads} loads: ${summary(firstFrame)}`);
 console.log(`first flow over ${loads} loads: ${summary(firstFlow)}`);
+console.log(`frame time over ${loads} loads: ${summary(frameMs.map((x) => x / 1000))}`);

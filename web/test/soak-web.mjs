@@ -81,6 +81,9 @@ async function visitor() {
     for (let k = 1; k <= 4; k++) await inFrame(() => page.touchscreen.touchMove(h.x + 6 * k * (i % 2 ? -1 : 1), h.y + 4 * k));
     await inFrame(() => page.touchscreen.touchEnd());
   }
+  // The last touch was acknowledged by the page (a frame came after it): nobody touches the
+  // screen from now on.
+  const left = Date.now();
   v.regenerated = await page
     .waitForFunction((n) => window.lilacTest.flowRegenerations > n, { timeout: 30_000, polling: 100 }, regenBefore)
     .then(() => true, () => false);
@@ -88,8 +91,6 @@ async function visitor() {
     shotTaken = true;
     await page.screenshot({ path: `${shots}/soak-visitor-after-drags.png` });
   }
-  // The last touch was acknowledged by the page: from now on nobody touches the screen.
-  const left = Date.now();
   v.visit_s = (left - tapped) / 1000;
   v.back = await page
     .waitForFunction(() => window.lilacTest.kiosk === "attract", { timeout: (idleS + 120) * 1000, polling: 100 })
