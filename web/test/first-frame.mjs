@@ -6,19 +6,15 @@
 //
 // Usage: node first-frame.mjs --url http://127.0.0.1:PORT/ [--chromium PATH] [--loads N] [--query Q] [--seen]
 import puppeteer from "puppeteer-core";
+import { CHROMIUM_ARGS, chromiumPath, flag, opt } from "./cli.mjs";
 
-const args = process.argv.slice(2);
-const opt = (name, def) => {
-  const i = args.indexOf(`--${name}`);
-  return i >= 0 ? args[i + 1] : def;
-};
 const url = opt("url");
-const chromium = opt("chromium", process.env.CHROMIUM || "/usr/bin/chromium");
+const chromium = chromiumPath();
 const loads = Number(opt("loads", "5"));
 const query = opt("query", "");
 // --seen: the times as the rAF loop saw them even where the app stamps its own (to compare with
 // builds that do not).
-const seenOnly = args.includes("--seen");
+const seenOnly = flag("seen");
 if (!url) {
   console.error("usage: node first-frame.mjs --url http://127.0.0.1:PORT/ [--loads N]");
   process.exit(2);
@@ -27,7 +23,7 @@ if (!url) {
 const browser = await puppeteer.launch({
   executablePath: chromium,
   headless: true,
-  args: ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", "--disable-dev-shm-usage"],
+  args: CHROMIUM_ARGS,
 });
 const firstFrame = [];
 const firstFlow = [];

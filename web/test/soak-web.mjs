@@ -7,14 +7,10 @@
 // visitor's last touch the attract loop came back (it must, after --idle-s and at most a frame),
 // and whether its drags regenerated the flow. --shots DIR keeps a screenshot after the first visit.
 import puppeteer from "puppeteer-core";
+import { CHROMIUM_ARGS, chromiumPath, opt } from "./cli.mjs";
 
-const args = process.argv.slice(2);
-const opt = (name, def) => {
-  const i = args.indexOf(`--${name}`);
-  return i >= 0 ? args[i + 1] : def;
-};
 const url = opt("url");
-const chromium = opt("chromium", process.env.CHROMIUM || "/usr/bin/chromium");
+const chromium = chromiumPath();
 const minutes = Number(opt("minutes", "30"));
 const cycleS = Number(opt("cycle-s", "10"));
 const idleS = Number(opt("idle-s", "10"));
@@ -29,7 +25,7 @@ const elapsedS = () => (Date.now() - t0) / 1000;
 const browser = await puppeteer.launch({
   executablePath: chromium,
   headless: true,
-  args: ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", "--disable-dev-shm-usage"],
+  args: CHROMIUM_ARGS,
   protocolTimeout: 120_000,
 });
 const problems = [];

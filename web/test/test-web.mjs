@@ -20,16 +20,11 @@
 import fs from "node:fs";
 import path from "node:path";
 import puppeteer from "puppeteer-core";
+import { CHROMIUM_ARGS, chromiumPath, flag, opt } from "./cli.mjs";
 import { imageStats } from "./png.mjs";
 
-const args = process.argv.slice(2);
-const opt = (name, def) => {
-  const i = args.indexOf(`--${name}`);
-  return i >= 0 ? args[i + 1] : def;
-};
-const flag = (name) => args.includes(`--${name}`);
 const url = opt("url");
-const chromium = opt("chromium", process.env.CHROMIUM || "/usr/bin/chromium");
+const chromium = chromiumPath();
 const shots = opt("shots", process.env.LILAC_WEB_SHOTS || "");
 const benchDrags = Number(opt("bench", "0"));
 const timeoutS = Number(opt("timeout-s", "600"));
@@ -163,8 +158,7 @@ async function main() {
   browser = await puppeteer.launch({
     executablePath: chromium,
     headless: true,
-    // WebGL2 through SwiftShader (no GPU on CI); no sandbox when run as root in a container.
-    args: ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", "--disable-dev-shm-usage"],
+    args: CHROMIUM_ARGS,
   });
   log(`browser ${await browser.version()}`);
 
