@@ -131,11 +131,7 @@ pub fn run_view_bench(points: usize, frames: usize) -> anyhow::Result<ViewBenchR
     // As the app draws on this adapter; on a CPU adapter also its budget, and for comparison
     // the instanced discs that GPUs get.
     let cpu = gpu.adapter_info.device_type == wgpu::DeviceType::Cpu;
-    let app_geometry = if cpu {
-        DiscGeometry::Expanded
-    } else {
-        DiscGeometry::Instanced
-    };
+    let app_geometry = DiscGeometry::for_adapter(&gpu.adapter_info);
     let mut configs = vec![(points, app_geometry)];
     if cpu && SOFTWARE_POINT_BUDGET < points {
         configs.push((SOFTWARE_POINT_BUDGET, app_geometry));

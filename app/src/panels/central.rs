@@ -261,7 +261,8 @@ mod tests {
             .handles_on_screen
             .expect("the handles are drawn");
         let from = egui::pos2(handles[1][0], handles[1][1]);
-        let touch = |h: &mut Harness<'_, StudioApp>, phase, pos| {
+        // A finger as eframe's web runner reports it: a touch event and the pointer event it maps to.
+        let finger = |h: &mut Harness<'_, StudioApp>, phase, pos| {
             h.event(egui::Event::Touch {
                 device_id: egui::TouchDeviceId(1),
                 id: egui::TouchId(1),
@@ -269,31 +270,27 @@ mod tests {
                 pos,
                 force: None,
             });
+            h.event(match phase {
+                egui::TouchPhase::Move => egui::Event::PointerMoved(pos),
+                _ => egui::Event::PointerButton {
+                    pos,
+                    button: egui::PointerButton::Primary,
+                    pressed: phase == egui::TouchPhase::Start,
+                    modifiers: Default::default(),
+                },
+            });
         };
-        touch(&mut h, egui::TouchPhase::Start, from);
-        h.event(egui::Event::PointerButton {
-            pos: from,
-            button: egui::PointerButton::Primary,
-            pressed: true,
-            modifiers: Default::default(),
-        });
+        finger(&mut h, egui::TouchPhase::Start, from);
         for _ in 0..5 {
             h.step();
         }
         let mut to = from;
         for _ in 0..6 {
             to += egui::vec2(-4.0, 3.0);
-            touch(&mut h, egui::TouchPhase::Move, to);
-            h.event(egui::Event::PointerMoved(to));
+            finger(&mut h, egui::TouchPhase::Move, to);
             h.step();
         }
-        touch(&mut h, egui::TouchPhase::End, to);
-        h.event(egui::Event::PointerButton {
-            pos: to,
-            button: egui::PointerButton::Primary,
-            pressed: false,
-            modifiers: Default::default(),
-        });
+        finger(&mut h, egui::TouchPhase::End, to);
         h.step();
         h.step();
         let cur = h.state().current.as_ref().expect("still open");

@@ -465,8 +465,8 @@ impl ViewRenderer {
     pub fn configure_for_adapter(&mut self, adapter: &wgpu::AdapterInfo) {
         if adapter.device_type == wgpu::DeviceType::Cpu {
             self.set_default_point_budget(Some(SOFTWARE_POINT_BUDGET));
-            self.set_disc_geometry(point_cloud::DiscGeometry::Expanded);
         }
+        self.set_disc_geometry(point_cloud::DiscGeometry::for_adapter(adapter));
     }
 
     /// The budget used when a scene has none.

@@ -172,6 +172,17 @@ pub enum DiscGeometry {
     Expanded,
 }
 
+impl DiscGeometry {
+    /// Expanded on CPU adapters (lavapipe, SwiftShader), instanced on GPUs.
+    pub fn for_adapter(adapter: &wgpu::AdapterInfo) -> Self {
+        if adapter.device_type == wgpu::DeviceType::Cpu {
+            Self::Expanded
+        } else {
+            Self::Instanced
+        }
+    }
+}
+
 /// `instances` with each written three times (one per corner of its triangle), in order, so that
 /// the first `3 k` vertices are the first `k` points.
 pub fn expand_for_triangle_list(instances: &[PointInstance]) -> Vec<PointInstance> {
