@@ -1,7 +1,8 @@
 //! Embeds the bundled default scenes (`assets/default-set`) and the flow checkpoint into the binary,
 //! so the app (native and web) opens on them with no filesystem assumptions. The checkpoint is
 //! embedded as byte planes (`core/src/byte_planes.rs`: it compresses better in the web download) and
-//! joined back into the file's exact bytes when the app first asks for it.
+//! joined back into the file's exact bytes when the app first asks for it. A web build with
+//! `LILAC_FLOW_MODEL_URL` set downloads the checkpoint from there instead (`src/web_models.rs`).
 
 #[allow(dead_code)]
 #[path = "../core/src/byte_planes.rs"]
@@ -49,9 +50,22 @@ fn main() {
     let model = assets.join("models").join("lilac-small.safetensors");
     println!("cargo:rerun-if-changed={}", model.display());
     println!("cargo:rerun-if-changed=../core/src/byte_planes.rs");
+    println!("cargo:rerun-if-env-changed=LILAC_FLOW_MODEL_URL");
     let out_dir = PathBuf::from(std::env::var("OUT_DIR").unwrap_or_else(|_| ".".into()));
-    match std::fs::read(&model) {
-        Ok(bytes) => {
+    // A web build may fetch the checkpoint instead (`app/src/web_models.rs`): scripts/build-web.sh
+    // writes it beside the page and names it here, relative to the page.
+    let fetched_url = std::env::var("LILAC_FLOW_MODEL_URL")
+        .ok()
+        .filter(|url| !url.is_empty())
+        .filter(|_| std::env::var("CARGO_CFG_TARGET_ARCH").as_deref() == Ok("wasm32"));
+    match &fetched_url {
+        Some(url) => {
+            let _ = writeln!(code, "/// The bundled flow checkpoint's byte planes (two) are downloaded from here, relative to the page.\npub static DEFAULT_FLOW_MODEL_URL: Option<(&str, usize)> = Some(({url:?}, 2));");
+        }
+        None => code.push_str("/// The bundled flow checkpoint is embedded (not downloaded).\npub static DEFAULT_FLOW_MODEL_URL: Option<(&str, usize)> = None;\n"),
+    }
+    match std::fs::read(&model).ok().filter(|_| fetched_url.is_none()) {
+        Some(bytes) => {
             // The flow checkpoint's weights are f16: two planes.
             let planes = out_dir.join("lilac-small.safetensors.planes");
             if let Err(e) = std::fs::write(&planes, byte_planes::split_safetensors(&bytes, 2)) {
@@ -59,8 +73,8 @@ fn main() {
             }
             let _ = writeln!(code, "/// The bundled default flow checkpoint, as two byte planes.\npub static DEFAULT_FLOW_MODEL_PLANES: Option<(&[u8], usize)> = Some((include_bytes!({planes:?}), 2));");
         }
-        Err(_) => {
-            code.push_str("/// The bundled default flow checkpoint (absent in this build).\npub static DEFAULT_FLOW_MODEL_PLANES: Option<(&[u8], usize)> = None;\n");
+        None => {
+            code.push_str("/// The bundled default flow checkpoint (absent in this build, or downloaded).\npub static DEFAULT_FLOW_MODEL_PLANES: Option<(&[u8], usize)> = None;\n");
         }
     }
     let out = out_dir.join("default_assets.rs");

@@ -9,6 +9,9 @@
 #   WASM_OPT=-O2     wasm-opt's optimisation flag (-O2 default; WASM_OPT=0 skips wasm-opt)
 #   WASM_OPT_BIN=... the wasm-opt to use (default: wasm-opt on PATH)
 #   BROTLI_Q=11      brotli quality (11 default; 9 is several times faster, the wasm about 8 % larger)
+#   MODELS=fetch     the flow checkpoint as a separate file, models/lilac-small.HASH.planes, that the
+#                    app downloads when it starts (default; app/src/web_models.rs: the first frame
+#                    comes sooner); MODELS=embed links it into the wasm instead
 #
 # Needs wasm-bindgen-cli of the version in Cargo.lock (installed once by this script), brotli (or
 # python3's brotli module) and, for the optimisation, binaryen's wasm-opt version 111 or newer (on
@@ -36,9 +39,19 @@ if [ "${SIMD:-1}" = 0 ]; then
   export CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUSTFLAGS='--cfg getrandom_backend="wasm_js"'
   target="$target/no-simd128"
 fi
+model_url=""
+case "${MODELS:-fetch}" in
+  fetch)
+    # Named by its content hash (scripts/byte-planes.py); the name is baked into the wasm.
+    staged="$target/web-models"
+    model_file=$(python3 scripts/byte-planes.py assets/models/lilac-small.safetensors --planes 2 --out-dir "$staged")
+    model_url="models/$model_file" ;;
+  embed) ;;
+  *) echo "MODELS must be fetch or embed, not '$MODELS'" >&2; exit 2 ;;
+esac
 cargo_start_s=$(date +%s)
 # shellcheck disable=SC2086
-CARGO_TARGET_DIR="$target" cargo build -p lilac-studio --bin lilac-studio --target wasm32-unknown-unknown $flag
+LILAC_FLOW_MODEL_URL="$model_url" CARGO_TARGET_DIR="$target" cargo build -p lilac-studio --bin lilac-studio --target wasm32-unknown-unknown $flag
 echo "cargo build ($profile): $(( $(date +%s) - cargo_start_s )) s"
 rm -rf web/dist
 mkdir -p web/dist
@@ -71,8 +84,11 @@ if [ "$profile" != debug ] && [ "$opt" != 0 ]; then
   fi
 fi
 cp web/index.html web/favicon.svg web/dist/
-for f in web/dist/*; do
-  case "$f" in *.gz|*.br) continue ;; esac
+if [ -n "$model_url" ]; then
+  mkdir -p web/dist/models
+  cp "$staged/$model_file" web/dist/models/
+fi
+find web/dist -type f ! -name '*.gz' ! -name '*.br' | sort | while read -r f; do
   python3 -c 'import gzip,shutil,sys; shutil.copyfileobj(open(sys.argv[1],"rb"), gzip.open(sys.argv[1]+".gz","wb",9))' "$f"
   if command -v brotli >/dev/null; then
     brotli -f -k -q "${BROTLI_Q:-11}" -w 24 -o "$f.br" "$f"
@@ -84,14 +100,19 @@ done
 python3 - <<'PY'
 import os
 d = "web/dist"
-files = sorted(f for f in os.listdir(d) if not f.endswith((".gz", ".br")))
+files = sorted(
+    os.path.relpath(os.path.join(root, f), d)
+    for root, _, names in os.walk(d)
+    for f in names
+    if not f.endswith((".gz", ".br"))
+)
 tot = {"raw": 0, "gz": 0, "br": 0}
 for f in files:
     p = os.path.join(d, f)
     s = {"raw": os.path.getsize(p), "gz": os.path.getsize(p + ".gz"), "br": os.path.getsize(p + ".br")}
     for k in tot:
         tot[k] += s[k]
-    print(f"  {f:28s} {s['raw']/1e6:8.2f} MB  gzip {s['gz']/1e6:7.2f} MB  brotli {s['br']/1e6:7.2f} MB")
-print(f"  {'transfer size (all files)':28s} {tot['raw']/1e6:8.2f} MB  gzip {tot['gz']/1e6:7.2f} MB  brotli {tot['br']/1e6:7.2f} MB")
+    print(f"  {f:40s} {s['raw']/1e6:8.2f} MB  gzip {s['gz']/1e6:7.2f} MB  brotli {s['br']/1e6:7.2f} MB")
+print(f"  {'transfer size (all files)':40s} {tot['raw']/1e6:8.2f} MB  gzip {tot['gz']/1e6:7.2f} MB  brotli {tot['br']/1e6:7.2f} MB")
 PY
 echo "built web/dist in $(( $(date +%s) - start_s )) s (serve it with: scripts/serve-web.py, then open http://127.0.0.1:8080)"

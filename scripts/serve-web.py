@@ -13,6 +13,7 @@ import argparse
 import http.server
 import mimetypes
 import os
+import re
 import sys
 
 TYPES = {
@@ -23,6 +24,8 @@ TYPES = {
     ".json": "application/json",
     ".ico": "image/x-icon",
 }
+
+HASHED = re.compile(r"\.[0-9a-f]{16}\.")
 
 
 class Handler(http.server.SimpleHTTPRequestHandler):
@@ -52,8 +55,15 @@ class Handler(http.server.SimpleHTTPRequestHandler):
         self.send_header("Content-Type", ctype)
         self.send_header("Content-Length", str(size))
         self.send_header("Vary", "Accept-Encoding")
-        # index.html must be revalidated; the rest may be cached for a day.
-        self.send_header("Cache-Control", "no-cache" if ext == ".html" else "public, max-age=86400")
+        # index.html must be revalidated; a file named by its content hash (models/NAME.HASH.planes,
+        # scripts/byte-planes.py) never changes; the rest may be cached for a day.
+        if ext == ".html":
+            cache = "no-cache"
+        elif HASHED.search(os.path.basename(path)):
+            cache = "public, max-age=31536000, immutable"
+        else:
+            cache = "public, max-age=86400"
+        self.send_header("Cache-Control", cache)
         if encoding:
             self.send_header("Content-Encoding", encoding)
         self.end_headers()

@@ -9,17 +9,25 @@ mod bundled {
     include!(concat!(env!("OUT_DIR"), "/default_assets.rs"));
 }
 
-/// The bundled default flow checkpoint's safetensors bytes, if this build has one (embedded as
-/// byte planes by `app/build.rs`, joined once here).
+/// The bundled default flow checkpoint's safetensors bytes, if this build has one: embedded as
+/// byte planes by `app/build.rs`, or on the web downloaded (`crate::web_models`; `None` until it
+/// has arrived); joined once here.
 pub fn bundled_flow_model() -> Option<&'static [u8]> {
-    static MODEL: std::sync::OnceLock<Option<Vec<u8>>> = std::sync::OnceLock::new();
-    MODEL
-        .get_or_init(|| {
-            bundled::DEFAULT_FLOW_MODEL_PLANES
-                .map(|(planar, n)| lilac_core::byte_planes::join_safetensors(planar, n))
-        })
-        .as_deref()
+    static MODEL: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    if let Some(model) = MODEL.get() {
+        return Some(model);
+    }
+    #[cfg(target_arch = "wasm32")]
+    let downloaded = crate::web_models::downloaded_flow_model_planes();
+    #[cfg(not(target_arch = "wasm32"))]
+    let downloaded = None;
+    let (planar, n) = bundled::DEFAULT_FLOW_MODEL_PLANES.or(downloaded)?;
+    Some(MODEL.get_or_init(|| lilac_core::byte_planes::join_safetensors(planar, n)))
 }
+
+/// Where a web build downloads the bundled flow checkpoint's byte planes from (relative to the
+/// page) and their count, when it does not embed it (`app/build.rs`, `scripts/build-web.sh`).
+pub const FETCHED_FLOW_MODEL: Option<(&str, usize)> = bundled::DEFAULT_FLOW_MODEL_URL;
 
 /// Where the episodes of a [`Catalog`] are read from.
 #[derive(Clone, Debug)]
@@ -268,5 +276,53 @@ mod tests {
         // Embedded reordered (the byte planes are in use).
         let planes = super::bundled::DEFAULT_FLOW_MODEL_PLANES.map(|(p, _)| p);
         assert!(planes.is_some_and(|p| p != file.as_slice()));
+        assert_eq!(super::FETCHED_FLOW_MODEL, None, "native builds embed it");
+    }
+
+    /// The web build's separate checkpoint file is written by `scripts/byte-planes.py`; the app
+    /// joins it with `lilac_core::byte_planes`. The two must agree byte for byte.
+    #[test]
+    fn the_web_builds_checkpoint_file_is_the_byte_planes_the_app_joins() {
+        let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+        let checkpoint = format!("{root}/assets/models/lilac-small.safetensors");
+        let out = std::env::temp_dir().join(format!("lilac-planes-{}", std::process::id()));
+        let run = std::process::Command::new("python3")
+            .arg(format!("{root}/scripts/byte-planes.py"))
+            .arg(&checkpoint)
+            .args(["--planes", "2", "--out-dir"])
+            .arg(&out)
+            .output();
+        let Ok(run) = run else {
+            eprintln!("skipped: python3 is not installed");
+            return;
+        };
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let name = String::from_utf8_lossy(&run.stdout).trim().to_string();
+        let file = std::fs::read(&checkpoint).unwrap();
+        let planar = std::fs::read(out.join(&name)).unwrap();
+        assert_eq!(planar, lilac_core::byte_planes::split_safetensors(&file, 2));
+        assert_eq!(lilac_core::byte_planes::join_safetensors(&planar, 2), file);
+        // Named by its content: STEM.HASH.planes, the same name on a second run.
+        let hash = name
+            .strip_prefix("lilac-small.")
+            .and_then(|n| n.strip_suffix(".planes"))
+            .unwrap_or_default();
+        assert!(
+            hash.len() == 16 && hash.chars().all(|c| c.is_ascii_hexdigit()),
+            "{name}"
+        );
+        let again = std::process::Command::new("python3")
+            .arg(format!("{root}/scripts/byte-planes.py"))
+            .arg(&checkpoint)
+            .args(["--planes", "2", "--out-dir"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert_eq!(String::from_utf8_lossy(&again.stdout).trim(), name);
+        let _ = std::fs::remove_dir_all(&out);
     }
 }

@@ -7,7 +7,7 @@
 //! next job; if the thread is gone anyway, the next submit starts a new one. So a bad input can
 //! never leave the UI "busy" for ever.
 //!
-//! On the web the models load after the first frame ([`FlowWorker::new_deferred`], [`StagedLoad`]):
+//! On the web the models load after the first frame ([`FlowWorker::new_deferred_until`], [`StagedLoad`]):
 //! the browser compiles wasm functions lazily, on their first call, so everything that runs before
 //! the first frame is paid twice there (compiled, then run). The checkpoints are decoded in a
 //! frame at least 0.1 s after the first, before its predictions, and the page shows the scene
@@ -295,13 +295,17 @@ impl FlowWorker {
     /// A worker whose predictor comes from `load`, which also says why it fell back (e.g. to the
     /// arrow baseline; see [`Self::take_load_warning`]). Natively `load` runs now; on the web it
     /// runs in the first frame at least [`STAGED_LOAD_DELAY`] after the first, before that frame's
-    /// predictions ([`StagedLoad`]), so the page's first frame does not wait for the checkpoints.
-    pub fn new_deferred(
+    /// predictions ([`StagedLoad`]), so the page's first frame does not wait for the checkpoints;
+    /// and not before `ready` says that what `load` needs has arrived (the downloaded checkpoint,
+    /// `crate::web_models`). Natively `ready` is not asked.
+    pub fn new_deferred_until(
+        ready: impl Fn() -> bool + 'static,
         load: impl FnOnce() -> (BoxedPredictor, Option<String>) + 'static,
         repaint: impl Fn() + Send + Sync + 'static,
     ) -> Self {
         #[cfg(not(target_arch = "wasm32"))]
         {
+            let _ = ready;
             let (predictor, warning) = load();
             let mut worker = Self::new(predictor, repaint);
             worker.load_warning = warning;
@@ -312,13 +316,19 @@ impl FlowWorker {
             let _ = repaint;
             Self::on_the_web(
                 "loading…".into(),
-                StagedLoad::deferred(move || {
+                StagedLoad::deferred_until(ready, move || {
                     let (predictor, warning) = load();
                     let refiner = load_refiner();
                     (WebModels { predictor, refiner }, warning)
                 }),
             )
         }
+    }
+
+    /// Whether the models are loaded (on the web they load after the first frame).
+    #[cfg(target_arch = "wasm32")]
+    pub fn models_loaded(&self) -> bool {
+        self.models.get().is_some()
     }
 
     /// Why the predictor is not the one meant (once; the app shows it as an error).
@@ -488,8 +498,9 @@ pub(crate) enum StageStep<'a, T, W> {
 }
 
 /// A value loaded after the first frame: the first step only waits (so the first frame is drawn
-/// without it), and the first step at least [`STAGED_LOAD_DELAY`] after it runs the loader and
-/// hands the value out, as do all later ones. The delay lets the browser show the first frame
+/// without it), and the first step at least [`STAGED_LOAD_DELAY`] after it (and once the loader's
+/// input has arrived, [`Self::deferred_until`]) runs the loader and hands the value out, as do all
+/// later ones. The delay lets the browser show the first frame
 /// before the loading frame starts (a frame requested at once can follow it without a break).
 #[cfg_attr(not(target_arch = "wasm32"), allow(dead_code))]
 pub(crate) struct StagedLoad<T, W = Option<String>> {
@@ -502,19 +513,33 @@ pub(crate) const STAGED_LOAD_DELAY: std::time::Duration = std::time::Duration::f
 
 #[cfg_attr(not(target_arch = "wasm32"), allow(dead_code))]
 enum Stage<T, W> {
-    FirstFrame(Box<dyn FnOnce() -> (T, W)>),
-    Due(Box<dyn FnOnce() -> (T, W)>, web_time::Instant),
+    FirstFrame(Loader<T, W>),
+    Due(Loader<T, W>, web_time::Instant),
     Ready(T),
     /// Only within a step.
     Taken,
 }
 
+/// What a [`StagedLoad`] runs, and when it may.
+#[cfg_attr(not(target_arch = "wasm32"), allow(dead_code))]
+struct Loader<T, W> {
+    /// Whether what the loader needs has arrived (e.g. a checkpoint being downloaded).
+    ready: Box<dyn Fn() -> bool>,
+    load: Box<dyn FnOnce() -> (T, W)>,
+}
+
 #[cfg_attr(not(target_arch = "wasm32"), allow(dead_code))]
 impl<T, W> StagedLoad<T, W> {
-    /// Loaded after the first frame.
-    pub fn deferred(load: impl FnOnce() -> (T, W) + 'static) -> Self {
+    /// Loaded after the first frame, and not before `ready` says what `load` needs has arrived.
+    pub fn deferred_until(
+        ready: impl Fn() -> bool + 'static,
+        load: impl FnOnce() -> (T, W) + 'static,
+    ) -> Self {
         Self {
-            stage: Stage::FirstFrame(Box::new(load)),
+            stage: Stage::FirstFrame(Loader {
+                ready: Box::new(ready),
+                load: Box::new(load),
+            }),
         }
     }
 
@@ -545,12 +570,12 @@ impl<T, W> StagedLoad<T, W> {
                 self.stage = Stage::Due(load, now + STAGED_LOAD_DELAY);
                 return StageStep::Waiting;
             }
-            Stage::Due(load, due) if now < due => {
+            Stage::Due(load, due) if now < due || !(load.ready)() => {
                 self.stage = Stage::Due(load, due);
                 return StageStep::Waiting;
             }
             Stage::Due(load, _) => {
-                let (value, note) = load();
+                let (value, note) = (load.load)();
                 self.stage = Stage::Ready(value);
                 Some(note)
             }
@@ -574,10 +599,13 @@ mod tests {
     fn a_staged_load_waits_past_the_first_frame_then_loads_once_and_hands_out() {
         let calls = std::rc::Rc::new(std::cell::Cell::new(0));
         let c = calls.clone();
-        let mut staged: StagedLoad<u32, &str> = StagedLoad::deferred(move || {
-            c.set(c.get() + 1);
-            (7, "fell back")
-        });
+        let mut staged: StagedLoad<u32, &str> = StagedLoad::deferred_until(
+            || true,
+            move || {
+                c.set(c.get() + 1);
+                (7, "fell back")
+            },
+        );
         let t0 = web_time::Instant::now();
         assert!(matches!(staged.step_at(t0), StageStep::Waiting));
         assert_eq!(calls.get(), 0, "the first frame must not load");
@@ -610,8 +638,49 @@ mod tests {
     }
 
     #[test]
-    fn a_deferred_worker_loads_natively_at_once_and_keeps_the_loaders_warning() {
-        let mut w = FlowWorker::new_deferred(
+    fn a_staged_load_that_waits_for_its_input_loads_in_the_first_step_after_it_arrives() {
+        let arrived = std::rc::Rc::new(std::cell::Cell::new(false));
+        let calls = std::rc::Rc::new(std::cell::Cell::new(0));
+        let (a, c) = (arrived.clone(), calls.clone());
+        let mut staged: StagedLoad<u32, ()> = StagedLoad::deferred_until(
+            move || a.get(),
+            move || {
+                c.set(c.get() + 1);
+                (5, ())
+            },
+        );
+        let t0 = web_time::Instant::now();
+        assert!(matches!(staged.step_at(t0), StageStep::Waiting));
+        // Well past the delay, but the input is still downloading.
+        for k in 1..5 {
+            let now = t0 + STAGED_LOAD_DELAY * (10 * k);
+            assert!(matches!(staged.step_at(now), StageStep::Waiting));
+        }
+        assert_eq!(calls.get(), 0, "nothing loads before its input arrives");
+        arrived.set(true);
+        assert!(matches!(
+            staged.step_at(t0 + STAGED_LOAD_DELAY * 60),
+            StageStep::Ready(5, Some(()))
+        ));
+        assert_eq!(calls.get(), 1);
+        // An input that arrives before the first frame still waits for the delay.
+        let mut early: StagedLoad<u32, ()> = StagedLoad::deferred_until(|| true, || (1, ()));
+        assert!(matches!(early.step_at(t0), StageStep::Waiting));
+        assert!(matches!(
+            early.step_at(t0 + STAGED_LOAD_DELAY / 2),
+            StageStep::Waiting
+        ));
+        assert!(matches!(
+            early.step_at(t0 + STAGED_LOAD_DELAY),
+            StageStep::Ready(1, Some(()))
+        ));
+    }
+
+    #[test]
+    fn a_deferred_worker_loads_natively_at_once_and_keeps_the_loaders_warning_without_asking_ready()
+    {
+        let mut w = FlowWorker::new_deferred_until(
+            || false,
             || {
                 (
                     Box::new(lilac_core::baselines::ArrowBaseline) as BoxedPredictor,

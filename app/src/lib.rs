@@ -29,6 +29,8 @@ pub mod view3d;
 pub mod web_files;
 pub mod web_hooks;
 #[cfg(target_arch = "wasm32")]
+pub mod web_models;
+#[cfg(target_arch = "wasm32")]
 pub mod web_storage;
 
 pub use app::StudioApp;

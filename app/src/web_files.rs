@@ -7,14 +7,11 @@ use std::cell::RefCell;
 use wasm_bindgen::{JsCast as _, JsValue};
 
 use crate::dropped_files::GivenFile;
-
 thread_local! {
     static PICKED: RefCell<Option<Result<Vec<GivenFile>, String>>> = const { RefCell::new(None) };
 }
 
-fn js_error(e: &JsValue) -> String {
-    e.as_string().unwrap_or_else(|| format!("{e:?}"))
-}
+use crate::web_storage::js_error;
 
 /// Offers `text` as a download named `name`.
 pub fn download(name: &str, mime: &str, text: &str) -> Result<(), String> {

@@ -2,7 +2,9 @@
 //! every frame, with
 //! - `frames`: frames drawn;
 //! - `firstFrameMs`, `firstFlowMs`: `performance.now()` (from navigation start) when the first
-//!   frame and the first flow were published (`null` until then);
+//!   frame and the first flow were published (`null` until then); `modelsLoadedMs`: the first
+//!   frame whose flow worker had loaded its models; `modelArrivedMs`: when a separately fetched
+//!   checkpoint had downloaded (`crate::web_models`; `null` in a build that embeds it);
 //! - `flowRegenerations`: edited-arrow predictions received (one per regeneration);
 //! - `lastFlowMs` and `flowMs` (the last [`RECENT`]): flow inference time per regeneration
 //!   (encode + decode, measured with the wasm clock in the flow worker);
@@ -87,6 +89,8 @@ mod imp {
         /// `performance.now()` when the first frame and the first flow were published.
         first_frame_ms: Option<f64>,
         first_flow_ms: Option<f64>,
+        /// `performance.now()` of the first frame whose flow worker had its models loaded.
+        models_loaded_ms: Option<f64>,
     }
 
     thread_local! {
@@ -120,6 +124,11 @@ mod imp {
             if h.first_flow_ms.is_none() && h.flow.count > 0 {
                 h.first_flow_ms = now_ms;
             }
+            if h.models_loaded_ms.is_none()
+                && app.flow.worker.as_ref().is_some_and(|w| w.models_loaded())
+            {
+                h.models_loaded_ms = now_ms;
+            }
             let o = h.object.get_or_insert_with(|| {
                 let o = Object::new();
                 let _ = Reflect::set(&window, &JsValue::from_str("lilacTest"), &o);
@@ -129,6 +138,8 @@ mod imp {
             for (key, v) in [
                 ("firstFrameMs", h.first_frame_ms),
                 ("firstFlowMs", h.first_flow_ms),
+                ("modelsLoadedMs", h.models_loaded_ms),
+                ("modelArrivedMs", crate::web_models::arrived_ms()),
             ] {
                 set(o, key, v.map_or(JsValue::NULL, JsValue::from_f64));
             }

@@ -53,9 +53,18 @@ pub struct IdbSessions {
     inner: Rc<RefCell<Inner>>,
 }
 
-fn js_error(e: &JsValue) -> String {
+/// A JavaScript error as text (a `DOMException` or `Error` as its name and message, without the
+/// stack).
+pub(crate) fn js_error(e: &JsValue) -> String {
     if let Some(d) = e.dyn_ref::<web_sys::DomException>() {
         return format!("{}: {}", d.name(), d.message());
+    }
+    if let Some(err) = e.dyn_ref::<js_sys::Error>() {
+        return format!(
+            "{}: {}",
+            String::from(err.name()),
+            String::from(err.message())
+        );
     }
     e.as_string().unwrap_or_else(|| format!("{e:?}"))
 }

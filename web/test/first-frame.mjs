@@ -1,10 +1,14 @@
 // Time to the first frame of the web build in headless Chromium (run by scripts/bench-web.sh):
 // opens the page --loads times, each in a fresh browser context (no HTTP or code cache), and prints
 // per load the time from navigation start to the app's first published frame and to its first
-// flow prediction (the app's own stamps, window.lilacTest.firstFrameMs and firstFlowMs), then the
-// median, min and max of each; and the frame time while the pointer moves over the page.
+// flow prediction (the app's own stamps, window.lilacTest.firstFrameMs and firstFlowMs), when the
+// wasm and a separately fetched checkpoint had arrived, then the median, min and max of each; and
+// the frame time while the pointer moves over the page.
 //
-// Usage: node first-frame.mjs --url http://127.0.0.1:PORT/ [--chromium PATH] [--loads N] [--query Q] [--seen]
+// --mbps M throttles the page's network to M megabits per second down (and 20 ms latency), as on
+// a booth's Wi-Fi; the local server alone is far faster than any real network.
+//
+// Usage: node first-frame.mjs --url http://127.0.0.1:PORT/ [--chromium PATH] [--loads N] [--query Q] [--seen] [--mbps M]
 import puppeteer from "puppeteer-core";
 import { CHROMIUM_ARGS, chromiumPath, flag, opt } from "./cli.mjs";
 
@@ -15,6 +19,7 @@ const query = opt("query", "");
 // --seen: the times as the rAF loop saw them even where the app stamps its own (to compare with
 // builds that do not).
 const seenOnly = flag("seen");
+const mbps = opt("mbps") === undefined ? null : Number(opt("mbps"));
 if (!url) {
   console.error("usage: node first-frame.mjs --url http://127.0.0.1:PORT/ [--loads N]");
   process.exit(2);
@@ -33,6 +38,9 @@ try {
     const context = await browser.createBrowserContext();
     const page = await context.newPage();
     await page.setViewport({ width: 1280, height: 800 });
+    if (mbps !== null) {
+      await page.emulateNetworkConditions({ download: (mbps * 1e6) / 8, upload: (mbps * 1e6) / 8, latency: 20 });
+    }
     // Builds without their own stamps: seen from a requestAnimationFrame loop (which a slow frame
     // right after the first can delay).
     await page.evaluateOnNewDocument(() => {
@@ -53,6 +61,12 @@ try {
       : [window.lilacTest.firstFrameMs ?? window.seenFirstFrameMs, window.lilacTest.firstFlowMs ?? window.seenFirstFlowMs]), seenOnly);
     firstFrame.push(t[0] / 1000);
     firstFlow.push(t[1] / 1000);
+    // When the wasm and a separately fetched checkpoint (models/...) had arrived.
+    const arrived = await page.evaluate(() => performance.getEntriesByType("resource")
+      .filter((e) => /\.wasm$|\/models\//.test(e.name))
+      .map((e) => `${e.name.split("/").pop()} ${(e.responseEnd / 1000).toFixed(2)} s`)
+      .concat([["in the app", window.lilacTest.modelArrivedMs], ["models loaded", window.lilacTest.modelsLoadedMs]]
+        .filter(([, v]) => typeof v === "number").map(([k, v]) => `${k} ${(v / 1000).toFixed(2)} s`)));
     // Then the frame time while the pointer moves over the 3D view (each move asks for a frame).
     await page.waitForFunction(() => !window.lilacTest.flowBusy, { timeout: 60_000, polling: 50 });
     const f0 = await page.evaluate(() => window.lilacTest.frames);
@@ -63,7 +77,7 @@ try {
     }
     const frames = (await page.evaluate(() => window.lilacTest.frames)) - f0;
     frameMs.push((Date.now() - m0) / Math.max(frames, 1));
-    console.log(`load ${i + 1}: first frame ${firstFrame.at(-1).toFixed(2)} s, first flow ${firstFlow.at(-1).toFixed(2)} s, then ${frameMs.at(-1).toFixed(0)} ms a frame (${frames} frames while the pointer moved)`);
+    console.log(`load ${i + 1}: first frame ${firstFrame.at(-1).toFixed(2)} s, first flow ${firstFlow.at(-1).toFixed(2)} s, then ${frameMs.at(-1).toFixed(0)} ms a frame (${frames} frames while the pointer moved); arrived: ${arrived.join(", ")}`);
     await context.close();
   }
 } finally {

@@ -5,7 +5,8 @@
 //    drags the arrow's end handle with touch events and then with mouse events, and checks after
 //    each drag that the flow was regenerated (window.lilacTest.flowRegenerations, set by the app)
 //    and the handle followed; prints the flow times the app measured (wasm clock).
-// 2. `?renderer=webgl`: the override reaches wgpu (the backend is GL).
+// 2. `?renderer=webgl`: the override reaches wgpu (the backend is GL); on that page the first
+//    download of the flow checkpoint fails (a dropped network) and the app's retry loads it.
 // 3. Kiosk mode (`?kiosk&idle_s=..&attract_cycle_s=..`): the first screen, the attract loop after
 //    the idle time, a touch that wakes it up on the first scene (the app's wake-up counter), a
 //    finger resting longer than the idle time that does not start the attract loop, a touch drag
@@ -53,15 +54,31 @@ const watchdog = setTimeout(async () => {
   }
 }, timeoutS * 1000);
 
-async function openPage(query) {
+/// Opens the app at `query`. With `failFirst` (a RegExp), the first request whose URL matches it
+/// fails as a network error would (that one failure, and the browser's console error about it, are
+/// expected; the page's `aborted` list records it).
+async function openPage(query, { failFirst } = {}) {
   const page = await browser.newPage();
   await page.setViewport(VIEWPORT);
+  page.aborted = [];
+  if (failFirst) {
+    await page.setRequestInterception(true);
+    page.on("request", (r) => {
+      if (page.aborted.length === 0 && failFirst.test(r.url())) {
+        page.aborted.push(r.url());
+        r.abort("internetdisconnected");
+      } else r.continue();
+    });
+  }
+  const expected = (text) => page.aborted.length > 0 && /ERR_INTERNET_DISCONNECTED/.test(text);
   page.on("console", (m) => {
-    if (m.type() === "error") problems.push(`console error on ${query || "/"}: ${m.text()}`);
+    if (m.type() === "error" && !expected(m.text())) problems.push(`console error on ${query || "/"}: ${m.text()}`);
     else if (m.type() === "warn" || m.type() === "warning") log(`console warning: ${m.text()}`);
   });
   page.on("pageerror", (e) => problems.push(`page error on ${query || "/"}: ${e.message}`));
-  page.on("requestfailed", (r) => problems.push(`request failed: ${r.url()} (${r.failure()?.errorText})`));
+  page.on("requestfailed", (r) => {
+    if (!(page.aborted.includes(r.url()) && expected(r.failure()?.errorText ?? ""))) problems.push(`request failed: ${r.url()} (${r.failure()?.errorText})`);
+  });
   page.on("response", (r) => {
     if (r.status() >= 400) problems.push(`HTTP ${r.status()} for ${r.url()}`);
   });
@@ -182,11 +199,19 @@ async function main() {
   await page.close();
 
   // 2. The renderer override.
-  const gl = await openPage("./?renderer=webgl");
+  // The same page, its first download of the flow checkpoint failing as a dropped network would:
+  // the app retries, loads the model and shows no error.
+  const gl = await openPage("./?renderer=webgl", { failFirst: /\/models\// });
   await waitFor(gl.page, "the first frame with ?renderer=webgl", () => window.lilacTest && window.lilacTest.frames > 0);
   const backend = (await state(gl.page)).backend;
   log(`?renderer=webgl: backend ${backend}`);
   if (backend !== "Gl") fail(`?renderer=webgl gave the ${backend} backend`);
+  if (gl.page.aborted.length) {
+    await waitFor(gl.page, "the flow model after its failed first download", () => window.lilacTest.modelsLoadedMs !== null && window.lilacTest.flowRegenerations > 0);
+    const s = await state(gl.page);
+    log(`first model download failed (${gl.page.aborted[0].split("/").pop()}); downloaded on retry after ${(s.modelArrivedMs / 1000).toFixed(2)} s, loaded after ${(s.modelsLoadedMs / 1000).toFixed(2)} s`);
+    if (s.errors.length) fail(`the app shows errors after the retried download: ${s.errors.join("; ")}`);
+  } else log("this build embeds the flow checkpoint (nothing to download)");
   await gl.page.close();
 
   // 3. Kiosk mode, with short idle and cycle times.

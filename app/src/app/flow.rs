@@ -19,10 +19,17 @@ pub fn default_predictor() -> (BoxedPredictor, Option<String>) {
                 )),
             ),
         },
-        None => (
-            Box::new(ArrowBaseline),
-            Some("this build has no bundled flow model; using the arrow baseline".into()),
-        ),
+        None => {
+            #[cfg(target_arch = "wasm32")]
+            let why = crate::web_models::missing_flow_model_reason()
+                .unwrap_or_else(|| "this build has no bundled flow model".into());
+            #[cfg(not(target_arch = "wasm32"))]
+            let why = "this build has no bundled flow model";
+            (
+                Box::new(ArrowBaseline),
+                Some(format!("{why}; using the arrow baseline")),
+            )
+        }
     }
 }
 

@@ -94,10 +94,20 @@ impl StudioApp {
         );
         let mut app = Self::with_state(state, sessions);
         let ctx = cc.egui_ctx.clone();
-        // On the web the checkpoints load after the first frame (see `FlowWorker::new_deferred`).
-        app.flow.worker = Some(FlowWorker::new_deferred(default_predictor, move || {
-            ctx.request_repaint()
-        }));
+        // On the web the checkpoints load after the first frame (see `FlowWorker::new_deferred_until`),
+        // and once the flow checkpoint has been downloaded where the build fetches it.
+        #[cfg(target_arch = "wasm32")]
+        let downloaded = {
+            let ctx = ctx.clone();
+            crate::web_models::start_flow_model_download(move || ctx.request_repaint())
+        };
+        #[cfg(not(target_arch = "wasm32"))]
+        let downloaded = || true;
+        app.flow.worker = Some(FlowWorker::new_deferred_until(
+            downloaded,
+            default_predictor,
+            move || ctx.request_repaint(),
+        ));
         app.ask.load_named_endpoints();
         match path {
             Some(p) => app.open_path(p),
