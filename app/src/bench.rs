@@ -24,6 +24,10 @@ pub struct ViewBenchRun {
     pub as_pixels: bool,
     /// Whether discs came from the expanded (non-instanced) buffer.
     pub expanded: bool,
+    /// The depth mesh's stride and triangles when the cloud was drawn as one (software
+    /// rasterisers; `points_drawn` then counts its edge points).
+    pub mesh_stride: Option<u32>,
+    pub mesh_triangles: u32,
     /// The first frame, which includes the point cloud upload.
     pub first_frame_ms: f64,
     /// Statistics over the remaining frames (all frames when only one was rendered).
@@ -64,10 +68,14 @@ impl fmt::Display for ViewBenchReport {
                 f,
                 "\n  drawing {} points as {}: first frame (with upload) {:.2} ms; mean {:.2} ms, p50 {:.2} ms, p95 {:.2} ms, min {:.2} ms",
                 run.points_drawn,
-                match (run.as_pixels, run.expanded) {
-                    (true, _) => "pixels",
-                    (false, true) => "discs (expanded)",
-                    (false, false) => "discs (instanced)",
+                match (run.mesh_stride, run.as_pixels, run.expanded) {
+                    (Some(stride), _, _) => format!(
+                        "discs (expanded) around a depth mesh of stride {stride} ({} triangles)",
+                        run.mesh_triangles
+                    ),
+                    (None, true, _) => "pixels".into(),
+                    (None, false, true) => "discs (expanded)".into(),
+                    (None, false, false) => "discs (instanced)".into(),
                 },
                 run.first_frame_ms,
                 run.mean_ms,
@@ -84,7 +92,8 @@ impl fmt::Display for ViewBenchReport {
 }
 
 /// A synthetic depth-camera cloud: `points` pixels of a 640-wide image (480 rows for 307,200)
-/// seeing a tilted table plane with a spherical bump, coloured by a smooth gradient.
+/// seeing a tilted table plane with a spherical bump, coloured by a smooth gradient, with its
+/// pixel grid (so software rasterisers draw it as a depth mesh).
 pub fn synthetic_point_cloud(points: usize) -> PointCloud {
     const WIDTH: usize = 640;
     let height = points.div_ceil(WIDTH).max(1);
@@ -92,6 +101,11 @@ pub fn synthetic_point_cloud(points: usize) -> PointCloud {
     let mut cloud = PointCloud {
         positions_in_camera: Vec::with_capacity(points),
         colors: Vec::with_capacity(points),
+        pixels: Some(lilac_core::geometry::PixelGrid {
+            width: WIDTH as u32,
+            height: height as u32,
+            pixel_of_point: (0..points as u32).collect(),
+        }),
     };
     for i in 0..points {
         let (x, y) = ((i % WIDTH) as f64, (i / WIDTH) as f64);
@@ -132,17 +146,28 @@ pub fn run_view_bench(points: usize, frames: usize) -> anyhow::Result<ViewBenchR
     // the instanced discs that GPUs get.
     let cpu = gpu.adapter_info.device_type == wgpu::DeviceType::Cpu;
     let app_geometry = DiscGeometry::for_adapter(&gpu.adapter_info);
-    let mut configs = vec![(points, app_geometry)];
+    // (budget, disc geometry, with the pixel grid): as the app draws it, then on a CPU adapter
+    // its budget and, for comparison, the discs alone (no mesh) and instanced as on GPUs.
+    let mut configs = vec![(points, app_geometry, true)];
     if cpu && SOFTWARE_POINT_BUDGET < points {
-        configs.push((SOFTWARE_POINT_BUDGET, app_geometry));
+        configs.push((SOFTWARE_POINT_BUDGET, app_geometry, true));
     }
     if cpu {
-        configs.push((points, DiscGeometry::Instanced));
+        configs.push((points, app_geometry, false));
+        if SOFTWARE_POINT_BUDGET < points {
+            configs.push((SOFTWARE_POINT_BUDGET, app_geometry, false));
+        }
+        configs.push((points, DiscGeometry::Instanced, false));
     }
+    let without_grid = Arc::new(PointCloud {
+        pixels: None,
+        ..(*cloud).clone()
+    });
     let mut runs = Vec::new();
-    for (budget, geometry) in configs {
+    for (budget, geometry, grid) in configs {
+        let cloud = if grid { &cloud } else { &without_grid };
         let scene = ViewScene {
-            point_cloud: Some((1, Arc::clone(&cloud))),
+            point_cloud: Some((1, Arc::clone(cloud))),
             lines: lines.clone(),
             point_budget: Some(budget),
             ..ViewScene::default()
@@ -225,6 +250,8 @@ fn bench_run(
         points_drawn: stats.points_drawn,
         as_pixels: stats.points_as_pixels,
         expanded: stats.points_expanded,
+        mesh_stride: stats.mesh_stride,
+        mesh_triangles: stats.mesh_triangles,
         first_frame_ms,
         mean_ms: steady.iter().sum::<f64>() / steady.len() as f64,
         p50_ms: percentile(0.5),

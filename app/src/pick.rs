@@ -155,6 +155,7 @@ mod tests {
             // Two points on the same ray (the far one first), one off to the side.
             positions_in_camera: vec![[0.0, 0.0, 2.0], [0.0, 0.0, 1.5], [0.3, 0.0, 1.0]],
             colors: vec![[0; 3]; 3],
+            pixels: None,
         };
         assert_eq!(pick_cloud_point(&proj, &cloud, c, 4.0), Some(1));
         let (side, _) = proj.to_screen([0.3, 0.0, 1.0]).expect("in front");

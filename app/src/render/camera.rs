@@ -231,6 +231,7 @@ mod tests {
         let cloud = PointCloud {
             positions_in_camera: vec![[-0.5, -0.4, 1.5], [0.5, 0.4, 2.5], [0.0, 0.0, 2.0]],
             colors: vec![[255, 0, 0]; 3],
+            pixels: None,
         };
         let camera = OrbitCamera::framing_point_cloud(&cloud);
         assert!(camera.eye().z < 0.0, "eye {:?}", camera.eye());

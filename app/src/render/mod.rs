@@ -8,6 +8,7 @@
 
 pub mod camera;
 pub mod composite;
+pub mod depth_mesh;
 pub mod growable_buffer;
 pub mod lines;
 pub mod mesh;
@@ -191,8 +192,10 @@ fn linear_clear_color(srgb: [u8; 4]) -> wgpu::Color {
 }
 
 /// Default [`ViewScene::point_budget`] on software rasterisers (lavapipe/llvmpipe), which are
-/// bound by per-primitive setup (~0.3-0.5 µs per visible point).
-pub const SOFTWARE_POINT_BUDGET: usize = 100_000;
+/// bound by per-primitive setup (~0.3-0.5 µs per visible point): primitives (discs, or a depth
+/// mesh's triangles and edge points; see `depth_mesh`). 60k keeps a frame of a VGA depth cloud
+/// (a stride-4 mesh) within 16 ms on lavapipe (`lilac-studio --bench-view 307200`).
+pub const SOFTWARE_POINT_BUDGET: usize = 60_000;
 
 /// What the last [`ViewRenderer::render_view`] drew.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -202,6 +205,10 @@ pub struct ViewFrameStats {
     pub points_as_pixels: bool,
     /// Whether the discs (when not pixels) came from the expanded buffer.
     pub points_expanded: bool,
+    /// The depth mesh's grid stride and triangles, when the cloud was drawn as one (then
+    /// `points_drawn` counts its edge points).
+    pub mesh_stride: Option<u32>,
+    pub mesh_triangles: u32,
     pub line_segments: u32,
     pub mesh_instances: u32,
 }
@@ -340,6 +347,7 @@ struct FrameInstances {
 /// The pipelines that draw into a view target.
 struct ScenePipelines {
     point_cloud: point_cloud::PointCloudRenderer,
+    depth_mesh: depth_mesh::DepthMeshRenderer,
     lines: lines::LineRenderer,
     mesh: mesh::MeshRenderer,
 }
@@ -388,6 +396,10 @@ impl ScenePipelines {
             );
         }
         if let Some((cloud, how)) = points {
+            if let (Some(mesh), Some(level)) = (&cloud.mesh, how.mesh_level) {
+                self.depth_mesh.draw(&mut pass, mesh, level);
+                // The mesh's pipeline bound its texture at group 1; the others use group 0 only.
+            }
             self.point_cloud.draw(&mut pass, cloud, how);
         }
         if let Some(buffer) = &instances.line_buffer {
@@ -431,6 +443,7 @@ impl ViewRenderer {
         Self {
             pipelines: ScenePipelines {
                 point_cloud: point_cloud::PointCloudRenderer::new(device, &frame_layout),
+                depth_mesh: depth_mesh::DepthMeshRenderer::new(device, &frame_layout),
                 lines: lines::LineRenderer::new(device, &frame_layout),
                 mesh: mesh::MeshRenderer::new(device, &frame_layout),
             },
@@ -510,7 +523,7 @@ impl ViewRenderer {
         self.render_count += 1;
         let now = self.render_count;
         if let Some((cloud_id, cloud)) = &scene.point_cloud {
-            self.upload_point_cloud(device, *cloud_id, cloud, now);
+            self.upload_point_cloud(device, queue, *cloud_id, cloud, now);
         }
         self.prepare_view_target(device, view_id, size_px, now);
         let Some(view) = self.views.get_mut(&view_id) else {
@@ -540,11 +553,16 @@ impl ViewRenderer {
         self.pipelines
             .record_pass(encoder, view, scene.background, points, &instances);
 
+        let mesh_level = cloud
+            .zip(point_draw)
+            .and_then(|(c, d)| c.mesh.as_ref()?.levels.get(d.mesh_level?));
         self.last_stats = ViewFrameStats {
             points_total: cloud.map_or(0, |c| c.count),
             points_drawn: point_draw.map_or(0, |d| d.count),
             points_as_pixels: point_draw.is_some_and(|d| d.as_pixels),
             points_expanded: cloud.is_some_and(|c| c.expanded.is_some()),
+            mesh_stride: mesh_level.map(|l| l.stride),
+            mesh_triangles: mesh_level.map_or(0, |l| l.triangles),
             line_segments: instances.line_segments,
             mesh_instances: instances.mesh_instances,
         };
@@ -555,6 +573,7 @@ impl ViewRenderer {
     fn upload_point_cloud(
         &mut self,
         device: &wgpu::Device,
+        queue: &wgpu::Queue,
         cloud_id: u64,
         cloud: &PointCloud,
         now: u64,
@@ -568,7 +587,16 @@ impl ViewRenderer {
         }
         let instances =
             point_cloud::build_point_instances(cloud, point_cloud::DEFAULT_RADIUS_PER_DEPTH);
-        let gpu = point_cloud::GpuPointCloud::upload(device, &instances, self.disc_geometry);
+        let mut gpu = point_cloud::GpuPointCloud::upload(device, &instances, self.disc_geometry);
+        // Software rasterisers draw depth-camera clouds as a mesh (see `depth_mesh`).
+        if self.disc_geometry == point_cloud::DiscGeometry::Expanded {
+            gpu.mesh = self.pipelines.depth_mesh.upload(
+                device,
+                queue,
+                cloud,
+                point_cloud::DEFAULT_RADIUS_PER_DEPTH,
+            );
+        }
         self.point_clouds.insert(
             cloud_id,
             CachedPointCloud {
@@ -737,10 +765,15 @@ pub mod shader {
         include_str!("../../../shaders/frame.wgsl"),
         include_str!("../../../shaders/mesh.wgsl")
     );
+    pub const DEPTH_MESH: &str = concat!(
+        include_str!("../../../shaders/frame.wgsl"),
+        include_str!("../../../shaders/depth_mesh.wgsl")
+    );
     pub const COMPOSITE: &str = include_str!("../../../shaders/composite.wgsl");
     /// Every pipeline's source, by the file it is built around.
-    pub const ALL: [(&str, &str); 4] = [
+    pub const ALL: [(&str, &str); 5] = [
         ("point_cloud.wgsl", POINT_CLOUD),
+        ("depth_mesh.wgsl", DEPTH_MESH),
         ("lines.wgsl", LINES),
         ("mesh.wgsl", MESH),
         ("composite.wgsl", COMPOSITE),

@@ -61,16 +61,40 @@ fn linear_u16_from_srgb_table() -> [u16; 256] {
 /// Builds GPU instances for `cloud`: radius `radius_per_depth * |z|` (at least 1 mm); points
 /// with non-finite coordinates are skipped.
 pub fn build_point_instances(cloud: &PointCloud, radius_per_depth: f32) -> Vec<PointInstance> {
-    let lut = linear_u16_from_srgb_table();
-    cloud
-        .positions_in_camera
+    let colors = cloud
+        .colors
         .iter()
-        .zip(
-            cloud
-                .colors
-                .iter()
-                .chain(std::iter::repeat(&crate::theme::UNCOLOURED_POINT)),
-        )
+        .chain(std::iter::repeat(&crate::theme::UNCOLOURED_POINT));
+    instances_of(
+        cloud.positions_in_camera.iter().zip(colors),
+        radius_per_depth,
+    )
+}
+
+/// [`build_point_instances`] of the points of `cloud` at `indices` only (indices past the cloud
+/// are skipped).
+pub fn build_point_instances_at(
+    cloud: &PointCloud,
+    indices: &[u32],
+    radius_per_depth: f32,
+) -> Vec<PointInstance> {
+    let points = indices.iter().filter_map(|&i| {
+        let p = cloud.positions_in_camera.get(i as usize)?;
+        let c = cloud
+            .colors
+            .get(i as usize)
+            .unwrap_or(&crate::theme::UNCOLOURED_POINT);
+        Some((p, c))
+    });
+    instances_of(points, radius_per_depth)
+}
+
+fn instances_of<'a>(
+    points: impl Iterator<Item = (&'a [f32; 3], &'a [u8; 3])>,
+    radius_per_depth: f32,
+) -> Vec<PointInstance> {
+    let lut = linear_u16_from_srgb_table();
+    points
         .filter(|(p, _)| p.iter().all(|v| v.is_finite()))
         .map(|(p, c)| PointInstance {
             position_radius: [p[0], p[1], p[2], (p[2].abs() * radius_per_depth).max(1e-3)],
@@ -205,6 +229,9 @@ pub struct GpuPointCloud {
     pub lod_sample: Vec<[f32; 3]>,
     /// Points left out because the cloud exceeded the device's buffer limit (0 normally).
     pub dropped: usize,
+    /// The cloud as a depth mesh (software rasterisers, clouds with a pixel grid; see
+    /// `depth_mesh`), set after the upload.
+    pub mesh: Option<super::depth_mesh::GpuDepthMesh>,
 }
 
 impl GpuPointCloud {
@@ -279,6 +306,7 @@ impl GpuPointCloud {
                 .collect(),
             lod_ends,
             dropped,
+            mesh: None,
         }
     }
 }
@@ -292,6 +320,9 @@ pub struct PointDraw {
     pub radius_scale: f32,
     /// One-pixel point primitives instead of discs.
     pub as_pixels: bool,
+    /// The depth-mesh level drawn instead of the discs (an index into
+    /// [`GpuPointCloud::mesh`]'s levels; its edge points as discs).
+    pub mesh_level: Option<usize>,
 }
 
 /// Extra radius factor for subsampled clouds: a random subsample leaves Poisson gaps that
@@ -332,6 +363,21 @@ impl PointDraw {
         };
         // The finest level whose visible part fits the budget (at least the coarsest level).
         let budget_total = (budget as f64 / visible_fraction as f64).min(u32::MAX as f64) as u32;
+        // A depth mesh (software rasterisers): its finest level within the budget, else its
+        // coarsest; every point is drawn, as mesh or edge point, so no radius scale.
+        if let Some(mesh) = cloud.mesh.as_ref().filter(|m| !m.levels.is_empty()) {
+            let level = mesh
+                .levels
+                .iter()
+                .position(|l| l.primitives() <= budget_total)
+                .unwrap_or(mesh.levels.len() - 1);
+            return Self {
+                count: mesh.levels[level].edge_count,
+                radius_scale: 1.0,
+                as_pixels: false,
+                mesh_level: Some(level),
+            };
+        }
         let count = if cloud.count <= budget_total {
             cloud.count
         } else {
@@ -367,6 +413,7 @@ impl PointDraw {
             count,
             radius_scale,
             as_pixels: count == cloud.count && spacing_px <= 1.0,
+            mesh_level: None,
         }
     }
 }
@@ -447,6 +494,15 @@ impl PointCloudRenderer {
     /// Records the draw of `cloud` as chosen by `how` (its radius scale must already be in the
     /// frame uniforms, bound at group 0).
     pub fn draw(&self, pass: &mut wgpu::RenderPass<'_>, cloud: &GpuPointCloud, how: PointDraw) {
+        if let (Some(level), Some(mesh)) = (how.mesh_level, &cloud.mesh) {
+            // The mesh itself is drawn by the depth-mesh pipeline; here its edge points.
+            if let Some((buffer, count)) = mesh.edge_points(level) {
+                pass.set_vertex_buffer(0, buffer.slice(..));
+                pass.set_pipeline(&self.discs_expanded);
+                pass.draw(0..3 * count, 0..1);
+            }
+            return;
+        }
         let count = how.count.min(cloud.count);
         if count == 0 {
             return;
@@ -483,6 +539,7 @@ mod tests {
         let cloud = PointCloud {
             positions_in_camera: vec![[0.0, 0.0, 2.0], [f32::NAN, 0.0, 1.0], [0.1, 0.2, 0.5]],
             colors: vec![[10, 20, 30], [1, 2, 3], [40, 50, 60]],
+            pixels: None,
         };
         let instances = build_point_instances(&cloud, 0.01);
         assert_eq!(instances.len(), 2);
@@ -499,6 +556,7 @@ mod tests {
         let cloud = PointCloud {
             positions_in_camera: (0..n).map(|i| [i as f32, 0.0, 1.0]).collect(),
             colors: vec![[0, 0, 0]; n],
+            pixels: None,
         };
         let (ordered, ends) = order_for_level_of_detail(&build_point_instances(&cloud, 0.01));
         assert_eq!(ends.len(), 6);
@@ -542,6 +600,7 @@ mod tests {
         let cloud = PointCloud {
             positions_in_camera: (0..5000).map(|i| [i as f32 * 1e-3, 0.0, 1.0]).collect(),
             colors: vec![[10, 20, 30]; 5000],
+            pixels: None,
         };
         let (mut ordered, mut ends) =
             order_for_level_of_detail(&build_point_instances(&cloud, 0.01));

@@ -411,3 +411,102 @@ fn the_expanded_buffer_repeats_each_point_for_its_three_corners_in_order() {
         assert_eq!(*vertex, points[v / 3], "vertex {v}");
     }
 }
+
+#[test]
+fn a_depth_cloud_is_drawn_as_a_mesh_with_its_own_colours_on_software_rasterisers() {
+    use lilac_core::camera::PinholeCamera;
+    use lilac_core::scene::{DepthMap, RgbImage};
+    let gpu = HeadlessGpu::new().expect("a wgpu adapter (install mesa-vulkan-drivers)");
+    // A 96 × 72 depth image of a slightly tilted plane at 1 m with a red box 20 cm nearer and a
+    // hole; the plane coloured by a gradient.
+    let (w, h) = (96u32, 72u32);
+    let on_box = |x: u32, y: u32| (40..56).contains(&x) && (30..42).contains(&y);
+    let depth = DepthMap {
+        width: w,
+        height: h,
+        depth_m: (0..w * h)
+            .map(|i| match (i % w, i / w) {
+                (x, y) if on_box(x, y) => 0.8,
+                (x, y) if (10..14).contains(&x) && (10..14).contains(&y) => 0.0,
+                (_, y) => 1.0 + 0.001 * y as f32,
+            })
+            .collect(),
+    };
+    let rgb = RgbImage::from_fn(w, h, |x, y| {
+        if on_box(x, y) {
+            image::Rgb([250, 20, 20])
+        } else {
+            image::Rgb([20 + 2 * x as u8, 20 + 3 * y as u8, 200])
+        }
+    });
+    let camera = PinholeCamera::centred(w, h, 100.0);
+    let cloud = Arc::new(lilac_core::geometry::unproject(&depth, &rgb, &camera));
+    let grid_less = Arc::new(PointCloud {
+        pixels: None,
+        ..(*cloud).clone()
+    });
+    let draw = |cloud: &Arc<PointCloud>, budget: Option<usize>| {
+        let mut renderer = ViewRenderer::new(
+            &gpu.device,
+            OutputConfig::new(wgpu::TextureFormat::Rgba8Unorm),
+        );
+        renderer.set_disc_geometry(point_cloud::DiscGeometry::Expanded);
+        let scene = ViewScene {
+            point_cloud: Some((21, Arc::clone(cloud))),
+            lines: Vec::new(),
+            meshes: Vec::new(),
+            point_budget: budget,
+            ..test_scene()
+        };
+        let pixels = render(&gpu, &mut renderer, &scene);
+        (pixels, renderer.last_stats())
+    };
+    let (mesh, mesh_stats) = draw(&cloud, None);
+    assert_eq!(mesh_stats.mesh_stride, Some(2), "{mesh_stats:?}");
+    assert!(mesh_stats.mesh_triangles > 2000, "{mesh_stats:?}");
+    // The box's silhouette, the hole's rim and the last column and row are edge points.
+    assert!(
+        (100..1500).contains(&mesh_stats.points_drawn),
+        "{mesh_stats:?}"
+    );
+    let (discs, disc_stats) = draw(&grid_less, None);
+    assert_eq!(disc_stats.mesh_stride, None);
+    assert_eq!(disc_stats.points_drawn as usize, cloud.len());
+    // The same coverage, and where both drew, (nearly) the same colours: both show each
+    // pixel's own colour.
+    let drawn = |img: &[u8]| img.chunks(4).filter(|c| *c != BACKGROUND).count();
+    let (drawn_mesh, drawn_discs) = (drawn(&mesh), drawn(&discs));
+    assert!(
+        drawn_mesh.abs_diff(drawn_discs) * 20 < drawn_discs,
+        "mesh {drawn_mesh} vs discs {drawn_discs} pixels"
+    );
+    let both: Vec<(&[u8], &[u8])> = mesh
+        .chunks(4)
+        .zip(discs.chunks(4))
+        .filter(|(a, b)| *a != BACKGROUND && *b != BACKGROUND)
+        .collect();
+    let close = both
+        .iter()
+        .filter(|(a, b)| (0..3).all(|k| a[k].abs_diff(b[k]) <= 8))
+        .count();
+    assert!(
+        close * 10 >= both.len() * 9,
+        "{close} of {} pixels agree",
+        both.len()
+    );
+    // The box is red where it projects, in front of the plane.
+    let box_centre = camera.unproject([48.0, 36.0], 0.8);
+    let at = pixel_of(
+        &test_camera(),
+        [box_centre[0] as f32, box_centre[1] as f32, 0.8],
+    );
+    assert_eq!(
+        dominant_channel(rgba_at(&mesh, at)),
+        0,
+        "{:?}",
+        rgba_at(&mesh, at)
+    );
+    // A small budget draws a coarser level.
+    let (_, coarse) = draw(&cloud, Some(1500));
+    assert!(coarse.mesh_stride > Some(2), "{coarse:?}");
+}
