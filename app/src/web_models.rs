@@ -8,9 +8,10 @@
 //! (`scripts/serve-web.py` marks it `immutable`) and a returning visitor's browser does not
 //! download it again.
 //!
-//! Why: the wasm is compiled before the app can draw anything, and 4.7 MB of weights inside it
-//! are part of what is downloaded and parsed before the first frame. Fetched, the checkpoint
-//! downloads while the wasm compiles and the first frame is drawn; the flow worker
+//! Why: the wasm must arrive and compile before the app can draw anything, and 4.7 MB of weights
+//! inside it were part of that. Fetched, the checkpoint downloads while the first frames are
+//! drawn (the app asks for it as it starts; a `<link rel=preload>` in the page was measured and
+//! dropped: it shares the bandwidth with the wasm and delays the first frame); the flow worker
 //! ([`crate::flow_worker::FlowWorker::new_deferred_until`]) decodes it in the first frame after
 //! it arrives. A network error is retried three times (after 1, 3 and 10 s); a download that
 //! fails for good leaves the app on the arrow baseline with the reason shown.

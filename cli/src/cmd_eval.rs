@@ -34,6 +34,11 @@ pub struct EvalArgs {
     /// argmax, expected or local_expected.
     #[arg(long, value_parser = parse_decode)]
     decode: Option<lilac_core::model::DecodeMode>,
+    /// Pull the prediction for a trusted arrow (`--prompt oracle`) towards the rest-to-rest arrow
+    /// with this weight in [0, 1] (`lilac_core::baselines::TrustedArrowBlend`; 0: off). A
+    /// hyper-parameter: choose it on a val split.
+    #[arg(long, default_value_t = 0.0)]
+    trusted_arrow_weight: f64,
     /// Print one JSON object instead of the table.
     #[arg(long)]
     json: bool,
@@ -160,7 +165,19 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             a.delta
         );
     }
-    let model = predictor_with_decode(&a.model, a.decode)?;
+    if !(0.0..=1.0).contains(&a.trusted_arrow_weight) {
+        anyhow::bail!(
+            "--trusted-arrow-weight must be in [0, 1], got {}",
+            a.trusted_arrow_weight
+        );
+    }
+    let mut model = predictor_with_decode(&a.model, a.decode)?;
+    if a.trusted_arrow_weight > 0.0 {
+        model = Box::new(lilac_core::baselines::TrustedArrowBlend {
+            inner: model,
+            arrow_weight: a.trusted_arrow_weight,
+        });
+    }
     let dataset = Dataset::open(&a.data)?;
     let cfg = EvalConfig {
         split: a.split,

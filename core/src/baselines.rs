@@ -117,6 +117,44 @@ impl FlowPredictor for EasedArrowBaseline {
     }
 }
 
+/// `inner`, except that for a *trusted* arrow (the error-free one in evaluation, one a person drew
+/// or corrected in the app) its prediction is pulled towards the rest-to-rest arrow
+/// ([`EasedArrowBaseline`]): `(1 − w) · inner + w · arrow`, for every point and step. An untrusted
+/// arrow (the MLLM's) or none leaves `inner`'s prediction as it is.
+///
+/// Why: a trusted arrow is itself strong evidence of the motion, and on straight rest-to-rest
+/// motions the eased arrow alone is more precise than the model, while the model adds what the
+/// arrow cannot say (paths that are not a slide). Averaging two predictors with partly independent
+/// errors beats either where neither dominates. `w` is a hyper-parameter: choose it on a validation
+/// split (`lilac eval --trusted-arrow-weight W --split val`), never on the set you report.
+#[derive(Clone, Copy, Debug)]
+pub struct TrustedArrowBlend<P> {
+    pub inner: P,
+    /// The arrow's weight `w` in [0, 1].
+    pub arrow_weight: f64,
+}
+
+impl<P: FlowPredictor> FlowPredictor for TrustedArrowBlend<P> {
+    fn name(&self) -> String {
+        format!("{}+arrow{:.2}", self.inner.name(), self.arrow_weight)
+    }
+
+    fn predict(&self, query: &FlowQuery<'_>) -> Result<Tracks, FlowError> {
+        let mut tracks = self.inner.predict(query)?;
+        let w = self.arrow_weight.clamp(0.0, 1.0);
+        if !query.arrow_trusted || query.arrow.is_none() || w == 0.0 {
+            return Ok(tracks);
+        }
+        let arrow = EasedArrowBaseline.predict(query)?;
+        for (step, arrow_step) in tracks.iter_mut().zip(&arrow) {
+            for (p, a) in step.iter_mut().zip(arrow_step) {
+                *p = [(1.0 - w) * p[0] + w * a[0], (1.0 - w) * p[1] + w * a[1]];
+            }
+        }
+        Ok(tracks)
+    }
+}
+
 /// A baseline by its CLI name (`baseline:zero`, `baseline:arrow`, `baseline:arrow-eased`), or `None`.
 pub fn baseline_by_name(name: &str) -> Option<Box<dyn FlowPredictor>> {
     match name {
@@ -136,6 +174,44 @@ mod tests {
     use crate::camera::PinholeCamera;
     use crate::scene::RgbImage;
     use crate::visual_prompt::Arrow;
+
+    #[test]
+    fn the_trusted_arrow_blend_mixes_only_trusted_arrows() {
+        let rgb = RgbImage::new(8, 8);
+        let cam = PinholeCamera::centred(8, 8, 8.0);
+        let pts = [[1.0, 2.0], [3.0, 4.0]];
+        let mut q = FlowQuery {
+            rgb: &rgb,
+            camera: &cam,
+            instruction: "push",
+            arrow: Some(Arrow::new([0.0, 0.0], [6.0, -3.0])),
+            query_points: &pts,
+            horizon: 4,
+            arrow_trusted: true,
+        };
+        // The zero baseline as the model: a quarter of the way to the eased arrow.
+        let blend = TrustedArrowBlend {
+            inner: ZeroBaseline,
+            arrow_weight: 0.25,
+        };
+        let eased = EasedArrowBaseline.predict(&q).unwrap();
+        let mixed = blend.predict(&q).unwrap();
+        for (t, step) in mixed.iter().enumerate() {
+            for (i, p) in step.iter().enumerate() {
+                for k in 0..2 {
+                    let want = 0.75 * pts[i][k] + 0.25 * eased[t][i][k];
+                    assert!((p[k] - want).abs() < 1e-12, "step {t} point {i}");
+                }
+            }
+        }
+        // The MLLM's arrow (untrusted) and no arrow leave the model's prediction as it is.
+        let zero = ZeroBaseline.predict(&q).unwrap();
+        q.arrow_trusted = false;
+        assert_eq!(blend.predict(&q).unwrap(), zero);
+        q.arrow_trusted = true;
+        q.arrow = None;
+        assert_eq!(blend.predict(&q).unwrap(), zero);
+    }
 
     #[test]
     fn baselines_follow_their_definitions() {

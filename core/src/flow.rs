@@ -47,6 +47,16 @@ pub trait FlowPredictor {
     fn predict(&self, query: &FlowQuery<'_>) -> Result<Tracks, FlowError>;
 }
 
+impl<P: FlowPredictor + ?Sized> FlowPredictor for Box<P> {
+    fn name(&self) -> String {
+        (**self).name()
+    }
+
+    fn predict(&self, query: &FlowQuery<'_>) -> Result<Tracks, FlowError> {
+        (**self).predict(query)
+    }
+}
+
 /// Checks the parts of a query every predictor relies on.
 pub fn check_query(query: &FlowQuery<'_>) -> Result<(), FlowError> {
     if query.query_points.is_empty() {

@@ -193,9 +193,11 @@ fn linear_clear_color(srgb: [u8; 4]) -> wgpu::Color {
 
 /// Default [`ViewScene::point_budget`] on software rasterisers (lavapipe/llvmpipe), which are
 /// bound by per-primitive setup (~0.3-0.5 µs per visible point): primitives (discs, or a depth
-/// mesh's triangles and edge points; see `depth_mesh`). 60k keeps a frame of a VGA depth cloud
-/// (a stride-4 mesh) within 16 ms on lavapipe (`lilac-studio --bench-view 307200`).
-pub const SOFTWARE_POINT_BUDGET: usize = 60_000;
+/// mesh's triangles and edge points; see `depth_mesh`). 40k keeps a frame of a VGA depth cloud
+/// (a stride-6 mesh) within 16 ms on lavapipe with a margin for a busy machine (`lilac-studio
+/// --bench-view 307200`: a stride-4 mesh, the level for 60k, took 13-23 ms in five runs); the
+/// bundled 256 × 256 scenes stay at stride 2.
+pub const SOFTWARE_POINT_BUDGET: usize = 40_000;
 
 /// What the last [`ViewRenderer::render_view`] drew.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -396,9 +398,10 @@ impl ScenePipelines {
             );
         }
         if let Some((cloud, how)) = points {
+            // A depth mesh's triangles (its texture at group 1), then its edge points or the
+            // cloud's discs.
             if let (Some(mesh), Some(level)) = (&cloud.mesh, how.mesh_level) {
                 self.depth_mesh.draw(&mut pass, mesh, level);
-                // The mesh's pipeline bound its texture at group 1; the others use group 0 only.
             }
             self.point_cloud.draw(&mut pass, cloud, how);
         }
@@ -587,16 +590,24 @@ impl ViewRenderer {
         }
         let instances =
             point_cloud::build_point_instances(cloud, point_cloud::DEFAULT_RADIUS_PER_DEPTH);
-        let mut gpu = point_cloud::GpuPointCloud::upload(device, &instances, self.disc_geometry);
-        // Software rasterisers draw depth-camera clouds as a mesh (see `depth_mesh`).
-        if self.disc_geometry == point_cloud::DiscGeometry::Expanded {
-            gpu.mesh = self.pipelines.depth_mesh.upload(
-                device,
-                queue,
-                cloud,
-                point_cloud::DEFAULT_RADIUS_PER_DEPTH,
-            );
-        }
+        // Software rasterisers draw depth-camera clouds as a mesh (see `depth_mesh`); such a
+        // cloud needs no expanded disc buffer (its edge points have their own).
+        let mesh = (self.disc_geometry == point_cloud::DiscGeometry::Expanded)
+            .then(|| {
+                self.pipelines.depth_mesh.upload(
+                    device,
+                    queue,
+                    cloud,
+                    point_cloud::DEFAULT_RADIUS_PER_DEPTH,
+                )
+            })
+            .flatten();
+        let geometry = match mesh {
+            Some(_) => point_cloud::DiscGeometry::Instanced,
+            None => self.disc_geometry,
+        };
+        let mut gpu = point_cloud::GpuPointCloud::upload(device, &instances, geometry);
+        gpu.mesh = mesh;
         self.point_clouds.insert(
             cloud_id,
             CachedPointCloud {

@@ -14,7 +14,8 @@
 //! software rasterisers need (a full shuffle made them 2x slower). A prefix ending at a group
 //! boundary is a uniform random subsample (a plain stride would alias with the image rows of a
 //! depth-image cloud), drawn with radii scaled by `sqrt(n / k)` to keep the surface closed. Software rasterisers (lavapipe/llvmpipe) pay ~0.3-0.5 µs per visible point, so the
-//! renderer caps the points drawn there (see [`super::ViewRenderer`]). Clouds whose discs
+//! renderer caps the points drawn there (see [`super::ViewRenderer`]), and draws a cloud unprojected
+//! from a depth image as a surface mesh instead (`super::depth_mesh`). Clouds whose discs
 //! would be at most one pixel wide are drawn as one-pixel point primitives instead.
 
 use wgpu::util::DeviceExt as _;
