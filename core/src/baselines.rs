@@ -175,20 +175,29 @@ mod tests {
     use crate::scene::RgbImage;
     use crate::visual_prompt::Arrow;
 
-    #[test]
-    fn the_trusted_arrow_blend_mixes_only_trusted_arrows() {
-        let rgb = RgbImage::new(8, 8);
-        let cam = PinholeCamera::centred(8, 8, 8.0);
-        let pts = [[1.0, 2.0], [3.0, 4.0]];
-        let mut q = FlowQuery {
-            rgb: &rgb,
-            camera: &cam,
+    const PTS: [[f64; 2]; 2] = [[1.0, 2.0], [3.0, 4.0]];
+
+    fn scene() -> (RgbImage, PinholeCamera) {
+        (RgbImage::new(8, 8), PinholeCamera::centred(8, 8, 8.0))
+    }
+
+    /// Two points, an arrow (6, −3) from the origin, four steps.
+    fn query<'a>(rgb: &'a RgbImage, cam: &'a PinholeCamera, trusted: bool) -> FlowQuery<'a> {
+        FlowQuery {
+            rgb,
+            camera: cam,
             instruction: "push",
             arrow: Some(Arrow::new([0.0, 0.0], [6.0, -3.0])),
-            query_points: &pts,
+            query_points: &PTS,
             horizon: 4,
-            arrow_trusted: true,
-        };
+            arrow_trusted: trusted,
+        }
+    }
+
+    #[test]
+    fn the_trusted_arrow_blend_mixes_only_trusted_arrows() {
+        let (rgb, cam) = scene();
+        let mut q = query(&rgb, &cam, true);
         // The zero baseline as the model: a quarter of the way to the eased arrow.
         let blend = TrustedArrowBlend {
             inner: ZeroBaseline,
@@ -199,7 +208,7 @@ mod tests {
         for (t, step) in mixed.iter().enumerate() {
             for (i, p) in step.iter().enumerate() {
                 for k in 0..2 {
-                    let want = 0.75 * pts[i][k] + 0.25 * eased[t][i][k];
+                    let want = 0.75 * PTS[i][k] + 0.25 * eased[t][i][k];
                     assert!((p[k] - want).abs() < 1e-12, "step {t} point {i}");
                 }
             }
@@ -215,27 +224,17 @@ mod tests {
 
     #[test]
     fn baselines_follow_their_definitions() {
-        let rgb = RgbImage::new(8, 8);
-        let cam = PinholeCamera::centred(8, 8, 8.0);
-        let pts = [[1.0, 2.0], [3.0, 4.0]];
-        let mut q = FlowQuery {
-            rgb: &rgb,
-            camera: &cam,
-            instruction: "push",
-            arrow: Some(Arrow::new([0.0, 0.0], [6.0, -3.0])),
-            query_points: &pts,
-            horizon: 4,
-            arrow_trusted: false,
-        };
+        let (rgb, cam) = scene();
+        let mut q = query(&rgb, &cam, false);
         let zero = ZeroBaseline.predict(&q).unwrap();
         assert_eq!(zero.len(), 4);
-        assert!(zero.iter().all(|s| s == &pts.to_vec()));
+        assert!(zero.iter().all(|s| s == &PTS.to_vec()));
         let arrow = ArrowBaseline.predict(&q).unwrap();
-        assert_eq!(arrow[0], pts.to_vec());
+        assert_eq!(arrow[0], PTS.to_vec());
         assert_eq!(arrow[1][0], [3.0, 1.0]);
         assert_eq!(arrow[3][1], [9.0, 1.0]);
         let eased = EasedArrowBaseline.predict(&q).unwrap();
-        assert_eq!(eased[0], pts.to_vec());
+        assert_eq!(eased[0], PTS.to_vec());
         assert_eq!(eased[3], arrow[3]);
         // One third of the way in time is 7/27 of the way along the arrow (3s² − 2s³).
         assert!((eased[1][0][0] - (1.0 + 6.0 * 7.0 / 27.0)).abs() < 1e-12);
