@@ -191,6 +191,32 @@ fn linear_clear_color(srgb: [u8; 4]) -> wgpu::Color {
     }
 }
 
+/// A bind group layout of one filterable 2D texture (binding 0) and its sampler (binding 1), read
+/// by a fragment shader: the composite pass's view target, the depth mesh's colour image.
+fn texture_sampler_layout(device: &wgpu::Device, label: &str) -> wgpu::BindGroupLayout {
+    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some(label),
+        entries: &[
+            wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Texture {
+                    multisampled: false,
+                    sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                    view_dimension: wgpu::TextureViewDimension::D2,
+                },
+                count: None,
+            },
+            wgpu::BindGroupLayoutEntry {
+                binding: 1,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                count: None,
+            },
+        ],
+    })
+}
+
 /// Default [`ViewScene::point_budget`] on software rasterisers (lavapipe/llvmpipe), which are
 /// bound by per-primitive setup (~0.3-0.5 µs per visible point): primitives (discs, or a depth
 /// mesh's triangles and edge points; see `depth_mesh`). 40k keeps a frame of a VGA depth cloud
