@@ -286,13 +286,15 @@ mod tests {
         let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
         let checkpoint = format!("{root}/assets/models/lilac-small.safetensors");
         let out = std::env::temp_dir().join(format!("lilac-planes-{}", std::process::id()));
-        let run = std::process::Command::new("python3")
-            .arg(format!("{root}/scripts/byte-planes.py"))
-            .arg(&checkpoint)
-            .args(["--planes", "2", "--out-dir"])
-            .arg(&out)
-            .output();
-        let Ok(run) = run else {
+        let run_script = || {
+            std::process::Command::new("python3")
+                .arg(format!("{root}/scripts/byte-planes.py"))
+                .arg(&checkpoint)
+                .args(["--planes", "2", "--out-dir"])
+                .arg(&out)
+                .output()
+        };
+        let Ok(run) = run_script() else {
             eprintln!("skipped: python3 is not installed");
             return;
         };
@@ -315,13 +317,7 @@ mod tests {
             hash.len() == 16 && hash.chars().all(|c| c.is_ascii_hexdigit()),
             "{name}"
         );
-        let again = std::process::Command::new("python3")
-            .arg(format!("{root}/scripts/byte-planes.py"))
-            .arg(&checkpoint)
-            .args(["--planes", "2", "--out-dir"])
-            .arg(&out)
-            .output()
-            .unwrap();
+        let again = run_script().unwrap();
         assert_eq!(String::from_utf8_lossy(&again.stdout).trim(), name);
         let _ = std::fs::remove_dir_all(&out);
     }
