@@ -42,14 +42,16 @@ fi
 OUT=$(mktemp -d)
 trap 'rm -rf "$OUT"' EXIT
 
-# The flow model's training set (train 7200 / val 800, no test split). Every choice of the flow
-# model (architecture, head, epochs) was made on its val split. Byte-identical for a seed, so
-# regenerating it gives the same episodes.
-TRAIN_SEED=4242
+# The flow model's training set (train 15200 / val 800, no test split). Byte-identical for a seed,
+# so regenerating it gives the same episodes. The choices of the flow model (architecture, head,
+# epochs, data size, augmentation) were made on the val split of an earlier training set
+# (`lilac synth --episodes 8000 --seed 4242 --val-frac 0.1 --test-frac 0`) and on the MuJoCo set's
+# val split; docs/results.md lists them.
+TRAIN_SEED=16161
 FLOW_SET="$DATA/flow-train-$TRAIN_SEED"
-if want_flow || [ "$TRAIN" = 1 ]; then
-  [ -f "$FLOW_SET/dataset.json" ] || "$BIN" synth --out "$FLOW_SET" --episodes 8000 --seed $TRAIN_SEED \
-    --val-frac 0.1 --test-frac 0 >/dev/null
+if [ "$TRAIN" = 1 ]; then
+  [ -f "$FLOW_SET/dataset.json" ] || "$BIN" synth --out "$FLOW_SET" --episodes 16000 --seed $TRAIN_SEED \
+    --val-frac 0.05 --test-frac 0 >/dev/null
 fi
 # The flow tables are measured on a fresh in-domain set (1000 episodes, all in its test split) whose
 # seed was used for nothing else: no choice was made by looking at it.
@@ -70,12 +72,13 @@ want trajectory && { [ -f "$TRAJ_SET/dataset.json" ] || "$BIN" synth --out "$TRA
 
 # The default model's recipe. The bundled checkpoint is its training seed 0 (written with --f16);
 # seeds 1 and 2 are trained into $RUNS for the spread over training seeds.
-FLOW_ARGS=(--epochs 4 --arrow-residual --local-features --arrow-profile smoothstep --trust-input)
+FLOW_ARGS=(--epochs 2 --arrow-residual --local-features --arrow-profile smoothstep --trust-input
+  --photometric-augment)
 SEEDS=(1 2)
-seed_ckpt() { echo "$RUNS/flow-s$1/lilac-small.safetensors"; }
-NOVP="$RUNS/flow-novp/lilac-small.safetensors"
-NOSEM="$RUNS/flow-nosem/lilac-small.safetensors"
-DETOK_PRED="$RUNS/detok-predicted/detok.safetensors"
+seed_ckpt() { echo "$RUNS/flow2-s$1/lilac-small.safetensors"; }
+NOVP="$RUNS/flow2-novp/lilac-small.safetensors"
+NOSEM="$RUNS/flow2-nosem/lilac-small.safetensors"
+DETOK_PRED="$RUNS/detok2-predicted/detok.safetensors"
 if [ "$TRAIN" = 1 ]; then
   for s in "${SEEDS[@]}"; do
     RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$(seed_ckpt "$s")" --seed "$s" "${FLOW_ARGS[@]}"

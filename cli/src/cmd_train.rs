@@ -43,6 +43,15 @@ pub struct TrainArgs {
     /// paper's arrow baseline) or smoothstep (rest to rest: slow start and stop).
     #[arg(long, default_value = "linear", value_parser = parse_profile)]
     arrow_profile: lilac_core::baselines::ArrowProfile,
+    /// With --arrow-residual: classify each step's position relative to the arrow baseline's
+    /// position at that step rather than to the current position plus the arrow's step (step errors
+    /// do not accumulate).
+    #[arg(long)]
+    arrow_anchor: bool,
+    /// Give the decoder each point's offset from the arrow baseline's position at that step (two
+    /// more point features).
+    #[arg(long)]
+    anchor_features: bool,
     /// Tell the model whether the arrow is trusted (the error-free arrow in training; at inference
     /// an arrow a person drew or corrected, or `lilac eval --prompt oracle`) or the MLLM's.
     #[arg(long)]
@@ -55,6 +64,14 @@ pub struct TrainArgs {
     /// points about their centroid plus per-point residuals, regressed in pixels).
     #[arg(long, default_value = "classes", value_parser = parse_head)]
     head: lilac_core::model::HeadMode,
+    /// Change the training images' contrast, exposure, colour balance, blur and noise at random
+    /// (photometric augmentation, see `lilac_core::model::augment`), for scenes from other renderers.
+    #[arg(long)]
+    photometric_augment: bool,
+    /// Validate and save an exponential moving average of the weights with this decay per step
+    /// (e.g. 0.995) instead of the last step's weights.
+    #[arg(long)]
+    ema_decay: Option<f64>,
     /// Seed of initialisation, shuffling and augmentation.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -93,8 +110,10 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     model_cfg.use_vp = !a.no_vp;
     model_cfg.arrow_residual = a.arrow_residual;
     model_cfg.arrow_profile = a.arrow_profile;
+    model_cfg.arrow_anchor = a.arrow_anchor;
     model_cfg.set_trust_input(a.trust_input);
     model_cfg.decoder.local_features = a.local_features;
+    model_cfg.decoder.anchor_features = a.anchor_features;
     model_cfg.decoder.head = a.head;
     let mut cfg = TrainConfig::new(model_cfg);
     cfg.epochs = a.epochs;
@@ -103,6 +122,10 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     cfg.batch_size = a.batch_size;
     cfg.lr = a.lr;
     cfg.max_train_episodes = a.max_train;
+    cfg.ema_decay = a.ema_decay;
+    cfg.photometric = a
+        .photometric_augment
+        .then(lilac_core::model::augment::PhotometricAugment::default);
     if !(0.0..=1.0).contains(&a.oracle_arrow_prob) {
         anyhow::bail!(
             "--oracle-arrow-prob must be in [0, 1], got {}",

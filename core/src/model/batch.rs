@@ -181,6 +181,12 @@ pub struct Batch {
     /// with `arrow_residual` the arrow baseline's step under `arrow_profile` (the arrow's vector
     /// times the progress made in that step), else zero. b × (H − 1).
     pub step_offset_in: Vec<Vec<[f32; 2]>>,
+    /// The arrow baseline's displacement from step 0 to each step t, in `[-1, 1]` units
+    /// (b, H, 1, 2): the running sum of `step_offset_in`, for the anchor features.
+    pub arrow_shift: Tensor,
+    /// Per example, whether its classes are anchored to the arrow's position at each step (a
+    /// trusted arrow with `arrow_anchor`) rather than relative to the current point.
+    pub anchored: Vec<bool>,
 }
 
 /// The arrow baseline's displacement for each step t → t + 1 (input pixels), the offsets the
@@ -229,6 +235,7 @@ pub fn make_batch(
     let mut patches = Vec::with_capacity(b * icfg.num_tokens() * icfg.patch_dim());
     let mut prompt = Vec::with_capacity(b * (PROMPT_FEATURES + 1));
     let mut step_offset_in = Vec::with_capacity(b);
+    let mut anchored = Vec::with_capacity(b);
     let horizon = cfg.decoder.horizon;
     for (ex, choice) in examples.iter().zip(arrows) {
         let arrow = match (cfg.use_vp, choice) {
@@ -238,13 +245,25 @@ pub fn make_batch(
         };
         patches.extend(example_patches(icfg, &ex.image, arrow));
         prompt.extend(prompt_features(arrow, size));
+        // Trusted: the error-free arrow (in training) or an arrow a person drew or checked.
+        let trusted = arrow.is_some() && *choice == ArrowChoice::Oracle;
         if cfg.trust_input {
-            // Trusted: the error-free arrow (in training) or an arrow a person drew or checked.
-            let trusted = arrow.is_some() && *choice == ArrowChoice::Oracle;
             prompt.push(if trusted { 1.0 } else { 0.0 });
         }
+        anchored.push(cfg.arrow_anchor && cfg.trust_input && cfg.arrow_residual && trusted);
         step_offset_in.push(arrow_step_offsets(cfg, arrow, horizon));
     }
+    let mut shift = Vec::with_capacity(b * horizon * 2);
+    for offsets in &step_offset_in {
+        let mut sum = [0f32; 2];
+        for t in 0..horizon {
+            shift.extend(sum.map(|v| v * 2.0 / (size.max(2) - 1) as f32));
+            if let Some(o) = offsets.get(t) {
+                sum = [sum[0] + o[0], sum[1] + o[1]];
+            }
+        }
+    }
+    let arrow_shift = Tensor::from_vec(shift, (b, horizon, 1, 2), device)?;
     let prompt_len = PROMPT_FEATURES + usize::from(cfg.trust_input);
     let prompt = Tensor::from_vec(prompt, (b, prompt_len), device)?;
     let patches = Tensor::from_vec(patches, (b, icfg.num_tokens(), icfg.patch_dim()), device)?;
@@ -308,19 +327,29 @@ pub fn make_batch(
                     pts[o + 1] = normalize_coord(inp[t * n + k][1], size);
                 }
             }
+            // With `arrow_anchor` the classes are relative to the arrow baseline's position of the
+            // point at step t + 1 (exact start + the arrow's progress), not to the noisy input.
+            let mut progress = [0f32; 2];
             for t in 0..h - 1 {
                 let offset = offsets.get(t).copied().unwrap_or([0.0; 2]);
+                progress = [progress[0] + offset[0], progress[1] + offset[1]];
                 for k in 0..real {
                     let next = ex.tracks_in[t + 1][k];
-                    let cur = inp[t * n + k];
+                    let base = if anchored[i] {
+                        let s = ex.tracks_in[0][k];
+                        [s[0] + progress[0], s[1] + progress[1]]
+                    } else {
+                        let cur = inp[t * n + k];
+                        [cur[0] + offset[0], cur[1] + offset[1]]
+                    };
                     let row = (i * (h - 1) + t) * n + k;
                     two_hot(
-                        next[0] - cur[0] - offset[0] + (bx / 2) as f32,
+                        next[0] - base[0] + (bx / 2) as f32,
                         bx,
                         &mut tx[row * bx..(row + 1) * bx],
                     );
                     two_hot(
-                        next[1] - cur[1] - offset[1] + (by / 2) as f32,
+                        next[1] - base[1] + (by / 2) as f32,
                         by,
                         &mut ty[row * by..(row + 1) * by],
                     );
@@ -351,5 +380,7 @@ pub fn make_batch(
         targets,
         instruction_indices: examples.iter().map(|e| e.instruction_index).collect(),
         step_offset_in,
+        arrow_shift,
+        anchored,
     })
 }

@@ -25,6 +25,10 @@ pub enum ConfigError {
     Patch { input_size: usize, patch: usize },
     #[error("horizon must be at least 2, got {0}")]
     Horizon(usize),
+    /// `arrow_anchor` anchors the classes of trusted arrows, so it needs the trust input and the
+    /// arrow residual.
+    #[error("arrow_anchor needs trust_input and arrow_residual")]
+    Anchor,
     /// Fewer than two classes along `axis` (`bins_x` or `bins_y`).
     #[error("bins and max_tokens must be positive")]
     Bins { axis: &'static str, bins: usize },
@@ -136,6 +140,15 @@ pub struct LilacConfig {
     /// checkpoints that predate it.
     #[serde(default)]
     pub trust_input: bool,
+    /// For a trusted arrow (needs `trust_input` and `arrow_residual`), classify each step's position
+    /// relative to where the arrow baseline puts the point at that step (its start plus the
+    /// arrow's progress so far) instead of relative to its current position plus the arrow's step.
+    /// Errors of one step then do not carry into the next: a model that is unsure returns to the
+    /// arrow rather than drifting from it. An untrusted (MLLM) arrow keeps the step-relative
+    /// classes, whose corrections can add up to a path far from a wrong arrow. Off in checkpoints
+    /// that predate it.
+    #[serde(default)]
+    pub arrow_anchor: bool,
 }
 
 impl LilacConfig {
@@ -220,6 +233,7 @@ impl LilacConfig {
                 sentence_dim: teacher_dim,
                 prompt_features: super::cross_modal_adapter::PROMPT_FEATURES,
                 local_features: false,
+                anchor_features: false,
                 head: semantic_alignment_decoder::HeadMode::Classes,
             },
             use_vp: true,
@@ -227,6 +241,7 @@ impl LilacConfig {
             arrow_residual: false,
             arrow_profile: ArrowProfile::Linear,
             trust_input: false,
+            arrow_anchor: false,
         }
     }
 
@@ -254,6 +269,9 @@ impl LilacConfig {
         }
         if self.decoder.horizon < 2 {
             return Err(ConfigError::Horizon(self.decoder.horizon));
+        }
+        if self.arrow_anchor && !(self.trust_input && self.arrow_residual) {
+            return Err(ConfigError::Anchor);
         }
         for (axis, bins) in [("x", self.decoder.bins_x), ("y", self.decoder.bins_y)] {
             if bins < 2 {

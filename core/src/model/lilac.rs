@@ -106,7 +106,12 @@ impl LilacModel {
             .ok_or_else(|| candle_core::Error::Msg("batch has no points".into()))?;
         let (_, h, _, _) = points.dims4()?;
         let (h_mm, mem_mask, text_sentence) = self.encode(batch)?;
-        let feats = point_features(points, &batch.point_mask)?; // (b, H, N, 6)
+        let shift = if self.cfg.decoder.anchor_features {
+            Some(batch.arrow_shift.narrow(1, 0, h)?)
+        } else {
+            None
+        };
+        let feats = point_features(points, &batch.point_mask, shift.as_ref())?; // (b, H, N, F)
         let local = if self.cfg.decoder.local_features {
             let size = self.cfg.image.input_size;
             let (b, _, n, _) = points.dims4()?;
@@ -212,7 +217,20 @@ impl LilacModel {
         for t in 0..steps.saturating_sub(1) {
             let current = to_tensor(&tracks.iter().map(|ex| &ex[t]).collect::<Vec<_>>())?; // (b, 1, N, 2)
             let pair = Tensor::cat(&[&start, &current], 1)?; // (b, 2, N, 2): features need step 0
-            let feats = point_features(&pair, &batch.point_mask)?.narrow(1, 1, 1)?; // (b, 1, N, 6)
+                                                             // Features need step 0; with anchor features, the arrow's shift at steps 0 and t.
+            let shift = if self.cfg.decoder.anchor_features {
+                Some(Tensor::cat(
+                    &[
+                        &batch.arrow_shift.narrow(1, 0, 1)?,
+                        &batch.arrow_shift.narrow(1, t, 1)?,
+                    ],
+                    1,
+                )?) // (b, 2, 1, 2)
+            } else {
+                None
+            };
+            let feats =
+                point_features(&pair, &batch.point_mask, shift.as_ref())?.narrow(1, 1, 1)?; // (b, 1, N, F)
             let local = if self.cfg.decoder.local_features {
                 let pts: Vec<Vec<Vec<[f32; 2]>>> =
                     tracks.iter().map(|ex| vec![ex[t].clone()]).collect();
@@ -251,19 +269,27 @@ impl LilacModel {
                 }
             };
             for (i, ex) in tracks.iter_mut().enumerate() {
-                let offset = batch
-                    .step_offset_in
-                    .get(i)
-                    .and_then(|o| o.get(t))
-                    .copied()
-                    .unwrap_or([0.0; 2]);
-                let next = ex[t]
+                let offsets = batch.step_offset_in.get(i);
+                let offset_at =
+                    |s: usize| offsets.and_then(|o| o.get(s)).copied().unwrap_or([0.0; 2]);
+                // The reference of the classes: the current point plus the arrow's step, or for an
+                // anchored example (a trusted arrow with `arrow_anchor`) the start plus the arrow's
+                // progress up to step t + 1.
+                let (origin, shift) = if batch.anchored.get(i).copied().unwrap_or(false) {
+                    let progress = (0..=t)
+                        .map(offset_at)
+                        .fold([0f32; 2], |a, o| [a[0] + o[0], a[1] + o[1]]);
+                    (0, progress)
+                } else {
+                    (t, offset_at(t))
+                };
+                let next = ex[origin]
                     .iter()
                     .enumerate()
                     .map(|(k, p)| {
                         [
-                            p[0] + offset[0] + dx[i][k] - (bx / 2) as f32,
-                            p[1] + offset[1] + dy[i][k] - (by / 2) as f32,
+                            p[0] + shift[0] + dx[i][k] - (bx / 2) as f32,
+                            p[1] + shift[1] + dy[i][k] - (by / 2) as f32,
                         ]
                     })
                     .collect();

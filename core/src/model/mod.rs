@@ -5,6 +5,7 @@
 //! [`config`] (what defines a model), [`lilac`] (the whole model and its [`crate::flow::FlowPredictor`]),
 //! [`batch`] (model inputs), [`checkpoint`] and [`train`]. The transformer layers are [`crate::nn`]'s.
 
+pub mod augment;
 pub mod batch;
 pub mod checkpoint;
 pub mod config;

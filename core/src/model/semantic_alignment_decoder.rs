@@ -32,6 +32,8 @@ use crate::nn::decoder_layer::{self, DecoderLayer, LayerCache};
 
 /// Per-point input features: position, displacement from step 0, offset from the step's centroid.
 pub const POINT_FEATURES: usize = 6;
+/// Extra per-point features with `anchor_features`: the offset from the arrow's position.
+pub const ANCHOR_FEATURES: usize = 2;
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Config {
@@ -57,6 +59,22 @@ pub struct Config {
     /// How the next step's displacements are predicted.
     #[serde(default)]
     pub head: HeadMode,
+    /// Two more point features: each point's offset from where the arrow baseline puts it at that
+    /// step (its start plus the arrow's progress so far; see [`point_features`]).
+    #[serde(default)]
+    pub anchor_features: bool,
+}
+
+impl Config {
+    /// Features per point: [`POINT_FEATURES`], plus [`ANCHOR_FEATURES`] with `anchor_features`.
+    pub fn point_feature_count(&self) -> usize {
+        POINT_FEATURES
+            + if self.anchor_features {
+                ANCHOR_FEATURES
+            } else {
+                0
+            }
+    }
 }
 
 /// The output head of the decoder.
@@ -157,8 +175,19 @@ pub fn causal_mask(n: usize, device: &candle_core::Device) -> Result<Tensor> {
     Tensor::from_vec(v, (n, n), device)
 }
 
-/// Per-point features (b, T, N, 6) from points (b, T, N, 2) in `[-1, 1]` and a point mask (b, N).
-pub fn point_features(points: &Tensor, point_mask: &Tensor) -> Result<Tensor> {
+/// Per-point features (b, T, N, 6) from points (b, T, N, 2) in `[-1, 1]` and a point mask (b, N):
+/// the point, its offset from its step-0 position and from the set's centroid.
+///
+/// With `arrow_shift` (b, T, 1, 2), the arrow baseline's displacement of every point from step 0
+/// to step t (in the same `[-1, 1]` units), two more features (b, T, N, 8): the point's offset from
+/// where the arrow baseline puts it at step t. A point that has drifted from a trusted arrow sees
+/// exactly how far, so the next step can take it back; without these features the drift is the
+/// difference of two inputs the network would have to learn to subtract at the arrow's own timing.
+pub fn point_features(
+    points: &Tensor,
+    point_mask: &Tensor,
+    arrow_shift: Option<&Tensor>,
+) -> Result<Tensor> {
     let points = &points.contiguous()?;
     let (b, t, n, _) = points.dims4()?;
     let m = point_mask.reshape((b, 1, n, 1))?; // (b, 1, N, 1)
@@ -173,7 +202,13 @@ pub fn point_features(points: &Tensor, point_mask: &Tensor) -> Result<Tensor> {
     let from_centroid = (points.broadcast_sub(&centroid)? * 4.0)?; // (b, T, N, 2)
     let f = Tensor::cat(&[points, &from_start, &from_centroid], 3)?; // (b, T, N, 6)
     debug_assert_eq!(f.dims4()?, (b, t, n, POINT_FEATURES));
-    Ok(f)
+    match arrow_shift {
+        Some(shift) => {
+            let from_anchor = from_start.broadcast_sub(&(shift * 4.0)?)?; // (b, T, N, 2)
+            Tensor::cat(&[&f, &from_anchor], 3) // (b, T, N, 8)
+        }
+        None => Ok(f),
+    }
 }
 
 /// The decoder with its point-set embedding, the per-point flow head and the CLS projection.
@@ -214,7 +249,7 @@ impl SemanticAlignmentDecoder {
         };
         Ok(Self {
             cfg,
-            set_in: linear(POINT_FEATURES, d, vb.pp("set_in"))?,
+            set_in: linear(cfg.point_feature_count(), d, vb.pp("set_in"))?,
             set_out: linear(d, d, vb.pp("set_out"))?,
             prompt: if cfg.prompt_features > 0 {
                 Some(linear(cfg.prompt_features, d, vb.pp("prompt"))?)
@@ -226,7 +261,7 @@ impl SemanticAlignmentDecoder {
             layers,
             ln: layer_norm(d, crate::nn::LAYER_NORM_EPS, vb.pp("ln"))?,
             head_token: linear(d, d, vb.pp("head_token"))?,
-            head_point: linear(POINT_FEATURES, d, vb.pp("head_point"))?,
+            head_point: linear(cfg.point_feature_count(), d, vb.pp("head_point"))?,
             head_out: linear(d, cfg.bins_x + cfg.bins_y, vb.pp("head_out"))?,
             sem: linear(d, cfg.sentence_dim, vb.pp("sem"))?,
             local_in: if cfg.local_features {

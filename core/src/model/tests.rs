@@ -190,7 +190,7 @@ fn decoder_is_causal() {
     let mem_mask = Tensor::ones((2, 6), DType::F32, &dev).unwrap();
     let prompt = Tensor::randn(0f32, 1.0, (2, cfg.prompt_features), &dev).unwrap();
     let run = |p: &Tensor| {
-        let f = point_features(p, &mask).unwrap();
+        let f = point_features(p, &mask, None).unwrap();
         dec.forward(&f, &mask, &memory, &mem_mask, &prompt, None, true)
             .unwrap()
     };
@@ -450,7 +450,7 @@ fn incremental_decoding_equals_the_full_decoder() {
     let memory = Tensor::randn(0f32, 1.0, (2, 6, cfg.d_model), &dev).unwrap();
     let mem_mask = Tensor::new(&[[1f32, 1.0, 1.0, 1.0, 0.0, 0.0], [1.0; 6]], &dev).unwrap();
     let prompt = Tensor::randn(0f32, 1.0, (2, cfg.prompt_features), &dev).unwrap();
-    let feats = point_features(&points, &mask).unwrap();
+    let feats = point_features(&points, &mask, None).unwrap();
     let full = dec
         .forward(&feats, &mask, &memory, &mem_mask, &prompt, None, false)
         .unwrap(); // (2, 5, d)
@@ -609,6 +609,159 @@ fn arrow_residual_targets_are_zero_when_the_tracks_follow_the_arrow() {
         let want = if residual { [0.5, -0.25] } else { [0.0, 0.0] };
         assert_eq!(batch.step_offset_in[0], vec![want; h - 1]);
     }
+}
+
+#[test]
+fn anchored_targets_are_relative_to_the_arrows_position_and_ignore_the_input_noise() {
+    let mut cfg = LilacConfig::tiny();
+    cfg.arrow_residual = true;
+    cfg.set_trust_input(true);
+    cfg.arrow_anchor = true;
+    assert_eq!(cfg.validate(), Ok(()));
+    let size = cfg.image.input_size;
+    let h = cfg.decoder.horizon;
+    let (bx, by) = (cfg.decoder.bins_x as f32, cfg.decoder.bins_y as f32);
+    let img = RgbImage::new(size as u32, size as u32);
+    // The tracks follow the arrow at constant speed, then stop 1 px right of its end at the last step.
+    let start: Vec<[f64; 2]> = (0..5).map(|k| [8.0 + k as f64, 12.0]).collect();
+    let tracks: crate::flow::Tracks = (0..h)
+        .map(|t| {
+            let extra = if t == h - 1 { 1.0 } else { 0.0 };
+            start
+                .iter()
+                .map(|p| [p[0] + 0.5 * t as f64 + extra, p[1] - 0.25 * t as f64])
+                .collect()
+        })
+        .collect();
+    let arrow = Arrow::new(
+        [10.0, 12.0],
+        [10.0 + 0.5 * (h - 1) as f64, 12.0 - 0.25 * (h - 1) as f64],
+    );
+    // Anchored: the trusted (oracle) arrow; the MLLM's arrow keeps step-relative classes.
+    let targets = |choice: ArrowChoice, noise_px: f32| {
+        let ex = Example::new(
+            &cfg,
+            &img,
+            "push",
+            0,
+            Some(arrow),
+            Some(arrow),
+            &tracks,
+            None,
+        );
+        let mut rng = Rng::new(3);
+        let batch = make_batch(
+            &cfg,
+            &[&ex],
+            &[choice],
+            true,
+            noise_px,
+            &mut rng,
+            &Device::Cpu,
+        )
+        .unwrap();
+        assert_eq!(batch.anchored, vec![choice == ArrowChoice::Oracle]);
+        target_classes(&batch)
+    };
+    let n = 5;
+    for noise_px in [0.0, 2.0] {
+        let (cx, cy) = targets(ArrowChoice::Oracle, noise_px);
+        for (i, (x, y)) in cx.iter().zip(&cy).enumerate() {
+            let last = i / n == h - 2;
+            let want_x = bx / 2.0 + if last { 1.0 } else { 0.0 };
+            assert!((x - want_x).abs() < 1e-4, "noise {noise_px}, row {i}: {x}");
+            assert!(
+                (y - by / 2.0).abs() < 1e-4,
+                "noise {noise_px}, row {i}: {y}"
+            );
+        }
+    }
+    // Unanchored classes are relative to the noisy input, so they change with it.
+    let (plain, _) = targets(ArrowChoice::Mllm, 2.0);
+    assert!(plain.iter().any(|x| (x - bx / 2.0).abs() > 0.1));
+    // The anchor needs the trust input (it anchors trusted arrows only).
+    let mut no_trust = cfg.clone();
+    no_trust.set_trust_input(false);
+    assert_eq!(no_trust.validate(), Err(ConfigError::Anchor));
+}
+
+#[test]
+fn anchor_features_are_each_points_offset_from_the_arrows_position_at_its_step() {
+    let mut cfg = LilacConfig::tiny();
+    cfg.arrow_residual = true;
+    cfg.decoder.anchor_features = true;
+    assert_eq!(cfg.decoder.point_feature_count(), 8);
+    let size = cfg.image.input_size;
+    let h = cfg.decoder.horizon;
+    let img = RgbImage::new(size as u32, size as u32);
+    let start: Vec<[f64; 2]> = (0..3).map(|k| [8.0 + k as f64, 12.0]).collect();
+    let tracks: crate::flow::Tracks = (0..h).map(|_| start.clone()).collect();
+    // The arrow moves 0.5 px right a step at constant speed.
+    let arrow = Arrow::new([9.0, 12.0], [9.0 + 0.5 * (h - 1) as f64, 12.0]);
+    let ex = Example::new(
+        &cfg,
+        &img,
+        "push",
+        0,
+        Some(arrow),
+        Some(arrow),
+        &tracks,
+        None,
+    );
+    let mut rng = Rng::new(0);
+    let batch = make_batch(
+        &cfg,
+        &[&ex],
+        &[ArrowChoice::Oracle],
+        true,
+        0.0,
+        &mut rng,
+        &Device::Cpu,
+    )
+    .unwrap();
+    let unit = 2.0 / (size - 1) as f32; // one input pixel in [-1, 1] units
+    let shift = batch
+        .arrow_shift
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
+    for t in 0..h {
+        assert!(
+            (shift[2 * t] - 0.5 * t as f32 * unit).abs() < 1e-6,
+            "{shift:?}"
+        );
+        assert_eq!(shift[2 * t + 1], 0.0);
+    }
+    // The points stay put, so at step t each is 0.5 t px left of the arrow's position.
+    let points = batch.points.as_ref().unwrap();
+    let f = point_features(points, &batch.point_mask, Some(&batch.arrow_shift)).unwrap();
+    assert_eq!(f.dims4().unwrap(), (1, h, 3, 8));
+    let f = f.squeeze(0).unwrap().to_vec3::<f32>().unwrap(); // H × N × 8
+    for (t, step) in f.iter().enumerate() {
+        for p in step {
+            assert!(
+                (p[6] + 4.0 * 0.5 * t as f32 * unit).abs() < 1e-5,
+                "step {t}: {p:?}"
+            );
+            assert!(p[7].abs() < 1e-6);
+        }
+    }
+    // A model with anchor features trains and predicts with them.
+    let model = LilacModel::fresh(cfg.clone()).unwrap();
+    assert!(model.forward_train(&batch).is_ok());
+    let pred = model
+        .predict_batch(&batch, h, DecodeMode::Expected)
+        .unwrap();
+    assert_eq!(pred[0].len(), h);
+    // Older configs load without them.
+    let mut old = serde_json::to_value(&cfg).unwrap();
+    old["decoder"]
+        .as_object_mut()
+        .unwrap()
+        .remove("anchor_features");
+    let back: LilacConfig = serde_json::from_value(old).unwrap();
+    assert!(!back.decoder.anchor_features);
 }
 
 #[test]
@@ -808,6 +961,16 @@ fn affine_head_with_local_features_predicts_what_it_is_trained_on() {
 }
 
 #[test]
+fn a_training_state_written_before_photometric_augmentation_loads_without_it() {
+    let cfg = TrainConfig::new(LilacConfig::tiny());
+    let mut old = serde_json::to_value(&cfg).unwrap();
+    old.as_object_mut().unwrap().remove("photometric");
+    let back: TrainConfig = serde_json::from_value(old).unwrap();
+    assert_eq!(back.photometric, None);
+    assert_eq!(back, cfg);
+}
+
+#[test]
 fn affine_head_training_reduces_its_pixel_loss() {
     let root = temp_dir("train-affine");
     let data = root.join("data");
@@ -823,6 +986,8 @@ fn affine_head_training_reduces_its_pixel_loss() {
     cfg.lr = 1e-2;
     cfg.point_noise_px = 0.0;
     cfg.warmup_steps = 2;
+    // The augmented path of the training loop: the images change, the targets do not.
+    cfg.photometric = Some(crate::model::augment::PhotometricAugment::default());
     let mut losses = Vec::new();
     let rep = train::train(&data, &out, &cfg, &mut fake_teacher, &mut |e| {
         if let TrainEvent::Step { losses: l, .. } = e {

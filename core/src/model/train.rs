@@ -17,6 +17,7 @@ use crate::metrics::MetricsAccumulator;
 use crate::rng::Rng;
 use crate::visual_prompt::oracle_arrow;
 
+use super::augment::PhotometricAugment;
 use super::batch::{make_batch, ArrowChoice, Example};
 use super::checkpoint::{self, CheckpointError};
 use super::config::{DecodeMode, LilacConfig};
@@ -52,6 +53,13 @@ pub struct TrainConfig {
     pub max_train_episodes: Option<usize>,
     /// Global gradient-norm clip.
     pub grad_clip: f64,
+    /// Random photometric changes of the training images (`None`: the images as rendered).
+    #[serde(default)]
+    pub photometric: Option<PhotometricAugment>,
+    /// Decay of an exponential moving average of the weights, updated after every optimiser step;
+    /// with it, validation and the checkpoint use the averaged weights (see [`WeightAverage`]).
+    #[serde(default)]
+    pub ema_decay: Option<f64>,
 }
 
 impl TrainConfig {
@@ -73,6 +81,8 @@ impl TrainConfig {
             val_max_episodes: 300,
             max_train_episodes: None,
             grad_clip: 1.0,
+            photometric: None,
+            ema_decay: None,
         }
     }
 }
@@ -185,6 +195,55 @@ struct AdamW {
     beta2: f64,
     eps: f64,
     weight_decay: f64,
+}
+
+/// An exponential moving average of the trained weights (Polyak averaging).
+///
+/// After every optimiser step `avg ← d·avg + (1 − d)·w`, with the decay warmed up as
+/// `d_t = min(d, (1 + t) / (10 + t))` so the first steps do not tie the average to the random
+/// initialisation. The average of the last ~`1 / (1 − d)` steps sits nearer the centre of the
+/// region the noisy optimiser wanders in than any one step's weights, which matters for a small
+/// model trained briefly with a large learning rate: its per-point outputs jitter from step to step
+/// (most visibly on the straight-line tasks, where the right answer is "follow the arrow").
+struct WeightAverage {
+    decay: f64,
+    avg: Vec<Tensor>,
+}
+
+impl WeightAverage {
+    fn new(decay: f64, vars: &[(String, Var)]) -> candle_core::Result<Self> {
+        let avg = vars
+            .iter()
+            .map(|(_, v)| Ok(v.as_tensor().copy()?.detach()))
+            .collect::<candle_core::Result<_>>()?;
+        Ok(Self { decay, avg })
+    }
+
+    fn update(&mut self, vars: &[(String, Var)], step: usize) -> candle_core::Result<()> {
+        let d = self.decay.min((1.0 + step as f64) / (10.0 + step as f64));
+        for (a, (_, v)) in self.avg.iter_mut().zip(vars) {
+            // Detached: the average must not keep the autograd graph of every step alive.
+            *a = ((&*a * d)? + (v.as_tensor().detach() * (1.0 - d))?)?.detach();
+        }
+        Ok(())
+    }
+
+    /// Puts the averaged weights into `vars` and returns the trained ones, for [`Self::restore`].
+    fn swap_in(&self, vars: &[(String, Var)]) -> candle_core::Result<Vec<Tensor>> {
+        let mut trained = Vec::with_capacity(vars.len());
+        for (a, (_, v)) in self.avg.iter().zip(vars) {
+            trained.push(v.as_tensor().copy()?.detach());
+            v.set(a)?;
+        }
+        Ok(trained)
+    }
+
+    fn restore(vars: &[(String, Var)], trained: &[Tensor]) -> candle_core::Result<()> {
+        for ((_, v), t) in vars.iter().zip(trained) {
+            v.set(t)?;
+        }
+        Ok(())
+    }
 }
 
 impl AdamW {
@@ -495,6 +554,15 @@ pub fn train(
     let vars = sorted_vars(&varmap);
     seeded_init(&vars, cfg.seed)?;
     let mut opt = AdamW::new(vars, cfg.weight_decay)?;
+    let mut ema = match cfg.ema_decay {
+        Some(d) if !(0.0..1.0).contains(&d) => {
+            return Err(TrainError::Invalid(format!(
+                "the weight average's decay must be in [0, 1), got {d}"
+            )))
+        }
+        Some(d) => Some(WeightAverage::new(d, &opt.vars)?),
+        None => None,
+    };
 
     let mut state = TrainState {
         config: cfg.clone(),
@@ -535,6 +603,9 @@ pub fn train(
             var.set(&get(format!("w/{name}"))?)?;
             opt.m[i] = get(format!("m/{name}"))?;
             opt.v[i] = get(format!("v/{name}"))?;
+            if let Some(e) = ema.as_mut() {
+                e.avg[i] = get(format!("ema/{name}"))?;
+            }
         }
         opt.step = old.optimizer_step;
         state = TrainState {
@@ -566,7 +637,24 @@ pub fn train(
         let epoch_start = web_time::Instant::now();
         let mut seen = 0usize;
         for (step, idx) in order.chunks(cfg.batch_size).enumerate() {
-            let exs: Vec<&Example> = idx.iter().map(|&i| &train_set[i].example).collect();
+            let augmented: Vec<Example> = match &cfg.photometric {
+                Some(aug) => idx
+                    .iter()
+                    .map(|&i| {
+                        let ex = &train_set[i].example;
+                        Example {
+                            image: aug.apply(&ex.image, &mut rng),
+                            ..ex.clone()
+                        }
+                    })
+                    .collect(),
+                None => Vec::new(),
+            };
+            let exs: Vec<&Example> = if cfg.photometric.is_some() {
+                augmented.iter().collect()
+            } else {
+                idx.iter().map(|&i| &train_set[i].example).collect()
+            };
             let arrows: Vec<ArrowChoice> = exs
                 .iter()
                 .map(|_| {
@@ -617,6 +705,9 @@ pub fn train(
             let grads = total.backward()?;
             let lr = lr_at(cfg, opt.step, total_steps);
             opt.step(&grads, lr, cfg.grad_clip)?;
+            if let Some(e) = ema.as_mut() {
+                e.update(&opt.vars, opt.step)?;
+            }
             let l = Losses {
                 total: total.to_scalar::<f32>()? as f64,
                 flow: flow.to_scalar::<f32>()? as f64,
@@ -645,6 +736,12 @@ pub fn train(
             sem: sums.sem / k,
             distill: sums.distill / k,
         };
+        // With a weight average, validation and the checkpoint see the averaged weights; the
+        // trained ones go back for the next epoch.
+        let trained = match &ema {
+            Some(e) => Some(e.swap_in(&opt.vars)?),
+            None => None,
+        };
         let ades = if val_set.is_empty() {
             [f64::NAN; 3]
         } else {
@@ -670,6 +767,9 @@ pub fn train(
             state.best_decode = Some(mode);
             checkpoint::save(&varmap, model.config(), out)?;
         }
+        if let Some(t) = &trained {
+            WeightAverage::restore(&opt.vars, t)?;
+        }
         state.epochs_done = epoch + 1;
         state.optimizer_step = opt.step;
         state.elapsed_s = elapsed_before + run_start.elapsed().as_secs_f64();
@@ -683,7 +783,7 @@ pub fn train(
             elapsed_s: state.elapsed_s,
         };
         state.history.push(record.clone());
-        save_state(&opt, &state, &state_weights, &state_json)?;
+        save_state(&opt, ema.as_ref(), &state, &state_weights, &state_json)?;
         progress(TrainEvent::Epoch(&record));
     }
     Ok(state)
@@ -691,6 +791,7 @@ pub fn train(
 
 fn save_state(
     opt: &AdamW,
+    ema: Option<&WeightAverage>,
     state: &TrainState,
     weights: &Path,
     json: &Path,
@@ -700,10 +801,55 @@ fn save_state(
         map.insert(format!("w/{name}"), var.as_tensor().clone());
         map.insert(format!("m/{name}"), opt.m[i].clone());
         map.insert(format!("v/{name}"), opt.v[i].clone());
+        if let Some(e) = ema {
+            map.insert(format!("ema/{name}"), e.avg[i].clone());
+        }
     }
     let tmp = weights.with_extension("safetensors.part");
     candle_core::safetensors::save(&map, &tmp).map_err(|e| state_err(&tmp, e))?;
     std::fs::rename(&tmp, weights).map_err(|e| state_err(weights, e))?;
     let text = serde_json::to_string_pretty(state).map_err(|e| state_err(json, e))?;
     std::fs::write(json, text).map_err(|e| state_err(json, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_weight_average_follows_the_weights_and_swaps_in_and_out() {
+        let dev = Device::Cpu;
+        let var = Var::from_tensor(&Tensor::new(&[0f32, 10.0], &dev).unwrap()).unwrap();
+        let vars = vec![("w".to_string(), var.clone())];
+        let mut ema = WeightAverage::new(0.5, &vars).unwrap();
+        // The weights jump to (4, 2); after one step (warm-up decay min(0.5, 2/11)) the average
+        // is 2/11 of the way from the new weights back to the old ones.
+        var.set(&Tensor::new(&[4f32, 2.0], &dev).unwrap()).unwrap();
+        ema.update(&vars, 1).unwrap();
+        let d = 2.0 / 11.0;
+        let want = [d * 0.0 + (1.0 - d) * 4.0, d * 10.0 + (1.0 - d) * 2.0];
+        let got = ema.avg[0].to_vec1::<f32>().unwrap();
+        for (g, w) in got.iter().zip(want) {
+            assert!((*g as f64 - w).abs() < 1e-5, "{got:?} vs {want:?}");
+        }
+        // Many steps at the same weights converge to them (decay 0.5 once warmed up).
+        for step in 2..60 {
+            ema.update(&vars, step).unwrap();
+        }
+        let got = ema.avg[0].to_vec1::<f32>().unwrap();
+        assert!(
+            (got[0] - 4.0).abs() < 1e-4 && (got[1] - 2.0).abs() < 1e-4,
+            "{got:?}"
+        );
+        // Validation swaps the average in and the trained weights back.
+        var.set(&Tensor::new(&[7f32, 7.0], &dev).unwrap()).unwrap();
+        let trained = ema.swap_in(&vars).unwrap();
+        assert_eq!(var.as_tensor().to_vec1::<f32>().unwrap(), got);
+        WeightAverage::restore(&vars, &trained).unwrap();
+        assert_eq!(var.as_tensor().to_vec1::<f32>().unwrap(), vec![7.0, 7.0]);
+        assert!(
+            !ema.avg[0].track_op(),
+            "the average keeps no autograd graph"
+        );
+    }
 }
