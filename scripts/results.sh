@@ -218,8 +218,14 @@ if want other-renderer; then
 "$BIN" eval --data "$MJ_SET" --split test --model baseline:arrow --prompt oracle --json > "$OUT/mj-arrow.json"
 "$BIN" eval --data "$MJ_SET" --split test --model baseline:arrow-eased --prompt oracle --json > "$OUT/mj-eased.json"
 "$BIN" eval --data "$MJ_SET" --split test --model "$PRIMARY" --prompt oracle --json > "$OUT/mj-model.json"
+# Every training seed of the full model (the bundled one is seed 0), for the mean ± std row.
+i=0
+for model in "${FULL_CKPTS[@]}"; do
+  "$BIN" eval --data "$MJ_SET" --split test --model "$model" --prompt oracle --json > "$OUT/mj-seed.$i.json"
+  i=$((i + 1))
+done
 python3 - "$OUT" > "$OUT/other-renderer" <<'PY'
-import json, sys, pathlib
+import json, statistics, sys, pathlib
 out = pathlib.Path(sys.argv[1])
 rows = [("zero (points stay put)", "zero"), ("arrow baseline", "arrow"),
         ("arrow baseline, rest-to-rest timing", "eased"), ("LILAC (full, bundled)", "model")]
@@ -232,6 +238,17 @@ for name, key in rows:
     cells = [name, "oracle", "%.2f" % o["ade_px"], "%.2f" % (o["ade_px"] / arrow["overall"]["ade_px"]),
              "%.3f" % o["auc"], "%.1f" % (100 * o["p_at_5"]), "%.1f" % (100 * o["p_at_10"]),
              "%.1f" % (100 * o["p_at_20"]), str(o["points"])]
+    print("| " + " | ".join(cells) + " |")
+seeds = [json.loads(f.read_text())["overall"] for f in sorted(out.glob("mj-seed.*.json"))]
+if len(seeds) > 1:
+    def ms(key, scale=1.0, fmt="%.2f"):
+        v = [scale * o[key] for o in seeds]
+        return (fmt + " ± " + fmt) % (statistics.mean(v), statistics.stdev(v))
+    ratio = [o["ade_px"] / arrow["overall"]["ade_px"] for o in seeds]
+    cells = ["LILAC (full, %d training seeds, mean ± std)" % len(seeds), "oracle", ms("ade_px"),
+             "%.2f ± %.2f" % (statistics.mean(ratio), statistics.stdev(ratio)), ms("auc", fmt="%.3f"),
+             ms("p_at_5", 100, "%.1f"), ms("p_at_10", 100, "%.1f"), ms("p_at_20", 100, "%.1f"),
+             str(seeds[0]["points"])]
     print("| " + " | ".join(cells) + " |")
 r = reps["model"]
 print()

@@ -85,8 +85,27 @@ pub fn save(varmap: &VarMap, cfg: &LilacConfig, path: &Path) -> Result<(), Check
         .map_err(|e| CheckpointError::Write(format!("{}: {e}", side.display())))
 }
 
-/// Rewrites the checkpoint `src` as `dst` with every weight stored as `dtype` (e.g. `F16` to halve a
-/// shipped file; loading converts back to f32). The config tensor is kept; the JSON sidecar is written.
+/// The layers only training uses: the projections of the text encoder's pooled vector (distilled to
+/// MiniLM) and of the decoder's CLS token (`L_sem`) to the teacher's 384 dimensions. Inference never
+/// reads them, so a shipped checkpoint may leave them out ([`convert`]); loading fills them with
+/// zeros ([`LilacModel::from_bytes`]).
+pub fn training_only_tensors(cfg: &LilacConfig) -> [(String, Vec<usize>); 4] {
+    let (d, s) = (cfg.decoder.d_model, cfg.decoder.sentence_dim);
+    let t = cfg.text.sentence_dim;
+    [
+        (
+            "text_encoder.sentence.weight".into(),
+            vec![t, cfg.text.d_model],
+        ),
+        ("text_encoder.sentence.bias".into(), vec![t]),
+        ("semantic_alignment_decoder.sem.weight".into(), vec![s, d]),
+        ("semantic_alignment_decoder.sem.bias".into(), vec![s]),
+    ]
+}
+
+/// Rewrites the checkpoint `src` as `dst` for shipping: every weight stored as `dtype` (e.g. `F16` to
+/// halve the file; loading converts back to f32) and the training-only layers
+/// ([`training_only_tensors`]) left out. The config tensor is kept; the JSON sidecar is written.
 pub fn convert(src: &Path, dst: &Path, dtype: DType) -> Result<(), CheckpointError> {
     let bytes = crate::limits::read_capped(src, MAX_CHECKPOINT_BYTES).map_err(|source| {
         CheckpointError::Io {
@@ -104,8 +123,15 @@ pub fn convert(src: &Path, dst: &Path, dtype: DType) -> Result<(), CheckpointErr
         path: src.to_path_buf(),
         source: Box::new(e),
     })?;
+    let training_only: Vec<String> = training_only_tensors(&cfg)
+        .into_iter()
+        .map(|(name, _)| name)
+        .collect();
     let mut out = HashMap::with_capacity(tensors.len());
     for (name, t) in tensors {
+        if training_only.contains(&name) {
+            continue;
+        }
         let t = if name == CONFIG_TENSOR {
             t
         } else {
@@ -148,6 +174,13 @@ impl LilacModel {
             .map_err(|e| CheckpointError::NotSafetensors(e.to_string()))?;
         let cfg = config_from_tensors(&tensors)?;
         tensors.remove(CONFIG_TENSOR);
+        for (name, shape) in training_only_tensors(&cfg) {
+            if !tensors.contains_key(&name) {
+                let zeros = Tensor::zeros(shape, DType::F32, &device)
+                    .map_err(|e| CheckpointError::Weights(e.to_string()))?;
+                tensors.insert(name, zeros);
+            }
+        }
         let vb = VarBuilder::from_tensors(tensors, DType::F32, &device);
         LilacModel::new(cfg, vb).map_err(|e| CheckpointError::Weights(e.to_string()))
     }

@@ -125,6 +125,13 @@ pub struct LilacConfig {
     pub use_vp: bool,
     /// Decoding chosen by validation ADE.
     pub decode: DecodeMode,
+    /// Decoding for a trusted arrow (one a person drew or corrected, or the error-free one), where
+    /// it differs from `decode`. Where the arrow may be wrong, the expected class hedges between
+    /// "follow it" and "correct it", which is right on average; a trusted arrow is better followed
+    /// with a decoding that commits to the most likely correction (`local_expected`). Chosen on the
+    /// val split (`docs/results.md`); absent in checkpoints that predate it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decode_trusted: Option<DecodeMode>,
     /// Classify each step's displacement relative to the arrow baseline's step (the arrow's vector over
     /// H − 1 steps) instead of relative to zero, so "follow the arrow" is the zero-residual default
     /// and the model learns corrections to it. Off in checkpoints that predate it.
@@ -152,6 +159,14 @@ pub struct LilacConfig {
 }
 
 impl LilacConfig {
+    /// The decoding for an arrow that is (or is not) trusted.
+    pub fn decode_for(&self, trusted: bool) -> DecodeMode {
+        match self.decode_trusted {
+            Some(mode) if trusted => mode,
+            _ => self.decode,
+        }
+    }
+
     /// Turns the trust input on or off, sizing the prompt inputs of the adapter and the decoder.
     pub fn set_trust_input(&mut self, on: bool) {
         let n = super::cross_modal_adapter::PROMPT_FEATURES + usize::from(on);
@@ -238,6 +253,7 @@ impl LilacConfig {
             },
             use_vp: true,
             decode: DecodeMode::Expected,
+            decode_trusted: None,
             arrow_residual: false,
             arrow_profile: ArrowProfile::Linear,
             trust_input: false,

@@ -80,8 +80,10 @@ impl LilacModel {
     }
 
     /// Sets the decoding used by [`FlowPredictor::predict`].
+    /// Decodes every arrow, trusted or not, with `mode`.
     pub fn set_decode(&mut self, mode: DecodeMode) {
         self.cfg.decode = mode;
+        self.cfg.decode_trusted = None;
     }
 
     pub fn device(&self) -> &Device {
@@ -417,7 +419,10 @@ impl LilacModel {
             .and_then(|t| t.to_scalar::<f32>())?;
         let encode_ms = t1.elapsed().as_secs_f64() * 1e3;
         let t2 = web_time::Instant::now();
-        self.predict_batch(&batch, query.horizon, self.cfg.decode)?;
+        let mode = self
+            .cfg
+            .decode_for(query.arrow_trusted && query.arrow.is_some());
+        self.predict_batch(&batch, query.horizon, mode)?;
         let total_model_ms = t2.elapsed().as_secs_f64() * 1e3;
         Ok(InferenceProfile {
             prepare_ms,
@@ -435,9 +440,10 @@ impl FlowPredictor for LilacModel {
     fn predict(&self, query: &FlowQuery<'_>) -> std::result::Result<Tracks, FlowError> {
         check_query(query)?;
         let (ex, batch) = self.query_batch(query)?;
-        let pred = crate::compute::run_inline(|| {
-            self.predict_batch(&batch, query.horizon, self.cfg.decode)
-        })?;
+        let mode = self
+            .cfg
+            .decode_for(query.arrow_trusted && query.arrow.is_some());
+        let pred = crate::compute::run_inline(|| self.predict_batch(&batch, query.horizon, mode))?;
         let n = query.query_points.len();
         let tracks = pred
             .into_iter()

@@ -489,6 +489,11 @@ fn f16_conversion_halves_the_file_and_predicts_nearly_the_same() {
         std::fs::metadata(&half).unwrap().len(),
     );
     assert!(half_len * 10 < full_len * 6, "{full_len} -> {half_len}");
+    // The shipped copy leaves out the layers only training uses, and loads without them.
+    let tensors = candle_core::safetensors::load(&half, &Device::Cpu).unwrap();
+    for (name, _) in checkpoint::training_only_tensors(model.config()) {
+        assert!(!tensors.contains_key(&name), "{name} is shipped");
+    }
     let loaded = LilacModel::load(&half).unwrap();
     let (img, tracks, instr) = tiny_episode(3);
     let cam = PinholeCamera::centred(32, 32, 30.0);
@@ -1020,4 +1025,27 @@ fn affine_head_training_reduces_its_pixel_loss() {
         .flatten()
         .all(|v| v[0].is_finite() && v[1].is_finite()));
     let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn a_trusted_arrow_gets_its_own_decoding_where_the_config_names_one() {
+    let mut cfg = LilacConfig::tiny();
+    assert_eq!(cfg.decode_for(true), cfg.decode);
+    cfg.decode = DecodeMode::Expected;
+    cfg.decode_trusted = Some(DecodeMode::LocalExpected);
+    assert_eq!(cfg.decode_for(true), DecodeMode::LocalExpected);
+    assert_eq!(cfg.decode_for(false), DecodeMode::Expected);
+    // Configs without it load as one decoding for every arrow; with it, it round-trips.
+    let json = serde_json::to_value(&cfg).unwrap();
+    assert_eq!(json["decode_trusted"], "local_expected");
+    let back: LilacConfig = serde_json::from_value(json.clone()).unwrap();
+    assert_eq!(back, cfg);
+    let mut old = json;
+    old.as_object_mut().unwrap().remove("decode_trusted");
+    let back: LilacConfig = serde_json::from_value(old).unwrap();
+    assert_eq!(back.decode_trusted, None);
+    // Forcing a decoding (`lilac eval --decode`) applies it to every arrow.
+    let mut model = LilacModel::fresh(cfg).unwrap();
+    model.set_decode(DecodeMode::Argmax);
+    assert_eq!(model.config().decode_for(true), DecodeMode::Argmax);
 }
