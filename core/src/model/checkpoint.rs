@@ -175,10 +175,10 @@ impl LilacModel {
         let cfg = config_from_tensors(&tensors)?;
         tensors.remove(CONFIG_TENSOR);
         for (name, shape) in training_only_tensors(&cfg) {
-            if !tensors.contains_key(&name) {
+            if let std::collections::hash_map::Entry::Vacant(slot) = tensors.entry(name) {
                 let zeros = Tensor::zeros(shape, DType::F32, &device)
                     .map_err(|e| CheckpointError::Weights(e.to_string()))?;
-                tensors.insert(name, zeros);
+                slot.insert(zeros);
             }
         }
         let vb = VarBuilder::from_tensors(tensors, DType::F32, &device);

@@ -535,6 +535,30 @@ fn f16_conversion_halves_the_file_and_predicts_nearly_the_same() {
 }
 
 /// Targets of a batch, as the expected class (the coordinate) per step and point: (b, H-1, N) each.
+/// A training batch of one "push" example whose MLLM and error-free arrows are both `arrow`, shown
+/// as `choice`, with `noise_px` of teacher-forcing noise.
+fn push_batch(
+    cfg: &LilacConfig,
+    img: &RgbImage,
+    tracks: &crate::flow::Tracks,
+    arrow: Arrow,
+    choice: ArrowChoice,
+    noise_px: f32,
+) -> super::batch::Batch {
+    let ex = Example::new(cfg, img, "push", 0, Some(arrow), Some(arrow), tracks, None);
+    let mut rng = Rng::new(3);
+    make_batch(
+        cfg,
+        &[&ex],
+        &[choice],
+        true,
+        noise_px,
+        &mut rng,
+        &Device::Cpu,
+    )
+    .unwrap()
+}
+
 fn target_classes(batch: &super::batch::Batch) -> (Vec<f32>, Vec<f32>) {
     let (tx, ty, _) = batch.targets.as_ref().unwrap();
     let expect = |t: &Tensor| {
@@ -575,27 +599,7 @@ fn arrow_residual_targets_are_zero_when_the_tracks_follow_the_arrow() {
     );
     for residual in [false, true] {
         cfg.arrow_residual = residual;
-        let ex = Example::new(
-            &cfg,
-            &img,
-            "push",
-            0,
-            Some(arrow),
-            Some(arrow),
-            &tracks,
-            None,
-        );
-        let mut rng = Rng::new(0);
-        let batch = make_batch(
-            &cfg,
-            &[&ex],
-            &[ArrowChoice::Oracle],
-            true,
-            0.0,
-            &mut rng,
-            &Device::Cpu,
-        )
-        .unwrap();
+        let batch = push_batch(&cfg, &img, &tracks, arrow, ArrowChoice::Oracle, 0.0);
         let (cx, cy) = target_classes(&batch);
         let (want_x, want_y) = if residual {
             (bx / 2.0, by / 2.0)
@@ -644,27 +648,7 @@ fn anchored_targets_are_relative_to_the_arrows_position_and_ignore_the_input_noi
     );
     // Anchored: the trusted (oracle) arrow; the MLLM's arrow keeps step-relative classes.
     let targets = |choice: ArrowChoice, noise_px: f32| {
-        let ex = Example::new(
-            &cfg,
-            &img,
-            "push",
-            0,
-            Some(arrow),
-            Some(arrow),
-            &tracks,
-            None,
-        );
-        let mut rng = Rng::new(3);
-        let batch = make_batch(
-            &cfg,
-            &[&ex],
-            &[choice],
-            true,
-            noise_px,
-            &mut rng,
-            &Device::Cpu,
-        )
-        .unwrap();
+        let batch = push_batch(&cfg, &img, &tracks, arrow, choice, noise_px);
         assert_eq!(batch.anchored, vec![choice == ArrowChoice::Oracle]);
         target_classes(&batch)
     };
@@ -703,27 +687,7 @@ fn anchor_features_are_each_points_offset_from_the_arrows_position_at_its_step()
     let tracks: crate::flow::Tracks = (0..h).map(|_| start.clone()).collect();
     // The arrow moves 0.5 px right a step at constant speed.
     let arrow = Arrow::new([9.0, 12.0], [9.0 + 0.5 * (h - 1) as f64, 12.0]);
-    let ex = Example::new(
-        &cfg,
-        &img,
-        "push",
-        0,
-        Some(arrow),
-        Some(arrow),
-        &tracks,
-        None,
-    );
-    let mut rng = Rng::new(0);
-    let batch = make_batch(
-        &cfg,
-        &[&ex],
-        &[ArrowChoice::Oracle],
-        true,
-        0.0,
-        &mut rng,
-        &Device::Cpu,
-    )
-    .unwrap();
+    let batch = push_batch(&cfg, &img, &tracks, arrow, ArrowChoice::Oracle, 0.0);
     let unit = 2.0 / (size - 1) as f32; // one input pixel in [-1, 1] units
     let shift = batch
         .arrow_shift
