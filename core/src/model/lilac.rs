@@ -79,8 +79,7 @@ impl LilacModel {
         &self.cfg
     }
 
-    /// Sets the decoding used by [`FlowPredictor::predict`].
-    /// Decodes every arrow, trusted or not, with `mode`.
+    /// Sets the decoding used by [`FlowPredictor::predict`] for every arrow, trusted or not.
     pub fn set_decode(&mut self, mode: DecodeMode) {
         self.cfg.decode = mode;
         self.cfg.decode_trusted = None;
@@ -217,9 +216,11 @@ impl LilacModel {
         let start = to_tensor(&batch.start_in.iter().collect::<Vec<_>>())?; // (b, 1, N, 2)
         let mut cache = self.decoder.start_incremental(&h_mm, &mem_mask)?;
         for t in 0..steps.saturating_sub(1) {
-            let current = to_tensor(&tracks.iter().map(|ex| &ex[t]).collect::<Vec<_>>())?; // (b, 1, N, 2)
-            let pair = Tensor::cat(&[&start, &current], 1)?; // (b, 2, N, 2): features need step 0
-                                                             // Features need step 0; with anchor features, the arrow's shift at steps 0 and t.
+            // The points at step t, (b, 1, N, 2).
+            let current = to_tensor(&tracks.iter().map(|ex| &ex[t]).collect::<Vec<_>>())?;
+            // Features need step 0: (b, 2, N, 2); with anchor features, the arrow's shift at
+            // steps 0 and t as well.
+            let pair = Tensor::cat(&[&start, &current], 1)?;
             let shift = if self.cfg.decoder.anchor_features {
                 Some(Tensor::cat(
                     &[
