@@ -52,6 +52,10 @@ pub struct TrainArgs {
     /// more point features).
     #[arg(long)]
     anchor_features: bool,
+    /// With --trust-input and the class head: a second per-point head for trusted arrows (with
+    /// --arrow-anchor their classes are in another frame of reference than the MLLM arrows').
+    #[arg(long)]
+    trusted_head: bool,
     /// Tell the model whether the arrow is trusted (the error-free arrow in training; at inference
     /// an arrow a person drew or corrected, or `lilac eval --prompt oracle`) or the MLLM's.
     #[arg(long)]
@@ -115,6 +119,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     model_cfg.decoder.local_features = a.local_features;
     model_cfg.decoder.anchor_features = a.anchor_features;
     model_cfg.decoder.head = a.head;
+    model_cfg.decoder.trusted_head = a.trusted_head;
     let mut cfg = TrainConfig::new(model_cfg);
     cfg.epochs = a.epochs;
     cfg.use_sem = !a.no_sem;

@@ -187,6 +187,9 @@ pub struct Batch {
     /// Per example, whether its classes are anchored to the arrow's position at each step (a
     /// trusted arrow with `arrow_anchor`) rather than relative to the current point.
     pub anchored: Vec<bool>,
+    /// (b,) 1 for an example whose arrow is trusted (the error-free arrow in training, an arrow a
+    /// person drew or checked in the app), else 0: selects the trusted head with `trusted_head`.
+    pub trusted: Tensor,
 }
 
 /// The arrow baseline's displacement for each step t → t + 1 (input pixels), the offsets the
@@ -236,6 +239,7 @@ pub fn make_batch(
     let mut prompt = Vec::with_capacity(b * (PROMPT_FEATURES + 1));
     let mut step_offset_in = Vec::with_capacity(b);
     let mut anchored = Vec::with_capacity(b);
+    let mut trusted_flags = Vec::with_capacity(b);
     let horizon = cfg.decoder.horizon;
     for (ex, choice) in examples.iter().zip(arrows) {
         let arrow = match (cfg.use_vp, choice) {
@@ -251,6 +255,7 @@ pub fn make_batch(
             prompt.push(if trusted { 1.0 } else { 0.0 });
         }
         anchored.push(cfg.arrow_anchor && cfg.trust_input && cfg.arrow_residual && trusted);
+        trusted_flags.push(if trusted { 1f32 } else { 0.0 });
         step_offset_in.push(arrow_step_offsets(cfg, arrow, horizon));
     }
     let mut shift = Vec::with_capacity(b * horizon * 2);
@@ -382,5 +387,6 @@ pub fn make_batch(
         step_offset_in,
         arrow_shift,
         anchored,
+        trusted: Tensor::from_vec(trusted_flags, b, device)?,
     })
 }

@@ -29,6 +29,10 @@ pub enum ConfigError {
     /// arrow residual.
     #[error("arrow_anchor needs trust_input and arrow_residual")]
     Anchor,
+    /// `decoder.trusted_head` selects a head by the trust flag, so it needs the trust input and the
+    /// class head.
+    #[error("decoder.trusted_head needs trust_input and the class head")]
+    TrustedHead,
     /// Fewer than two classes along `axis` (`bins_x` or `bins_y`).
     #[error("bins and max_tokens must be positive")]
     Bins { axis: &'static str, bins: usize },
@@ -249,6 +253,7 @@ impl LilacConfig {
                 prompt_features: super::cross_modal_adapter::PROMPT_FEATURES,
                 local_features: false,
                 anchor_features: false,
+                trusted_head: false,
                 head: semantic_alignment_decoder::HeadMode::Classes,
             },
             use_vp: true,
@@ -288,6 +293,12 @@ impl LilacConfig {
         }
         if self.arrow_anchor && !(self.trust_input && self.arrow_residual) {
             return Err(ConfigError::Anchor);
+        }
+        if self.decoder.trusted_head
+            && !(self.trust_input
+                && self.decoder.head == semantic_alignment_decoder::HeadMode::Classes)
+        {
+            return Err(ConfigError::TrustedHead);
         }
         for (axis, bins) in [("x", self.decoder.bins_x), ("y", self.decoder.bins_y)] {
             if bins < 2 {

@@ -151,9 +151,12 @@ impl LilacModel {
         let (mut logits_x, mut logits_y, mut displacements) = (None, None, None);
         match self.cfg.decoder.head {
             HeadMode::Classes => {
-                let logits = self
-                    .decoder
-                    .point_logits(&steps, &step_feats, step_local.as_ref())?; // (b, H-1, N, K)
+                let logits = self.decoder.point_logits(
+                    &steps,
+                    &step_feats,
+                    step_local.as_ref(),
+                    Some(&batch.trusted),
+                )?; // (b, H-1, N, K)
                 let (x, y) = self.decoder.split_logits(&logits)?;
                 (logits_x, logits_y) = (Some(x), Some(y));
             }
@@ -251,7 +254,12 @@ impl LilacModel {
                 // Class coordinates (class bins/2 is zero displacement), b × N each.
             let (dx, dy) = match self.cfg.decoder.head {
                 HeadMode::Classes => {
-                    let logits = self.decoder.point_logits(&out, &feats, local.as_ref())?; // (b, 1, N, K)
+                    let logits = self.decoder.point_logits(
+                        &out,
+                        &feats,
+                        local.as_ref(),
+                        Some(&batch.trusted),
+                    )?; // (b, 1, N, K)
                     let (lx, ly) = self.decoder.split_logits(&logits)?;
                     (
                         decode_classes(&lx.squeeze(1)?, mode)?,

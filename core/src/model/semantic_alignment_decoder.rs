@@ -22,6 +22,13 @@
 //!   residual from the per-point features. A rigid object's image motion over one step is close to such
 //!   a map, so straight motions carry no per-point noise. Trained with an L1 loss on the displacement
 //!   in input pixels ([`super::loss::displacement_l1`]).
+//! - **Trusted head** ([`Config::trusted_head`], class head only): a second per-point head (its own
+//!   token and point projections and output classes, under `trusted.`) for the examples whose arrow
+//!   is trusted. With `arrow_anchor` a trusted arrow's classes are positions relative to the arrow's
+//!   path and an MLLM arrow's are corrections to its step: two frames of reference. One head serving
+//!   both has to answer in both from the same hidden features; with two heads the trunk is shared
+//!   and each frame gets its own read-out. Both heads run on every example and the trust flag
+//!   selects one per example, so a batch can mix them.
 
 use candle_core::{Result, Tensor, D};
 use candle_nn::{layer_norm, linear, LayerNorm, Linear, Module, VarBuilder};
@@ -63,6 +70,10 @@ pub struct Config {
     /// step (its start plus the arrow's progress so far; see [`point_features`]).
     #[serde(default)]
     pub anchor_features: bool,
+    /// A second per-point head for trusted arrows (see the module docs). Off in checkpoints that
+    /// predate it.
+    #[serde(default)]
+    pub trusted_head: bool,
 }
 
 impl Config {
@@ -222,13 +233,13 @@ pub struct SemanticAlignmentDecoder {
     cls: Tensor,
     layers: Vec<DecoderLayer>,
     ln: LayerNorm,
-    head_token: Linear,
-    head_point: Linear,
-    head_out: Linear,
+    /// The per-point head; with `trusted_head`, the one for untrusted arrows.
+    head: PointHead,
+    /// The per-point head for trusted arrows (with `trusted_head`).
+    trusted: Option<PointHead>,
     sem: Linear,
-    /// Local features into the set embedding and into the head (with `local_features`).
+    /// Local features into the set embedding (with `local_features`).
     local_in: Option<Linear>,
-    local_head: Option<Linear>,
     /// The affine head's per-step map (6 values) and per-point residual (2 values).
     affine: Option<(Linear, Linear)>,
 }
@@ -260,17 +271,15 @@ impl SemanticAlignmentDecoder {
             cls: vb.get_with_hints((1, 1, d), "cls", init)?,
             layers,
             ln: layer_norm(d, crate::nn::LAYER_NORM_EPS, vb.pp("ln"))?,
-            head_token: linear(d, d, vb.pp("head_token"))?,
-            head_point: linear(cfg.point_feature_count(), d, vb.pp("head_point"))?,
-            head_out: linear(d, cfg.bins_x + cfg.bins_y, vb.pp("head_out"))?,
-            sem: linear(d, cfg.sentence_dim, vb.pp("sem"))?,
-            local_in: if cfg.local_features {
-                Some(linear(d, d, vb.pp("local_in"))?)
+            head: PointHead::new(&cfg, vb.clone())?,
+            trusted: if cfg.trusted_head {
+                Some(PointHead::new(&cfg, vb.pp("trusted"))?)
             } else {
                 None
             },
-            local_head: if cfg.local_features {
-                Some(linear(d, d, vb.pp("local_head"))?)
+            sem: linear(d, cfg.sentence_dim, vb.pp("sem"))?,
+            local_in: if cfg.local_features {
+                Some(linear(d, d, vb.pp("local_in"))?)
             } else {
                 None
             },
@@ -410,35 +419,28 @@ impl SemanticAlignmentDecoder {
         }
     }
 
-    /// The per-point head's hidden features (b, T, N, d) from `tokens` (b, T, d), `features`
-    /// (b, T, N, 6) and `local` (b, T, N, d, with `local_features`).
-    fn point_hidden(
-        &self,
-        tokens: &Tensor,
-        features: &Tensor,
-        local: Option<&Tensor>,
-    ) -> Result<Tensor> {
-        let (tokens, features) = (&tokens.contiguous()?, &features.contiguous()?);
-        let tok = self.head_token.forward(tokens)?.unsqueeze(2)?; // (b, T, 1, d)
-        let mut pt = self.head_point.forward(features)?; // (b, T, N, d)
-        match (&self.local_head, local) {
-            (Some(l), Some(local)) => pt = (pt + l.forward(&local.contiguous()?)?)?,
-            (Some(_), None) => candle_core::bail!("this decoder needs local features"),
-            (None, _) => {}
-        }
-        gelu(&pt.broadcast_add(&tok)?) // (b, T, N, d)
-    }
-
     /// Per-point flow logits for the next step: `tokens` (b, T, d), `features` (b, T, N, 6), `local`
     /// as in [`Self::forward`] → (b, T, N, bins_x + bins_y) (the first `bins_x` are horizontal classes).
+    /// `trusted` (b,) is 1 for the examples whose arrow is trusted: with `trusted_head` their logits
+    /// come from the trusted head (ignored without it).
     pub fn point_logits(
         &self,
         tokens: &Tensor,
         features: &Tensor,
         local: Option<&Tensor>,
+        trusted: Option<&Tensor>,
     ) -> Result<Tensor> {
-        self.head_out
-            .forward(&self.point_hidden(tokens, features, local)?)
+        let plain = self.head.logits(tokens, features, local)?; // (b, T, N, K)
+        match (&self.trusted, trusted) {
+            (Some(head), Some(flag)) => {
+                let b = tokens.dim(0)?;
+                let m = flag.reshape((b, 1, 1, 1))?; // (b, 1, 1, 1)
+                let own = head.logits(tokens, features, local)?; // (b, T, N, K)
+                own.broadcast_mul(&m)? + plain.broadcast_mul(&(1.0 - &m)?)?
+            }
+            (Some(_), None) => candle_core::bail!("this decoder needs the examples' trust flags"),
+            (None, _) => Ok(plain),
+        }
     }
 
     /// The affine head's displacements to the next step (b, T, N, 2) in input pixels (before the
@@ -466,7 +468,7 @@ impl SemanticAlignmentDecoder {
         let mapped = matrix
             .broadcast_mul(&rel.unsqueeze(3)?)? // (b, T, N, 2, 2): row i, column j
             .sum(4)?; // (b, T, N, 2)
-        let hidden = self.point_hidden(tokens, features, local)?;
+        let hidden = self.head.hidden(tokens, features, local)?;
         let res = (residual.forward(&hidden)? * AFFINE_RESIDUAL_PX)?; // (b, T, N, 2)
         mapped.broadcast_add(&translation)? + res
     }
@@ -483,5 +485,50 @@ impl SemanticAlignmentDecoder {
             .narrow(D::Minus1, self.cfg.bins_x, self.cfg.bins_y)?
             .contiguous()?;
         Ok((x, y))
+    }
+}
+
+/// A per-point head: each point's hidden features from its step's token, its own features and (with
+/// `local_features`) its local image feature, then its flow classes.
+#[derive(Clone, Debug)]
+struct PointHead {
+    token: Linear,
+    point: Linear,
+    local: Option<Linear>,
+    out: Linear,
+}
+
+impl PointHead {
+    fn new(cfg: &Config, vb: VarBuilder) -> Result<Self> {
+        let d = cfg.d_model;
+        Ok(Self {
+            token: linear(d, d, vb.pp("head_token"))?,
+            point: linear(cfg.point_feature_count(), d, vb.pp("head_point"))?,
+            local: if cfg.local_features {
+                Some(linear(d, d, vb.pp("local_head"))?)
+            } else {
+                None
+            },
+            out: linear(d, cfg.bins_x + cfg.bins_y, vb.pp("head_out"))?,
+        })
+    }
+
+    /// Hidden features (b, T, N, d) from `tokens` (b, T, d), `features` (b, T, N, F) and `local`
+    /// (b, T, N, d, with `local_features`).
+    fn hidden(&self, tokens: &Tensor, features: &Tensor, local: Option<&Tensor>) -> Result<Tensor> {
+        let (tokens, features) = (&tokens.contiguous()?, &features.contiguous()?);
+        let tok = self.token.forward(tokens)?.unsqueeze(2)?; // (b, T, 1, d)
+        let mut pt = self.point.forward(features)?; // (b, T, N, d)
+        match (&self.local, local) {
+            (Some(l), Some(local)) => pt = (pt + l.forward(&local.contiguous()?)?)?,
+            (Some(_), None) => candle_core::bail!("this decoder needs local features"),
+            (None, _) => {}
+        }
+        gelu(&pt.broadcast_add(&tok)?) // (b, T, N, d)
+    }
+
+    /// Logits (b, T, N, bins_x + bins_y).
+    fn logits(&self, tokens: &Tensor, features: &Tensor, local: Option<&Tensor>) -> Result<Tensor> {
+        self.out.forward(&self.hidden(tokens, features, local)?)
     }
 }

@@ -1013,3 +1013,102 @@ fn a_trusted_arrow_gets_its_own_decoding_where_the_config_names_one() {
     model.set_decode(DecodeMode::Argmax);
     assert_eq!(model.config().decode_for(true), DecodeMode::Argmax);
 }
+
+#[test]
+fn the_trusted_head_gives_the_logits_of_trusted_examples_only() {
+    let mut cfg = LilacConfig::tiny();
+    cfg.arrow_residual = true;
+    cfg.set_trust_input(true);
+    cfg.decoder.trusted_head = true;
+    assert_eq!(cfg.validate(), Ok(()));
+    let dcfg = cfg.decoder;
+    let varmap = VarMap::new();
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+    let dec = SemanticAlignmentDecoder::new(dcfg, vb).unwrap();
+    // The second head has its own weights under `trusted.`.
+    let names: Vec<String> = varmap.data().lock().unwrap().keys().cloned().collect();
+    assert!(
+        names.iter().any(|n| n == "trusted.head_out.weight"),
+        "{names:?}"
+    );
+    assert!(names.iter().any(|n| n == "head_out.weight"));
+    let dev = Device::Cpu;
+    let tokens = Tensor::randn(0f32, 1.0, (2, 3, dcfg.d_model), &dev).unwrap();
+    let points = Tensor::randn(0f32, 0.5, (2, 3, 4, 2), &dev).unwrap();
+    let mask = Tensor::ones((2, 4), DType::F32, &dev).unwrap();
+    let feats = point_features(&points, &mask, None).unwrap();
+    let logits = |flags: &[f32]| {
+        let flags = Tensor::new(flags, &dev).unwrap();
+        dec.point_logits(&tokens, &feats, None, Some(&flags))
+            .unwrap()
+    };
+    let row = |t: &Tensor, i: usize| -> Vec<f32> {
+        t.get(i)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap()
+    };
+    let (mixed, all_trusted, none_trusted) = (
+        logits(&[1.0, 0.0]),
+        logits(&[1.0, 1.0]),
+        logits(&[0.0, 0.0]),
+    );
+    assert_eq!(row(&mixed, 0), row(&all_trusted, 0));
+    assert_eq!(row(&mixed, 1), row(&none_trusted, 1));
+    let diff: f32 = row(&all_trusted, 0)
+        .iter()
+        .zip(row(&none_trusted, 0))
+        .map(|(a, b)| (a - b).abs())
+        .sum();
+    assert!(diff > 1e-3, "the two heads gave the same logits");
+    // Without the flags the decoder refuses rather than guessing a head.
+    assert!(dec.point_logits(&tokens, &feats, None, None).is_err());
+    // A model with the trusted head trains and predicts on a batch of both kinds.
+    let size = cfg.image.input_size;
+    let h = dcfg.horizon;
+    let img = RgbImage::new(size as u32, size as u32);
+    let start: Vec<[f64; 2]> = (0..3).map(|k| [8.0 + k as f64, 12.0]).collect();
+    let tracks: crate::flow::Tracks = (0..h).map(|_| start.clone()).collect();
+    let arrow = Arrow::new([9.0, 12.0], [12.0, 12.0]);
+    let ex = Example::new(
+        &cfg,
+        &img,
+        "push",
+        0,
+        Some(arrow),
+        Some(arrow),
+        &tracks,
+        None,
+    );
+    let mut rng = Rng::new(3);
+    let batch = make_batch(
+        &cfg,
+        &[&ex, &ex],
+        &[ArrowChoice::Oracle, ArrowChoice::Mllm],
+        true,
+        0.0,
+        &mut rng,
+        &dev,
+    )
+    .unwrap();
+    assert_eq!(batch.trusted.to_vec1::<f32>().unwrap(), vec![1.0, 0.0]);
+    let model = LilacModel::fresh(cfg.clone()).unwrap();
+    assert!(model.forward_train(&batch).is_ok());
+    let pred = model
+        .predict_batch(&batch, h, DecodeMode::Expected)
+        .unwrap();
+    assert_eq!(pred.len(), 2);
+    // It needs the trust input; older configs load without it.
+    let mut no_trust = cfg.clone();
+    no_trust.set_trust_input(false);
+    assert_eq!(no_trust.validate(), Err(ConfigError::TrustedHead));
+    let mut old = serde_json::to_value(&cfg).unwrap();
+    old["decoder"]
+        .as_object_mut()
+        .unwrap()
+        .remove("trusted_head");
+    let back: LilacConfig = serde_json::from_value(old).unwrap();
+    assert!(!back.decoder.trusted_head);
+}
