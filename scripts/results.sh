@@ -72,7 +72,7 @@ want trajectory && { [ -f "$TRAJ_SET/dataset.json" ] || "$BIN" synth --out "$TRA
 
 # The default model's recipe. The bundled checkpoint is its training seed 0 (written with --f16);
 # seeds 1 and 2 are trained into $RUNS for the spread over training seeds.
-FLOW_ARGS=(--epochs 2 --arrow-residual --local-features --arrow-profile smoothstep --trust-input
+FLOW_ARGS=(--epochs 2 --arrow-residual --local-features --arrow-profile smoothstep --trust-input --arrow-anchor --trusted-head
   --photometric-augment)
 SEEDS=(1 2)
 seed_ckpt() { echo "$RUNS/flow2-s$1/lilac-small.safetensors"; }
