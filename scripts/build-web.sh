@@ -63,18 +63,18 @@ if [ "$profile" != debug ] && [ "$opt" != 0 ]; then
   wasm_opt=${WASM_OPT_BIN:-wasm-opt}
   wasm_opt_version=$("$wasm_opt" --version 2>/dev/null | sed -n 's/.*version \([0-9]*\).*/\1/p' || true)
   npm_wasm_opt=web/test/node_modules/.bin/wasm-opt
-  if [ -z "${WASM_OPT_BIN:-}" ] && [ "${wasm_opt_version:-0}" -lt 111 ] && [ ! -x "$npm_wasm_opt" ] \
-    && command -v npm >/dev/null; then
-    # No usable wasm-opt: install the pinned binaryen (and the browser test's packages) once, since an
+  if [ -z "${WASM_OPT_BIN:-}" ] && [ "${wasm_opt_version:-0}" -lt 111 ]; then
+    # binaryen from npm (pinned in web/test/package.json), installed once when missing: an
     # unoptimised wasm is about 0.15 MB larger over the wire and the booth's transfer budget is 8 MB.
-    echo "no wasm-opt 111+ found: installing the pinned binaryen with npm ci in web/test (once)"
-    (cd web/test && npm ci --no-audit --no-fund --ignore-scripts >/dev/null) ||
-      echo "npm ci in web/test failed; the wasm is not optimised" >&2
-  fi
-  if [ -z "${WASM_OPT_BIN:-}" ] && [ "${wasm_opt_version:-0}" -lt 111 ] && [ -x "$npm_wasm_opt" ]; then
-    # binaryen from npm (pinned in web/test/package.json; `cd web/test && npm ci` installs it).
-    wasm_opt=$npm_wasm_opt
-    wasm_opt_version=$("$wasm_opt" --version 2>/dev/null | sed -n 's/.*version \([0-9]*\).*/\1/p' || true)
+    if [ ! -x "$npm_wasm_opt" ] && command -v npm >/dev/null; then
+      echo "no wasm-opt 111+ found: installing the pinned binaryen with npm ci in web/test (once)"
+      (cd web/test && npm ci --no-audit --no-fund --ignore-scripts >/dev/null) ||
+        echo "npm ci in web/test failed; the wasm is not optimised" >&2
+    fi
+    if [ -x "$npm_wasm_opt" ]; then
+      wasm_opt=$npm_wasm_opt
+      wasm_opt_version=$("$wasm_opt" --version 2>/dev/null | sed -n 's/.*version \([0-9]*\).*/\1/p' || true)
+    fi
   fi
   if [ -z "$wasm_opt_version" ]; then
     echo "wasm-opt not found (cargo install wasm-opt, or WASM_OPT_BIN=...); the wasm is not optimised" >&2

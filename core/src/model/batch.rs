@@ -251,11 +251,12 @@ pub fn make_batch(
         prompt.extend(prompt_features(arrow, size));
         // Trusted: the error-free arrow (in training) or an arrow a person drew or checked.
         let trusted = arrow.is_some() && *choice == ArrowChoice::Oracle;
+        let trust_flag = if trusted { 1f32 } else { 0.0 };
         if cfg.trust_input {
-            prompt.push(if trusted { 1.0 } else { 0.0 });
+            prompt.push(trust_flag);
         }
         anchored.push(cfg.arrow_anchor && cfg.trust_input && cfg.arrow_residual && trusted);
-        trusted_flags.push(if trusted { 1f32 } else { 0.0 });
+        trusted_flags.push(trust_flag);
         step_offset_in.push(arrow_step_offsets(cfg, arrow, horizon));
     }
     let mut shift = Vec::with_capacity(b * horizon * 2);

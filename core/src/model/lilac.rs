@@ -244,14 +244,15 @@ impl LilacModel {
             } else {
                 None
             };
+            // The step's output token, (b, 1, d).
             let out = self.decoder.step(
                 &feats,
                 &batch.point_mask,
                 &batch.prompt,
                 local.as_ref(),
                 &mut cache,
-            )?; // (b, 1, d)
-                // Class coordinates (class bins/2 is zero displacement), b × N each.
+            )?;
+            // Class coordinates (class bins/2 is zero displacement), b × N each.
             let (dx, dy) = match self.cfg.decoder.head {
                 HeadMode::Classes => {
                     let logits = self.decoder.point_logits(

@@ -422,7 +422,8 @@ impl SemanticAlignmentDecoder {
     /// Per-point flow logits for the next step: `tokens` (b, T, d), `features` (b, T, N, 6), `local`
     /// as in [`Self::forward`] → (b, T, N, bins_x + bins_y) (the first `bins_x` are horizontal classes).
     /// `trusted` (b,) is 1 for the examples whose arrow is trusted: with `trusted_head` their logits
-    /// come from the trusted head (ignored without it).
+    /// come from the trusted head (ignored without it). A head that no example uses is not run, so
+    /// batch-1 inference runs one head.
     pub fn point_logits(
         &self,
         tokens: &Tensor,
@@ -430,17 +431,22 @@ impl SemanticAlignmentDecoder {
         local: Option<&Tensor>,
         trusted: Option<&Tensor>,
     ) -> Result<Tensor> {
-        let plain = self.head.logits(tokens, features, local)?; // (b, T, N, K)
-        match (&self.trusted, trusted) {
-            (Some(head), Some(flag)) => {
-                let b = tokens.dim(0)?;
-                let m = flag.reshape((b, 1, 1, 1))?; // (b, 1, 1, 1)
-                let own = head.logits(tokens, features, local)?; // (b, T, N, K)
-                own.broadcast_mul(&m)? + plain.broadcast_mul(&(1.0 - &m)?)?
-            }
+        let (head, flag) = match (&self.trusted, trusted) {
+            (Some(head), Some(flag)) => (head, flag),
             (Some(_), None) => candle_core::bail!("this decoder needs the examples' trust flags"),
-            (None, _) => Ok(plain),
+            (None, _) => return self.head.logits(tokens, features, local), // (b, T, N, K)
+        };
+        let flags = flag.to_vec1::<f32>()?; // b values, 0 or 1
+        if flags.iter().all(|&f| f == 1.0) {
+            return head.logits(tokens, features, local);
         }
+        let plain = self.head.logits(tokens, features, local)?; // (b, T, N, K)
+        if flags.iter().all(|&f| f == 0.0) {
+            return Ok(plain);
+        }
+        let m = flag.reshape((flags.len(), 1, 1, 1))?; // (b, 1, 1, 1)
+        let own = head.logits(tokens, features, local)?; // (b, T, N, K)
+        own.broadcast_mul(&m)? + plain.broadcast_mul(&(1.0 - &m)?)?
     }
 
     /// The affine head's displacements to the next step (b, T, N, 2) in input pixels (before the
