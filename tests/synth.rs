@@ -369,6 +369,73 @@ fn baselines_evaluate_as_expected() {
     std::fs::remove_dir_all(root).unwrap();
 }
 
+#[test]
+fn triage_sweep_rows_match_triaged_evaluations_and_slices_by_prompt_error() {
+    use lilac_core::eval::{evaluate_triage_sweep, PROMPT_ERROR_TAG};
+    use lilac_core::triage::{TriageConfig, TriageDecision};
+    let root = temp_dir("triage");
+    let cfg = SynthConfig {
+        size_px: 96,
+        ..SynthConfig::default()
+    };
+    generate::write_set(&root, 60, 5, &cfg, 0.0, 0.5, |_, _| {}).unwrap();
+    let ds = Dataset::open(&root).unwrap();
+    let eval_cfg = EvalConfig {
+        tag: PROMPT_ERROR_TAG.into(),
+        ..EvalConfig::default()
+    };
+    let grid = [
+        TriageConfig::OFF,
+        TriageConfig {
+            drop_above: 0.9,
+            trust_below: 0.2,
+        },
+    ];
+    let sweep = evaluate_triage_sweep(&ds, &ArrowBaseline, &eval_cfg, &grid, None).unwrap();
+    assert_eq!(sweep.rows.len(), 2);
+    let plain = evaluate(&ds, &ArrowBaseline, &eval_cfg, None).unwrap();
+    // "Never drop, never trust" is the untriaged evaluation (a missing arrow predicts without one
+    // either way).
+    assert_eq!(sweep.rows[0].overall, plain.overall);
+    assert_eq!(sweep.episodes, plain.episodes);
+    // Every other row is what `evaluate` gives with that triage.
+    let triaged = evaluate(
+        &ds,
+        &ArrowBaseline,
+        &EvalConfig {
+            triage: Some(grid[1]),
+            ..eval_cfg.clone()
+        },
+        None,
+    )
+    .unwrap();
+    assert_eq!(sweep.rows[1].overall, triaged.overall);
+    assert_eq!(sweep.rows[1].decisions, triaged.triage_decisions);
+    assert_eq!(
+        triaged.triage_decisions.values().sum::<usize>(),
+        triaged.episodes
+    );
+    // The off-image and degenerate arrows the simulated MLLM draws are dropped.
+    assert!(
+        triaged
+            .triage_decisions
+            .get(&TriageDecision::Dropped)
+            .copied()
+            .unwrap_or(0)
+            > 0
+    );
+    // Slices are the recorded categories.
+    assert!(
+        plain.per_tag.contains_key("ok"),
+        "{:?}",
+        plain.per_tag.keys()
+    );
+    for k in plain.per_tag.keys() {
+        assert!(PromptErrorLabel::parse(k).is_some(), "{k}");
+    }
+    std::fs::remove_dir_all(root).unwrap();
+}
+
 /// Records whether every image it is shown is flat grey and whether it got an arrow, then predicts
 /// as the arrow baseline.
 struct ImageProbe {

@@ -39,6 +39,20 @@ pub struct EvalArgs {
     /// hyper-parameter: choose it on a val split.
     #[arg(long, default_value_t = 0.0)]
     trusted_arrow_weight: f64,
+    /// Slice the per-tag rows by this episode tag (task, object), or by visual_prompt_error (the
+    /// MLLM arrow's recorded error category).
+    #[arg(long, default_value = "task")]
+    by: String,
+    /// With --prompt mllm: triage each MLLM arrow first (`lilac_core::triage`): drop it at or above
+    /// suspicion DROP, trust it at or below TRUST, e.g. `0.95,0.05`; `chosen` gives the thresholds
+    /// chosen on val for the bundled checkpoint. Hyper-parameters: choose them on a val split with
+    /// --triage-sweep (`scripts/choose-triage.sh`).
+    #[arg(long, value_name = "DROP,TRUST", value_parser = parse_triage)]
+    triage: Option<lilac_core::triage::TriageConfig>,
+    /// Measure a grid of triage thresholds with the MLLM arrows in one pass and print one row per
+    /// pair (ignores --prompt and --triage).
+    #[arg(long)]
+    triage_sweep: bool,
     /// Print one JSON object instead of the table.
     #[arg(long)]
     json: bool,
@@ -94,6 +108,12 @@ fn parse_decode(s: &str) -> Result<lilac_core::model::DecodeMode, String> {
     })
 }
 
+pub(crate) fn parse_triage(s: &str) -> Result<lilac_core::triage::TriageConfig, String> {
+    lilac_core::triage::TriageConfig::parse(s).ok_or_else(|| {
+        format!("expected DROP,TRUST (two numbers, e.g. 0.95,0.05) or chosen, got {s:?}")
+    })
+}
+
 fn pct(v: f64) -> String {
     if v.is_finite() {
         format!("{:.1}", 100.0 * v)
@@ -124,6 +144,53 @@ fn row(name: &str, m: &FlowMetrics) -> String {
     )
 }
 
+fn decisions_text(
+    d: &std::collections::BTreeMap<lilac_core::triage::TriageDecision, usize>,
+) -> String {
+    lilac_core::triage::TriageDecision::ALL
+        .iter()
+        .map(|k| format!("{} {}", k.as_str(), d.get(k).copied().unwrap_or(0)))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The sweep as one row per threshold pair, lowest ADE marked.
+fn format_sweep(s: &eval::TriageSweep, data: &Path) -> String {
+    let mut out = format!(
+        "triage sweep of {} on {} split {} ({} episodes, MLLM arrows), δ = {} px\n",
+        s.model,
+        data.display(),
+        s.split.as_str(),
+        s.episodes,
+        s.delta_px
+    );
+    let best = s
+        .rows
+        .iter()
+        .map(|r| r.overall.ade_px)
+        .filter(|v| v.is_finite())
+        .fold(f64::INFINITY, f64::min);
+    out.push_str(&format!(
+        "{:>6} {:>6} {:>8}  decisions\n",
+        "drop≥", "trust≤", "ADE↓"
+    ));
+    for r in &s.rows {
+        out.push_str(&format!(
+            "{:>6} {:>6} {:>8}  {}{}\n",
+            r.triage.drop_above,
+            r.triage.trust_below,
+            num(r.overall.ade_px, 3),
+            decisions_text(&r.decisions),
+            if r.overall.ade_px == best {
+                "  ← lowest"
+            } else {
+                ""
+            }
+        ));
+    }
+    out
+}
+
 /// The report as a table in the layout of the paper's Table I, with per-task rows.
 pub fn format_table(r: &EvalReport, data: &Path) -> String {
     let mut s = String::new();
@@ -135,7 +202,17 @@ pub fn format_table(r: &EvalReport, data: &Path) -> String {
         r.episodes,
         r.points,
         r.prompt.as_str(),
-        if r.grey_images { ", grey images" } else { "" },
+        match (&r.triage, r.grey_images) {
+            (Some(t), grey) => format!(
+                ", triaged (drop ≥ {}, trust ≤ {}: {}){}",
+                t.drop_above,
+                t.trust_below,
+                decisions_text(&r.triage_decisions),
+                if grey { ", grey images" } else { "" }
+            ),
+            (None, true) => ", grey images".to_string(),
+            (None, false) => String::new(),
+        },
         r.delta_px,
         r.resolutions.join(", ")
     ));
@@ -184,11 +261,32 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         prompt: a.prompt,
         delta_px: a.delta,
         grey_images: a.grey_images,
-        ..EvalConfig::default()
+        tag: a.by.clone(),
+        triage: a.triage,
     };
+    if a.triage.is_some() && a.prompt != PromptMode::Mllm {
+        anyhow::bail!("--triage applies to the MLLM's arrows (--prompt mllm)");
+    }
     let total = dataset.ids(a.split).len() as u64;
     let bar = crate::progress::bar(total, "eval");
     let mut on_progress = |done: usize, _total: usize| bar.set_position(done as u64);
+    if a.triage_sweep {
+        let grid = lilac_core::triage::TriageConfig::sweep_grid();
+        let sweep = eval::evaluate_triage_sweep(
+            &dataset,
+            model.as_ref(),
+            &cfg,
+            &grid,
+            Some(&mut on_progress),
+        )?;
+        bar.finish_and_clear();
+        if a.json {
+            println!("{}", serde_json::to_string(&sweep)?);
+        } else {
+            print!("{}", format_sweep(&sweep, &a.data));
+        }
+        return Ok(());
+    }
     let report = eval::evaluate(&dataset, model.as_ref(), &cfg, Some(&mut on_progress))?;
     bar.finish_and_clear();
     if a.json {

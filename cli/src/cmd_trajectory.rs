@@ -69,6 +69,10 @@ pub struct TrajectoryArgs {
     /// With --flow-model: the arrow it gets: mllm (the episode's), oracle or none.
     #[arg(long, default_value = "mllm")]
     prompt: String,
+    /// With --flow-model and --prompt mllm: triage each MLLM arrow first (`lilac eval --triage`):
+    /// drop it at or above suspicion DROP, trust it at or below TRUST (or `chosen`).
+    #[arg(long, value_name = "DROP,TRUST", value_parser = crate::cmd_eval::parse_triage)]
+    triage: Option<lilac_core::triage::TriageConfig>,
     /// With --data: exit non-zero when any episode was rejected (each is always reported with
     /// its reason, and the others are evaluated).
     #[arg(long)]
@@ -317,9 +321,13 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
         None => None,
     };
     let prompt: PromptMode = a.prompt.parse().map_err(anyhow::Error::msg)?;
-    let tracks = match &model {
-        Some(m) => TrackSource::Model(m, prompt),
-        None => TrackSource::GroundTruth {
+    if a.triage.is_some() && (model.is_none() || prompt != PromptMode::Mllm) {
+        anyhow::bail!("--triage applies to a --flow-model's MLLM arrows (--prompt mllm)");
+    }
+    let tracks = match (&model, a.triage) {
+        (Some(m), Some(t)) => TrackSource::Triaged(m, t),
+        (Some(m), None) => TrackSource::Model(m, prompt),
+        (None, _) => TrackSource::GroundTruth {
             noise_px: a.flow_noise_px,
         },
     };
@@ -340,7 +348,15 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
     bar.finish_and_clear();
     let ms_per_episode = 1000.0 * t0.elapsed().as_secs_f64() / r.episodes.len().max(1) as f64;
     let tracks_desc = match &a.flow_model {
-        Some(p) => format!("flow predicted by {} ({} arrows)", p.display(), a.prompt),
+        Some(p) => match a.triage {
+            Some(t) => format!(
+                "flow predicted by {} (mllm arrows, triaged: drop ≥ {}, trust ≤ {})",
+                p.display(),
+                t.drop_above,
+                t.trust_below
+            ),
+            None => format!("flow predicted by {} ({} arrows)", p.display(), a.prompt),
+        },
         None if a.flow_noise_px > 0.0 => format!("GT tracks + {:.1} px noise", a.flow_noise_px),
         None => "GT tracks".to_string(),
     };
@@ -357,6 +373,7 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
                     .into(),
             );
             obj.insert("prompt".into(), prompt.as_str().into());
+            obj.insert("triage".into(), serde_json::to_value(a.triage)?);
             obj.insert("flow_noise_px".into(), a.flow_noise_px.into());
             obj.insert("ms_per_episode".into(), ms_per_episode.into());
         }

@@ -15,6 +15,9 @@ use serde::{Deserialize, Serialize};
 use crate::flow::{FlowError, FlowPredictor, FlowQuery};
 use crate::format::{Dataset, EpisodeError, LoadedEpisode, Split};
 use crate::metrics::{FlowMetrics, MetricsError, TaggedMetrics, DEFAULT_DELTA_PX};
+use crate::triage::{
+    triage_candidates, triaged_flow, TriageCandidates, TriageConfig, TriageContext, TriageDecision,
+};
 use crate::visual_prompt::{oracle_arrow, Arrow};
 
 /// Which arrow the predictor is given.
@@ -65,7 +68,13 @@ pub struct EvalConfig {
     /// Replace every image by flat grey ([`GREY_LEVEL`]) before prediction (the image-reliance
     /// ablation); the arrow, instruction and query points are unchanged.
     pub grey_images: bool,
+    /// With `prompt: Mllm`: triage the MLLM's arrow first ([`crate::triage`]).
+    pub triage: Option<TriageConfig>,
 }
+
+/// The tag name that slices by the episode's recorded prompt-error category (`visual_prompt_error`)
+/// instead of one of its `tags`.
+pub const PROMPT_ERROR_TAG: &str = "visual_prompt_error";
 
 /// The grey value (all three channels) of the grey-image ablation: the middle of the 8-bit range.
 pub const GREY_LEVEL: u8 = 128;
@@ -83,6 +92,7 @@ impl Default for EvalConfig {
             delta_px: DEFAULT_DELTA_PX,
             tag: "task".into(),
             grey_images: false,
+            triage: None,
         }
     }
 }
@@ -97,6 +107,12 @@ pub struct EvalReport {
     /// Whether the images were replaced by flat grey (the image-reliance ablation).
     #[serde(default)]
     pub grey_images: bool,
+    /// The triage thresholds the MLLM's arrows went through, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub triage: Option<TriageConfig>,
+    /// With triage: how many episodes each decision got (`dropped`, `trusted`, `as_given`).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub triage_decisions: BTreeMap<TriageDecision, usize>,
     /// Distinct image sizes of the evaluated episodes, e.g. `["128x128"]` (pixel errors are at these).
     pub resolutions: Vec<String>,
     /// Episodes scored.
@@ -129,6 +145,110 @@ pub enum EvalError {
     NoTracks { root: PathBuf, split: &'static str },
 }
 
+/// One configuration of a triage sweep, measured.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TriageSweepRow {
+    pub triage: TriageConfig,
+    pub overall: FlowMetrics,
+    pub per_tag: BTreeMap<String, FlowMetrics>,
+    /// How many episodes each decision got.
+    pub decisions: BTreeMap<TriageDecision, usize>,
+}
+
+/// A triage sweep of a split ([`evaluate_triage_sweep`]).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TriageSweep {
+    pub model: String,
+    pub split: Split,
+    pub delta_px: f64,
+    pub episodes: usize,
+    /// Every configuration of the grid, in the grid's order.
+    pub rows: Vec<TriageSweepRow>,
+}
+
+/// Measures every triage configuration of `grid` on a split with the episodes' MLLM arrows, in one
+/// pass: each episode's candidate flows (without the arrow, as given, trusted) are predicted once and
+/// each configuration scores the one it chooses. `cfg.prompt` and `cfg.triage` are ignored.
+pub fn evaluate_triage_sweep(
+    dataset: &Dataset,
+    predictor: &dyn FlowPredictor,
+    cfg: &EvalConfig,
+    grid: &[TriageConfig],
+    mut progress: Option<&mut dyn FnMut(usize, usize)>,
+) -> Result<TriageSweep, EvalError> {
+    let ids = dataset.ids(cfg.split);
+    if ids.is_empty() {
+        return Err(EvalError::EmptySplit {
+            root: dataset.root.clone(),
+            split: cfg.split.as_str(),
+        });
+    }
+    let mut sums = vec![TaggedMetrics::default(); grid.len()];
+    let mut decisions = vec![BTreeMap::<TriageDecision, usize>::new(); grid.len()];
+    let mut episodes = 0;
+    for (i, id) in ids.iter().enumerate() {
+        let loaded = dataset.load_episode(id)?;
+        let ep = &loaded.episode;
+        if let Some(query) = episode_query(&loaded, PromptMode::Mllm) {
+            let flow_error = |source| EvalError::Flow {
+                id: id.clone(),
+                source,
+            };
+            let c: TriageCandidates =
+                triage_candidates(predictor, &query, &triage_context(&loaded), true)
+                    .map_err(flow_error)?;
+            for (k, t) in grid.iter().enumerate() {
+                let d = t.decide(c.suspicion, query.arrow.is_some());
+                let flow = c.flow(d).unwrap_or(&c.without_arrow);
+                sums[k]
+                    .add_episode(
+                        episode_tag(&loaded, &cfg.tag),
+                        flow,
+                        &ep.tracks,
+                        ep.visibility.as_deref(),
+                        cfg.delta_px,
+                    )
+                    .map_err(|source| EvalError::Metrics {
+                        id: id.clone(),
+                        source,
+                    })?;
+                *decisions[k].entry(d).or_insert(0) += 1;
+            }
+            episodes += 1;
+        }
+        if let Some(p) = progress.as_mut() {
+            p(i + 1, ids.len());
+        }
+    }
+    if episodes == 0 {
+        return Err(EvalError::NoTracks {
+            root: dataset.root.clone(),
+            split: cfg.split.as_str(),
+        });
+    }
+    let rows = grid
+        .iter()
+        .zip(sums.iter().zip(decisions))
+        .map(|(t, (s, decisions))| TriageSweepRow {
+            triage: *t,
+            overall: s.overall.finish(),
+            per_tag: s
+                .per_tag
+                .iter()
+                .map(|(k, v)| (k.clone(), v.finish()))
+                .collect(),
+            decisions,
+        })
+        .collect();
+    Ok(TriageSweep {
+        model: predictor.name(),
+        split: cfg.split,
+        delta_px: cfg.delta_px,
+        episodes,
+        rows,
+    })
+}
+
 /// The arrow an episode gets under `mode`.
 pub fn arrow_for(loaded: &LoadedEpisode, mode: PromptMode) -> Option<Arrow> {
     match mode {
@@ -154,42 +274,68 @@ pub fn episode_query(loaded: &LoadedEpisode, mode: PromptMode) -> Option<FlowQue
     })
 }
 
-/// Scores one loaded episode into `sums`; returns |M| of the episode. Episodes without tracks give 0.
+/// The tag of `loaded` that `tag_name` slices by ([`PROMPT_ERROR_TAG`] or a key of its `tags`).
+fn episode_tag<'a>(loaded: &'a LoadedEpisode, tag_name: &str) -> Option<&'a str> {
+    let ep = &loaded.episode;
+    if tag_name == PROMPT_ERROR_TAG {
+        return ep.visual_prompt_error.as_deref();
+    }
+    ep.tags
+        .as_ref()
+        .and_then(|t| t.get(tag_name))
+        .map(String::as_str)
+}
+
+/// What triage reads of an episode besides the query: the MLLM's box (never the ground-truth box),
+/// the depth map and `world_from_camera`.
+pub fn triage_context(loaded: &LoadedEpisode) -> TriageContext<'_> {
+    TriageContext {
+        mllm_bbox: loaded.episode.mllm_bbox,
+        depth: loaded.scene.depth.as_ref(),
+        world_from_camera: loaded.episode.world_from_camera.as_ref(),
+    }
+}
+
+/// Scores one loaded episode into `sums`; returns |M| of the episode and, with triage, its decision.
+/// Episodes without tracks give 0.
 pub fn evaluate_episode(
     loaded: &LoadedEpisode,
     predictor: &dyn FlowPredictor,
     cfg: &EvalConfig,
     sums: &mut TaggedMetrics,
-) -> Result<u64, EvalError> {
+) -> Result<(u64, Option<TriageDecision>), EvalError> {
     let ep = &loaded.episode;
     let id = ep.id.clone();
     let Some(mut query) = episode_query(loaded, cfg.prompt) else {
-        return Ok(0);
+        return Ok((0, None));
     };
     let grey;
     if cfg.grey_images {
         grey = grey_image(loaded.scene.rgb.width(), loaded.scene.rgb.height());
         query.rgb = &grey;
     }
-    let pred = predictor
-        .predict(&query)
-        .map_err(|source| EvalError::Flow {
-            id: id.clone(),
-            source,
-        })?;
-    let tag = ep
-        .tags
-        .as_ref()
-        .and_then(|t| t.get(&cfg.tag))
-        .map(String::as_str);
-    sums.add_episode(
-        tag,
-        &pred,
-        &ep.tracks,
-        ep.visibility.as_deref(),
-        cfg.delta_px,
-    )
-    .map_err(|source| EvalError::Metrics { id, source })
+    let flow_error = |source| EvalError::Flow {
+        id: id.clone(),
+        source,
+    };
+    let (pred, decision) = match cfg.triage.filter(|_| cfg.prompt == PromptMode::Mllm) {
+        Some(t) => {
+            let triaged =
+                triaged_flow(predictor, &query, &triage_context(loaded), &t).map_err(flow_error)?;
+            (triaged.flow, Some(triaged.decision))
+        }
+        None => (predictor.predict(&query).map_err(flow_error)?, None),
+    };
+    let points = sums
+        .add_episode(
+            episode_tag(loaded, &cfg.tag),
+            &pred,
+            &ep.tracks,
+            ep.visibility.as_deref(),
+            cfg.delta_px,
+        )
+        .map_err(|source| EvalError::Metrics { id, source })?;
+    Ok((points, decision))
 }
 
 /// Evaluates `predictor` on a split. `progress(done, total)` is called after each episode.
@@ -210,6 +356,7 @@ pub fn evaluate(
     let mut resolutions = BTreeSet::new();
     let (mut episodes, mut skipped) = (0, 0);
     let mut rejected = Vec::new();
+    let mut decisions = BTreeMap::new();
     let reject = |id: &str, reason: String| crate::detok::eval::Rejection {
         id: id.to_string(),
         reason,
@@ -222,9 +369,12 @@ pub fn evaluate(
                 // Scored into a copy first, so a failure half-way leaves the sums untouched.
                 let mut with = sums.clone();
                 match evaluate_episode(&loaded, predictor, cfg, &mut with) {
-                    Ok(_) => {
+                    Ok((_, decision)) => {
                         sums = with;
                         episodes += 1;
+                        if let Some(d) = decision {
+                            *decisions.entry(d).or_insert(0) += 1;
+                        }
                         resolutions.insert(format!(
                             "{}x{}",
                             loaded.scene.camera.width, loaded.scene.camera.height
@@ -250,6 +400,8 @@ pub fn evaluate(
         prompt: cfg.prompt,
         delta_px: cfg.delta_px,
         grey_images: cfg.grey_images,
+        triage: cfg.triage.filter(|_| cfg.prompt == PromptMode::Mllm),
+        triage_decisions: decisions,
         resolutions: resolutions.into_iter().collect(),
         episodes,
         skipped_without_tracks: skipped,

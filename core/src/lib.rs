@@ -38,6 +38,7 @@ pub mod stats;
 pub mod synth;
 #[cfg(feature = "teacher")]
 pub mod teacher;
+pub mod triage;
 pub mod visual_prompt;
 
 pub use camera::PinholeCamera;

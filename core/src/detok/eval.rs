@@ -358,6 +358,8 @@ pub enum TrackSource<'a> {
     GroundTruth { noise_px: f64 },
     /// The flow a model predicts with the given arrow.
     Model(&'a dyn FlowPredictor, PromptMode),
+    /// The flow a model predicts with the episode's MLLM arrow after triage ([`crate::triage`]).
+    Triaged(&'a dyn FlowPredictor, crate::triage::TriageConfig),
 }
 
 /// What [`evaluate_split`] evaluates and how.
@@ -476,6 +478,20 @@ pub fn evaluate_split(
                 };
                 match model.predict(&query) {
                     Ok(t) => Cow::Owned(t),
+                    Err(err) => {
+                        reject(RejectReason::Flow(err));
+                        continue;
+                    }
+                }
+            }
+            TrackSource::Triaged(model, triage) => {
+                let Some(query) = episode_query(&loaded, PromptMode::Mllm) else {
+                    reject(RejectReason::NoTracks);
+                    continue;
+                };
+                let ctx = crate::eval::triage_context(&loaded);
+                match crate::triage::triaged_flow(model, &query, &ctx, &triage) {
+                    Ok(t) => Cow::Owned(t.flow),
                     Err(err) => {
                         reject(RejectReason::Flow(err));
                         continue;

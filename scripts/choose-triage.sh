@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Chooses the arrow-triage thresholds (lilac_core::triage) on a validation split: measures the grid of
+# `lilac eval --triage-sweep` with the MLLM arrows and prints the pair with the lowest ADE, and the
+# untriaged ADE for comparison. Choose on a val split only, never on a set you report on.
+#
+#   scripts/choose-triage.sh CHECKPOINT VAL_SET     (e.g. data/flow-train-4242: lilac synth --seed 4242)
+set -euo pipefail
+CKPT=${1:?usage: choose-triage.sh CHECKPOINT VAL_SET}
+VAL=${2:?usage: choose-triage.sh CHECKPOINT VAL_SET}
+BIN=${LILAC_BIN:-lilac}
+OUT=$(mktemp)
+trap 'rm -f "$OUT"' EXIT
+"$BIN" eval --data "$VAL" --split val --model "$CKPT" --triage-sweep --json >"$OUT"
+python3 - "$OUT" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1]))
+rows = [r for r in s["rows"] if r["overall"]["ade_px"] == r["overall"]["ade_px"]]
+off = next(r for r in rows if r["triage"]["drop_above"] > 1 and r["triage"]["trust_below"] < 0)
+best = min(rows, key=lambda r: (r["overall"]["ade_px"], -r["triage"]["drop_above"], r["triage"]["trust_below"]))
+d = best["decisions"]
+print("val episodes %d; untriaged ADE %.3f px" % (s["episodes"], off["overall"]["ade_px"]))
+print("chosen: --triage %s,%s  ADE %.3f px (dropped %d, trusted %d, as given %d)" % (
+    best["triage"]["drop_above"], best["triage"]["trust_below"], best["overall"]["ade_px"],
+    d.get("dropped", 0), d.get("trusted", 0), d.get("as_given", 0)))
+PY
