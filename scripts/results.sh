@@ -10,8 +10,8 @@
 # --train-ablations trains what the tables need and is missing (resumable) into $LILAC_RUNS: the
 # default model with training seeds 1 and 2 (the bundled checkpoint is seed 0; the flow tables give
 # mean ± std over the three), the w/o VP
-# and w/o L_sem checkpoints (seed 0) and the refinement decoder trained on the bundled model's
-# predicted flow; without it, rows whose checkpoints are missing are left out (the full model's rows
+# and w/o L_sem checkpoints (seed 0) and the refinement decoders trained on the bundled model's
+# predicted flow (with MLLM and trusted arrows, and with trusted arrows only); without it, rows whose checkpoints are missing are left out (the full model's rows
 # then use the bundled checkpoint alone).
 # Sets go to $LILAC_DATA (default data/, ignored by git). Timings in the tables are what this run
 # measured on the machine that ran it.
@@ -79,6 +79,16 @@ seed_ckpt() { echo "$RUNS/flow2-s$1/lilac-small.safetensors"; }
 NOVP="$RUNS/flow2-novp/lilac-small.safetensors"
 NOSEM="$RUNS/flow2-nosem/lilac-small.safetensors"
 DETOK_PRED="$RUNS/detok2-predicted/detok.safetensors"
+# The same decoder trained on the flow predicted from trusted (error-free) arrows only, for the rows
+# with trusted arrows, on a larger set of its own seed (train 6400 / val 800 / test 800, unused) for
+# 6000 steps. Chosen on the val split of $DETOK_SET, oracle arrows, refined median: 37.30 mm, against
+# 38.87 mm for the same trained on $DETOK_SET and 40.39 mm for the mixed decoder above (the mixed
+# decoder trained the same way on the larger set was worse there, 44.10 mm, and is not used).
+DETOK_TRUSTED_SEED=5152
+DETOK_TRUSTED_SET="$DATA/detok-train-$DETOK_TRUSTED_SEED"
+[ "$TRAIN" = 1 ] && { [ -f "$DETOK_TRUSTED_SET/dataset.json" ] || "$BIN" synth --out "$DETOK_TRUSTED_SET" \
+  --episodes 8000 --seed $DETOK_TRUSTED_SEED >/dev/null; }
+DETOK_PRED_TRUSTED="$RUNS/detok3-predicted-oracle/detok.safetensors"
 if [ "$TRAIN" = 1 ]; then
   for s in "${SEEDS[@]}"; do
     RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$(seed_ckpt "$s")" --seed "$s" "${FLOW_ARGS[@]}"
@@ -87,6 +97,8 @@ if [ "$TRAIN" = 1 ]; then
   RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$NOSEM" --seed 0 "${FLOW_ARGS[@]}" --no-sem
   [ -f "$DETOK_PRED" ] || RAYON_NUM_THREADS=1 "$BIN" train-detok --data "$DETOK_SET" --out "$DETOK_PRED" \
     --flow-model "$FULL" --flow-prompt mllm --flow-prompt oracle
+  [ -f "$DETOK_PRED_TRUSTED" ] || RAYON_NUM_THREADS=1 "$BIN" train-detok --data "$DETOK_TRUSTED_SET" \
+    --out "$DETOK_PRED_TRUSTED" --flow-model "$FULL" --flow-prompt oracle --steps 6000
 fi
 FULL_CKPTS=("$FULL")
 for s in "${SEEDS[@]}"; do
@@ -99,10 +111,18 @@ PRIMARY=$FULL
 # Every evaluation is kept as JSON under $OUT/eval (NAME.PROMPT.I.json, I = training seed index); the
 # tables are built from those files.
 mkdir -p "$OUT/eval"
-ev() { # name prompt grey(0/1) model...
-  local name=$1 prompt=$2 grey=$3; shift 3
+# The arrow triage (lilac_core::triage) with the thresholds chosen on val for the bundled checkpoint
+# (scripts/choose-triage.sh CKPT data/flow-train-4242, stored as TriageConfig::CHOSEN).
+TRIAGE=chosen
+ev() { # name prompt mode(plain/grey/triage/bycat/bycat-triage) model...
+  local name=$1 prompt=$2 mode=$3; shift 3
   local i=0 extra=()
-  if [ "$grey" = 1 ]; then extra=(--grey-images); fi
+  case $mode in
+    grey) extra=(--grey-images) ;;
+    triage) extra=(--triage "$TRIAGE") ;;
+    bycat) extra=(--by visual_prompt_error) ;;
+    bycat-triage) extra=(--by visual_prompt_error --triage "$TRIAGE") ;;
+  esac
   for model in "$@"; do
     "$BIN" eval --data "$TEST_SET" --split test --model "$model" --prompt "$prompt" ${extra[@]+"${extra[@]}"} \
       --json > "$OUT/eval/$name.$prompt.$i.json"
@@ -110,14 +130,21 @@ ev() { # name prompt grey(0/1) model...
   done
 }
 want_flow && for prompt in mllm oracle; do
-  ev zero "$prompt" 0 baseline:zero
-  ev arrow "$prompt" 0 baseline:arrow
-  ev eased "$prompt" 0 baseline:arrow-eased
-  if [ -f "$NOVP" ]; then ev novp "$prompt" 0 "$NOVP"; fi
-  if [ -f "$NOSEM" ]; then ev nosem "$prompt" 0 "$NOSEM"; fi
-  ev full "$prompt" 0 "${FULL_CKPTS[@]}"
-  ev grey "$prompt" 1 "${FULL_CKPTS[@]}"
+  ev zero "$prompt" plain baseline:zero
+  ev arrow "$prompt" plain baseline:arrow
+  ev eased "$prompt" plain baseline:arrow-eased
+  if [ -f "$NOVP" ]; then ev novp "$prompt" plain "$NOVP"; fi
+  if [ -f "$NOSEM" ]; then ev nosem "$prompt" plain "$NOSEM"; fi
+  ev full "$prompt" plain "${FULL_CKPTS[@]}"
+  ev grey "$prompt" grey "${FULL_CKPTS[@]}"
 done
+want_flow && {
+  ev triaged mllm triage "${FULL_CKPTS[@]}"
+  ev arrowtriaged mllm triage baseline:arrow
+  ev arrowcat mllm bycat baseline:arrow
+  ev fullcat mllm bycat "${FULL_CKPTS[@]}"
+  ev triagedcat mllm bycat-triage "${FULL_CKPTS[@]}"
+}
 
 # --- flow table ---------------------------------------------------------------------------------
 want flow && python3 - "$OUT/eval" "${#FULL_CKPTS[@]}" > "$OUT/flow" <<'PY'
@@ -130,9 +157,10 @@ def cell(vals, fmt):
         return (fmt + " ± " + fmt) % (statistics.mean(vals), statistics.stdev(vals))
     return fmt % vals[0]
 full = "%d training seeds, mean ± std" % seeds if seeds > 1 else "1 training seed"
-rows = [("zero (points stay put)", "zero"), ("arrow baseline", "arrow"),
+rows = [("zero (points stay put)", "zero"), ("arrow baseline", "arrow"), ("arrow baseline + arrow triage", "arrowtriaged"),
         ("arrow baseline, rest-to-rest timing", "eased"), ("LILAC w/o VP (1 training seed)", "novp"), ("LILAC w/o L_sem (1 training seed)", "nosem"),
-        ("LILAC (full, %s)" % full, "full"), ("LILAC (full, %s), grey images" % full, "grey")]
+        ("LILAC (full, %s)" % full, "full"), ("LILAC (full, %s), grey images" % full, "grey"),
+        ("LILAC (full, %s) + arrow triage" % full, "triaged")]
 print("| method | prompt | ADE↓ [px] | AUC↑ | P@5↑ [%] | P@10↑ [%] | P@20↑ [%] | points |")
 print("|---|---|---|---|---|---|---|---|")
 for label, name in rows:
@@ -145,7 +173,7 @@ for label, name in rows:
         cells += [cell([100 * x[k] for x in o], "%.1f") for k in ["p_at_5", "p_at_10", "p_at_20"]]
         cells.append(str(o[0]["points"]))
         print("| " + " | ".join(cells) + " |")
-for label, name in rows[3:5]:
+for label, name in rows[4:6]:
     if not runs(name, "mllm"):
         print("(%s row: run with --train-ablations)" % label)
 PY
@@ -162,11 +190,21 @@ def cell(rs, tag):
         return "%.2f ± %.2f" % (statistics.mean(vals), statistics.stdev(vals))
     return "%.2f" % vals[0]
 cols = [("arrow", "oracle"), ("eased", "oracle"), ("full", "oracle"), ("grey", "oracle"), ("arrow", "mllm"),
-        ("full", "mllm")]
+        ("full", "mllm"), ("triaged", "mllm")]
 rs = {c: runs(*c) for c in cols}
 first = rs[("arrow", "oracle")][0]
-print("| task tag | episodes | arrow baseline, oracle arrow | arrow baseline (rest to rest), oracle arrow | LILAC, oracle arrow | LILAC, oracle arrow, grey images | arrow baseline, MLLM arrow | LILAC, MLLM arrow |")
-print("|---|---|---|---|---|---|---|---|")
+print("| task tag | episodes | arrow baseline, oracle arrow | arrow baseline (rest to rest), oracle arrow | LILAC, oracle arrow | LILAC, oracle arrow, grey images | arrow baseline, MLLM arrow | LILAC, MLLM arrow | LILAC + arrow triage, MLLM arrow |")
+print("|---|---|---|---|---|---|---|---|---|")
+for tag in ["all"] + sorted(first["per_tag"]):
+    n = (first["overall"] if tag == "all" else first["per_tag"][tag])["episodes"]
+    print("| %s | %d | " % (tag, n) + " | ".join(cell(rs[c], tag) for c in cols) + " |")
+print()
+# The same MLLM arrows sliced by the error category the simulated MLLM recorded (the paper's six and ok).
+cols = [("arrowcat", "mllm"), ("fullcat", "mllm"), ("triagedcat", "mllm")]
+rs = {c: runs(*c) for c in cols}
+first = rs[("arrowcat", "mllm")][0]
+print("| MLLM arrow's category | episodes | arrow baseline | LILAC | LILAC + arrow triage |")
+print("|---|---|---|---|---|")
 for tag in ["all"] + sorted(first["per_tag"]):
     n = (first["overall"] if tag == "all" else first["per_tag"][tag])["episodes"]
     print("| %s | %d | " % (tag, n) + " | ".join(cell(rs[c], tag) for c in cols) + " |")
@@ -197,11 +235,18 @@ want trajectory && {
   traj_row "ground truth"
   traj_row "bundled flow model, MLLM arrows" --flow-model "$PRIMARY" --prompt mllm
   traj_row "bundled flow model, oracle arrows" --flow-model "$PRIMARY" --prompt oracle
+  traj_row "bundled flow model, MLLM arrows + arrow triage" --flow-model "$PRIMARY" --prompt mllm --triage "$TRIAGE"
   if [ -f "$DETOK_PRED" ]; then
     traj_row "bundled flow model, MLLM arrows, refinement trained on predicted flow" \
       --flow-model "$PRIMARY" --prompt mllm --checkpoint "$DETOK_PRED"
     traj_row "bundled flow model, oracle arrows, refinement trained on predicted flow" \
       --flow-model "$PRIMARY" --prompt oracle --checkpoint "$DETOK_PRED"
+    if [ -f "$DETOK_PRED_TRUSTED" ]; then
+      traj_row "bundled flow model, oracle arrows, refinement trained on predicted flow from trusted arrows" \
+        --flow-model "$PRIMARY" --prompt oracle --checkpoint "$DETOK_PRED_TRUSTED"
+    fi
+    traj_row "bundled flow model, MLLM arrows + arrow triage, refinement trained on predicted flow" \
+      --flow-model "$PRIMARY" --prompt mllm --triage "$TRIAGE" --checkpoint "$DETOK_PRED"
   else
     echo "(rows with the refinement trained on predicted flow: run with --train-ablations)"
   fi
@@ -227,7 +272,7 @@ done
 python3 - "$OUT" > "$OUT/other-renderer" <<'PY'
 import json, statistics, sys, pathlib
 out = pathlib.Path(sys.argv[1])
-rows = [("zero (points stay put)", "zero"), ("arrow baseline", "arrow"),
+rows = [("zero (points stay put)", "zero"), ("arrow baseline", "arrow"), ("arrow baseline + arrow triage", "arrowtriaged"),
         ("arrow baseline, rest-to-rest timing", "eased"), ("LILAC (full, bundled)", "model")]
 reps = {key: json.loads((out / ("mj-%s.json" % key)).read_text()) for _, key in rows}
 arrow = reps["arrow"]

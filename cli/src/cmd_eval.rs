@@ -130,9 +130,9 @@ fn num(v: f64, digits: usize) -> String {
     }
 }
 
-fn row(name: &str, m: &FlowMetrics) -> String {
+fn row(name: &str, width: usize, m: &FlowMetrics) -> String {
     format!(
-        "{:<14} {:>8} {:>9} {:>8} {:>7} {:>8} {:>9} {:>9}",
+        "{:<width$} {:>8} {:>9} {:>8} {:>7} {:>8} {:>9} {:>9}",
         name,
         m.episodes,
         m.points,
@@ -222,14 +222,21 @@ pub fn format_table(r: &EvalReport, data: &Path) -> String {
             r.skipped_without_tracks
         ));
     }
+    let width = r
+        .per_tag
+        .keys()
+        .map(|k| k.chars().count())
+        .chain([14, r.tag.chars().count()])
+        .max()
+        .unwrap_or(14);
     s.push_str(&format!(
-        "{:<14} {:>8} {:>9} {:>8} {:>7} {:>8} {:>9} {:>9}\n",
-        "task", "episodes", "points", "ADE↓", "AUC↑", "P@5↑[%]", "P@10↑[%]", "P@20↑[%]"
+        "{:<width$} {:>8} {:>9} {:>8} {:>7} {:>8} {:>9} {:>9}\n",
+        r.tag, "episodes", "points", "ADE↓", "AUC↑", "P@5↑[%]", "P@10↑[%]", "P@20↑[%]"
     ));
-    s.push_str(&row("all", &r.overall));
+    s.push_str(&row("all", width, &r.overall));
     s.push('\n');
     for (tag, m) in &r.per_tag {
-        s.push_str(&row(tag, m));
+        s.push_str(&row(tag, width, m));
         s.push('\n');
     }
     s

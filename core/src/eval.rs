@@ -107,6 +107,9 @@ pub struct EvalReport {
     /// Whether the images were replaced by flat grey (the image-reliance ablation).
     #[serde(default)]
     pub grey_images: bool,
+    /// The tag the per-tag rows are sliced by ([`EvalConfig::tag`]).
+    #[serde(default = "default_tag")]
+    pub tag: String,
     /// The triage thresholds the MLLM's arrows went through, if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub triage: Option<TriageConfig>,
@@ -128,6 +131,10 @@ pub struct EvalReport {
     pub per_tag: BTreeMap<String, FlowMetrics>,
     /// Raw sums, so reports of disjoint parts can be merged.
     pub sums: TaggedMetrics,
+}
+
+fn default_tag() -> String {
+    "task".into()
 }
 
 /// Why an evaluation failed.
@@ -400,6 +407,7 @@ pub fn evaluate(
         prompt: cfg.prompt,
         delta_px: cfg.delta_px,
         grey_images: cfg.grey_images,
+        tag: cfg.tag.clone(),
         triage: cfg.triage.filter(|_| cfg.prompt == PromptMode::Mllm),
         triage_decisions: decisions,
         resolutions: resolutions.into_iter().collect(),
