@@ -79,7 +79,7 @@ impl TriageConfig {
     /// threshold, "never" included on both sides.
     pub fn sweep_grid() -> Vec<TriageConfig> {
         const DROP: [f64; 10] = [0.5, 0.7, 0.8, 0.9, 0.95, 0.98, 0.99, 0.995, 0.999, 2.0];
-        const TRUST: [f64; 9] = [-1.0, 0.01, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6];
+        const TRUST: [f64; 12] = [-1.0, 0.01, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9];
         DROP.iter()
             .flat_map(|&drop_above| {
                 TRUST.iter().map(move |&trust_below| TriageConfig {
@@ -300,7 +300,7 @@ mod tests {
         assert_eq!(TriageConfig::parse("chosen"), Some(TriageConfig::CHOSEN));
         assert_eq!(TriageConfig::parse("nan,0.1"), None);
         let grid = TriageConfig::sweep_grid();
-        assert_eq!(grid.len(), 90);
+        assert_eq!(grid.len(), 120);
         assert!(grid.contains(&TriageConfig::OFF));
     }
 
