@@ -92,6 +92,10 @@ pub struct TrainArgs {
     /// episode's simulated-MLLM arrow.
     #[arg(long, default_value_t = 0.5)]
     oracle_arrow_prob: f64,
+    /// Probability that a training example shows no arrow at all (before the oracle/MLLM choice):
+    /// trains the answer the arrow triage falls back to when it drops an arrow.
+    #[arg(long, default_value_t = 0.0)]
+    no_arrow_prob: f64,
     /// Validate on at most this many val episodes per epoch.
     #[arg(long, default_value_t = 300)]
     val_max: usize,
@@ -138,6 +142,10 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         );
     }
     cfg.oracle_arrow_prob = a.oracle_arrow_prob;
+    if !(0.0..1.0).contains(&a.no_arrow_prob) {
+        anyhow::bail!("--no-arrow-prob must be in [0, 1), got {}", a.no_arrow_prob);
+    }
+    cfg.no_arrow_prob = a.no_arrow_prob;
     cfg.val_max_episodes = a.val_max;
     if let Some(parent) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)

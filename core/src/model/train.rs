@@ -45,6 +45,11 @@ pub struct TrainConfig {
     pub distill_weight: f64,
     /// Probability of showing the oracle arrow instead of the MLLM's during training.
     pub oracle_arrow_prob: f64,
+    /// Probability of showing no arrow at all (drawn before the oracle/MLLM choice), so the model's
+    /// answer without an arrow, which the arrow triage falls back to, is trained more often than the
+    /// MLLM's own "no visual prompt" rate.
+    #[serde(default)]
+    pub no_arrow_prob: f64,
     /// Gaussian noise (input px) added to teacher-forcing inputs of steps ≥ 1.
     pub point_noise_px: f32,
     /// Validation uses at most this many episodes of the val split.
@@ -77,6 +82,7 @@ impl TrainConfig {
             sem_weight: 10.0,
             distill_weight: 1.0,
             oracle_arrow_prob: 0.5,
+            no_arrow_prob: 0.0,
             point_noise_px: 0.5,
             val_max_episodes: 300,
             max_train_episodes: None,
@@ -658,7 +664,9 @@ pub fn train(
             let arrows: Vec<ArrowChoice> = exs
                 .iter()
                 .map(|_| {
-                    if rng.chance(cfg.oracle_arrow_prob) {
+                    if cfg.no_arrow_prob > 0.0 && rng.chance(cfg.no_arrow_prob) {
+                        ArrowChoice::None
+                    } else if rng.chance(cfg.oracle_arrow_prob) {
                         ArrowChoice::Oracle
                     } else {
                         ArrowChoice::Mllm
