@@ -79,7 +79,9 @@ impl TriageConfig {
     /// threshold, "never" included on both sides.
     pub fn sweep_grid() -> Vec<TriageConfig> {
         const DROP: [f64; 10] = [0.5, 0.7, 0.8, 0.9, 0.95, 0.98, 0.99, 0.995, 0.999, 2.0];
-        const TRUST: [f64; 12] = [-1.0, 0.01, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9];
+        const TRUST: [f64; 12] = [
+            -1.0, 0.01, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9,
+        ];
         DROP.iter()
             .flat_map(|&drop_above| {
                 TRUST.iter().map(move |&trust_below| TriageConfig {
