@@ -5,9 +5,14 @@
 #
 #   scripts/choose-triage.sh CHECKPOINT VAL_SET     (e.g. data/flow-train-4242: lilac synth --seed 4242)
 set -euo pipefail
-CKPT=${1:?usage: choose-triage.sh CHECKPOINT VAL_SET}
-VAL=${2:?usage: choose-triage.sh CHECKPOINT VAL_SET}
-BIN=${LILAC_BIN:-lilac}
+CKPT=$(realpath "${1:?usage: scripts/choose-triage.sh CHECKPOINT VAL_SET}")
+VAL=$(realpath "${2:?usage: scripts/choose-triage.sh CHECKPOINT VAL_SET}")
+cd "$(dirname "$0")/.."
+if [ -n "${LILAC_BIN:-}" ]; then BIN=$LILAC_BIN; else
+  cargo build -q -p lilac-cli
+  BIN="${CARGO_TARGET_DIR:-target}/debug/lilac"
+fi
+[ -f "$VAL/dataset.json" ] || { echo "choose-triage.sh: $VAL is not a Robot Flow set (no dataset.json)" >&2; exit 2; }
 OUT=$(mktemp)
 trap 'rm -f "$OUT"' EXIT
 "$BIN" eval --data "$VAL" --split val --model "$CKPT" --triage-sweep --json >"$OUT"
