@@ -122,6 +122,9 @@ ev() { # name prompt mode(plain/grey/triage/bycat/bycat-triage) model...
     triage) extra=(--triage "$TRIAGE") ;;
     bycat) extra=(--by visual_prompt_error) ;;
     bycat-triage) extra=(--by visual_prompt_error --triage "$TRIAGE") ;;
+    snap) extra=(--snap-start) ;;
+    snap-triage) extra=(--snap-start --triage "$TRIAGE") ;;
+    bycat-snap-triage) extra=(--by visual_prompt_error --snap-start --triage "$TRIAGE") ;;
   esac
   for model in "$@"; do
     "$BIN" eval --data "$TEST_SET" --split test --model "$model" --prompt "$prompt" ${extra[@]+"${extra[@]}"} \
@@ -144,6 +147,9 @@ want_flow && {
   ev arrowcat mllm bycat baseline:arrow
   ev fullcat mllm bycat "${FULL_CKPTS[@]}"
   ev triagedcat mllm bycat-triage "${FULL_CKPTS[@]}"
+  ev arrowsnap mllm snap baseline:arrow
+  ev snaptriaged mllm snap-triage "${FULL_CKPTS[@]}"
+  ev snaptriagedcat mllm bycat-snap-triage "${FULL_CKPTS[@]}"
 }
 
 # --- flow table ---------------------------------------------------------------------------------
@@ -160,7 +166,9 @@ full = "%d training seeds, mean ± std" % seeds if seeds > 1 else "1 training se
 rows = [("zero (points stay put)", "zero"), ("arrow baseline", "arrow"), ("arrow baseline + arrow triage", "arrowtriaged"),
         ("arrow baseline, rest-to-rest timing", "eased"), ("LILAC w/o VP (1 training seed)", "novp"), ("LILAC w/o L_sem (1 training seed)", "nosem"),
         ("LILAC (full, %s)" % full, "full"), ("LILAC (full, %s), grey images" % full, "grey"),
-        ("LILAC (full, %s) + arrow triage" % full, "triaged")]
+        ("LILAC (full, %s) + arrow triage" % full, "triaged"),
+        ("arrow baseline, starts snapped to the points", "arrowsnap"),
+        ("LILAC (full, %s) + starts snapped + arrow triage" % full, "snaptriaged")]
 print("| method | prompt | ADE↓ [px] | AUC↑ | P@5↑ [%] | P@10↑ [%] | P@20↑ [%] | points |")
 print("|---|---|---|---|---|---|---|---|")
 for label, name in rows:
@@ -190,21 +198,21 @@ def cell(rs, tag):
         return "%.2f ± %.2f" % (statistics.mean(vals), statistics.stdev(vals))
     return "%.2f" % vals[0]
 cols = [("arrow", "oracle"), ("eased", "oracle"), ("full", "oracle"), ("grey", "oracle"), ("arrow", "mllm"),
-        ("full", "mllm"), ("triaged", "mllm")]
+        ("full", "mllm"), ("triaged", "mllm"), ("snaptriaged", "mllm")]
 rs = {c: runs(*c) for c in cols}
 first = rs[("arrow", "oracle")][0]
-print("| task tag | episodes | arrow baseline, oracle arrow | arrow baseline (rest to rest), oracle arrow | LILAC, oracle arrow | LILAC, oracle arrow, grey images | arrow baseline, MLLM arrow | LILAC, MLLM arrow | LILAC + arrow triage, MLLM arrow |")
-print("|---|---|---|---|---|---|---|---|---|")
+print("| task tag | episodes | arrow baseline, oracle arrow | arrow baseline (rest to rest), oracle arrow | LILAC, oracle arrow | LILAC, oracle arrow, grey images | arrow baseline, MLLM arrow | LILAC, MLLM arrow | LILAC + arrow triage, MLLM arrow | LILAC + starts snapped + arrow triage, MLLM arrow |")
+print("|---|---|---|---|---|---|---|---|---|---|")
 for tag in ["all"] + sorted(first["per_tag"]):
     n = (first["overall"] if tag == "all" else first["per_tag"][tag])["episodes"]
     print("| %s | %d | " % (tag, n) + " | ".join(cell(rs[c], tag) for c in cols) + " |")
 print()
 # The same MLLM arrows sliced by the error category the simulated MLLM recorded (the paper's six and ok).
-cols = [("arrowcat", "mllm"), ("fullcat", "mllm"), ("triagedcat", "mllm")]
+cols = [("arrowcat", "mllm"), ("fullcat", "mllm"), ("triagedcat", "mllm"), ("snaptriagedcat", "mllm")]
 rs = {c: runs(*c) for c in cols}
 first = rs[("arrowcat", "mllm")][0]
-print("| MLLM arrow's category | episodes | arrow baseline | LILAC | LILAC + arrow triage |")
-print("|---|---|---|---|---|")
+print("| MLLM arrow's category | episodes | arrow baseline | LILAC | LILAC + arrow triage | LILAC + starts snapped + arrow triage |")
+print("|---|---|---|---|---|---|")
 for tag in ["all"] + sorted(first["per_tag"]):
     n = (first["overall"] if tag == "all" else first["per_tag"][tag])["episodes"]
     print("| %s | %d | " % (tag, n) + " | ".join(cell(rs[c], tag) for c in cols) + " |")
@@ -247,6 +255,8 @@ want trajectory && {
     fi
     traj_row "bundled flow model, MLLM arrows + arrow triage, refinement trained on predicted flow" \
       --flow-model "$PRIMARY" --prompt mllm --triage "$TRIAGE" --checkpoint "$DETOK_PRED"
+    traj_row "bundled flow model, MLLM arrows + starts snapped + arrow triage, refinement trained on predicted flow" \
+      --flow-model "$PRIMARY" --prompt mllm --snap-start --triage "$TRIAGE" --checkpoint "$DETOK_PRED"
   else
     echo "(rows with the refinement trained on predicted flow: run with --train-ablations)"
   fi

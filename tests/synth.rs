@@ -424,6 +424,20 @@ fn triage_sweep_rows_match_triaged_evaluations_and_slices_by_prompt_error() {
             .unwrap_or(0)
             > 0
     );
+    // Snapped starts move the arrows (the same points are scored) and are recorded in the report.
+    let snapped = evaluate(
+        &ds,
+        &ArrowBaseline,
+        &EvalConfig {
+            snap_start: true,
+            ..eval_cfg.clone()
+        },
+        None,
+    )
+    .unwrap();
+    assert!(snapped.snap_start && !plain.snap_start);
+    assert_eq!(snapped.points, plain.points);
+    assert_ne!(snapped.overall, plain.overall);
     // Slices are the recorded categories.
     assert!(
         plain.per_tag.contains_key("ok"),

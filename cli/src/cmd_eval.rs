@@ -49,6 +49,10 @@ pub struct EvalArgs {
     /// --triage-sweep (`scripts/choose-triage.sh`).
     #[arg(long, value_name = "DROP,TRUST", value_parser = parse_triage)]
     triage: Option<lilac_core::triage::TriageConfig>,
+    /// With --prompt mllm: move each MLLM arrow's start to the centroid of the query points (the
+    /// object's points at step 0) before triage and prediction; the end is kept.
+    #[arg(long)]
+    snap_start: bool,
     /// Measure a grid of triage thresholds with the MLLM arrows in one pass and print one row per
     /// pair (ignores --prompt and --triage).
     #[arg(long)]
@@ -195,13 +199,14 @@ fn format_sweep(s: &eval::TriageSweep, data: &Path) -> String {
 pub fn format_table(r: &EvalReport, data: &Path) -> String {
     let mut s = String::new();
     s.push_str(&format!(
-        "model {} on {} split {} ({} episodes, {} evaluated points), prompt {}{}, δ = {} px, pixel errors at {} px\n",
+        "model {} on {} split {} ({} episodes, {} evaluated points), prompt {}{}{}, δ = {} px, pixel errors at {} px\n",
         r.model,
         data.display(),
         r.split.as_str(),
         r.episodes,
         r.points,
         r.prompt.as_str(),
+        if r.snap_start { ", starts snapped to the points" } else { "" },
         match (&r.triage, r.grey_images) {
             (Some(t), grey) => format!(
                 ", triaged (drop ≥ {}, trust ≤ {}: {}){}",
@@ -270,9 +275,13 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         grey_images: a.grey_images,
         tag: a.by.clone(),
         triage: a.triage,
+        snap_start: a.snap_start,
     };
     if a.triage.is_some() && a.prompt != PromptMode::Mllm {
         anyhow::bail!("--triage applies to the MLLM's arrows (--prompt mllm)");
+    }
+    if a.snap_start && a.prompt != PromptMode::Mllm && !a.triage_sweep {
+        anyhow::bail!("--snap-start applies to the MLLM's arrows (--prompt mllm)");
     }
     let total = dataset.ids(a.split).len() as u64;
     let bar = crate::progress::bar(total, "eval");

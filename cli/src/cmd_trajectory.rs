@@ -73,6 +73,9 @@ pub struct TrajectoryArgs {
     /// drop it at or above suspicion DROP, trust it at or below TRUST (or `chosen`).
     #[arg(long, value_name = "DROP,TRUST", value_parser = crate::cmd_eval::parse_triage)]
     triage: Option<lilac_core::triage::TriageConfig>,
+    /// With --triage: move each MLLM arrow's start to the query points' centroid first.
+    #[arg(long)]
+    snap_start: bool,
     /// With --data: exit non-zero when any episode was rejected (each is always reported with
     /// its reason, and the others are evaluated).
     #[arg(long)]
@@ -324,8 +327,15 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
     if a.triage.is_some() && (model.is_none() || prompt != PromptMode::Mllm) {
         anyhow::bail!("--triage applies to a --flow-model's MLLM arrows (--prompt mllm)");
     }
+    if a.snap_start && a.triage.is_none() {
+        anyhow::bail!("--snap-start goes with --triage");
+    }
     let tracks = match (&model, a.triage) {
-        (Some(m), Some(t)) => TrackSource::Triaged(m, t),
+        (Some(m), Some(t)) => TrackSource::Triaged {
+            model: m,
+            triage: t,
+            snap_start: a.snap_start,
+        },
         (Some(m), None) => TrackSource::Model(m, prompt),
         (None, _) => TrackSource::GroundTruth {
             noise_px: a.flow_noise_px,
@@ -350,8 +360,9 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
     let tracks_desc = match &a.flow_model {
         Some(p) => match a.triage {
             Some(t) => format!(
-                "flow predicted by {} (mllm arrows, triaged: drop ≥ {}, trust ≤ {})",
+                "flow predicted by {} (mllm arrows{}, triaged: drop ≥ {}, trust ≤ {})",
                 p.display(),
+                if a.snap_start { ", starts snapped" } else { "" },
                 t.drop_above,
                 t.trust_below
             ),
@@ -374,6 +385,7 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
             );
             obj.insert("prompt".into(), prompt.as_str().into());
             obj.insert("triage".into(), serde_json::to_value(a.triage)?);
+            obj.insert("snap_start".into(), a.snap_start.into());
             obj.insert("flow_noise_px".into(), a.flow_noise_px.into());
             obj.insert("ms_per_episode".into(), ms_per_episode.into());
         }

@@ -16,7 +16,8 @@ use crate::flow::{FlowError, FlowPredictor, FlowQuery};
 use crate::format::{Dataset, EpisodeError, LoadedEpisode, Split};
 use crate::metrics::{FlowMetrics, MetricsError, TaggedMetrics, DEFAULT_DELTA_PX};
 use crate::triage::{
-    triage_candidates, triaged_flow, TriageCandidates, TriageConfig, TriageContext, TriageDecision,
+    snap_start, triage_candidates, triaged_flow, TriageCandidates, TriageConfig, TriageContext,
+    TriageDecision,
 };
 use crate::visual_prompt::{oracle_arrow, Arrow};
 
@@ -70,6 +71,9 @@ pub struct EvalConfig {
     pub grey_images: bool,
     /// With `prompt: Mllm`: triage the MLLM's arrow first ([`crate::triage`]).
     pub triage: Option<TriageConfig>,
+    /// With `prompt: Mllm`: move the MLLM arrow's start to the query points' centroid first
+    /// ([`crate::triage::snap_start`]), before any triage.
+    pub snap_start: bool,
 }
 
 /// The tag name that slices by the episode's recorded prompt-error category (`visual_prompt_error`)
@@ -93,6 +97,7 @@ impl Default for EvalConfig {
             tag: "task".into(),
             grey_images: false,
             triage: None,
+            snap_start: false,
         }
     }
 }
@@ -113,6 +118,9 @@ pub struct EvalReport {
     /// The triage thresholds the MLLM's arrows went through, if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub triage: Option<TriageConfig>,
+    /// Whether the MLLM arrows' starts were snapped to the query points ([`EvalConfig::snap_start`]).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub snap_start: bool,
     /// With triage: how many episodes each decision got (`dropped`, `trusted`, `as_given`).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub triage_decisions: BTreeMap<TriageDecision, usize>,
@@ -175,7 +183,8 @@ pub struct TriageSweep {
 
 /// Measures every triage configuration of `grid` on a split with the episodes' MLLM arrows, in one
 /// pass: each episode's candidate flows (without the arrow, as given, trusted) are predicted once and
-/// each configuration scores the one it chooses. `cfg.prompt` and `cfg.triage` are ignored.
+/// each configuration scores the one it chooses. `cfg.prompt` and `cfg.triage` are ignored;
+/// `cfg.snap_start` applies.
 pub fn evaluate_triage_sweep(
     dataset: &Dataset,
     predictor: &dyn FlowPredictor,
@@ -196,7 +205,10 @@ pub fn evaluate_triage_sweep(
     for (i, id) in ids.iter().enumerate() {
         let loaded = dataset.load_episode(id)?;
         let ep = &loaded.episode;
-        if let Some(query) = episode_query(&loaded, PromptMode::Mllm) {
+        if let Some(mut query) = episode_query(&loaded, PromptMode::Mllm) {
+            if cfg.snap_start {
+                query.arrow = query.arrow.and_then(|a| snap_start(a, query.query_points));
+            }
             let flow_error = |source| EvalError::Flow {
                 id: id.clone(),
                 source,
@@ -316,6 +328,9 @@ pub fn evaluate_episode(
     let Some(mut query) = episode_query(loaded, cfg.prompt) else {
         return Ok((0, None));
     };
+    if cfg.snap_start && cfg.prompt == PromptMode::Mllm {
+        query.arrow = query.arrow.and_then(|a| snap_start(a, query.query_points));
+    }
     let grey;
     if cfg.grey_images {
         grey = grey_image(loaded.scene.rgb.width(), loaded.scene.rgb.height());
@@ -409,6 +424,7 @@ pub fn evaluate(
         grey_images: cfg.grey_images,
         tag: cfg.tag.clone(),
         triage: cfg.triage.filter(|_| cfg.prompt == PromptMode::Mllm),
+        snap_start: cfg.snap_start && cfg.prompt == PromptMode::Mllm,
         triage_decisions: decisions,
         resolutions: resolutions.into_iter().collect(),
         episodes,

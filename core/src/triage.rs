@@ -26,6 +26,7 @@ use serde::{Deserialize, Serialize};
 use crate::flow::{FlowError, FlowPredictor, FlowQuery, Tracks};
 use crate::labels::suspicion::{score, SuspicionInput};
 use crate::scene::DepthMap;
+use crate::visual_prompt::Arrow;
 
 /// The two thresholds on the suspicion score, in [0, 1].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -119,6 +120,24 @@ impl TriageDecision {
             TriageDecision::AsGiven => "as_given",
         }
     }
+}
+
+/// The arrow with its start moved to the centroid of the query points (the tracked object's points
+/// at step 0), its end kept: an arrow must start on the object it moves. With a correct arrow this
+/// removes the pointing noise of its start; with one that starts on the wrong spot (the
+/// `incorrect_start_point` category) it repairs it when the end is right. On the synthetic benchmark
+/// the error-free arrow starts at exactly that centroid, so there the gain is larger than with a real
+/// MLLM, whose wrong start often means a wrong object altogether. `None` without query points.
+pub fn snap_start(arrow: Arrow, query_points: &[[f64; 2]]) -> Option<Arrow> {
+    if query_points.is_empty() {
+        return None;
+    }
+    let n = query_points.len() as f64;
+    let sum = query_points
+        .iter()
+        .fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
+    let snapped = Arrow::new([sum[0] / n, sum[1] / n], arrow.end);
+    snapped.is_finite().then_some(snapped)
 }
 
 /// What the suspicion score needs beyond the flow query.
@@ -247,7 +266,6 @@ mod tests {
     use super::*;
     use crate::camera::PinholeCamera;
     use crate::scene::RgbImage;
-    use crate::visual_prompt::Arrow;
 
     /// Moves every point by `(dx, dy)` per step: (1, 0) with a trusted arrow, (0, 1) with an
     /// untrusted one, none without an arrow; so the chosen candidate can be read off the flow.
@@ -282,6 +300,16 @@ mod tests {
             (_, true) => TriageDecision::AsGiven,
             _ => TriageDecision::Dropped,
         }
+    }
+
+    #[test]
+    fn snapping_moves_the_start_to_the_points_centroid_and_keeps_the_end() {
+        let a = Arrow::new([0.0, 0.0], [50.0, 60.0]);
+        let s = snap_start(a, &[[10.0, 20.0], [14.0, 24.0]]).unwrap();
+        assert_eq!(s.start, [12.0, 22.0]);
+        assert_eq!(s.end, [50.0, 60.0]);
+        assert_eq!(snap_start(a, &[]), None);
+        assert_eq!(snap_start(a, &[[f64::NAN, 0.0]]), None);
     }
 
     #[test]

@@ -358,8 +358,14 @@ pub enum TrackSource<'a> {
     GroundTruth { noise_px: f64 },
     /// The flow a model predicts with the given arrow.
     Model(&'a dyn FlowPredictor, PromptMode),
-    /// The flow a model predicts with the episode's MLLM arrow after triage ([`crate::triage`]).
-    Triaged(&'a dyn FlowPredictor, crate::triage::TriageConfig),
+    /// The flow a model predicts with the episode's MLLM arrow after triage ([`crate::triage`]);
+    /// with `snap_start`, the arrow's start is first moved to the query points
+    /// ([`crate::triage::snap_start`]).
+    Triaged {
+        model: &'a dyn FlowPredictor,
+        triage: crate::triage::TriageConfig,
+        snap_start: bool,
+    },
 }
 
 /// What [`evaluate_split`] evaluates and how.
@@ -484,11 +490,20 @@ pub fn evaluate_split(
                     }
                 }
             }
-            TrackSource::Triaged(model, triage) => {
-                let Some(query) = episode_query(&loaded, PromptMode::Mllm) else {
+            TrackSource::Triaged {
+                model,
+                triage,
+                snap_start,
+            } => {
+                let Some(mut query) = episode_query(&loaded, PromptMode::Mllm) else {
                     reject(RejectReason::NoTracks);
                     continue;
                 };
+                if snap_start {
+                    query.arrow = query
+                        .arrow
+                        .and_then(|a| crate::triage::snap_start(a, query.query_points));
+                }
                 let ctx = crate::eval::triage_context(&loaded);
                 match crate::triage::triaged_flow(model, &query, &ctx, &triage) {
                     Ok(t) => Cow::Owned(t.flow),
