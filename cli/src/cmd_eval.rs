@@ -54,7 +54,7 @@ pub struct EvalArgs {
     #[arg(long)]
     snap_start: bool,
     /// Measure a grid of triage thresholds with the MLLM arrows in one pass and print one row per
-    /// pair (ignores --prompt and --triage).
+    /// pair (ignores --prompt; refuses --triage and --grey-images).
     #[arg(long)]
     triage_sweep: bool,
     /// Print one JSON object instead of the table.
@@ -279,6 +279,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     };
     if a.triage.is_some() && a.prompt != PromptMode::Mllm {
         anyhow::bail!("--triage applies to the MLLM's arrows (--prompt mllm)");
+    }
+    if a.triage_sweep && (a.grey_images || a.triage.is_some()) {
+        anyhow::bail!("--triage-sweep measures its own grid on the images as they are: leave out --grey-images and --triage");
     }
     if a.snap_start && a.prompt != PromptMode::Mllm && !a.triage_sweep {
         anyhow::bail!("--snap-start applies to the MLLM's arrows (--prompt mllm)");

@@ -183,8 +183,8 @@ pub struct TriageSweep {
 
 /// Measures every triage configuration of `grid` on a split with the episodes' MLLM arrows, in one
 /// pass: each episode's candidate flows (without the arrow, as given, trusted) are predicted once and
-/// each configuration scores the one it chooses. `cfg.prompt` and `cfg.triage` are ignored;
-/// `cfg.snap_start` applies.
+/// each configuration scores the one it chooses. `cfg.prompt`, `cfg.triage` and `cfg.grey_images`
+/// are ignored; `cfg.snap_start` applies.
 pub fn evaluate_triage_sweep(
     dataset: &Dataset,
     predictor: &dyn FlowPredictor,
