@@ -3,7 +3,10 @@
 # `lilac eval --triage-sweep` with the MLLM arrows and prints the pair with the lowest ADE, and the
 # untriaged ADE for comparison. Choose on a val split only, never on a set you report on.
 #
-#   scripts/choose-triage.sh CHECKPOINT VAL_SET     (e.g. data/flow-train-4242: lilac synth --seed 4242)
+#   scripts/choose-triage.sh CHECKPOINT VAL_SET [EVAL ARGS...]
+#
+# VAL_SET e.g. data/flow-train-4242 (lilac synth --episodes 8000 --seed 4242 --val-frac 0.1 --test-frac 0);
+# further arguments go to `lilac eval`, e.g. --snap-start.
 set -euo pipefail
 CKPT=$(realpath "${1:?usage: scripts/choose-triage.sh CHECKPOINT VAL_SET}")
 VAL=$(realpath "${2:?usage: scripts/choose-triage.sh CHECKPOINT VAL_SET}")
@@ -12,10 +15,11 @@ if [ -n "${LILAC_BIN:-}" ]; then BIN=$LILAC_BIN; else
   cargo build -q -p lilac-cli
   BIN="${CARGO_TARGET_DIR:-target}/debug/lilac"
 fi
+shift 2
 [ -f "$VAL/dataset.json" ] || { echo "choose-triage.sh: $VAL is not a Robot Flow set (no dataset.json)" >&2; exit 2; }
 OUT=$(mktemp)
 trap 'rm -f "$OUT"' EXIT
-"$BIN" eval --data "$VAL" --split val --model "$CKPT" --triage-sweep --json >"$OUT"
+"$BIN" eval --data "$VAL" --split val --model "$CKPT" --triage-sweep --json "$@" >"$OUT"
 python3 - "$OUT" <<'PY'
 import json, sys
 s = json.load(open(sys.argv[1]))
