@@ -12,12 +12,12 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
-use crate::flow::{FlowError, FlowPredictor, FlowQuery};
+use crate::flow::{FlowError, FlowPredictor, FlowQuery, Tracks};
 use crate::format::{Dataset, EpisodeError, LoadedEpisode, Split};
 use crate::metrics::{FlowMetrics, MetricsError, TaggedMetrics, DEFAULT_DELTA_PX};
 use crate::triage::{
-    snap_start, triage_candidates, triaged_flow, TriageCandidates, TriageConfig, TriageContext,
-    TriageDecision,
+    snap_query_start, triage_candidates, triaged_flow, TriageCandidates, TriageConfig,
+    TriageContext, TriageDecision,
 };
 use crate::visual_prompt::{oracle_arrow, Arrow};
 
@@ -192,23 +192,13 @@ pub fn evaluate_triage_sweep(
     grid: &[TriageConfig],
     mut progress: Option<&mut dyn FnMut(usize, usize)>,
 ) -> Result<TriageSweep, EvalError> {
-    let ids = dataset.ids(cfg.split);
-    if ids.is_empty() {
-        return Err(EvalError::EmptySplit {
-            root: dataset.root.clone(),
-            split: cfg.split.as_str(),
-        });
-    }
+    let ids = split_ids(dataset, cfg.split)?;
     let mut sums = vec![TaggedMetrics::default(); grid.len()];
     let mut decisions = vec![BTreeMap::<TriageDecision, usize>::new(); grid.len()];
     let mut episodes = 0;
     for (i, id) in ids.iter().enumerate() {
         let loaded = dataset.load_episode(id)?;
-        let ep = &loaded.episode;
-        if let Some(mut query) = episode_query(&loaded, PromptMode::Mllm) {
-            if cfg.snap_start {
-                query.arrow = query.arrow.and_then(|a| snap_start(a, query.query_points));
-            }
+        if let Some(query) = query_for(&loaded, PromptMode::Mllm, cfg.snap_start) {
             let flow_error = |source| EvalError::Flow {
                 id: id.clone(),
                 source,
@@ -218,19 +208,12 @@ pub fn evaluate_triage_sweep(
                     .map_err(flow_error)?;
             for (k, t) in grid.iter().enumerate() {
                 let d = t.decide(c.suspicion, query.arrow.is_some());
-                let flow = c.flow(d).unwrap_or(&c.without_arrow);
-                sums[k]
-                    .add_episode(
-                        episode_tag(&loaded, &cfg.tag),
-                        flow,
-                        &ep.tracks,
-                        ep.visibility.as_deref(),
-                        cfg.delta_px,
-                    )
-                    .map_err(|source| EvalError::Metrics {
-                        id: id.clone(),
-                        source,
-                    })?;
+                score_into(
+                    &mut sums[k],
+                    &loaded,
+                    cfg,
+                    c.flow(d).unwrap_or(&c.without_arrow),
+                )?;
                 *decisions[k].entry(d).or_insert(0) += 1;
             }
             episodes += 1;
@@ -240,10 +223,7 @@ pub fn evaluate_triage_sweep(
         }
     }
     if episodes == 0 {
-        return Err(EvalError::NoTracks {
-            root: dataset.root.clone(),
-            split: cfg.split.as_str(),
-        });
+        return Err(no_tracks(dataset, cfg.split));
     }
     let rows = grid
         .iter()
@@ -251,11 +231,7 @@ pub fn evaluate_triage_sweep(
         .map(|(t, (s, decisions))| TriageSweepRow {
             triage: *t,
             overall: s.overall.finish(),
-            per_tag: s
-                .per_tag
-                .iter()
-                .map(|(k, v)| (k.clone(), v.finish()))
-                .collect(),
+            per_tag: s.finish_per_tag(),
             decisions,
         })
         .collect();
@@ -323,21 +299,16 @@ pub fn evaluate_episode(
     cfg: &EvalConfig,
     sums: &mut TaggedMetrics,
 ) -> Result<(u64, Option<TriageDecision>), EvalError> {
-    let ep = &loaded.episode;
-    let id = ep.id.clone();
-    let Some(mut query) = episode_query(loaded, cfg.prompt) else {
+    let Some(mut query) = query_for(loaded, cfg.prompt, cfg.snap_start) else {
         return Ok((0, None));
     };
-    if cfg.snap_start && cfg.prompt == PromptMode::Mllm {
-        query.arrow = query.arrow.and_then(|a| snap_start(a, query.query_points));
-    }
     let grey;
     if cfg.grey_images {
         grey = grey_image(loaded.scene.rgb.width(), loaded.scene.rgb.height());
         query.rgb = &grey;
     }
     let flow_error = |source| EvalError::Flow {
-        id: id.clone(),
+        id: loaded.episode.id.clone(),
         source,
     };
     let (pred, decision) = match cfg.triage.filter(|_| cfg.prompt == PromptMode::Mllm) {
@@ -348,16 +319,57 @@ pub fn evaluate_episode(
         }
         None => (predictor.predict(&query).map_err(flow_error)?, None),
     };
-    let points = sums
-        .add_episode(
-            episode_tag(loaded, &cfg.tag),
-            &pred,
-            &ep.tracks,
-            ep.visibility.as_deref(),
-            cfg.delta_px,
-        )
-        .map_err(|source| EvalError::Metrics { id, source })?;
-    Ok((points, decision))
+    Ok((score_into(sums, loaded, cfg, &pred)?, decision))
+}
+
+/// The episode's query under `mode`; with `snap` and MLLM arrows, the arrow's start snapped to the
+/// query points ([`crate::triage::snap_start`]).
+fn query_for(loaded: &LoadedEpisode, mode: PromptMode, snap: bool) -> Option<FlowQuery<'_>> {
+    let mut query = episode_query(loaded, mode)?;
+    if snap && mode == PromptMode::Mllm {
+        snap_query_start(&mut query);
+    }
+    Some(query)
+}
+
+/// Scores `pred` of `loaded` into `sums` under its tag; returns |M| of the episode.
+fn score_into(
+    sums: &mut TaggedMetrics,
+    loaded: &LoadedEpisode,
+    cfg: &EvalConfig,
+    pred: &Tracks,
+) -> Result<u64, EvalError> {
+    let ep = &loaded.episode;
+    sums.add_episode(
+        episode_tag(loaded, &cfg.tag),
+        pred,
+        &ep.tracks,
+        ep.visibility.as_deref(),
+        cfg.delta_px,
+    )
+    .map_err(|source| EvalError::Metrics {
+        id: ep.id.clone(),
+        source,
+    })
+}
+
+/// The ids of a split, or [`EvalError::EmptySplit`].
+fn split_ids(dataset: &Dataset, split: Split) -> Result<&[String], EvalError> {
+    let ids = dataset.ids(split);
+    if ids.is_empty() {
+        return Err(EvalError::EmptySplit {
+            root: dataset.root.clone(),
+            split: split.as_str(),
+        });
+    }
+    Ok(ids)
+}
+
+fn no_tracks(dataset: &Dataset, split: Split) -> EvalError {
+    EvalError::NoTracks {
+        root: dataset.root.clone(),
+        split: split.as_str(),
+    }
 }
 
 /// Evaluates `predictor` on a split. `progress(done, total)` is called after each episode.
@@ -367,13 +379,7 @@ pub fn evaluate(
     cfg: &EvalConfig,
     mut progress: Option<&mut dyn FnMut(usize, usize)>,
 ) -> Result<EvalReport, EvalError> {
-    let ids = dataset.ids(cfg.split);
-    if ids.is_empty() {
-        return Err(EvalError::EmptySplit {
-            root: dataset.root.clone(),
-            split: cfg.split.as_str(),
-        });
-    }
+    let ids = split_ids(dataset, cfg.split)?;
     let mut sums = TaggedMetrics::default();
     let mut resolutions = BTreeSet::new();
     let (mut episodes, mut skipped) = (0, 0);
@@ -411,10 +417,7 @@ pub fn evaluate(
         }
     }
     if episodes == 0 {
-        return Err(EvalError::NoTracks {
-            root: dataset.root.clone(),
-            split: cfg.split.as_str(),
-        });
+        return Err(no_tracks(dataset, cfg.split));
     }
     Ok(EvalReport {
         model: predictor.name(),
@@ -432,11 +435,7 @@ pub fn evaluate(
         rejected,
         points: sums.overall.count,
         overall: sums.overall.finish(),
-        per_tag: sums
-            .per_tag
-            .iter()
-            .map(|(k, v)| (k.clone(), v.finish()))
-            .collect(),
+        per_tag: sums.finish_per_tag(),
         sums,
     })
 }

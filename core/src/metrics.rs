@@ -196,6 +196,14 @@ impl TaggedMetrics {
         Ok(added)
     }
 
+    /// The finished metrics of every tag.
+    pub fn finish_per_tag(&self) -> BTreeMap<String, FlowMetrics> {
+        self.per_tag
+            .iter()
+            .map(|(k, v)| (k.clone(), v.finish()))
+            .collect()
+    }
+
     pub fn merge(&mut self, other: &TaggedMetrics) {
         self.overall.merge(&other.overall);
         for (k, v) in &other.per_tag {

@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 use crate::flow::{FlowError, FlowPredictor, FlowQuery, Tracks};
 use crate::labels::suspicion::{score, SuspicionInput};
 use crate::scene::DepthMap;
-use crate::visual_prompt::Arrow;
+use crate::visual_prompt::{mean_point, Arrow};
 
 /// The two thresholds on the suspicion score, in [0, 1].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -129,15 +129,14 @@ impl TriageDecision {
 /// the error-free arrow starts at exactly that centroid, so there the gain is larger than with a real
 /// MLLM, whose wrong start often means a wrong object altogether. `None` without query points.
 pub fn snap_start(arrow: Arrow, query_points: &[[f64; 2]]) -> Option<Arrow> {
-    if query_points.is_empty() {
-        return None;
-    }
-    let n = query_points.len() as f64;
-    let sum = query_points
-        .iter()
-        .fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
-    let snapped = Arrow::new([sum[0] / n, sum[1] / n], arrow.end);
+    let snapped = Arrow::new(mean_point(query_points)?, arrow.end);
     snapped.is_finite().then_some(snapped)
+}
+
+/// [`snap_start`] applied to a query's arrow and query points (an arrow that cannot be snapped is
+/// removed).
+pub fn snap_query_start(query: &mut FlowQuery<'_>) {
+    query.arrow = query.arrow.and_then(|a| snap_start(a, query.query_points));
 }
 
 /// What the suspicion score needs beyond the flow query.

@@ -93,14 +93,19 @@ pub fn oracle_arrow(tracks: &[Vec<[f64; 2]>]) -> Option<Arrow> {
     if first.is_empty() || first.len() != last.len() {
         return None;
     }
-    let n = first.len() as f64;
-    let mean = |pts: &[[f64; 2]]| {
-        let s = pts
-            .iter()
-            .fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
-        [s[0] / n, s[1] / n]
-    };
-    Some(Arrow::new(mean(first), mean(last)))
+    Some(Arrow::new(mean_point(first)?, mean_point(last)?))
+}
+
+/// The mean of 2-D points; `None` for none.
+pub fn mean_point(points: &[[f64; 2]]) -> Option<[f64; 2]> {
+    if points.is_empty() {
+        return None;
+    }
+    let n = points.len() as f64;
+    let (sx, sy) = points
+        .iter()
+        .fold((0.0, 0.0), |(x, y), p| (x + p[0], y + p[1]));
+    Some([sx / n, sy / n])
 }
 
 /// The colour of a rendered visual prompt (pure red, as in the paper's figures).

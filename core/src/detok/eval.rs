@@ -500,9 +500,7 @@ pub fn evaluate_split(
                     continue;
                 };
                 if snap_start {
-                    query.arrow = query
-                        .arrow
-                        .and_then(|a| crate::triage::snap_start(a, query.query_points));
+                    crate::triage::snap_query_start(&mut query);
                 }
                 let ctx = crate::eval::triage_context(&loaded);
                 match crate::triage::triaged_flow(model, &query, &ctx, &triage) {

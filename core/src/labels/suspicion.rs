@@ -46,7 +46,7 @@ use crate::flow::{default_query_points, FlowError, FlowPredictor, FlowQuery, Tra
 use crate::format::{Dataset, EpisodeError};
 use crate::metrics::MetricsAccumulator;
 use crate::scene::DepthMap;
-use crate::visual_prompt::{Arrow, PromptErrorLabel};
+use crate::visual_prompt::{mean_point, Arrow, PromptErrorLabel};
 
 mod weights;
 pub use weights::CLASS_MODELS;
@@ -283,17 +283,6 @@ pub const OFF_IMAGE_HARD: f64 = 0.04;
 /// Linear ramp: 0 at `lo`, 1 at `hi` (`lo < hi`), clamped.
 fn ramp(x: f64, lo: f64, hi: f64) -> f64 {
     ((x - lo) / (hi - lo)).clamp(0.0, 1.0)
-}
-
-fn mean_point(points: &[[f64; 2]]) -> Option<[f64; 2]> {
-    if points.is_empty() {
-        return None;
-    }
-    let n = points.len() as f64;
-    let (sx, sy) = points
-        .iter()
-        .fold((0.0, 0.0), |(x, y), p| (x + p[0], y + p[1]));
-    Some([sx / n, sy / n])
 }
 
 /// The arrow of a predicted flow: mean of the points at step 0 to their mean at the last step.
