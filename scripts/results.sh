@@ -78,27 +78,37 @@ SEEDS=(1 2)
 seed_ckpt() { echo "$RUNS/flow2-s$1/lilac-small.safetensors"; }
 NOVP="$RUNS/flow2-novp/lilac-small.safetensors"
 NOSEM="$RUNS/flow2-nosem/lilac-small.safetensors"
-DETOK_PRED="$RUNS/detok2-predicted/detok.safetensors"
-# The same decoder trained on the flow predicted from trusted (error-free) arrows only, for the rows
-# with trusted arrows, on a larger set of its own seed (train 6400 / val 800 / test 800, unused) for
-# 6000 steps. Chosen on the val split of $DETOK_SET, oracle arrows, refined median: 37.30 mm, against
-# 38.87 mm for the same trained on $DETOK_SET and 40.39 mm for the mixed decoder above (the mixed
-# decoder trained the same way on the larger set was worse there, 44.10 mm, and is not used).
+# The refinement decoders trained on the bundled model's predicted flow, for the pipeline's default first
+# stage (planar fits for pushes, drawers and turns; lilac_core::detok::planar): DETOK_PRED on the flow
+# from MLLM and trusted arrows, DETOK_PRED_TRUSTED on the flow from trusted (error-free) arrows only, on
+# a larger set of its own seed (train 6400 / val 800 / test 800, unused) for 6000 steps.
+DETOK_PRED="$RUNS/detok4-predicted/detok.safetensors"
+DETOK_PRED_TRUSTED="$RUNS/detok4-predicted-oracle/detok.safetensors"
+# The same two for the first stage of `lilac trajectory --free-motion` (every motion fitted with six
+# degrees of freedom), the comparison rows. For that pipeline the trusted-arrow decoder was chosen on
+# the val split of $DETOK_SET, oracle arrows, refined median: 37.30 mm, against 38.87 mm for the same
+# trained on $DETOK_SET and 40.39 mm for the mixed decoder (the mixed decoder trained the same way on
+# the larger set was worse there, 44.10 mm, and is not used).
+DETOK_PRED_FREE="$RUNS/detok2-predicted/detok.safetensors"
+DETOK_PRED_TRUSTED_FREE="$RUNS/detok3-predicted-oracle/detok.safetensors"
 DETOK_TRUSTED_SEED=5152
 DETOK_TRUSTED_SET="$DATA/detok-train-$DETOK_TRUSTED_SEED"
 [ "$TRAIN" = 1 ] && { [ -f "$DETOK_TRUSTED_SET/dataset.json" ] || "$BIN" synth --out "$DETOK_TRUSTED_SET" \
   --episodes 8000 --seed $DETOK_TRUSTED_SEED >/dev/null; }
-DETOK_PRED_TRUSTED="$RUNS/detok3-predicted-oracle/detok.safetensors"
 if [ "$TRAIN" = 1 ]; then
   for s in "${SEEDS[@]}"; do
     RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$(seed_ckpt "$s")" --seed "$s" "${FLOW_ARGS[@]}"
   done
   RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$NOVP" --seed 0 "${FLOW_ARGS[@]}" --no-vp
   RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$NOSEM" --seed 0 "${FLOW_ARGS[@]}" --no-sem
-  [ -f "$DETOK_PRED" ] || RAYON_NUM_THREADS=1 "$BIN" train-detok --data "$DETOK_SET" --out "$DETOK_PRED" \
-    --flow-model "$FULL" --flow-prompt mllm --flow-prompt oracle
-  [ -f "$DETOK_PRED_TRUSTED" ] || RAYON_NUM_THREADS=1 "$BIN" train-detok --data "$DETOK_TRUSTED_SET" \
-    --out "$DETOK_PRED_TRUSTED" --flow-model "$FULL" --flow-prompt oracle --steps 6000
+  for fm in "" --free-motion; do
+    if [ -z "$fm" ]; then mixed=$DETOK_PRED; trusted=$DETOK_PRED_TRUSTED; else
+      mixed=$DETOK_PRED_FREE; trusted=$DETOK_PRED_TRUSTED_FREE; fi
+    [ -f "$mixed" ] || RAYON_NUM_THREADS=1 "$BIN" train-detok --data "$DETOK_SET" --out "$mixed" \
+      --flow-model "$FULL" --flow-prompt mllm --flow-prompt oracle $fm
+    [ -f "$trusted" ] || RAYON_NUM_THREADS=1 "$BIN" train-detok --data "$DETOK_TRUSTED_SET" \
+      --out "$trusted" --flow-model "$FULL" --flow-prompt oracle --steps 6000 $fm
+  done
 fi
 FULL_CKPTS=("$FULL")
 for s in "${SEEDS[@]}"; do
@@ -219,9 +229,10 @@ for tag in ["all"] + sorted(first["per_tag"]):
 PY
 
 # --- trajectory table (fresh seed) -----------------------------------------------------------------
-traj_row() { # label, then extra args
+traj_row() { # label, then extra args; with TRAJ_KEY=K the JSON is also kept as $OUT/traj.K.json
   local label=$1; shift
-  "$BIN" trajectory --data "$TRAJ_SET" --split test --summary --json "$@" | python3 -c '
+  "$BIN" trajectory --data "$TRAJ_SET" --split test --summary --json "$@" \
+    | tee "$OUT/traj.${TRAJ_KEY:-last}.json" | python3 -c '
 import json, sys
 label = sys.argv[1]
 r = json.load(sys.stdin)
@@ -241,24 +252,51 @@ want trajectory && {
   echo "| tracks | episodes | motion only | coarse | refined | rotation since step 0 | HSR waypoints reachable |"
   echo "|---|---|---|---|---|---|---|"
   traj_row "ground truth"
+  traj_row "ground truth, every motion fitted in 6-DoF (--free-motion)" --free-motion
   traj_row "bundled flow model, MLLM arrows" --flow-model "$PRIMARY" --prompt mllm
   traj_row "bundled flow model, oracle arrows" --flow-model "$PRIMARY" --prompt oracle
-  traj_row "bundled flow model, MLLM arrows + arrow triage" --flow-model "$PRIMARY" --prompt mllm --triage "$TRIAGE"
-  if [ -f "$DETOK_PRED" ]; then
+  if [ -f "$DETOK_PRED" ] && [ -f "$DETOK_PRED_TRUSTED" ]; then
     traj_row "bundled flow model, MLLM arrows, refinement trained on predicted flow" \
       --flow-model "$PRIMARY" --prompt mllm --checkpoint "$DETOK_PRED"
     traj_row "bundled flow model, oracle arrows, refinement trained on predicted flow" \
       --flow-model "$PRIMARY" --prompt oracle --checkpoint "$DETOK_PRED"
-    if [ -f "$DETOK_PRED_TRUSTED" ]; then
-      traj_row "bundled flow model, oracle arrows, refinement trained on predicted flow from trusted arrows" \
-        --flow-model "$PRIMARY" --prompt oracle --checkpoint "$DETOK_PRED_TRUSTED"
-    fi
+    TRAJ_KEY=oracle traj_row "bundled flow model, oracle arrows, refinement trained on predicted flow from trusted arrows" \
+      --flow-model "$PRIMARY" --prompt oracle --checkpoint "$DETOK_PRED_TRUSTED"
     traj_row "bundled flow model, MLLM arrows + arrow triage, refinement trained on predicted flow" \
       --flow-model "$PRIMARY" --prompt mllm --triage "$TRIAGE" --checkpoint "$DETOK_PRED"
-    traj_row "bundled flow model, MLLM arrows + starts snapped + arrow triage, refinement trained on predicted flow" \
+    TRAJ_KEY=mllm traj_row "bundled flow model, MLLM arrows + starts snapped + arrow triage, refinement trained on predicted flow" \
       --flow-model "$PRIMARY" --prompt mllm --snap-start --triage "$TRIAGE" --checkpoint "$DETOK_PRED"
   else
     echo "(rows with the refinement trained on predicted flow: run with --train-ablations)"
+  fi
+  if [ -f "$DETOK_PRED_FREE" ] && [ -f "$DETOK_PRED_TRUSTED_FREE" ]; then
+    TRAJ_KEY=oracle-free traj_row "every motion fitted in 6-DoF (--free-motion): bundled flow model, oracle arrows, refinement trained on predicted flow from trusted arrows" \
+      --free-motion --flow-model "$PRIMARY" --prompt oracle --checkpoint "$DETOK_PRED_TRUSTED_FREE"
+    TRAJ_KEY=mllm-free traj_row "every motion fitted in 6-DoF (--free-motion): bundled flow model, MLLM arrows + starts snapped + arrow triage, refinement trained on predicted flow" \
+      --free-motion --flow-model "$PRIMARY" --prompt mllm --snap-start --triage "$TRIAGE" --checkpoint "$DETOK_PRED_FREE"
+    echo
+    echo "Per task, refined median [mm] (coarse where the pipeline does not refine), the same four rows:"
+    echo
+    python3 - "$OUT" <<'PY'
+import json, sys
+out = sys.argv[1]
+cols = [("oracle-free", "oracle, 6-DoF fits"), ("oracle", "oracle, planar fits"),
+        ("mllm-free", "MLLM snapped + triaged, 6-DoF fits"), ("mllm", "MLLM snapped + triaged, planar fits")]
+rs = {k: json.load(open("%s/traj.%s.json" % (out, k))) for k, _ in cols}
+print("| task | episodes | " + " | ".join(name for _, name in cols) + " |")
+print("|---|---|" + "---|" * len(cols))
+def best(t):
+    s = t.get("refined") or t["coarse"]
+    return "%.2f" % s["median_translation_mm"]
+tasks = [t["task"] for t in rs["oracle"]["per_task"]]
+for task in tasks:
+    cells = []
+    for k, _ in cols:
+        t = next(x for x in rs[k]["per_task"] if x["task"] == task)
+        cells.append(best(t))
+    n = next(x for x in rs["oracle"]["per_task"] if x["task"] == task)["episodes"]
+    print("| %s | %d | " % (task, n) + " | ".join(cells) + " |")
+PY
   fi
 } > "$OUT/trajectory"
 

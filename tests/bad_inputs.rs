@@ -542,6 +542,7 @@ fn trajectory_eval_reports_each_bad_episode_and_scores_the_rest() {
         noise_seed: 0,
         start: lilac_core::pipeline::default_hsr_start(),
         refiner: None,
+        detok: lilac_core::detok::DetokConfig::default(),
     };
     let r = evaluate_split(&ds, &cfg, None).unwrap();
     assert_eq!(r.episodes.len(), 1, "synth-000000 is de-tokenized");

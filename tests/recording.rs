@@ -55,6 +55,7 @@ fn a_recording_read_back_has_the_episode_the_robot_and_the_edit_timeline() {
         start: default_hsr_start(),
         rgb: Some(&ep.scene.rgb),
         refiner: None,
+        detok: lilac_core::detok::DetokConfig::default(),
     })
     .expect("the bundled episode plans");
 

@@ -600,6 +600,7 @@ fn detok_samples_can_come_from_a_flow_model_instead_of_the_ground_truth() {
             noise_px: 0.0,
             noise_seed: 0,
             flow,
+            detok: lilac_core::detok::DetokConfig::default(),
         };
         prepare_split(&ds, &which, &RefineConfig::default(), &start, None).unwrap()
     };

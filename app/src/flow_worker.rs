@@ -118,6 +118,7 @@ pub fn run_job(
                 start: default_hsr_start(),
                 rgb: Some(job.rgb.as_ref()),
                 refiner,
+                detok: lilac_core::detok::DetokConfig::default(),
             })
             .map(|(out, times)| {
                 stage_times = times;

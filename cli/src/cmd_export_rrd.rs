@@ -198,6 +198,7 @@ fn recorded_state(
                         start: default_hsr_start(),
                         rgb: Some(&ep.scene.rgb),
                         refiner: Some(refiner),
+                        detok: lilac_core::detok::DetokConfig::default(),
                     })
                     .with_context(|| format!("episode {}", a.episode.display()))?,
                 ),

@@ -45,6 +45,10 @@ pub struct TrainDetokArgs {
     /// the predictions with each (validation uses the first).
     #[arg(long = "flow-prompt", default_values = ["mllm"])]
     flow_prompts: Vec<lilac_core::eval::PromptMode>,
+    /// Train on the coarse trajectories of `lilac trajectory --free-motion` (every motion fitted
+    /// with six degrees of freedom).
+    #[arg(long)]
+    free_motion: bool,
     /// Print one JSON object (counts, the logged steps, the val summaries) instead of text.
     #[arg(long)]
     json: bool,
@@ -95,6 +99,7 @@ pub fn run(a: TrainDetokArgs) -> anyhow::Result<()> {
             noise_px,
             noise_seed,
             flow,
+            detok: crate::cmd_trajectory::detok_config(a.free_motion),
         };
         let prepared = train::prepare_split(&ds, &which, &rcfg, &start, Some(&mut on_progress))?;
         bar.finish_and_clear();

@@ -76,10 +76,29 @@ pub struct TrajectoryArgs {
     /// With --triage: move each MLLM arrow's start to the query points' centroid first.
     #[arg(long)]
     snap_start: bool,
+    /// With --data: fit every motion with six degrees of freedom and refine every motion: no planar fit for
+    /// pushes, drawers and turns (`lilac_core::detok::planar`), for comparison.
+    #[arg(long)]
+    free_motion: bool,
     /// With --data: exit non-zero when any episode was rejected (each is always reported with
     /// its reason, and the others are evaluated).
     #[arg(long)]
     strict: bool,
+}
+
+/// The first stage's settings: the defaults, or with `free_motion` every motion fitted with six
+/// degrees of freedom and refined.
+pub fn detok_config(free_motion: bool) -> lilac_core::detok::DetokConfig {
+    let d = lilac_core::detok::DetokConfig::default();
+    if free_motion {
+        lilac_core::detok::DetokConfig {
+            planar_motion: false,
+            refine_planar_motion: true,
+            ..d
+        }
+    } else {
+        d
+    }
 }
 
 /// Seed of the track noise of `--flow-noise-px`.
@@ -348,6 +367,7 @@ fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
         noise_seed: NOISE_SEED,
         start: start_config(a),
         refiner: refiner.as_ref(),
+        detok: detok_config(a.free_motion),
     };
     let bar = crate::progress::bar(0, "detok");
     let mut on_progress = |done: usize, total: usize| {

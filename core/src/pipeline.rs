@@ -6,7 +6,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use crate::camera::PinholeCamera;
 use crate::detok::coarse::{
     coarse_trajectory, pose_error, up_from_world_from_camera, CoarseTrajectory, DetokConfig,
-    GraspKind, Observation,
+    GraspKind, MotionKind, Observation,
 };
 use crate::detok::refine::{refine_input, RefineDecoder};
 use crate::detok::DetokError;
@@ -60,6 +60,8 @@ pub struct TrajectoryInput<'a> {
     pub rgb: Option<&'a RgbImage>,
     /// The refinement stage (it needs `rgb`); `None` keeps the coarse trajectory.
     pub refiner: Option<&'a RefineDecoder>,
+    /// Settings of the first stage ([`DetokConfig::default`] unless measuring them).
+    pub detok: DetokConfig,
 }
 
 /// Flow lifted to 3D, the end-effector trajectory and the robot's plan.
@@ -77,6 +79,8 @@ pub struct TrajectoryOutput {
     pub camera_from_odom: Isometry3<f64>,
     pub start: HsrConfiguration,
     pub grasp: GraspKind,
+    /// How the motion was fitted (planar motions are not refined by default).
+    pub motion: MotionKind,
 }
 
 /// How long each stage of [`trajectory_from_flow_timed`] took, milliseconds.
@@ -104,6 +108,7 @@ pub fn trajectory_from_flow_timed(
     let t = web_time::Instant::now();
     let up = up_in_camera(input.world_from_camera, &input.start);
     let grasp = GraspKind::from_instruction(input.instruction);
+    let motion = MotionKind::from_instruction(input.instruction);
     let coarse = coarse_trajectory(
         Observation {
             camera: input.camera,
@@ -114,7 +119,8 @@ pub fn trajectory_from_flow_timed(
         input.visibility,
         &up,
         grasp,
-        &DetokConfig::default(),
+        motion,
+        &input.detok,
     )?;
     times.lift_ms = ms(t);
     let t = web_time::Instant::now();
@@ -136,7 +142,10 @@ pub fn trajectory_from_flow_timed(
         })
         .collect();
     let (ee_poses, refined) = match (input.refiner, input.rgb) {
-        (Some(model), Some(rgb)) if model.config().horizon == input.tracks.len() => {
+        (Some(model), Some(rgb))
+            if model.config().horizon == input.tracks.len()
+                && (motion == MotionKind::Free || input.detok.refine_planar_motion) =>
+        {
             let refine_in = refine_input(
                 model.config(),
                 &coarse,
@@ -165,6 +174,7 @@ pub fn trajectory_from_flow_timed(
             camera_from_odom,
             start: input.start,
             grasp,
+            motion,
         },
         times,
     ))

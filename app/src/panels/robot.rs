@@ -46,7 +46,11 @@ pub fn robot_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             };
             ui.small(format!(
                 "{} trajectory · {} waypoints · {:.0} % reachable · {:.1} s · grasp {:?}{timing}",
-                if traj.refined { "refined" } else { "coarse" },
+                match (traj.refined, traj.motion) {
+                    (true, _) => "refined",
+                    (false, lilac_core::detok::coarse::MotionKind::Planar) => "planar",
+                    (false, _) => "coarse",
+                },
                 plan.waypoints.len(),
                 100.0 * plan.reachable_fraction(),
                 plan.execution.trajectory.duration_s(),

@@ -16,6 +16,7 @@ use crate::hsr::pose_from_isometry;
 use crate::scene::{DepthMap, RgbImage};
 
 use super::lift::{lift_step0, LiftConfig, LiftedPoints};
+use super::planar::{refit_tracks_planar, PlanarFrame};
 use super::rigid::{fit_tracks, RigidConfig, RigidFit};
 use super::surface::ObjectSurface;
 use super::DetokError;
@@ -30,6 +31,13 @@ pub struct DetokConfig {
     /// Estimate the grasp on every depth pixel of the object ([`ObjectSurface::dense`]) rather than
     /// on the tracked points alone.
     pub dense_surface: bool,
+    /// Fit the motion of objects that slide on their support ([`MotionKind::Planar`]) as a planar
+    /// motion ([`super::planar`]); off, every motion is fitted with six degrees of freedom.
+    pub planar_motion: bool,
+    /// Run the refinement decoder on planar motions too. Off, planar motions keep their coarse
+    /// trajectory and the decoder refines free motions only (on the val split, oracle arrows,
+    /// refining every motion gave a median error of 30.2 mm, refining free motions only 22.5 mm).
+    pub refine_planar_motion: bool,
 }
 
 impl Default for DetokConfig {
@@ -39,6 +47,8 @@ impl Default for DetokConfig {
             rigid: RigidConfig::default(),
             top_band_m: 0.012,
             dense_surface: true,
+            planar_motion: true,
+            refine_planar_motion: false,
         }
     }
 }
@@ -71,6 +81,36 @@ impl GraspKind {
             GraspKind::PushBehind
         } else {
             GraspKind::TopDown
+        }
+    }
+}
+
+/// How the object may move, from the instruction's words (like [`GraspKind`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MotionKind {
+    /// Any rigid motion (picking, placing, moving near).
+    Free,
+    /// It slides on its support: pushed, slid in a drawer or turned on the table (it keeps its
+    /// height and stays upright; [`super::planar`]).
+    Planar,
+}
+
+impl MotionKind {
+    /// Drawers, pushes and turns slide; everything else moves freely.
+    pub fn from_instruction(text: &str) -> Self {
+        let lower = text.to_lowercase();
+        let planar = [
+            "drawer", "drawers", "push", "pushing", "slide", "nudge", "shove", "rotate", "turn",
+            "twist", "spin",
+        ];
+        if lower
+            .split(|c: char| !c.is_alphanumeric())
+            .any(|w| planar.contains(&w))
+        {
+            MotionKind::Planar
+        } else {
+            MotionKind::Free
         }
     }
 }
@@ -366,6 +406,7 @@ pub fn coarse_trajectory(
     visibility: Option<&[Vec<bool>]>,
     up_in_camera: &Vector3<f64>,
     grasp: GraspKind,
+    motion: MotionKind,
     cfg: &DetokConfig,
 ) -> Result<CoarseTrajectory, DetokError> {
     let (camera, depth) = (obs.camera, obs.depth);
@@ -384,6 +425,22 @@ pub fn coarse_trajectory(
         visibility,
         &cfg.rigid,
     )?;
+    let planar_frame = match (motion, cfg.planar_motion, lifted.centroid()) {
+        (MotionKind::Planar, true, Some(c)) => PlanarFrame::new(up_in_camera, Vector3::from(c)),
+        _ => None,
+    };
+    let fits = match planar_frame {
+        Some(frame) => refit_tracks_planar(
+            camera,
+            &frame,
+            &lifted.points_in_camera,
+            tracks,
+            visibility,
+            fits,
+            &cfg.rigid,
+        ),
+        None => fits,
+    };
     let surface = match (depth, up_in_camera.try_normalize(1e-9)) {
         (Some(depth), Some(up)) if cfg.dense_surface => {
             ObjectSurface::dense(depth, obs.rgb, camera, first, &lifted, &up)
@@ -444,12 +501,13 @@ pub fn project_point(camera: &PinholeCamera, p: &Point3<f64>) -> Option<[f64; 2]
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use nalgebra::UnitQuaternion;
 
-    /// A 6 × 4 × 5 cm box on a table 0.6 m in front of a camera looking down 40°.
-    fn synthetic_box() -> (
+    /// A 6 × 4 × 5 cm box on a table 0.6 m in front of a camera looking down 40°: the camera, the
+    /// depth, the tracked box points (camera frame), up and the true top-down grasp.
+    pub(crate) fn synthetic_box() -> (
         PinholeCamera,
         DepthMap,
         Vec<Vector3<f64>>,
@@ -525,6 +583,7 @@ mod tests {
             None,
             &up,
             GraspKind::TopDown,
+            MotionKind::Free,
             &DetokConfig::default(),
         )
         .unwrap();
@@ -563,6 +622,7 @@ mod tests {
             None,
             &up,
             GraspKind::TopDown,
+            MotionKind::Free,
             &DetokConfig::default(),
         )
         .unwrap_err();
@@ -578,6 +638,7 @@ mod tests {
             None,
             &up,
             GraspKind::TopDown,
+            MotionKind::Free,
             &DetokConfig::default(),
         )
         .unwrap_err();
@@ -589,6 +650,7 @@ mod tests {
             None,
             &up,
             GraspKind::TopDown,
+            MotionKind::Free,
             &DetokConfig::default(),
         )
         .unwrap_err();
@@ -602,6 +664,7 @@ mod tests {
             None,
             &up,
             GraspKind::TopDown,
+            MotionKind::Free,
             &DetokConfig::default(),
         )
         .unwrap_err();

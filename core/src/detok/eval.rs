@@ -290,6 +290,7 @@ pub fn evaluate_episode(
         start,
         rgb: Some(&loaded.scene.rgb),
         refiner,
+        detok: crate::detok::DetokConfig::default(),
     })?;
     let base_from_camera = HsrFk::new(&start).base_footprint_from_camera();
     let truth = e.ee_trajectory.as_deref();
@@ -382,6 +383,8 @@ pub struct SplitEvalConfig<'a> {
     pub start: HsrConfiguration,
     /// The refinement stage; `None` evaluates the coarse trajectory alone.
     pub refiner: Option<&'a RefineDecoder>,
+    /// Settings of the first stage (and which motions are refined).
+    pub detok: crate::detok::DetokConfig,
 }
 
 /// One evaluated episode of a split.
@@ -531,6 +534,7 @@ pub fn evaluate_split(
             start: cfg.start,
             rgb: Some(&loaded.scene.rgb),
             refiner: cfg.refiner,
+            detok: cfg.detok,
         }) {
             Ok(out) => out,
             Err(err) => {
@@ -538,7 +542,7 @@ pub fn evaluate_split(
                 continue;
             }
         };
-        if let (Some(m), false) = (cfg.refiner, out.refined) {
+        if let Some(m) = cfg.refiner.filter(|m| m.config().horizon != tracks.len()) {
             return Err(SplitEvalError::RefinerHorizon {
                 id: e.id.clone(),
                 trained_horizon: m.config().horizon,
@@ -551,7 +555,9 @@ pub fn evaluate_split(
             Some(g0) => out.coarse.carry(&isometry_from_pose(g0)),
             None => Vec::new(),
         };
-        let refined = out.refined.then_some(out.ee_poses);
+        // With a refiner, the pipeline's output (planar motions are not refined, see
+        // `DetokConfig::refine_planar_motion`).
+        let refined = cfg.refiner.is_some().then_some(out.ee_poses);
         let task = episode_task(e);
         episodes.push(EpisodeSummary {
             id: e.id.clone(),

@@ -10,6 +10,7 @@ pub mod coarse;
 pub mod encoders;
 pub mod eval;
 pub mod lift;
+pub mod planar;
 pub mod refine;
 pub mod rigid;
 pub mod surface;

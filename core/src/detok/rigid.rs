@@ -10,8 +10,8 @@
 //!   and refined once more.
 
 use nalgebra::{
-    DMatrix, Isometry3, Matrix3, Matrix6, Point3, Rotation3, Translation3, UnitQuaternion, Vector2,
-    Vector3, Vector6,
+    DMatrix, Isometry3, Matrix3, Matrix6, Point3, Rotation3, SMatrix, SVector, Translation3,
+    UnitQuaternion, Vector2, Vector3, Vector6,
 };
 
 use crate::camera::PinholeCamera;
@@ -242,34 +242,52 @@ fn levenberg_marquardt(
             h += j.transpose() * j;
             g += j.transpose() * r;
         }
-        let mut improved = false;
-        for _ in 0..6 {
-            let mut hd = h;
-            for i in 0..6 {
-                hd[(i, i)] += lambda * (h[(i, i)] + 1e-9);
-            }
-            let Some(ch) = hd.cholesky() else {
-                lambda *= 10.0;
-                continue;
-            };
-            let xi = -ch.solve(&g);
-            let cand = retract(&t, &xi);
-            let c = cost(&cand);
-            if c < cur {
-                let done = (cur - c) < 1e-12 * cur.max(1e-12) || xi.norm() < 1e-12;
+        match damped_step(&h, &g, &mut lambda, cur, |xi| {
+            let cand = retract(&t, xi);
+            (cost(&cand), cand)
+        }) {
+            Some((c, cand, done)) => {
                 t = cand;
                 cur = c;
-                lambda = (lambda * 0.3).max(1e-9);
-                improved = !done;
-                break;
+                if done {
+                    break;
+                }
             }
-            lambda *= 10.0;
-        }
-        if !improved {
-            break;
+            None => break,
         }
     }
     t
+}
+
+/// One Levenberg–Marquardt step of `N` parameters: solves `(H + λ diag H) δ = −g`, raising λ tenfold
+/// until `try_step(δ)` gives a cost below `current` (at most six tries), lowering it after a success.
+/// Returns the new cost, the candidate and whether the step converged; `None` when no try improved.
+pub(crate) fn damped_step<const N: usize, T>(
+    h: &SMatrix<f64, N, N>,
+    g: &SVector<f64, N>,
+    lambda: &mut f64,
+    current: f64,
+    mut try_step: impl FnMut(&SVector<f64, N>) -> (f64, T),
+) -> Option<(f64, T, bool)> {
+    for _ in 0..6 {
+        let mut hd = *h;
+        for i in 0..N {
+            hd[(i, i)] += *lambda * (h[(i, i)] + 1e-9);
+        }
+        let Some(ch) = hd.cholesky() else {
+            *lambda *= 10.0;
+            continue;
+        };
+        let delta = -ch.solve(g);
+        let (c, cand) = try_step(&delta);
+        if c < current {
+            let done = (current - c) < 1e-12 * current.max(1e-12) || delta.norm() < 1e-12;
+            *lambda = (*lambda * 0.3).max(1e-9);
+            return Some((c, cand, done));
+        }
+        *lambda *= 10.0;
+    }
+    None
 }
 
 #[allow(clippy::too_many_arguments)]

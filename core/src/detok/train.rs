@@ -19,7 +19,9 @@ use crate::hsr::{isometry_from_pose, HsrConfiguration};
 use crate::pipeline::hsr_up_in_camera;
 use crate::rng::Rng;
 
-use super::coarse::{coarse_trajectory, episode_up, DetokConfig, GraspKind, Observation};
+use super::coarse::{
+    coarse_trajectory, episode_up, DetokConfig, GraspKind, MotionKind, Observation,
+};
 use super::encoders::text_batch;
 use super::eval::{
     add_track_noise, episode_task, summarize, ErrorSummary, Rejection, SplitEvalError,
@@ -63,6 +65,7 @@ pub fn prepare_sample(
     let vis = e.visibility.as_deref();
     let up = episode_up(e).unwrap_or(*fallback_up);
     let grasp = GraspKind::from_instruction(&e.instruction);
+    let motion = MotionKind::from_instruction(&e.instruction);
     let coarse = coarse_trajectory(
         Observation {
             camera: &e.camera,
@@ -73,6 +76,7 @@ pub fn prepare_sample(
         vis,
         &up,
         grasp,
+        motion,
         dcfg,
     )?;
     let input = refine_input(
@@ -113,6 +117,10 @@ pub struct SplitSamples<'a> {
     /// Use this flow model's predicted tracks (with the arrows of the mode) instead of the
     /// ground-truth tracks (the noise, if any, is added to the prediction).
     pub flow: Option<(&'a dyn FlowPredictor, PromptMode)>,
+    /// Settings of the first stage (the coarse trajectories the decoder learns to refine). The
+    /// decoder is trained on every motion, also those the pipeline does not refine
+    /// ([`DetokConfig::refine_planar_motion`]): on the val split that was as good.
+    pub detok: DetokConfig,
 }
 
 /// Prepares the samples of a split from its ground-truth tracks (with noise as `which` says),
@@ -136,7 +144,7 @@ pub fn prepare_split(
             split: which.split.as_str(),
         });
     }
-    let dcfg = DetokConfig::default();
+    let dcfg = which.detok;
     let fallback_up = hsr_up_in_camera(start);
     let mut rng = Rng::new(which.noise_seed);
     let mut samples = Vec::with_capacity(ids.len());

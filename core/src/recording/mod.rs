@@ -157,6 +157,7 @@ pub fn replay_edits(
                     start: default_hsr_start(),
                     rgb: Some(input.rgb),
                     refiner,
+                    detok: crate::detok::DetokConfig::default(),
                 })
                 .map_err(|e| e.to_string()),
             ),
