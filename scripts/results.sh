@@ -10,9 +10,10 @@
 # --train-ablations trains what the tables need and is missing (resumable) into $LILAC_RUNS: the
 # default model with training seeds 1 and 2 (the bundled checkpoint is seed 0; the flow tables give
 # mean ± std over the three), the w/o VP
-# and w/o L_sem checkpoints (seed 0) and the refinement decoders trained on the bundled model's
-# predicted flow (with MLLM and trusted arrows, and with trusted arrows only); without it, rows whose checkpoints are missing are left out (the full model's rows
-# then use the bundled checkpoint alone).
+# and w/o L_sem checkpoints (seed 0) and the refinement decoders the trajectory table compares with the
+# shipped one (trained on the bundled model's flow from trusted arrows only, and both for the
+# --free-motion pipeline); without it, rows whose checkpoints are missing are left out (the full
+# model's rows then use the bundled checkpoint alone).
 # Sets go to $LILAC_DATA (default data/, ignored by git). Timings in the tables are what this run
 # measured on the machine that ran it.
 set -euo pipefail
@@ -79,10 +80,15 @@ seed_ckpt() { echo "$RUNS/flow2-s$1/lilac-small.safetensors"; }
 NOVP="$RUNS/flow2-novp/lilac-small.safetensors"
 NOSEM="$RUNS/flow2-nosem/lilac-small.safetensors"
 # The refinement decoders trained on the bundled model's predicted flow, for the pipeline's default first
-# stage (planar fits for pushes, drawers and turns; lilac_core::detok::planar): DETOK_PRED on the flow
-# from MLLM and trusted arrows, DETOK_PRED_TRUSTED on the flow from trusted (error-free) arrows only, on
-# a larger set of its own seed (train 6400 / val 800 / test 800, unused) for 6000 steps.
-DETOK_PRED="$RUNS/detok4-predicted/detok.safetensors"
+# stage (planar fits for pushes, drawers and turns; lilac_core::detok::planar). The shipped one
+# (assets/models/detok.safetensors, the app's and `lilac trajectory`'s default for predicted flow) was
+# trained on the flow from MLLM and trusted arrows: `lilac train-detok --data $DETOK_SET
+# --out assets/models/detok.safetensors --flow-model $FULL --flow-prompt mllm --flow-prompt oracle`.
+# DETOK_PRED_TRUSTED is trained on the flow from trusted (error-free) arrows only, on a larger set of
+# its own seed (train 6400 / val 800 / test 800, unused) for 6000 steps; chosen for the rows with
+# oracle arrows on the val split of $DETOK_SET (refined median 22.64 mm against 22.80 mm for the
+# shipped one). The decoder trained on ground-truth tracks is assets/models/detok-ground-truth.safetensors.
+DETOK_GT=assets/models/detok-ground-truth.safetensors
 DETOK_PRED_TRUSTED="$RUNS/detok4-predicted-oracle/detok.safetensors"
 # The same two for the first stage of `lilac trajectory --free-motion` (every motion fitted with six
 # degrees of freedom), the comparison rows. For that pipeline the trusted-arrow decoder was chosen on
@@ -101,11 +107,10 @@ if [ "$TRAIN" = 1 ]; then
   done
   RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$NOVP" --seed 0 "${FLOW_ARGS[@]}" --no-vp
   RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$NOSEM" --seed 0 "${FLOW_ARGS[@]}" --no-sem
+  [ -f "$DETOK_PRED_FREE" ] || RAYON_NUM_THREADS=1 "$BIN" train-detok --data "$DETOK_SET" \
+    --out "$DETOK_PRED_FREE" --flow-model "$FULL" --flow-prompt mllm --flow-prompt oracle --free-motion
   for fm in "" --free-motion; do
-    if [ -z "$fm" ]; then mixed=$DETOK_PRED; trusted=$DETOK_PRED_TRUSTED; else
-      mixed=$DETOK_PRED_FREE; trusted=$DETOK_PRED_TRUSTED_FREE; fi
-    [ -f "$mixed" ] || RAYON_NUM_THREADS=1 "$BIN" train-detok --data "$DETOK_SET" --out "$mixed" \
-      --flow-model "$FULL" --flow-prompt mllm --flow-prompt oracle $fm
+    if [ -z "$fm" ]; then trusted=$DETOK_PRED_TRUSTED; else trusted=$DETOK_PRED_TRUSTED_FREE; fi
     [ -f "$trusted" ] || RAYON_NUM_THREADS=1 "$BIN" train-detok --data "$DETOK_TRUSTED_SET" \
       --out "$trusted" --flow-model "$FULL" --flow-prompt oracle --steps 6000 $fm
   done
@@ -255,21 +260,20 @@ want trajectory && {
   traj_row "ground truth, every motion fitted in 6-DoF (--free-motion)" --free-motion
   traj_row "bundled flow model, MLLM arrows" --flow-model "$PRIMARY" --prompt mllm
   traj_row "bundled flow model, oracle arrows" --flow-model "$PRIMARY" --prompt oracle
-  if [ -f "$DETOK_PRED" ] && [ -f "$DETOK_PRED_TRUSTED" ]; then
-    traj_row "bundled flow model, MLLM arrows, refinement trained on predicted flow" \
-      --flow-model "$PRIMARY" --prompt mllm --checkpoint "$DETOK_PRED"
-    traj_row "bundled flow model, oracle arrows, refinement trained on predicted flow" \
-      --flow-model "$PRIMARY" --prompt oracle --checkpoint "$DETOK_PRED"
+  traj_row "bundled flow model, MLLM arrows + arrow triage" --flow-model "$PRIMARY" --prompt mllm --triage "$TRIAGE"
+  TRAJ_KEY=mllm traj_row "bundled flow model, MLLM arrows + starts snapped + arrow triage" \
+    --flow-model "$PRIMARY" --prompt mllm --snap-start --triage "$TRIAGE"
+  if [ -f "$DETOK_PRED_TRUSTED" ]; then
     TRAJ_KEY=oracle traj_row "bundled flow model, oracle arrows, refinement trained on predicted flow from trusted arrows" \
       --flow-model "$PRIMARY" --prompt oracle --checkpoint "$DETOK_PRED_TRUSTED"
-    traj_row "bundled flow model, MLLM arrows + arrow triage, refinement trained on predicted flow" \
-      --flow-model "$PRIMARY" --prompt mllm --triage "$TRIAGE" --checkpoint "$DETOK_PRED"
-    TRAJ_KEY=mllm traj_row "bundled flow model, MLLM arrows + starts snapped + arrow triage, refinement trained on predicted flow" \
-      --flow-model "$PRIMARY" --prompt mllm --snap-start --triage "$TRIAGE" --checkpoint "$DETOK_PRED"
   else
-    echo "(rows with the refinement trained on predicted flow: run with --train-ablations)"
+    echo "(the row with the refinement trained on the flow from trusted arrows: run with --train-ablations)"
   fi
-  if [ -f "$DETOK_PRED_FREE" ] && [ -f "$DETOK_PRED_TRUSTED_FREE" ]; then
+  traj_row "bundled flow model, MLLM arrows, refinement trained on ground-truth tracks" \
+    --flow-model "$PRIMARY" --prompt mllm --checkpoint "$DETOK_GT"
+  traj_row "bundled flow model, oracle arrows, refinement trained on ground-truth tracks" \
+    --flow-model "$PRIMARY" --prompt oracle --checkpoint "$DETOK_GT"
+  if [ -f "$DETOK_PRED_TRUSTED" ] && [ -f "$DETOK_PRED_FREE" ] && [ -f "$DETOK_PRED_TRUSTED_FREE" ]; then
     TRAJ_KEY=oracle-free traj_row "every motion fitted in 6-DoF (--free-motion): bundled flow model, oracle arrows, refinement trained on predicted flow from trusted arrows" \
       --free-motion --flow-model "$PRIMARY" --prompt oracle --checkpoint "$DETOK_PRED_TRUSTED_FREE"
     TRAJ_KEY=mllm-free traj_row "every motion fitted in 6-DoF (--free-motion): bundled flow model, MLLM arrows + starts snapped + arrow triage, refinement trained on predicted flow" \

@@ -1,7 +1,8 @@
 //! Checkpoints load and give the outputs recorded in `tests/fixtures/checkpoint_reference.json`: the
 //! first bundled flow model (`tests/fixtures/lilac-small-v1.safetensors`, the paper's class head, kept
 //! so that checkpoints written before the local features and the affine head existed stay loadable and
-//! exact) and the shipped refinement decoder (`assets/models/detok.safetensors`). The shipped flow
+//! exact) and the refinement decoder trained on ground-truth tracks
+//! (`assets/models/detok-ground-truth.safetensors`, the shipped decoder when the reference was recorded). The shipped flow
 //! model (`assets/models/lilac-small.safetensors`) must load from its bytes and predict finite tracks.
 //!
 //! The reference was recorded with the code before the transformer layers of the two models were
@@ -14,7 +15,7 @@ use std::collections::BTreeMap;
 
 use lilac_core::detok::encoders::{hash_words, image_patches};
 use lilac_core::detok::refine::{
-    default_refiner, RefineInput, FLOW_FEATURES, POSE_FEATURES, RESIDUAL,
+    ground_truth_refiner, RefineInput, FLOW_FEATURES, POSE_FEATURES, RESIDUAL,
 };
 use lilac_core::format::EePose;
 use lilac_core::model::batch::{make_batch, ArrowChoice, Example};
@@ -146,7 +147,7 @@ fn flow_model_outputs(out: &mut Reference) {
 }
 
 fn refiner_input(i: usize) -> RefineInput {
-    let m = default_refiner().unwrap();
+    let m = ground_truth_refiner().unwrap();
     let cfg = *m.config();
     let h = cfg.horizon;
     let s = i as f32 + 1.0;
@@ -166,7 +167,7 @@ fn refiner_input(i: usize) -> RefineInput {
 }
 
 fn refiner_outputs(out: &mut Reference) {
-    let m = default_refiner().unwrap();
+    let m = ground_truth_refiner().unwrap();
     let cfg = *m.config();
     let h = cfg.horizon;
     let dev = Device::Cpu;

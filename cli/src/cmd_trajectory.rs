@@ -36,7 +36,9 @@ pub struct TrajectoryArgs {
     /// Arm lift when the image was taken (the torso, hence the camera, rises by half of it), m.
     #[arg(long, default_value_t = 0.0)]
     arm_lift: f64,
-    /// Refinement checkpoint (.safetensors with its .json); defaults to the shipped assets/models/detok.safetensors.
+    /// Refinement checkpoint (.safetensors with its .json); defaults to a shipped one: for predicted
+    /// flow (--flow, --flow-model) assets/models/detok.safetensors, trained on predicted flow, for
+    /// the episode's own tracks assets/models/detok-ground-truth.safetensors.
     #[arg(long)]
     checkpoint: Option<PathBuf>,
     /// Skip the refinement stage.
@@ -105,20 +107,24 @@ pub fn detok_config(free_motion: bool) -> lilac_core::detok::DetokConfig {
 const NOISE_SEED: u64 = 99;
 
 /// The refinement decoder: none with `--no-refine`, else `checkpoint` (with its `.json` config
-/// beside it) or the shipped one.
+/// beside it) or a shipped one: for an episode's own (`ground_truth_tracks`) the one trained on
+/// ground-truth tracks, else the one trained on predicted flow (the app's).
 fn load_refiner(
     checkpoint: Option<&Path>,
     no_refine: bool,
+    ground_truth_tracks: bool,
 ) -> anyhow::Result<Option<RefineDecoder>> {
     if no_refine {
         return Ok(None);
     }
     let Some(path) = checkpoint else {
-        // The shipped checkpoint, embedded in lilac-core.
-        return Ok(Some(
+        // The shipped checkpoints, embedded in lilac-core.
+        let shipped = if ground_truth_tracks {
+            lilac_core::detok::refine::ground_truth_refiner()
+        } else {
             lilac_core::detok::refine::default_refiner()
-                .context("the shipped refinement checkpoint")?,
-        ));
+        };
+        return Ok(Some(shipped.context("the shipped refinement checkpoint")?));
     };
     let weights =
         std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
@@ -179,7 +185,7 @@ pub fn run(a: TrajectoryArgs) -> anyhow::Result<()> {
         None => None,
     };
     let horizon = flow.as_ref().map_or(e.tracks.len(), |t| t.len());
-    let refiner = load_refiner(a.checkpoint.as_deref(), a.no_refine)?;
+    let refiner = load_refiner(a.checkpoint.as_deref(), a.no_refine, flow.is_none())?;
     if let Some(m) = refiner.as_ref().filter(|m| m.config().horizon != horizon) {
         eprintln!(
             "note: the checkpoint is for H = {}, the flow has {} steps; coarse only",
@@ -334,7 +340,7 @@ fn print_execution(ex: &lilac_core::hsr::ExecutionPlan) {
 fn run_split(a: &TrajectoryArgs, data: &Path) -> anyhow::Result<()> {
     let ds = Dataset::open(data)?;
     let split: Split = a.split.parse().map_err(anyhow::Error::msg)?;
-    let refiner = load_refiner(a.checkpoint.as_deref(), a.no_refine)?;
+    let refiner = load_refiner(a.checkpoint.as_deref(), a.no_refine, a.flow_model.is_none())?;
     let t0 = Instant::now();
     let model = match &a.flow_model {
         Some(p) => Some(

@@ -370,8 +370,10 @@ pub fn upgrade_legacy_names(tensors: HashMap<String, Tensor>) -> HashMap<String,
         .collect()
 }
 
-/// The shipped checkpoint (`assets/models/detok.safetensors` + `.json`, trained by `lilac train-detok`
-/// on the synthetic benchmark), embedded so the web build needs no filesystem. It is embedded as
+/// The shipped checkpoint (`assets/models/detok.safetensors` + `.json`, trained by `lilac train-detok
+/// --flow-model` on the bundled flow model's predictions with MLLM and trusted arrows, on the
+/// synthetic benchmark; the app's trajectories always come from predicted flow), embedded so the
+/// web build needs no filesystem. It is embedded as
 /// byte planes (`core/build.rs`, [`crate::byte_planes`]), which compress better in the web
 /// download; [`default_weights`] gives the file's exact bytes.
 const DEFAULT_WEIGHTS_PLANES: &[u8] =
@@ -391,9 +393,29 @@ pub const DEFAULT_CONFIG: &str = include_str!(concat!(
     "/../assets/models/detok.json"
 ));
 
-/// The shipped refinement decoder.
+/// The shipped refinement decoder, for predicted flow.
 pub fn default_refiner() -> std::result::Result<RefineDecoder, DetokError> {
     RefineDecoder::from_bytes(default_weights(), DEFAULT_CONFIG)
+}
+
+/// The decoder trained on ground-truth tracks (`assets/models/detok-ground-truth.safetensors`), for
+/// evaluating the de-tokenizer on an episode's own tracks; on predicted flow it does little. Native
+/// builds only (the web build converts predicted flow alone and stays within its download budget).
+#[cfg(not(target_arch = "wasm32"))]
+pub const GROUND_TRUTH_WEIGHTS: &[u8] = include_bytes!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../assets/models/detok-ground-truth.safetensors"
+));
+#[cfg(not(target_arch = "wasm32"))]
+pub const GROUND_TRUTH_CONFIG: &str = include_str!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../assets/models/detok-ground-truth.json"
+));
+
+/// The shipped decoder for ground-truth tracks ([`GROUND_TRUTH_WEIGHTS`]).
+#[cfg(not(target_arch = "wasm32"))]
+pub fn ground_truth_refiner() -> std::result::Result<RefineDecoder, DetokError> {
+    RefineDecoder::from_bytes(GROUND_TRUTH_WEIGHTS, GROUND_TRUTH_CONFIG)
 }
 
 /// What the decoder reads for one trajectory.
@@ -684,14 +706,15 @@ mod tests {
     }
 
     #[test]
-    fn the_shipped_checkpoint_has_legacy_names_and_upgrades_to_exactly_the_decoders_variables() {
+    fn the_ground_truth_checkpoint_has_legacy_names_and_upgrades_to_exactly_the_decoders_variables()
+    {
         let tensors =
-            candle_core::safetensors::load_buffer(default_weights(), &Device::Cpu).unwrap();
+            candle_core::safetensors::load_buffer(GROUND_TRUTH_WEIGHTS, &Device::Cpu).unwrap();
         let legacy = tensors
             .keys()
             .filter(|k| upgrade_legacy_name(k).is_some())
             .count();
-        let cfg: RefineConfig = serde_json::from_str(DEFAULT_CONFIG).unwrap();
+        let cfg: RefineConfig = serde_json::from_str(GROUND_TRUTH_CONFIG).unwrap();
         // Per layer: 3 layer norms and 2 output projections, weight and bias each.
         assert_eq!(legacy, cfg.layers * 10);
         let mut upgraded: Vec<String> = upgrade_legacy_names(tensors).into_keys().collect();
