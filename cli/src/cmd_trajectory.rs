@@ -224,16 +224,19 @@ pub fn run(a: TrajectoryArgs) -> anyhow::Result<()> {
 
 fn print_episode(a: &TrajectoryArgs, r: &EpisodeTrajectory) {
     println!(
-        "episode {} ({} steps, {} points, {} with depth); grasp {:?}; stage: {}",
+        "episode {} ({} steps, {} points, {} with depth); grasp {:?}; motion {:?}; stage: {}",
         r.episode,
         r.horizon,
         r.points,
         r.points_with_depth,
         r.grasp,
-        if r.refined {
-            "coarse + refined"
-        } else {
-            "coarse"
+        r.motion,
+        match (r.refined, r.motion) {
+            (true, _) => "coarse + refined",
+            (false, lilac_core::detok::coarse::MotionKind::Planar) => {
+                "coarse (planar motions are not refined)"
+            }
+            (false, _) => "coarse",
         }
     );
     println!(

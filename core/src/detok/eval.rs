@@ -240,6 +240,8 @@ pub struct EpisodeTrajectory {
     /// Whether the poses went through the refinement decoder.
     pub refined: bool,
     pub grasp: GraspKind,
+    /// How the motion was fitted ([`crate::detok::coarse::MotionKind`]).
+    pub motion: crate::detok::coarse::MotionKind,
     pub hsr_start: HsrConfiguration,
     pub joint_names: [&'static str; 8],
     pub reachable_fraction: f64,
@@ -338,6 +340,7 @@ pub fn evaluate_episode(
         episode: e.id.clone(),
         refined: out.refined,
         grasp: out.grasp,
+        motion: out.motion,
         hsr_start: start,
         joint_names: WHOLE_BODY_JOINTS,
         reachable_fraction: plan.reachable_fraction(),
