@@ -7,6 +7,10 @@
 //! ([`ObjectSurface`]: all its depth pixels around the tracked points, or the tracked points alone):
 //! the top's height as the robust top of the heights, its horizontal centre as the middle of the top
 //! face's extent, the closing direction (+x) as the top's main horizontal axis.
+//!
+//! The motion is the free 6-DoF fit of [`super::rigid`]; for objects that slide on their support
+//! ([`MotionKind::Planar`]: pushes, drawers, turns, again from the instruction's words) it is refitted
+//! as a planar motion ([`super::planar`]), which fixes the depth a free fit of noisy flow gets wrong.
 
 use nalgebra::{Isometry3, Matrix2, Point3, Translation3, Vector3};
 
@@ -560,6 +564,71 @@ pub(crate) mod tests {
             crate::hsr::ik::orientation_from_approach(&-Vector3::z(), &Vector3::x()).unwrap(),
         );
         (cam, depth, pts, up, camera_from_world * grasp_world)
+    }
+
+    #[test]
+    fn a_planar_instruction_keeps_the_height_of_noisy_tracks_of_a_slide() {
+        let (cam, depth, pts, up, _) = synthetic_box();
+        let across = up.cross(&Vector3::z()).normalize();
+        let mut rng = crate::rng::Rng::new(5);
+        let tracks: crate::flow::Tracks = (0..5)
+            .map(|t| {
+                let m = Isometry3::from_parts(
+                    Translation3::from(across * (0.01 * t as f64)),
+                    Default::default(),
+                );
+                let s = if t == 0 { 0.0 } else { 1.5 };
+                pts.iter()
+                    .map(|p| {
+                        let u = project_point(&cam, &(m * Point3::from(*p))).unwrap();
+                        [u[0] + s * rng.normal(), u[1] + s * rng.normal()]
+                    })
+                    .collect()
+            })
+            .collect();
+        let fit = |motion| {
+            coarse_trajectory(
+                Observation::depth_only(&cam, Some(&depth)),
+                &tracks,
+                None,
+                &up,
+                GraspKind::PushBehind,
+                motion,
+                &DetokConfig::default(),
+            )
+            .unwrap()
+        };
+        let worst_lift_m = |c: &CoarseTrajectory| {
+            let p0 = crate::hsr::isometry_from_pose(&c.poses[0])
+                .translation
+                .vector;
+            c.poses
+                .iter()
+                .map(|p| {
+                    let p = crate::hsr::isometry_from_pose(p).translation.vector;
+                    up.dot(&(p - p0)).abs()
+                })
+                .fold(0.0, f64::max)
+        };
+        let (planar, free) = (fit(MotionKind::Planar), fit(MotionKind::Free));
+        assert!(
+            worst_lift_m(&planar) < 1e-6,
+            "planar lift {}",
+            worst_lift_m(&planar)
+        );
+        assert!(
+            worst_lift_m(&free) > 1e-4,
+            "the free fit of noisy tracks drifts in height"
+        );
+        // The planar motion is a rotation about up: the grasp's approach axis keeps its angle to up.
+        let a0 = c_approach(&planar.poses[0]).dot(&up);
+        for p in &planar.poses {
+            assert!((c_approach(p).dot(&up) - a0).abs() < 1e-9);
+        }
+    }
+
+    fn c_approach(p: &EePose) -> Vector3<f64> {
+        crate::hsr::isometry_from_pose(p).rotation * Vector3::z()
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! The action de-tokenizer (paper §III-D): 2D flow + depth + intrinsics → 6-DoF end-effector trajectory.
 //!
 //! Stage 1 ([`coarse`]): lift the step-0 track points with depth ([`lift`]), fit the object's rigid
-//! motion per step from the 2D tracks ([`rigid`]), and carry a grasp pose with it.
+//! motion per step from the 2D tracks ([`rigid`]; as a planar motion for objects that slide on their
+//! support, [`planar`]), and carry a grasp pose with it.
 //! Stage 2 ([`refine`]): an autoregressive transformer decoder over coarse-pose and flow tokens,
 //! cross-attending to text and image features, predicts residuals on the coarse poses ([`train`] fits it).
 //! [`eval`] scores the whole pipeline against ground-truth end-effector trajectories, per episode or split.
