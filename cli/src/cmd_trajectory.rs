@@ -469,6 +469,11 @@ fn print_split(
     print_summary("coarse", &r.coarse);
     if let Some(refined) = &r.refined {
         print_summary("refined", refined);
+        if !a.free_motion {
+            println!(
+                "  (pushes, drawers and turns are fitted as planar motions and not refined: their refined figures are the coarse ones; --free-motion refines every motion)"
+            );
+        }
     }
     for t in &r.per_task {
         println!(
