@@ -531,6 +531,37 @@ fn flow_eval_reports_each_bad_episode_and_scores_the_rest() {
 }
 
 #[test]
+fn triage_sweep_reports_each_bad_episode_and_measures_the_rest() {
+    let root = set_with_bad_episodes("sweep-batch");
+    let ds = Dataset::open(&root).unwrap();
+    let cfg = lilac_core::eval::EvalConfig {
+        split: lilac_core::Split::Train,
+        ..Default::default()
+    };
+    let grid = lilac_core::triage::TriageConfig::sweep_grid();
+    let s = lilac_core::eval::evaluate_triage_sweep(
+        &ds,
+        &lilac_core::baselines::ZeroBaseline,
+        &cfg,
+        &grid,
+        None,
+    )
+    .unwrap();
+    assert_eq!(s.episodes, 1, "synth-000000 is measured");
+    assert_eq!(s.rejected.len(), ds.ids(lilac_core::Split::Train).len() - 1);
+    let bad = s.rejected.iter().find(|x| x.id == "synth-000002").unwrap();
+    assert_mentions(
+        "sweep-batch",
+        &bad.reason,
+        &["synth-000002", "episode.json", "tracks[1]"],
+    );
+    // Every row counts the one measured episode once.
+    for row in &s.rows {
+        assert_eq!(row.decisions.values().sum::<usize>(), 1);
+    }
+}
+
+#[test]
 fn trajectory_eval_reports_each_bad_episode_and_scores_the_rest() {
     use lilac_core::detok::eval::{evaluate_split, SplitEvalConfig, TrackSource};
     let root = set_with_bad_episodes("traj-batch");

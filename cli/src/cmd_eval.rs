@@ -303,6 +303,16 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             println!("{}", serde_json::to_string(&sweep)?);
         } else {
             print!("{}", format_sweep(&sweep, &a.data));
+            for r in &sweep.rejected {
+                println!("  rejected {r}");
+            }
+        }
+        if a.strict && !sweep.rejected.is_empty() {
+            anyhow::bail!(
+                "--strict: {} episodes rejected ({} scored)",
+                sweep.rejected.len(),
+                sweep.episodes
+            );
         }
         return Ok(());
     }

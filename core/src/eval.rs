@@ -177,6 +177,9 @@ pub struct TriageSweep {
     pub split: Split,
     pub delta_px: f64,
     pub episodes: usize,
+    /// Episodes that could not be loaded, predicted or scored, with the reason (the others are
+    /// measured, as in [`evaluate`]).
+    pub rejected: Vec<crate::detok::eval::Rejection>,
     /// Every configuration of the grid, in the grid's order.
     pub rows: Vec<TriageSweepRow>,
 }
@@ -196,27 +199,46 @@ pub fn evaluate_triage_sweep(
     let mut sums = vec![TaggedMetrics::default(); grid.len()];
     let mut decisions = vec![BTreeMap::<TriageDecision, usize>::new(); grid.len()];
     let mut episodes = 0;
+    let mut rejected = Vec::new();
+    let reject = |id: &str, reason: String| crate::detok::eval::Rejection {
+        id: id.to_string(),
+        reason,
+    };
     for (i, id) in ids.iter().enumerate() {
-        let loaded = dataset.load_episode(id)?;
-        if let Some(query) = query_for(&loaded, PromptMode::Mllm, cfg.snap_start) {
-            let flow_error = |source| EvalError::Flow {
-                id: id.clone(),
-                source,
-            };
-            let c: TriageCandidates =
-                triage_candidates(predictor, &query, &triage_context(&loaded), true)
-                    .map_err(flow_error)?;
-            for (k, t) in grid.iter().enumerate() {
-                let d = t.decide(c.suspicion, query.arrow.is_some());
-                score_into(
-                    &mut sums[k],
-                    &loaded,
-                    cfg,
-                    c.flow(d).unwrap_or(&c.without_arrow),
-                )?;
-                *decisions[k].entry(d).or_insert(0) += 1;
+        match dataset.load_episode(id) {
+            Err(e) => rejected.push(reject(id, format!("cannot load: {e}"))),
+            Ok(loaded) => {
+                if let Some(query) = query_for(&loaded, PromptMode::Mllm, cfg.snap_start) {
+                    // Scored into copies first, so a failure half-way leaves the sums untouched.
+                    let scored =
+                        triage_candidates(predictor, &query, &triage_context(&loaded), true)
+                            .map_err(|source| EvalError::Flow {
+                                id: id.clone(),
+                                source,
+                            })
+                            .and_then(|c: TriageCandidates| {
+                                let mut with = sums.clone();
+                                let mut chosen = Vec::with_capacity(grid.len());
+                                for (k, t) in grid.iter().enumerate() {
+                                    let d = t.decide(c.suspicion, query.arrow.is_some());
+                                    let flow = c.flow(d).unwrap_or(&c.without_arrow);
+                                    score_into(&mut with[k], &loaded, cfg, flow)?;
+                                    chosen.push(d);
+                                }
+                                Ok((with, chosen))
+                            });
+                    match scored {
+                        Ok((with, chosen)) => {
+                            sums = with;
+                            for (k, d) in chosen.into_iter().enumerate() {
+                                *decisions[k].entry(d).or_insert(0) += 1;
+                            }
+                            episodes += 1;
+                        }
+                        Err(e) => rejected.push(reject(id, e.to_string())),
+                    }
+                }
             }
-            episodes += 1;
         }
         if let Some(p) = progress.as_mut() {
             p(i + 1, ids.len());
@@ -240,6 +262,7 @@ pub fn evaluate_triage_sweep(
         split: cfg.split,
         delta_px: cfg.delta_px,
         episodes,
+        rejected,
         rows,
     })
 }
