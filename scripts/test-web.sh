@@ -7,6 +7,7 @@
 #   SKIP_BUILD=1          test the web/dist already there
 #   CHROMIUM=PATH         the browser (default: chromium on PATH)
 #   LILAC_WEB_SHOTS=DIR   keep the screenshots there
+#   LILAC_WEB_BUDGET_BYTES=N  the transfer budget checked (default 8000000, the booth's 8 MB)
 #   extra arguments go to test-web.mjs (e.g. --bench 20 for flow timings over 20 more drags)
 #
 # Needs node (>= 18), npm (once: puppeteer-core and binaryen into web/test/node_modules; the lock
@@ -21,6 +22,14 @@ if [ "${SKIP_BUILD:-0}" != 1 ]; then
   scripts/build-web.sh
 fi
 [ -f web/dist/index.html ] || { echo "FAIL: web/dist is missing (run scripts/build-web.sh)"; exit 1; }
+# The booth's transfer budget: what a browser downloads (the brotli files), at most 8 MB.
+budget_bytes=${LILAC_WEB_BUDGET_BYTES:-8000000}
+transfer_bytes=$(find web/dist -type f -name '*.br' -printf '%s\n' | awk '{s += $1} END {print s + 0}')
+if [ "$transfer_bytes" -gt "$budget_bytes" ]; then
+  echo "FAIL: the web build downloads $transfer_bytes bytes (brotli), over the budget of $budget_bytes"
+  exit 1
+fi
+echo "transfer size: $transfer_bytes bytes brotli (budget $budget_bytes)"
 browser=${CHROMIUM:-$(command -v chromium || command -v chromium-browser || true)}
 [ -n "$browser" ] || { echo "FAIL: no chromium (apt-get install chromium, or set CHROMIUM)"; exit 1; }
 log=$(mktemp)
