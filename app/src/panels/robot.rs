@@ -44,18 +44,31 @@ pub fn robot_ui(app: &mut StudioApp, ui: &mut egui::Ui) {
             } else {
                 String::new()
             };
+            let (stage, how) = match (traj.refined, traj.motion) {
+                (true, _) => (
+                    "refined",
+                    "The object's rigid motion fitted to the flow, then corrected by the refinement decoder.",
+                ),
+                (false, lilac_core::detok::coarse::MotionKind::Planar) => (
+                    "planar",
+                    "The instruction slides or turns the object on its support (push, slide, drawer, \
+                     rotate, turn …), so its motion is fitted as a turn about up and a slide across \
+                     it, which fixes how far along the viewing ray it moved; not refined. Reword the \
+                     instruction to change this.",
+                ),
+                (false, _) => (
+                    "coarse",
+                    "The object's rigid motion fitted to the flow, without refinement.",
+                ),
+            };
             ui.small(format!(
-                "{} trajectory · {} waypoints · {:.0} % reachable · {:.1} s · grasp {:?}{timing}",
-                match (traj.refined, traj.motion) {
-                    (true, _) => "refined",
-                    (false, lilac_core::detok::coarse::MotionKind::Planar) => "planar",
-                    (false, _) => "coarse",
-                },
+                "{stage} trajectory · {} waypoints · {:.0} % reachable · {:.1} s · grasp {:?}{timing}",
                 plan.waypoints.len(),
                 100.0 * plan.reachable_fraction(),
                 plan.execution.trajectory.duration_s(),
                 traj.grasp,
-            ));
+            ))
+            .on_hover_text(how);
             if app.state.show_joint_panel {
                 let step = app.playback.step;
                 let mut open = true;
