@@ -12,6 +12,7 @@ use lilac_core::detok::eval::{
     self, EpisodeTrajectory, ErrorSummary, SplitEvalConfig, SplitTrajectoryReport, TrackSource,
 };
 use lilac_core::detok::refine::RefineDecoder;
+use lilac_core::detok::DetokConfig;
 use lilac_core::eval::PromptMode;
 use lilac_core::format::{read_flow_json, Dataset, LoadedEpisode, Split};
 use lilac_core::hsr::kinematics::{HsrConfiguration, WHOLE_BODY_JOINTS};
@@ -88,18 +89,12 @@ pub struct TrajectoryArgs {
     strict: bool,
 }
 
-/// The first stage's settings: the defaults, or with `free_motion` every motion fitted with six
-/// degrees of freedom and refined.
-pub fn detok_config(free_motion: bool) -> lilac_core::detok::DetokConfig {
-    let d = lilac_core::detok::DetokConfig::default();
+/// The first stage's settings: the defaults, or [`DetokConfig::free_motion`] with `--free-motion`.
+pub fn detok_config(free_motion: bool) -> DetokConfig {
     if free_motion {
-        lilac_core::detok::DetokConfig {
-            planar_motion: false,
-            refine_planar_motion: true,
-            ..d
-        }
+        DetokConfig::free_motion()
     } else {
-        d
+        DetokConfig::default()
     }
 }
 

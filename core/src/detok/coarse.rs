@@ -44,6 +44,18 @@ pub struct DetokConfig {
     pub refine_planar_motion: bool,
 }
 
+impl DetokConfig {
+    /// The first stage without planar fits: every motion fitted with six degrees of freedom and
+    /// refined (`lilac trajectory --free-motion`, the comparison rows).
+    pub fn free_motion() -> Self {
+        Self {
+            planar_motion: false,
+            refine_planar_motion: true,
+            ..Self::default()
+        }
+    }
+}
+
 impl Default for DetokConfig {
     fn default() -> Self {
         Self {
