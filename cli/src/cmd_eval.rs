@@ -303,18 +303,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             println!("{}", serde_json::to_string(&sweep)?);
         } else {
             print!("{}", format_sweep(&sweep, &a.data));
-            for r in &sweep.rejected {
-                println!("  rejected {r}");
-            }
+            print_rejected(&sweep.rejected);
         }
-        if a.strict && !sweep.rejected.is_empty() {
-            anyhow::bail!(
-                "--strict: {} episodes rejected ({} scored)",
-                sweep.rejected.len(),
-                sweep.episodes
-            );
-        }
-        return Ok(());
+        return strict_check(a.strict, &sweep.rejected, sweep.episodes);
     }
     let report = eval::evaluate(&dataset, model.as_ref(), &cfg, Some(&mut on_progress))?;
     bar.finish_and_clear();
@@ -330,15 +321,28 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string(&v)?);
     } else {
         print!("{}", format_table(&report, &a.data));
-        for r in &report.rejected {
-            println!("  rejected {r}");
-        }
+        print_rejected(&report.rejected);
     }
-    if a.strict && !report.rejected.is_empty() {
+    strict_check(a.strict, &report.rejected, report.episodes)
+}
+
+fn print_rejected(rejected: &[lilac_core::detok::eval::Rejection]) {
+    for r in rejected {
+        println!("  rejected {r}");
+    }
+}
+
+/// With `--strict`, an error when any episode was rejected.
+fn strict_check(
+    strict: bool,
+    rejected: &[lilac_core::detok::eval::Rejection],
+    scored: usize,
+) -> anyhow::Result<()> {
+    if strict && !rejected.is_empty() {
         anyhow::bail!(
             "--strict: {} episodes rejected ({} scored)",
-            report.rejected.len(),
-            report.episodes
+            rejected.len(),
+            scored
         );
     }
     Ok(())
