@@ -144,8 +144,9 @@ fn start_config(a: &TrajectoryArgs) -> HsrConfiguration {
 /// One line of an error summary (shared with `lilac train-detok`).
 pub fn print_summary(label: &str, s: &ErrorSummary) {
     println!(
-        "{label:<28} median {:>7.2} mm (mean {:>7.2})  rotation {:>5.2}° since step 0; absolute {:>5.2}° (mod gripper half-turn {:>5.2}°, approach axis {:>5.2}°)  over {} poses of {} episodes",
-        s.median_translation_mm, s.mean_translation_mm, s.median_rotation_deg, s.median_absolute_rotation_deg,
+        "{label:<28} median {:>7.2} mm (mean {:>7.2}; along the viewing ray {:>6.2}, across {:>6.2})  rotation {:>5.2}° since step 0; absolute {:>5.2}° (mod gripper half-turn {:>5.2}°, approach axis {:>5.2}°)  over {} poses of {} episodes",
+        s.median_translation_mm, s.mean_translation_mm, s.median_along_ray_mm, s.median_across_ray_mm,
+        s.median_rotation_deg, s.median_absolute_rotation_deg,
         s.median_symmetric_rotation_deg, s.median_approach_deg, s.poses, s.trajectories
     );
 }

@@ -51,6 +51,10 @@ pub struct ErrorSummary {
     pub median_symmetric_rotation_deg: f64,
     /// Angle between the predicted and true approach (+z) axes.
     pub median_approach_deg: f64,
+    /// The translation error split at the camera: its part along the viewing ray through the true
+    /// position (what 2D flow hardly fixes: only the object's apparent size tells it) and across it.
+    pub median_along_ray_mm: f64,
+    pub median_across_ray_mm: f64,
 }
 
 /// Summarises `(prediction, truth)` pairs of camera-frame pose sequences (midpoint medians).
@@ -60,6 +64,7 @@ pub fn summarize<'a>(
     let (mut translation_mm, mut relative_deg, mut absolute_deg) =
         (Vec::new(), Vec::new(), Vec::new());
     let (mut symmetric_deg, mut approach_deg) = (Vec::new(), Vec::new());
+    let (mut along_mm, mut across_mm) = (Vec::new(), Vec::new());
     let mut trajectories = 0;
     let half_turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
     for (pred, truth) in pairs {
@@ -67,6 +72,16 @@ pub fn summarize<'a>(
         for t in 1..pred.len().min(truth.len()) {
             let (et, er) = pose_error(&pred[t], &truth[t]);
             translation_mm.push(et * 1000.0);
+            let (p, g) = (
+                Vector3::from(pred[t].position),
+                Vector3::from(truth[t].position),
+            );
+            if let Some(ray) = g.try_normalize(1e-9) {
+                let d = p - g;
+                let along = d.dot(&ray);
+                along_mm.push(along.abs() * 1000.0);
+                across_mm.push((d - ray * along).norm() * 1000.0);
+            }
             absolute_deg.push(er.to_degrees());
             let (rp, rt) = (
                 isometry_from_pose(&pred[t]).rotation,
@@ -93,6 +108,8 @@ pub fn summarize<'a>(
         median_absolute_rotation_deg: stats::median(&mut absolute_deg),
         median_symmetric_rotation_deg: stats::median(&mut symmetric_deg),
         median_approach_deg: stats::median(&mut approach_deg),
+        median_along_ray_mm: stats::median(&mut along_mm),
+        median_across_ray_mm: stats::median(&mut across_mm),
     }
 }
 
@@ -653,6 +670,13 @@ mod tests {
         assert!((s.median_translation_mm - 3.0).abs() < 1e-9);
         assert!((s.mean_translation_mm - 3.0).abs() < 1e-9);
         assert!(s.median_absolute_rotation_deg.abs() < 1e-9);
+        // The truth lies on the optical axis: errors in x are across the viewing ray.
+        assert!(s.median_along_ray_mm.abs() < 1e-9);
+        assert!((s.median_across_ray_mm - 3.0).abs() < 1e-9);
+        let mut deeper = pose(0.0, 0.0);
+        deeper.position[2] = 1.005;
+        let s = summarize([(&[pose(0.0, 0.0), deeper][..], &truth[..2])]);
+        assert!((s.median_along_ray_mm - 5.0).abs() < 1e-9 && s.median_across_ray_mm < 1e-9);
         let empty = summarize(std::iter::empty());
         assert_eq!((empty.trajectories, empty.poses), (0, 0));
         assert!(empty.median_translation_mm.is_nan() && empty.mean_translation_mm.is_nan());
