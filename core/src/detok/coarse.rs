@@ -85,20 +85,21 @@ impl GraspKind {
     /// Chooses the grasp from the instruction's words: drawers by their handle, pushes from behind,
     /// everything else from above.
     pub fn from_instruction(text: &str) -> Self {
-        let lower = text.to_lowercase();
-        let words: Vec<&str> = lower
-            .split(|c: char| !c.is_alphanumeric())
-            .filter(|w| !w.is_empty())
-            .collect();
-        let has = |w: &[&str]| words.iter().any(|x| w.contains(x));
-        if has(&["drawer", "drawers"]) {
+        if has_word(text, &["drawer", "drawers"]) {
             GraspKind::DrawerHandle
-        } else if has(&["push", "pushing", "slide", "nudge", "shove"]) {
+        } else if has_word(text, &["push", "pushing", "slide", "nudge", "shove"]) {
             GraspKind::PushBehind
         } else {
             GraspKind::TopDown
         }
     }
+}
+
+/// Whether `text` has one of `words` (lowercase) as a whole word, case-insensitively.
+fn has_word(text: &str, words: &[&str]) -> bool {
+    text.to_lowercase()
+        .split(|c: char| !c.is_alphanumeric())
+        .any(|w| words.contains(&w))
 }
 
 /// How the object may move, from the instruction's words (like [`GraspKind`]).
@@ -113,16 +114,11 @@ pub enum MotionKind {
 }
 
 impl MotionKind {
-    /// Drawers, pushes and turns slide; everything else moves freely.
+    /// Drawers and pushes (the instructions [`GraspKind`] grasps at the handle or from behind) and
+    /// turns slide; everything else moves freely.
     pub fn from_instruction(text: &str) -> Self {
-        let lower = text.to_lowercase();
-        let planar = [
-            "drawer", "drawers", "push", "pushing", "slide", "nudge", "shove", "rotate", "turn",
-            "twist", "spin",
-        ];
-        if lower
-            .split(|c: char| !c.is_alphanumeric())
-            .any(|w| planar.contains(&w))
+        if GraspKind::from_instruction(text) != GraspKind::TopDown
+            || has_word(text, &["rotate", "turn", "twist", "spin"])
         {
             MotionKind::Planar
         } else {

@@ -20,7 +20,9 @@ use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3
 
 use crate::camera::PinholeCamera;
 
-use super::rigid::{damped_step, RigidConfig, RigidFit};
+use super::rigid::{
+    correspondences, damped_step, inlier_fit, project, reproj_err, Corr, RigidConfig, RigidFit,
+};
 
 /// The plane the object moves in: "up", a basis perpendicular to it and the pivot of the rotation.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -84,27 +86,15 @@ impl PlanarFrame {
     }
 }
 
-/// One step's correspondences: step-0 camera-frame points and their pixels.
-struct Pair {
-    x: Vector3<f64>,
-    u: [f64; 2],
-}
-
-fn residual(camera: &PinholeCamera, m: &Isometry3<f64>, c: &Pair) -> Option<[f64; 2]> {
-    let q = m * Point3::from(c.x);
-    let p = camera.project([q.x, q.y, q.z])?;
-    Some([p[0] - c.u[0], p[1] - c.u[1]])
-}
-
-fn error_px(camera: &PinholeCamera, m: &Isometry3<f64>, c: &Pair) -> f64 {
-    residual(camera, m, c).map_or(f64::INFINITY, |r| r[0].hypot(r[1]))
+fn residual(camera: &PinholeCamera, m: &Isometry3<f64>, c: &Corr) -> Option<[f64; 2]> {
+    let q = project(camera, &(m * Point3::from(c.x)).coords)? - c.u;
+    Some([q.x, q.y])
 }
 
 /// Truncated-quadratic (MSAC) score of a motion: lower is better.
-fn score(camera: &PinholeCamera, m: &Isometry3<f64>, pairs: &[Pair], thr: f64) -> f64 {
-    pairs
-        .iter()
-        .map(|c| error_px(camera, m, c).min(thr).powi(2))
+fn score(camera: &PinholeCamera, m: &Isometry3<f64>, corr: &[Corr], thr: f64) -> f64 {
+    corr.iter()
+        .map(|c| reproj_err(camera, m, c).min(thr).powi(2))
         .sum()
 }
 
@@ -113,7 +103,7 @@ fn levenberg_marquardt(
     camera: &PinholeCamera,
     frame: &PlanarFrame,
     p0: [f64; 3],
-    pairs: &[&Pair],
+    pairs: &[&Corr],
     iterations: usize,
 ) -> [f64; 3] {
     // A pair that does not project (behind the camera) costs as much as a far outlier.
@@ -195,21 +185,8 @@ pub fn refit_planar(
     previous: &Isometry3<f64>,
     cfg: &RigidConfig,
 ) -> Option<RigidFit> {
-    let mut index = Vec::new();
-    let mut pairs = Vec::new();
-    for (n, (p, u)) in points0.iter().zip(observed).enumerate() {
-        let vis = visible.and_then(|v| v.get(n).copied()).unwrap_or(true);
-        if let (Some(p), true) = (p, vis) {
-            let finite = p.iter().all(|v| v.is_finite());
-            if finite && crate::limits::pixel_ok(u[0]) && crate::limits::pixel_ok(u[1]) {
-                index.push(n);
-                pairs.push(Pair {
-                    x: Vector3::new(p[0], p[1], p[2]),
-                    u: *u,
-                });
-            }
-        }
-    }
+    // The free fit already refused mismatched or non-finite input; keep it then as well.
+    let (index, pairs) = correspondences(camera, points0, observed, visible, 0).ok()?;
     if pairs.len() < 3 {
         return None;
     }
@@ -221,36 +198,27 @@ pub fn refit_planar(
         .map(|(_, p)| p)?;
     for _ in 0..3 {
         let m = frame.motion(&best);
-        let inliers: Vec<&Pair> = pairs
+        let inliers: Vec<&Corr> = pairs
             .iter()
-            .filter(|c| error_px(camera, &m, c) < thr)
+            .filter(|c| reproj_err(camera, &m, c) < thr)
             .collect();
         // From a poor start few points are within the threshold: fit all of them once first.
-        let used: Vec<&Pair> = if inliers.len() >= 3 {
+        let used: Vec<&Corr> = if inliers.len() >= 3 {
             inliers
         } else {
             pairs.iter().collect()
         };
         best = levenberg_marquardt(camera, frame, best, &used, cfg.lm_iterations);
     }
-    let motion = frame.motion(&best);
-    let mut inliers = vec![false; points0.len()];
-    let (mut count, mut sq) = (0usize, 0.0);
-    for (c, &n) in pairs.iter().zip(&index) {
-        let e = error_px(camera, &motion, c);
-        if e < thr {
-            inliers[n] = true;
-            count += 1;
-            sq += e * e;
-        }
-    }
-    (count >= 3).then(|| RigidFit {
-        motion,
-        inliers,
-        inlier_count: count,
-        usable_count: pairs.len(),
-        rms_px: (sq / count as f64).sqrt(),
-    })
+    let fit = inlier_fit(
+        camera,
+        frame.motion(&best),
+        &pairs,
+        &index,
+        points0.len(),
+        thr,
+    );
+    (fit.inlier_count >= 3).then_some(fit)
 }
 
 /// [`refit_planar`] for every step after the first of a free fit (`fits[t]` of `tracks[t]`); a step

@@ -62,20 +62,93 @@ pub struct RigidFit {
     pub rms_px: f64,
 }
 
-struct Corr {
-    x: Vector3<f64>,
-    u: Vector2<f64>,
+/// One usable point of a step: its step-0 camera-frame position and its pixel.
+pub(super) struct Corr {
+    pub(super) x: Vector3<f64>,
+    pub(super) u: Vector2<f64>,
     /// Normalised image coordinates `K⁻¹ u`.
-    m: Vector2<f64>,
+    pub(super) m: Vector2<f64>,
 }
 
-fn project(cam: &PinholeCamera, p: &Vector3<f64>) -> Option<Vector2<f64>> {
+pub(super) fn project(cam: &PinholeCamera, p: &Vector3<f64>) -> Option<Vector2<f64>> {
     (p.z > 1e-6).then(|| Vector2::new(cam.fx * p.x / p.z + cam.cx, cam.fy * p.y / p.z + cam.cy))
 }
 
-fn reproj_err(cam: &PinholeCamera, t: &Isometry3<f64>, c: &Corr) -> f64 {
+pub(super) fn reproj_err(cam: &PinholeCamera, t: &Isometry3<f64>, c: &Corr) -> f64 {
     let p = t * Point3::from(c.x);
     project(cam, &p.coords).map_or(f64::INFINITY, |q| (q - c.u).norm())
+}
+
+/// The usable points of one step (with depth at step 0, visible, pixels in range) and their
+/// indices; an error for mismatched lengths or a non-finite lifted point.
+pub(super) fn correspondences(
+    camera: &PinholeCamera,
+    points0: &[Option<[f64; 3]>],
+    observed: &[[f64; 2]],
+    visible: Option<&[bool]>,
+    step: usize,
+) -> Result<(Vec<usize>, Vec<Corr>), DetokError> {
+    if points0.len() != observed.len() {
+        return Err(DetokError::Shape(format!(
+            "step {step} has {} tracked points but {} lifted points",
+            observed.len(),
+            points0.len()
+        )));
+    }
+    let mut index = Vec::new();
+    let mut corr = Vec::new();
+    for (n, (p, u)) in points0.iter().zip(observed).enumerate() {
+        let vis = visible.and_then(|v| v.get(n).copied()).unwrap_or(true);
+        if let (Some(p), true) = (p, vis) {
+            if !p.iter().all(|v| v.is_finite()) {
+                return Err(DetokError::Shape(format!(
+                    "step {step}: lifted point {n} is not finite ({p:?}): check the intrinsics and the depth"
+                )));
+            }
+            if crate::limits::pixel_ok(u[0]) && crate::limits::pixel_ok(u[1]) {
+                index.push(n);
+                corr.push(Corr {
+                    x: Vector3::new(p[0], p[1], p[2]),
+                    u: Vector2::new(u[0], u[1]),
+                    m: Vector2::new(
+                        (u[0] - camera.cx) / camera.fx,
+                        (u[1] - camera.cy) / camera.fy,
+                    ),
+                });
+            }
+        }
+    }
+    Ok((index, corr))
+}
+
+/// The fit of `motion` to a step's correspondences (`index[i]` is `corr[i]`'s point among
+/// `points` tracked points): its inliers within `threshold_px` and their RMS error.
+pub(super) fn inlier_fit(
+    camera: &PinholeCamera,
+    motion: Isometry3<f64>,
+    corr: &[Corr],
+    index: &[usize],
+    points: usize,
+    threshold_px: f64,
+) -> RigidFit {
+    let mut inliers = vec![false; points];
+    let mut count = 0;
+    let mut sq = 0.0;
+    for (c, &n) in corr.iter().zip(index) {
+        let e = reproj_err(camera, &motion, c);
+        if e < threshold_px {
+            inliers[n] = true;
+            count += 1;
+            sq += e * e;
+        }
+    }
+    RigidFit {
+        motion,
+        inliers,
+        inlier_count: count,
+        usable_count: corr.len(),
+        rms_px: (sq / count as f64).sqrt(),
+    }
 }
 
 /// Left-multiplies `exp(ξ)` (rotation vector ω, translation v) onto `t`.
@@ -303,36 +376,7 @@ pub fn fit_step(
     step: usize,
     rng: &mut Rng,
 ) -> Result<RigidFit, DetokError> {
-    if points0.len() != observed.len() {
-        return Err(DetokError::Shape(format!(
-            "step {step} has {} tracked points but {} lifted points",
-            observed.len(),
-            points0.len()
-        )));
-    }
-    let mut index = Vec::new();
-    let mut corr = Vec::new();
-    for (n, (p, u)) in points0.iter().zip(observed).enumerate() {
-        let vis = visible.and_then(|v| v.get(n).copied()).unwrap_or(true);
-        if let (Some(p), true) = (p, vis) {
-            if !p.iter().all(|v| v.is_finite()) {
-                return Err(DetokError::Shape(format!(
-                    "step {step}: lifted point {n} is not finite ({p:?}): check the intrinsics and the depth"
-                )));
-            }
-            if crate::limits::pixel_ok(u[0]) && crate::limits::pixel_ok(u[1]) {
-                index.push(n);
-                corr.push(Corr {
-                    x: Vector3::new(p[0], p[1], p[2]),
-                    u: Vector2::new(u[0], u[1]),
-                    m: Vector2::new(
-                        (u[0] - camera.cx) / camera.fx,
-                        (u[1] - camera.cy) / camera.fy,
-                    ),
-                });
-            }
-        }
-    }
+    let (index, corr) = correspondences(camera, points0, observed, visible, step)?;
     let needed = cfg.min_points.max(3);
     if corr.len() < needed {
         return Err(DetokError::TooFewPoints {
@@ -428,30 +472,14 @@ pub fn fit_step(
         }
         motion = levenberg_marquardt(camera, &motion, &inl, cfg.lm_iterations);
     }
-    let mut inliers = vec![false; points0.len()];
-    let mut count = 0;
-    let mut sq = 0.0;
-    for (c, &n) in all.iter().zip(&index) {
-        let e = reproj_err(camera, &motion, c);
-        if e < thr {
-            inliers[n] = true;
-            count += 1;
-            sq += e * e;
-        }
-    }
-    if count < 3 {
+    let fit = inlier_fit(camera, motion, &corr, &index, points0.len(), thr);
+    if fit.inlier_count < 3 {
         return Err(DetokError::NoConsensus {
             step,
             usable: all.len(),
         });
     }
-    Ok(RigidFit {
-        motion,
-        inliers,
-        inlier_count: count,
-        usable_count: all.len(),
-        rms_px: (sq / count as f64).sqrt(),
-    })
+    Ok(fit)
 }
 
 /// Fits every step of `tracks` (`tracks[t][n]`); step 0 is the identity by definition.
