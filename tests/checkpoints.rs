@@ -94,9 +94,9 @@ fn flow_model_outputs(out: &mut Reference) {
         &dev,
     )
     .unwrap();
-    let (h_mm, _, text_sentence) = model.encode(&batch).unwrap();
-    out.insert("flow.h_mm".into(), sample(&h_mm, 151));
-    out.insert("flow.text_sentence".into(), sample(&text_sentence, 16));
+    let encoded = model.encode(&batch).unwrap();
+    out.insert("flow.h_mm".into(), sample(&encoded.h_mm, 151));
+    out.insert("flow.text_sentence".into(), sample(&encoded.sentence, 16));
     let train = model.forward_train(&batch).unwrap();
     out.insert(
         "flow.train.logits_x".into(),

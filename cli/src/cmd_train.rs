@@ -56,6 +56,10 @@ pub struct TrainArgs {
     /// --arrow-anchor their classes are in another frame of reference than the MLLM arrows').
     #[arg(long)]
     trusted_head: bool,
+    /// Add the pooled instruction to every decoder token (a direct path from the words to the
+    /// flow, next to the one the arrow features have).
+    #[arg(long)]
+    text_features: bool,
     /// Tell the model whether the arrow is trusted (the error-free arrow in training; at inference
     /// an arrow a person drew or corrected, or `lilac eval --prompt oracle`) or the MLLM's.
     #[arg(long)]
@@ -124,6 +128,11 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     model_cfg.decoder.anchor_features = a.anchor_features;
     model_cfg.decoder.head = a.head;
     model_cfg.decoder.trusted_head = a.trusted_head;
+    model_cfg.decoder.text_features = if a.text_features {
+        model_cfg.text.d_model
+    } else {
+        0
+    };
     let mut cfg = TrainConfig::new(model_cfg);
     cfg.epochs = a.epochs;
     cfg.use_sem = !a.no_sem;

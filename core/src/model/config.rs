@@ -33,6 +33,9 @@ pub enum ConfigError {
     /// class head.
     #[error("decoder.trusted_head needs trust_input and the class head")]
     TrustedHead,
+    /// `decoder.text_features` is neither 0 nor the text encoder's width.
+    #[error("decoder.text_features = {value}, but the pooled instruction has {expected} values")]
+    TextFeatures { value: usize, expected: usize },
     /// Fewer than two classes along `axis` (`bins_x` or `bins_y`).
     #[error("bins and max_tokens must be positive")]
     Bins { axis: &'static str, bins: usize },
@@ -254,6 +257,7 @@ impl LilacConfig {
                 local_features: false,
                 anchor_features: false,
                 trusted_head: false,
+                text_features: 0,
                 head: semantic_alignment_decoder::HeadMode::Classes,
             },
             use_vp: true,
@@ -299,6 +303,13 @@ impl LilacConfig {
                 && self.decoder.head == semantic_alignment_decoder::HeadMode::Classes)
         {
             return Err(ConfigError::TrustedHead);
+        }
+        let text_features = self.decoder.text_features;
+        if text_features != 0 && text_features != self.text.d_model {
+            return Err(ConfigError::TextFeatures {
+                value: text_features,
+                expected: self.text.d_model,
+            });
         }
         for (axis, bins) in [("x", self.decoder.bins_x), ("y", self.decoder.bins_y)] {
             if bins < 2 {

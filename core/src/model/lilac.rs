@@ -17,7 +17,7 @@ use super::config::{DecodeMode, LilacConfig, LOCAL_DECODE_RADIUS};
 use super::cross_modal_adapter::CrossModalAdapter;
 use super::image_encoder::ImageEncoder;
 use super::semantic_alignment_decoder::{
-    point_features, sample_local, HeadMode, SemanticAlignmentDecoder,
+    point_features, sample_local, Conditioning, HeadMode, SemanticAlignmentDecoder,
 };
 use super::text_encoder::TextEncoder;
 
@@ -35,6 +35,19 @@ pub struct TrainOutputs {
     /// The affine head's displacements (b, H-1, N, 2) in input pixels (None with the class head, whose
     /// logits are the output).
     pub displacements: Option<Tensor>,
+}
+
+/// What [`LilacModel::encode`] gives the decoder.
+#[derive(Debug)]
+pub struct Encoded {
+    /// `h_mm` (b, P+1+L, d).
+    pub h_mm: Tensor,
+    /// Its 0/1 key mask (b, P+1+L).
+    pub mask: Tensor,
+    /// The text encoder's sentence vector (b, 384), distilled to the teacher.
+    pub sentence: Tensor,
+    /// The text encoder's pooled instruction (b, d_text), with `decoder.text_features` only.
+    pub text_pooled: Option<Tensor>,
 }
 
 /// The LILAC flow model.
@@ -89,14 +102,19 @@ impl LilacModel {
         &self.device
     }
 
-    /// `h_mm` (b, P+1+L, d), its 0/1 key mask (b, P+1+L) and the text encoder's sentence vector (b, 384).
-    pub fn encode(&self, batch: &Batch) -> Result<(Tensor, Tensor, Tensor)> {
+    /// Runs the encoders and the cross-modal adapter over a batch.
+    pub fn encode(&self, batch: &Batch) -> Result<Encoded> {
         let visual = self.image_encoder.forward(&batch.patches)?; // (b, P, d)
-        let (text, sentence) = self.text_encoder.forward(&batch.text)?; // (b, L, d), (b, 384)
+        let (text, pooled, sentence) = self.text_encoder.forward_pooled(&batch.text)?; // (b, L, d), (b, d), (b, 384)
         let (h_mm, mask) = self
             .adapter
             .forward(&visual, &batch.prompt, &text, &batch.text.mask)?;
-        Ok((h_mm, mask, sentence))
+        Ok(Encoded {
+            h_mm,
+            mask,
+            sentence,
+            text_pooled: (self.cfg.decoder.text_features > 0).then_some(pooled),
+        })
     }
 
     /// Teacher-forced forward over a training batch (needs `batch.points`).
@@ -106,7 +124,16 @@ impl LilacModel {
             .as_ref()
             .ok_or_else(|| candle_core::Error::Msg("batch has no points".into()))?;
         let (_, h, _, _) = points.dims4()?;
-        let (h_mm, mem_mask, text_sentence) = self.encode(batch)?;
+        let Encoded {
+            h_mm,
+            mask: mem_mask,
+            sentence: text_sentence,
+            text_pooled,
+        } = self.encode(batch)?;
+        let cond = Conditioning {
+            prompt: &batch.prompt,
+            text: text_pooled.as_ref(),
+        };
         let shift = if self.cfg.decoder.anchor_features {
             Some(batch.arrow_shift.narrow(1, 0, h)?)
         } else {
@@ -141,7 +168,7 @@ impl LilacModel {
             &batch.point_mask,
             &h_mm,
             &mem_mask,
-            &batch.prompt,
+            cond,
             local.as_ref(),
             true,
         )?; // (b, H+1, d)
@@ -203,7 +230,16 @@ impl LilacModel {
         let (bx, by) = (self.cfg.decoder.bins_x, self.cfg.decoder.bins_y);
         let b = batch.start_in.len();
         let n = batch.start_in.first().map_or(0, Vec::len);
-        let (h_mm, mem_mask, _) = self.encode(batch)?;
+        let Encoded {
+            h_mm,
+            mask: mem_mask,
+            text_pooled,
+            ..
+        } = self.encode(batch)?;
+        let cond = Conditioning {
+            prompt: &batch.prompt,
+            text: text_pooled.as_ref(),
+        };
         let mut tracks: Vec<Vec<Vec<[f32; 2]>>> =
             batch.start_in.iter().map(|s| vec![s.clone()]).collect();
         let to_tensor = |rows: &[&Vec<[f32; 2]>]| {
@@ -245,13 +281,9 @@ impl LilacModel {
                 None
             };
             // The step's output token, (b, 1, d).
-            let out = self.decoder.step(
-                &feats,
-                &batch.point_mask,
-                &batch.prompt,
-                local.as_ref(),
-                &mut cache,
-            )?;
+            let out =
+                self.decoder
+                    .step(&feats, &batch.point_mask, cond, local.as_ref(), &mut cache)?;
             // Class coordinates (class bins/2 is zero displacement), b × N each.
             let (dx, dy) = match self.cfg.decoder.head {
                 HeadMode::Classes => {
@@ -423,7 +455,7 @@ impl LilacModel {
         let (_, batch) = self.query_batch(query)?;
         let prepare_ms = t0.elapsed().as_secs_f64() * 1e3;
         let t1 = web_time::Instant::now();
-        let (h_mm, _, _) = self.encode(&batch)?;
+        let h_mm = self.encode(&batch)?.h_mm;
         h_mm.flatten_all()
             .and_then(|t| t.sum_all())
             .and_then(|t| t.to_scalar::<f32>())?;

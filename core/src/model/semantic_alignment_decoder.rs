@@ -29,6 +29,12 @@
 //!   both has to answer in both from the same hidden features; with two heads the trunk is shared
 //!   and each frame gets its own read-out. Both heads run on every example and the trust flag
 //!   selects one per example, so a batch can mix them.
+//! - **Instruction features** ([`Config::text_features`]): the text encoder's pooled instruction
+//!   vector, projected and added to every point-set token next to the arrow features. Without it the
+//!   instruction reaches the decoder only through cross-attention to the 16 text tokens of `h_mm`,
+//!   and a model trained without arrows learnt in its short training to ignore it: "push left" and
+//!   "push right" gave the same flow. The direct path is what the arrow features already are for the
+//!   arrow.
 
 use candle_core::{Result, Tensor, D};
 use candle_nn::{layer_norm, linear, LayerNorm, Linear, Module, VarBuilder};
@@ -74,6 +80,12 @@ pub struct Config {
     /// predate it.
     #[serde(default)]
     pub trusted_head: bool,
+    /// Width of the pooled instruction vector added to every point-set token (0: none; otherwise the
+    /// text encoder's `d_model`). The instruction reaches the decoder through `h_mm` anyway; like
+    /// `prompt_features`, this direct path makes it usable within a short CPU training (see the
+    /// module docs).
+    #[serde(default)]
+    pub text_features: usize,
 }
 
 impl Config {
@@ -238,10 +250,21 @@ pub struct SemanticAlignmentDecoder {
     /// The per-point head for trusted arrows (with `trusted_head`).
     trusted: Option<PointHead>,
     sem: Linear,
+    /// The pooled instruction into every point-set token (with `text_features`).
+    text_in: Option<Linear>,
     /// Local features into the set embedding (with `local_features`).
     local_in: Option<Linear>,
     /// The affine head's per-step map (6 values) and per-point residual (2 values).
     affine: Option<(Linear, Linear)>,
+}
+
+/// What every point-set token is conditioned on besides `h_mm`.
+#[derive(Clone, Copy, Debug)]
+pub struct Conditioning<'a> {
+    /// The arrow features (b, prompt_features).
+    pub prompt: &'a Tensor,
+    /// The pooled instruction (b, text_features), needed with `text_features`.
+    pub text: Option<&'a Tensor>,
 }
 
 impl SemanticAlignmentDecoder {
@@ -278,6 +301,11 @@ impl SemanticAlignmentDecoder {
                 None
             },
             sem: linear(d, cfg.sentence_dim, vb.pp("sem"))?,
+            text_in: if cfg.text_features > 0 {
+                Some(linear(cfg.text_features, d, vb.pp("text_in"))?)
+            } else {
+                None
+            },
             local_in: if cfg.local_features {
                 Some(linear(d, d, vb.pp("local_in"))?)
             } else {
@@ -300,9 +328,9 @@ impl SemanticAlignmentDecoder {
     /// Runs the decoder over the point sets of steps `0..T` (T ≤ H), plus the CLS token when `with_cls`.
     ///
     /// `features` (b, T, N, 6) from [`point_features`], `point_mask` (b, N), `memory` = `h_mm` (b, M, d),
-    /// `memory_mask` (b, M) 0/1, `prompt` the arrow features (b, prompt_features), `local` the points'
-    /// local features (b, T, N, d) from [`sample_local`] (used with `local_features`). Returns the output
-    /// tokens (b, T (+1), d).
+    /// `memory_mask` (b, M) 0/1, `cond` the arrow features and the pooled instruction ([`Conditioning`]),
+    /// `local` the points' local features (b, T, N, d) from [`sample_local`] (used with
+    /// `local_features`). Returns the output tokens (b, T (+1), d).
     #[allow(clippy::too_many_arguments)]
     pub fn forward(
         &self,
@@ -310,7 +338,7 @@ impl SemanticAlignmentDecoder {
         point_mask: &Tensor,
         memory: &Tensor,
         memory_mask: &Tensor,
-        prompt: &Tensor,
+        cond: Conditioning<'_>,
         local: Option<&Tensor>,
         with_cls: bool,
     ) -> Result<Tensor> {
@@ -332,7 +360,7 @@ impl SemanticAlignmentDecoder {
             .set_out
             .forward(&pooled)?
             .broadcast_add(&self.pos.narrow(0, 0, t)?)?; // (b, T, d)
-        x = self.add_prompt(x, prompt)?;
+        x = self.add_conditioning(x, cond)?;
         if with_cls {
             let cls = self
                 .cls
@@ -372,7 +400,7 @@ impl SemanticAlignmentDecoder {
         &self,
         features: &Tensor,
         point_mask: &Tensor,
-        prompt: &Tensor,
+        cond: Conditioning<'_>,
         local: Option<&Tensor>,
         cache: &mut DecoderCache,
     ) -> Result<Tensor> {
@@ -392,7 +420,7 @@ impl SemanticAlignmentDecoder {
             .set_out
             .forward(&pooled)?
             .broadcast_add(&self.pos.narrow(0, t, 1)?)?; // (b, 1, d)
-        x = self.add_prompt(x, prompt)?;
+        x = self.add_conditioning(x, cond)?;
         for (layer, lc) in self.layers.iter().zip(cache.layers.iter_mut()) {
             x = layer.step(&x, lc, Some(&cache.memory_mask))?;
         }
@@ -400,11 +428,17 @@ impl SemanticAlignmentDecoder {
         self.ln.forward(&x)
     }
 
-    /// `x` (b, T, d) plus the projected arrow features (b, prompt_features) when configured.
-    fn add_prompt(&self, x: Tensor, prompt: &Tensor) -> Result<Tensor> {
-        match &self.prompt {
-            Some(p) => x.broadcast_add(&p.forward(prompt)?.unsqueeze(1)?),
-            None => Ok(x),
+    /// `x` (b, T, d) plus the projected arrow features (b, prompt_features) and the projected pooled
+    /// instruction (b, text_features), each when configured.
+    fn add_conditioning(&self, x: Tensor, cond: Conditioning<'_>) -> Result<Tensor> {
+        let x = match &self.prompt {
+            Some(p) => x.broadcast_add(&p.forward(cond.prompt)?.unsqueeze(1)?)?,
+            None => x,
+        };
+        match (&self.text_in, cond.text) {
+            (Some(t), Some(text)) => x.broadcast_add(&t.forward(text)?.unsqueeze(1)?),
+            (Some(_), None) => candle_core::bail!("this decoder needs the pooled instruction"),
+            (None, _) => Ok(x),
         }
     }
 

@@ -11,7 +11,8 @@ use super::checkpoint::{self, CheckpointError};
 use super::config::{ConfigError, DecodeMode, LilacConfig};
 use super::lilac::LilacModel;
 use super::semantic_alignment_decoder::{
-    bilinear_weights, point_features, sample_local, HeadMode, SemanticAlignmentDecoder,
+    self, bilinear_weights, point_features, sample_local, Conditioning, HeadMode,
+    SemanticAlignmentDecoder,
 };
 use super::train::{self, TrainConfig, TrainEvent};
 use crate::camera::PinholeCamera;
@@ -191,7 +192,11 @@ fn decoder_is_causal() {
     let prompt = Tensor::randn(0f32, 1.0, (2, cfg.prompt_features), &dev).unwrap();
     let run = |p: &Tensor| {
         let f = point_features(p, &mask, None).unwrap();
-        dec.forward(&f, &mask, &memory, &mem_mask, &prompt, None, true)
+        let cond = Conditioning {
+            prompt: &prompt,
+            text: None,
+        };
+        dec.forward(&f, &mask, &memory, &mem_mask, cond, None, true)
             .unwrap()
     };
     let a = run(&points);
@@ -442,7 +447,12 @@ fn wrong_or_truncated_checkpoints_give_clear_errors() {
 fn incremental_decoding_equals_the_full_decoder() {
     let varmap = VarMap::new();
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
-    let cfg = LilacConfig::tiny().decoder;
+    let tiny = LilacConfig::tiny();
+    // With the pooled instruction as well, so both conditioning paths are checked.
+    let cfg = semantic_alignment_decoder::Config {
+        text_features: tiny.text.d_model,
+        ..tiny.decoder
+    };
     let dec = SemanticAlignmentDecoder::new(cfg, vb).unwrap();
     let dev = Device::Cpu;
     let points = Tensor::randn(0f32, 0.5, (2, 5, 4, 2), &dev).unwrap();
@@ -450,17 +460,28 @@ fn incremental_decoding_equals_the_full_decoder() {
     let memory = Tensor::randn(0f32, 1.0, (2, 6, cfg.d_model), &dev).unwrap();
     let mem_mask = Tensor::new(&[[1f32, 1.0, 1.0, 1.0, 0.0, 0.0], [1.0; 6]], &dev).unwrap();
     let prompt = Tensor::randn(0f32, 1.0, (2, cfg.prompt_features), &dev).unwrap();
+    let text = Tensor::randn(0f32, 1.0, (2, cfg.text_features), &dev).unwrap();
+    let cond = Conditioning {
+        prompt: &prompt,
+        text: Some(&text),
+    };
     let feats = point_features(&points, &mask, None).unwrap();
     let full = dec
-        .forward(&feats, &mask, &memory, &mem_mask, &prompt, None, false)
+        .forward(&feats, &mask, &memory, &mem_mask, cond, None, false)
         .unwrap(); // (2, 5, d)
+    let without_text = Conditioning { text: None, ..cond };
+    assert!(
+        dec.forward(&feats, &mask, &memory, &mem_mask, without_text, None, false)
+            .is_err(),
+        "a decoder built with text_features needs the pooled instruction"
+    );
     let mut cache = dec.start_incremental(&memory, &mem_mask).unwrap();
     for t in 0..5 {
         let out = dec
             .step(
                 &feats.narrow(1, t, 1).unwrap(),
                 &mask,
-                &prompt,
+                cond,
                 None,
                 &mut cache,
             )
@@ -1111,4 +1132,93 @@ fn the_trusted_head_gives_the_logits_of_trusted_examples_only() {
         .remove("trusted_head");
     let back: LilacConfig = serde_json::from_value(old).unwrap();
     assert!(!back.decoder.trusted_head);
+}
+
+#[test]
+fn text_features_give_the_decoder_the_pooled_instruction() {
+    let mut cfg = LilacConfig::tiny();
+    cfg.decoder.text_features = cfg.text.d_model;
+    assert_eq!(cfg.validate(), Ok(()));
+    let size = cfg.image.input_size;
+    let h = cfg.decoder.horizon;
+    let img = RgbImage::new(size as u32, size as u32);
+    let start: Vec<[f64; 2]> = (0..3).map(|k| [8.0 + k as f64, 12.0]).collect();
+    let tracks: crate::flow::Tracks = (0..h).map(|_| start.clone()).collect();
+    let dev = Device::Cpu;
+    let model = LilacModel::fresh(cfg.clone()).unwrap();
+    let encoded = |text: &str| {
+        let ex = Example::new(&cfg, &img, text, 0, None, None, &tracks, None);
+        let mut rng = Rng::new(3);
+        let batch = make_batch(
+            &cfg,
+            &[&ex],
+            &[ArrowChoice::None],
+            true,
+            0.0,
+            &mut rng,
+            &dev,
+        )
+        .unwrap();
+        (model.encode(&batch).unwrap(), batch)
+    };
+    let (left, batch) = encoded("push the cup left");
+    let (right, _) = encoded("push the cup right");
+    let (pl, pr) = (left.text_pooled.unwrap(), right.text_pooled.unwrap());
+    assert_eq!(pl.dims2().unwrap(), (1, cfg.text.d_model));
+    // The decoder's tokens change with the instruction even over the same h_mm: the direct path.
+    let dec = SemanticAlignmentDecoder::new(
+        cfg.decoder,
+        VarBuilder::from_varmap(&VarMap::new(), DType::F32, &dev),
+    )
+    .unwrap();
+    let points = batch.points.clone().unwrap();
+    let feats = point_features(&points, &batch.point_mask, None).unwrap();
+    let run = |text: &Tensor| {
+        let cond = Conditioning {
+            prompt: &batch.prompt,
+            text: Some(text),
+        };
+        dec.forward(
+            &feats,
+            &batch.point_mask,
+            &left.h_mm,
+            &left.mask,
+            cond,
+            None,
+            false,
+        )
+        .unwrap()
+    };
+    let diff = (run(&pl) - run(&pr))
+        .unwrap()
+        .abs()
+        .unwrap()
+        .max_all()
+        .unwrap()
+        .to_scalar::<f32>()
+        .unwrap();
+    assert!(
+        diff > 1e-4,
+        "the pooled instruction did not reach the tokens"
+    );
+    // Only the text encoder's width is accepted; older configs load without the field.
+    let mut wrong = cfg.clone();
+    wrong.decoder.text_features = cfg.text.d_model + 1;
+    assert!(matches!(
+        wrong.validate(),
+        Err(ConfigError::TextFeatures { .. })
+    ));
+    let mut old = serde_json::to_value(&cfg).unwrap();
+    old["decoder"]
+        .as_object_mut()
+        .unwrap()
+        .remove("text_features");
+    let back: LilacConfig = serde_json::from_value(old).unwrap();
+    assert_eq!(back.decoder.text_features, 0);
+    assert!(LilacModel::fresh(back)
+        .unwrap()
+        .encode(&batch)
+        .unwrap()
+        .text_pooled
+        .is_none());
 }

@@ -216,6 +216,13 @@ impl TextEncoder {
     /// Returns the instruction tokens (b, L, d) and the pooled sentence vector (b, sentence_dim)
     /// (unnormalised; [`super::loss::distillation_loss`] compares its direction with the teacher's).
     pub fn forward(&self, text: &TextBatch) -> Result<(Tensor, Tensor)> {
+        let (x, _, sentence) = self.forward_pooled(text)?;
+        Ok((x, sentence))
+    }
+
+    /// As [`Self::forward`], plus the masked mean of the tokens (b, d) the sentence vector is
+    /// projected from: (tokens, pooled, sentence).
+    pub fn forward_pooled(&self, text: &TextBatch) -> Result<(Tensor, Tensor, Tensor)> {
         let (b, l) = text.word_ids.dims2()?;
         let (k, d) = (self.cfg.trigrams_per_word, self.cfg.d_model);
         let w = self.words.forward(&text.word_ids)?; // (b, L, d)
@@ -236,7 +243,7 @@ impl TextEncoder {
             .sum(1)?
             .broadcast_div(&m.sum(1)?.clamp(1.0, f64::MAX)?)?; // (b, d)
         let sentence = self.sentence.forward(&pooled)?; // (b, 384)
-        Ok((x, sentence))
+        Ok((x, pooled, sentence))
     }
 }
 
