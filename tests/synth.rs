@@ -632,3 +632,76 @@ fn detok_samples_can_come_from_a_flow_model_instead_of_the_ground_truth() {
     }
     std::fs::remove_dir_all(root).unwrap();
 }
+
+/// Moves every point 5 px right when the instruction says "right", left when it says "left":
+/// a predictor that reads nothing but the words.
+struct WordMover;
+
+impl lilac_core::flow::FlowPredictor for WordMover {
+    fn name(&self) -> String {
+        "word-mover".into()
+    }
+
+    fn predict(
+        &self,
+        q: &lilac_core::flow::FlowQuery<'_>,
+    ) -> Result<lilac_core::flow::Tracks, lilac_core::flow::FlowError> {
+        let text = q.instruction.to_lowercase();
+        let dx = if text.contains("right") {
+            5.0
+        } else if text.contains("left") {
+            -5.0
+        } else {
+            0.0
+        };
+        Ok((0..q.horizon)
+            .map(|t| {
+                let s = t as f64 / (q.horizon - 1).max(1) as f64;
+                q.query_points
+                    .iter()
+                    .map(|p| [p[0] + dx * s, p[1]])
+                    .collect()
+            })
+            .collect())
+    }
+}
+
+#[test]
+fn swapped_words_change_only_what_reads_the_instruction() {
+    let root = temp_dir("swap-words");
+    let cfg = SynthConfig {
+        size_px: 96,
+        ..SynthConfig::default()
+    };
+    generate::write_set(&root, 80, 77, &cfg, 0.0, 1.0, |_, _| {}).unwrap();
+    let ds = Dataset::open(&root).unwrap();
+    let plain_cfg = EvalConfig::default();
+    let swap_cfg = EvalConfig {
+        swap_words: Some(["left".into(), "right".into()]),
+        ..EvalConfig::default()
+    };
+    // The arrow baseline never reads the instruction: the same figures, and the report says so.
+    let plain = evaluate(&ds, &ArrowBaseline, &plain_cfg, None).unwrap();
+    let swapped = evaluate(&ds, &ArrowBaseline, &swap_cfg, None).unwrap();
+    assert_eq!(plain.overall, swapped.overall);
+    assert_eq!(
+        swapped.swapped_words,
+        Some(["left".to_string(), "right".to_string()])
+    );
+    assert_eq!(plain.swapped_words, None);
+    // A predictor that follows the words loses on the pushes once they are swapped.
+    let words = evaluate(&ds, &WordMover, &plain_cfg, None).unwrap();
+    let words_swapped = evaluate(&ds, &WordMover, &swap_cfg, None).unwrap();
+    let pushes = |r: &lilac_core::eval::EvalReport| {
+        ["push_left", "push_right"]
+            .iter()
+            .filter_map(|t| r.per_tag.get(*t).map(|m| m.ade_px))
+            .collect::<Vec<f64>>()
+    };
+    let (before, after) = (pushes(&words), pushes(&words_swapped));
+    assert!(!before.is_empty(), "the set has no pushes");
+    for (b, a) in before.iter().zip(&after) {
+        assert!(a > b, "push ADE {b} -> {a} with the words swapped");
+    }
+    let _ = std::fs::remove_dir_all(&root);
+}

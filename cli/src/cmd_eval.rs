@@ -30,6 +30,11 @@ pub struct EvalArgs {
     /// is still given).
     #[arg(long)]
     grey_images: bool,
+    /// Swap two words in every instruction before prediction, e.g. `left,right` (the language-reliance
+    /// ablation; a word that starts with one of them gets the other, so "leftwards" becomes
+    /// "rightwards")
+    #[arg(long, value_name = "A,B", value_parser = parse_word_pair)]
+    swap_words: Option<[String; 2]>,
     /// Decoding of a checkpoint's classes, overriding the one stored in it (chosen by validation):
     /// argmax, expected or local_expected.
     #[arg(long, value_parser = parse_decode)]
@@ -116,6 +121,22 @@ pub(crate) fn parse_triage(s: &str) -> Result<lilac_core::triage::TriageConfig, 
     lilac_core::triage::TriageConfig::parse(s).ok_or_else(|| {
         format!("expected DROP,TRUST (two numbers, e.g. 0.95,0.05) or chosen, got {s:?}")
     })
+}
+
+fn parse_word_pair(s: &str) -> Result<[String; 2], String> {
+    let word = |w: &str| {
+        let w = w.trim();
+        (!w.is_empty() && w.chars().all(char::is_alphabetic)).then(|| w.to_string())
+    };
+    match s.split_once(',') {
+        Some((a, b)) => match (word(a), word(b)) {
+            (Some(a), Some(b)) if !a.eq_ignore_ascii_case(&b) => Ok([a, b]),
+            _ => Err(format!(
+                "expected two different words of letters, e.g. left,right, got {s:?}"
+            )),
+        },
+        None => Err(format!("expected A,B (e.g. left,right), got {s:?}")),
+    }
 }
 
 fn pct(v: f64) -> String {
@@ -221,6 +242,11 @@ pub fn format_table(r: &EvalReport, data: &Path) -> String {
         r.delta_px,
         r.resolutions.join(", ")
     ));
+    if let Some([a, b]) = &r.swapped_words {
+        s.push_str(&format!(
+            "(\"{a}\" and \"{b}\" swapped in every instruction)\n"
+        ));
+    }
     if r.skipped_without_tracks > 0 {
         s.push_str(&format!(
             "({} episodes without tracks skipped)\n",
@@ -276,12 +302,13 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         tag: a.by.clone(),
         triage: a.triage,
         snap_start: a.snap_start,
+        swap_words: a.swap_words.clone(),
     };
     if a.triage.is_some() && a.prompt != PromptMode::Mllm {
         anyhow::bail!("--triage applies to the MLLM's arrows (--prompt mllm)");
     }
-    if a.triage_sweep && (a.grey_images || a.triage.is_some()) {
-        anyhow::bail!("--triage-sweep measures its own grid on the images as they are: leave out --grey-images and --triage");
+    if a.triage_sweep && (a.grey_images || a.triage.is_some() || a.swap_words.is_some()) {
+        anyhow::bail!("--triage-sweep measures its own grid on the episodes as they are: leave out --grey-images, --swap-words and --triage");
     }
     if a.snap_start && a.prompt != PromptMode::Mllm && !a.triage_sweep {
         anyhow::bail!("--snap-start applies to the MLLM's arrows (--prompt mllm)");

@@ -6,6 +6,11 @@
 //! its visual-prompt channels draws it on the grey image). It measures how much a model relies on the
 //! scene: one that follows the object has to lose accuracy without it, one that only reads the arrow
 //! and the instruction does not.
+//!
+//! The word-swap ablation ([`EvalConfig::swap_words`]) does the same for the instruction: it swaps two
+//! words in every instruction (e.g. `left` and `right`, [`swap_words`]) before the predictor sees it.
+//! Where those words decide the motion (the pushes), a model that reads the instruction has to lose
+//! accuracy; one that ignores it, or follows the arrow alone, does not.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
@@ -74,6 +79,9 @@ pub struct EvalConfig {
     /// With `prompt: Mllm`: move the MLLM arrow's start to the query points' centroid first
     /// ([`crate::triage::snap_start`]), before any triage.
     pub snap_start: bool,
+    /// Swap these two words in every instruction before prediction (the language-reliance
+    /// ablation, [`swap_words`]); the image, arrow and query points are unchanged.
+    pub swap_words: Option<[String; 2]>,
 }
 
 /// The tag name that slices by the episode's recorded prompt-error category (`visual_prompt_error`)
@@ -98,8 +106,37 @@ impl Default for EvalConfig {
             grey_images: false,
             triage: None,
             snap_start: false,
+            swap_words: None,
         }
     }
+}
+
+/// `text` with the words `a` and `b` swapped: every word (a run of letters) that is `a` or starts
+/// with it, ignoring case, gets `b` in place of that part, and the other way round, so `left` ↔
+/// `right` also turns "leftwards" into "rightwards". Everything else is kept as it is.
+pub fn swap_words(text: &str, a: &str, b: &str) -> String {
+    let (a_low, b_low) = (a.to_lowercase(), b.to_lowercase());
+    let mut out = String::with_capacity(text.len() + 8);
+    let mut word = String::new();
+    let flush = |word: &mut String, out: &mut String| {
+        let low = word.to_lowercase();
+        let swapped = [(&a_low, b), (&b_low, a)]
+            .into_iter()
+            .find(|(from, _)| !from.is_empty() && low.starts_with(from.as_str()))
+            .and_then(|(from, to)| word.get(from.len()..).map(|rest| format!("{to}{rest}")));
+        out.push_str(swapped.as_deref().unwrap_or(word));
+        word.clear();
+    };
+    for c in text.chars() {
+        if c.is_alphabetic() {
+            word.push(c);
+        } else {
+            flush(&mut word, &mut out);
+            out.push(c);
+        }
+    }
+    flush(&mut word, &mut out);
+    out
 }
 
 /// The result of an evaluation.
@@ -121,6 +158,9 @@ pub struct EvalReport {
     /// Whether the MLLM arrows' starts were snapped to the query points ([`EvalConfig::snap_start`]).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub snap_start: bool,
+    /// The two words swapped in every instruction ([`EvalConfig::swap_words`]), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub swapped_words: Option<[String; 2]>,
     /// With triage: how many episodes each decision got (`dropped`, `trusted`, `as_given`).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub triage_decisions: BTreeMap<TriageDecision, usize>,
@@ -186,8 +226,8 @@ pub struct TriageSweep {
 
 /// Measures every triage configuration of `grid` on a split with the episodes' MLLM arrows, in one
 /// pass: each episode's candidate flows (without the arrow, as given, trusted) are predicted once and
-/// each configuration scores the one it chooses. `cfg.prompt`, `cfg.triage` and `cfg.grey_images`
-/// are ignored; `cfg.snap_start` applies.
+/// each configuration scores the one it chooses. `cfg.prompt`, `cfg.triage`, `cfg.grey_images` and
+/// `cfg.swap_words` are ignored; `cfg.snap_start` applies.
 pub fn evaluate_triage_sweep(
     dataset: &Dataset,
     predictor: &dyn FlowPredictor,
@@ -330,6 +370,11 @@ pub fn evaluate_episode(
         grey = grey_image(loaded.scene.rgb.width(), loaded.scene.rgb.height());
         query.rgb = &grey;
     }
+    let swapped;
+    if let Some([a, b]) = &cfg.swap_words {
+        swapped = swap_words(query.instruction, a, b);
+        query.instruction = &swapped;
+    }
     let flow_error = |source| EvalError::Flow {
         id: loaded.episode.id.clone(),
         source,
@@ -451,6 +496,7 @@ pub fn evaluate(
         tag: cfg.tag.clone(),
         triage: cfg.triage.filter(|_| cfg.prompt == PromptMode::Mllm),
         snap_start: cfg.snap_start && cfg.prompt == PromptMode::Mllm,
+        swapped_words: cfg.swap_words.clone(),
         triage_decisions: decisions,
         resolutions: resolutions.into_iter().collect(),
         episodes,
@@ -461,4 +507,28 @@ pub fn evaluate(
         per_tag: sums.finish_per_tag(),
         sums,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::swap_words;
+
+    #[test]
+    fn swap_words_swaps_whole_words_and_their_extensions_both_ways() {
+        assert_eq!(
+            swap_words("Push the cup to the Left, then right.", "left", "right"),
+            "Push the cup to the right, then left."
+        );
+        assert_eq!(
+            swap_words("move it leftwards by pushing it", "left", "right"),
+            "move it rightwards by pushing it"
+        );
+        // Only a word's start: "bright" and "cleft" stay.
+        assert_eq!(
+            swap_words("the bright cleft", "left", "right"),
+            "the bright cleft"
+        );
+        assert_eq!(swap_words("", "left", "right"), "");
+        assert_eq!(swap_words("open it", "", "right"), "open it");
+    }
 }
