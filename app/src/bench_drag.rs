@@ -151,7 +151,7 @@ pub fn run_drag_bench(drags: usize) -> anyhow::Result<DragBenchReport> {
         };
         cur.editor.drag_handle(crate::editor::Handle::End, end);
         cur.editor.end_drag(crate::editor::EditKind::MoveEnd);
-        let job = crate::app::flow_job(cur, FlowSlot::Edited, k as u64 + 1, horizon);
+        let job = crate::app::flow_job(cur, FlowSlot::Edited, k as u64 + 1, horizon, false);
         let result = crate::flow_worker::run_job(predictor.as_ref(), refiner.as_ref(), job);
         if !matches!(result.trajectory, Some(Ok(_))) {
             failed += 1;

@@ -65,6 +65,12 @@ pub struct FlowJob {
     /// Depth for lifting the flow to 3D and planning the robot (none: flow only).
     pub depth: Option<Arc<DepthMap>>,
     pub world_from_camera: Option<[[f64; 4]; 4]>,
+    /// Triage the arrow first with these thresholds ([`lilac_core::triage`]; the MLLM slot with the
+    /// flow panel's "triage the MLLM arrow" on): the flow is then predicted without the arrow, with
+    /// it trusted, or as given, by its suspicion.
+    pub triage: Option<lilac_core::triage::TriageConfig>,
+    /// The MLLM's box of the target, which the triage's suspicion reads.
+    pub mllm_bbox: Option<[f64; 4]>,
 }
 
 /// A finished prediction.
@@ -83,6 +89,8 @@ pub struct FlowResult {
     pub trajectory_ms: f64,
     /// The trajectory's stages (lift, trajectory, plan); zero without a trajectory.
     pub stage_times: PipelineTimes,
+    /// What the triage did with the arrow, when the job asked for it.
+    pub triage: Option<lilac_core::triage::TriageDecision>,
 }
 
 /// One job, start to end, on the calling thread: the flow, then (with depth) the trajectory and
@@ -102,7 +110,20 @@ pub fn run_job(
         horizon: job.horizon,
         arrow_trusted: job.arrow_trusted,
     };
-    let tracks = predictor.predict(&query).map_err(|e| e.to_string());
+    let (tracks, triage) = match &job.triage {
+        Some(cfg) => {
+            let ctx = lilac_core::triage::TriageContext {
+                mllm_bbox: job.mllm_bbox,
+                depth: job.depth.as_deref(),
+                world_from_camera: job.world_from_camera.as_ref(),
+            };
+            match lilac_core::triage::triaged_flow(predictor, &query, &ctx, cfg) {
+                Ok(t) => (Ok(t.flow), Some(t.decision)),
+                Err(e) => (Err(e.to_string()), None),
+            }
+        }
+        None => (predictor.predict(&query).map_err(|e| e.to_string()), None),
+    };
     let duration_ms = start.elapsed().as_secs_f64() * 1e3;
     let start = web_time::Instant::now();
     let mut stage_times = PipelineTimes::default();
@@ -138,6 +159,7 @@ pub fn run_job(
         duration_ms,
         trajectory_ms: start.elapsed().as_secs_f64() * 1e3,
         stage_times,
+        triage,
     }
 }
 
@@ -175,6 +197,7 @@ fn run_job_guarded(
                 duration_ms: 0.0,
                 trajectory_ms: 0.0,
                 stage_times: PipelineTimes::default(),
+                triage: None,
             }
         })
     }
@@ -713,6 +736,8 @@ mod tests {
             horizon: 8,
             depth: None,
             world_from_camera: None,
+            triage: None,
+            mllm_bbox: None,
         }
     }
 
@@ -729,6 +754,31 @@ mod tests {
         assert_eq!(kept.len(), 2);
         assert_eq!((kept[0].slot, kept[0].generation), (FlowSlot::Mllm, 2));
         assert_eq!((kept[1].slot, kept[1].generation), (FlowSlot::Edited, 3));
+    }
+
+    #[test]
+    fn a_job_with_triage_drops_an_arrow_off_the_image_and_says_so() {
+        use lilac_core::triage::{TriageConfig, TriageDecision};
+        let rgb = Arc::new(RgbImage::new(4, 4));
+        let mut job = test_job(&rgb, 1, FlowSlot::Mllm);
+        job.instruction = "push the cup left".into();
+        job.arrow = Some(lilac_core::visual_prompt::Arrow::new(
+            [1.0, 1.0],
+            [900.0, 1.0],
+        ));
+        let baseline = lilac_core::baselines::ArrowBaseline;
+        let plain = run_job(&baseline, None, job.clone());
+        assert_eq!(plain.triage, None);
+        let moved = plain.tracks.unwrap();
+        assert!(
+            moved[7][0][0] > 100.0,
+            "the arrow baseline follows the arrow"
+        );
+        job.triage = Some(TriageConfig::CHOSEN);
+        let triaged = run_job(&baseline, None, job);
+        assert_eq!(triaged.triage, Some(TriageDecision::Dropped));
+        // Without the arrow the arrow baseline keeps the points where they are.
+        assert_eq!(triaged.tracks.unwrap()[7][0], [1.0, 1.0]);
     }
 
     /// Panics on its first prediction, then predicts the query points standing still.

@@ -245,6 +245,7 @@ mod tests {
             duration_ms: generation as f64,
             trajectory_ms: 0.0,
             stage_times: Default::default(),
+            triage: None,
         }
     }
 

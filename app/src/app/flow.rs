@@ -35,12 +35,14 @@ pub fn default_predictor() -> (BoxedPredictor, Option<String>) {
 
 /// The request for one slot's flow of the current episode: its image, instruction, query points
 /// and depth, with the slot's arrow. The edited arrow counts as trusted once a person changed it
-/// (or drew one where the MLLM gave none); the MLLM's own arrow never does.
+/// (or drew one where the MLLM gave none); the MLLM's own arrow never does. With `triage_mllm`
+/// the MLLM slot's arrow is triaged first ([`lilac_core::triage::TriageConfig::CHOSEN`]).
 pub fn flow_job(
     cur: &super::CurrentEpisode,
     slot: FlowSlot,
     generation: u64,
     horizon: usize,
+    triage_mllm: bool,
 ) -> FlowJob {
     let arrow = match slot {
         FlowSlot::NoArrow => None,
@@ -62,6 +64,9 @@ pub fn flow_job(
         horizon,
         depth: cur.depth.clone(),
         world_from_camera: cur.loaded.episode.world_from_camera,
+        triage: (triage_mllm && slot == FlowSlot::Mllm)
+            .then_some(lilac_core::triage::TriageConfig::CHOSEN),
+        mllm_bbox: cur.loaded.episode.mllm_bbox,
     }
 }
 
@@ -89,7 +94,13 @@ impl StudioApp {
         }
         for &slot in slots {
             self.flow.generation += 1;
-            worker.submit(flow_job(cur, slot, self.flow.generation, horizon));
+            worker.submit(flow_job(
+                cur,
+                slot,
+                self.flow.generation,
+                horizon,
+                self.state.triage_mllm,
+            ));
         }
     }
 

@@ -31,6 +31,10 @@ pub struct PersistedState {
     pub show_robot: bool,
     /// Show inference and planning times (off in snapshot tests, where they vary).
     pub show_timings: bool,
+    /// Triage the MLLM's arrow before its flow is predicted ([`lilac_core::triage`], the
+    /// thresholds of `TriageConfig::CHOSEN`): off by default, so the MLLM slot shows what the
+    /// model does with the MLLM's arrow as it is.
+    pub triage_mllm: bool,
     /// Steps per second while playing evenly spaced (at speed 1×).
     pub play_rate_hz: f32,
     /// Playback speed, 0.25×–4×.
@@ -59,6 +63,7 @@ impl Default for PersistedState {
             show_point_cloud: true,
             show_robot: true,
             show_timings: true,
+            triage_mllm: false,
             play_rate_hz: 3.0,
             play_speed: 1.0,
             play_loop: true,
