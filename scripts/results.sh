@@ -5,7 +5,7 @@
 #
 #   scripts/results.sh [--write] [--train-ablations] [--only NAME[,NAME...]]
 #
-# --only runs just the named blocks (flow, pertag, trajectory, other-renderer, latency, benchmarks);
+# --only runs just the named blocks (flow, pertag, language, trajectory, other-renderer, latency, benchmarks);
 # with --write only those blocks of docs/results.md are replaced.
 # --train-ablations trains what the tables need and is missing (resumable) into $LILAC_RUNS: the
 # default model with training seeds 1 and 2 (the bundled checkpoint is seed 0; the flow tables give
@@ -19,7 +19,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WRITE=0; TRAIN=0; ONLY=""
-BLOCKS="flow pertag trajectory other-renderer latency benchmarks"
+BLOCKS="flow pertag language trajectory other-renderer latency benchmarks"
 usage() { echo "usage: scripts/results.sh [--write] [--train-ablations] [--only NAME[,NAME...]] (names: $BLOCKS)" >&2; exit 2; }
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -58,7 +58,7 @@ fi
 # seed was used for nothing else: no choice was made by looking at it.
 TEST_SEED=90917
 TEST_SET="$DATA/flow-test-$TEST_SEED"
-want_flow && { [ -f "$TEST_SET/dataset.json" ] || "$BIN" synth --out "$TEST_SET" --episodes 1000 --seed $TEST_SEED \
+{ want_flow || want language; } && { [ -f "$TEST_SET/dataset.json" ] || "$BIN" synth --out "$TEST_SET" --episodes 1000 --seed $TEST_SEED \
   --val-frac 0 --test-frac 1 >/dev/null; }
 # The refinement decoder for predicted flow is trained on the flow model's predictions on a set the
 # flow model never saw (its own seed; train 1600 / val 200; its test split is unused).
@@ -140,6 +140,8 @@ ev() { # name prompt mode(plain/grey/triage/bycat/bycat-triage) model...
     snap) extra=(--snap-start) ;;
     snap-triage) extra=(--snap-start --triage "$TRIAGE") ;;
     bycat-snap-triage) extra=(--by visual_prompt_error --snap-start --triage "$TRIAGE") ;;
+    swap) extra=(--swap-words left,right) ;;
+    triage-swap) extra=(--triage "$TRIAGE" --swap-words left,right) ;;
   esac
   for model in "$@"; do
     "$BIN" eval --data "$TEST_SET" --split test --model "$model" --prompt "$prompt" ${extra[@]+"${extra[@]}"} \
@@ -165,6 +167,16 @@ want_flow && {
   ev arrowsnap mllm snap baseline:arrow
   ev snaptriaged mllm snap-triage "${FULL_CKPTS[@]}"
   ev snaptriagedcat mllm bycat-snap-triage "${FULL_CKPTS[@]}"
+}
+
+# The language-reliance ablation: "left" and "right" swapped in every instruction (`--swap-words`).
+want language && {
+  ev nonefull none plain "${FULL_CKPTS[@]}"
+  ev nonefullswap none swap "${FULL_CKPTS[@]}"
+  if [ -f "$NOVP" ]; then ev nonenovp none plain "$NOVP"; ev nonenovpswap none swap "$NOVP"; fi
+  ev fullswap mllm swap "${FULL_CKPTS[@]}"
+  ev triagedswap mllm triage-swap "${FULL_CKPTS[@]}"
+  want_flow || { ev full mllm plain "${FULL_CKPTS[@]}"; ev triaged mllm triage "${FULL_CKPTS[@]}"; }
 }
 
 # --- flow table ---------------------------------------------------------------------------------
@@ -231,6 +243,32 @@ print("|---|---|---|---|---|---|")
 for tag in ["all"] + sorted(first["per_tag"]):
     n = (first["overall"] if tag == "all" else first["per_tag"][tag])["episodes"]
     print("| %s | %d | " % (tag, n) + " | ".join(cell(rs[c], tag) for c in cols) + " |")
+PY
+
+# --- language table ---------------------------------------------------------------------------
+want language && python3 - "$OUT/eval" > "$OUT/language" <<'PY'
+import glob, json, statistics, sys
+d = sys.argv[1]
+def runs(name, prompt):
+    return [json.load(open(f)) for f in sorted(glob.glob("%s/%s.%s.*.json" % (d, name, prompt)))]
+def cell(rs, tag):
+    vals = [(r["overall"] if tag == "all" else r["per_tag"][tag])["ade_px"] for r in rs]
+    if len(vals) > 1:
+        return "%.2f ± %.2f" % (statistics.mean(vals), statistics.stdev(vals))
+    return "%.2f" % vals[0]
+cols = [("LILAC, no arrow", "nonefull", "none"), ("LILAC, no arrow, left/right swapped", "nonefullswap", "none"),
+        ("LILAC w/o VP", "nonenovp", "none"), ("LILAC w/o VP, left/right swapped", "nonenovpswap", "none"),
+        ("LILAC, MLLM arrow", "full", "mllm"), ("LILAC, MLLM arrow, left/right swapped", "fullswap", "mllm"),
+        ("LILAC + arrow triage, MLLM arrow", "triaged", "mllm"),
+        ("LILAC + arrow triage, MLLM arrow, left/right swapped", "triagedswap", "mllm")]
+cols = [(label, runs(name, prompt)) for label, name, prompt in cols]
+cols = [(label, rs) for label, rs in cols if rs]
+first = cols[0][1][0]
+print("| task tag | episodes | " + " | ".join(label for label, _ in cols) + " |")
+print("|---|---|" + "---|" * len(cols))
+for tag in ["all", "push_left", "push_right"]:
+    n = (first["overall"] if tag == "all" else first["per_tag"][tag])["episodes"]
+    print("| %s | %d | " % (tag, n) + " | ".join(cell(rs, tag) for _, rs in cols) + " |")
 PY
 
 # --- trajectory table (fresh seed) -----------------------------------------------------------------
