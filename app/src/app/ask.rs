@@ -651,6 +651,11 @@ mod tests {
             Some("test-model/arrow-v1")
         );
         assert_eq!(entry.mllm_arrow, Some(a));
+        // The regenerated flow arrives from the worker after the answer (it may lag under load).
+        run_until(&mut h, |a| {
+            !a.flow.worker.as_ref().is_some_and(|w| w.busy())
+                && a.flow.results.contains_key(&FlowSlot::Mllm)
+        });
         let flows = &h.state().flow.results;
         assert!(flows.get(&FlowSlot::Mllm).is_some_and(|r| r.tracks.is_ok()));
         assert_eq!(server.stats().answered, 1);
