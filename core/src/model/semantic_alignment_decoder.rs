@@ -8,7 +8,7 @@
 //! embedding by `L_sem`. Per-point logits combine the token output with an embedding of the point's
 //! own position, so each point gets its own distribution. The layers are [`crate::nn::decoder_layer`]'s.
 //!
-//! Two options beyond the paper (both off in checkpoints that predate them):
+//! Options beyond the paper (each off in checkpoints that predate it):
 //!
 //! - **Local image features** ([`Config::local_features`]): the visual tokens of `h_mm` form a
 //!   `g × g` grid over the image (patch centres). Each point's feature is that grid sampled bilinearly
