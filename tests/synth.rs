@@ -705,3 +705,43 @@ fn swapped_words_change_only_what_reads_the_instruction() {
     }
     let _ = std::fs::remove_dir_all(&root);
 }
+
+#[test]
+fn jittered_arrows_cost_the_arrow_baseline_and_are_the_same_every_run() {
+    let root = temp_dir("arrow-jitter");
+    let cfg = SynthConfig {
+        size_px: 96,
+        ..SynthConfig::default()
+    };
+    generate::write_set(&root, 60, 78, &cfg, 0.0, 1.0, |_, _| {}).unwrap();
+    let ds = Dataset::open(&root).unwrap();
+    let oracle = EvalConfig {
+        prompt: PromptMode::Oracle,
+        ..EvalConfig::default()
+    };
+    let jitter = |px: f64| EvalConfig {
+        arrow_jitter_px: px,
+        ..oracle.clone()
+    };
+    let exact = evaluate(&ds, &ArrowBaseline, &oracle, None).unwrap();
+    let small = evaluate(&ds, &ArrowBaseline, &jitter(2.0), None).unwrap();
+    let again = evaluate(&ds, &ArrowBaseline, &jitter(2.0), None).unwrap();
+    let large = evaluate(&ds, &ArrowBaseline, &jitter(6.0), None).unwrap();
+    // The same noise per episode in every run, and the report records it.
+    assert_eq!(small.overall, again.overall);
+    assert_eq!(small.arrow_jitter_px, 2.0);
+    assert_eq!(exact.arrow_jitter_px, 0.0);
+    // The error-free arrow is the arrow baseline's best input: noise on it costs, more noise more.
+    assert!(
+        exact.overall.ade_px < small.overall.ade_px && small.overall.ade_px < large.overall.ade_px,
+        "ADE exact {} / σ 2 px {} / σ 6 px {}",
+        exact.overall.ade_px,
+        small.overall.ade_px,
+        large.overall.ade_px
+    );
+    assert_eq!(
+        exact,
+        evaluate(&ds, &ArrowBaseline, &jitter(0.0), None).unwrap()
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -7,6 +7,7 @@ use lilac_core::baselines::{baseline_by_name, BASELINE_NAMES};
 use lilac_core::eval::{self, EvalConfig, EvalReport, PromptMode};
 use lilac_core::flow::FlowPredictor;
 use lilac_core::metrics::FlowMetrics;
+use lilac_core::visual_prompt::MAX_ARROW_JITTER_PX;
 use lilac_core::{Dataset, Split};
 
 #[derive(Args)]
@@ -35,6 +36,11 @@ pub struct EvalArgs {
     /// "rightwards")
     #[arg(long, value_name = "A,B", value_parser = parse_word_pair)]
     swap_words: Option<[String; 2]>,
+    /// Move the given arrow's start and end by Gaussian noise of this standard deviation in pixels,
+    /// the same for an episode in every run (the imprecise-arrow ablation: a person's arrow is right
+    /// but not pixel-exact; 0: the arrow as it is).
+    #[arg(long, value_name = "PX", default_value_t = 0.0)]
+    arrow_jitter: f64,
     /// Decoding of a checkpoint's classes, overriding the one stored in it (chosen by validation):
     /// argmax, expected or local_expected.
     #[arg(long, value_parser = parse_decode)]
@@ -71,8 +77,7 @@ pub struct EvalArgs {
     strict: bool,
 }
 
-/// Loads a trained flow model from a checkpoint. The flow model lives in `lilac_core::model`;
-/// until it provides a loader this reports that checkpoints cannot be evaluated yet.
+/// Loads a trained flow model from a checkpoint; `decode` overrides the decoding stored in it.
 fn load_checkpoint_predictor(
     path: &Path,
     decode: Option<lilac_core::model::DecodeMode>,
@@ -242,6 +247,12 @@ pub fn format_table(r: &EvalReport, data: &Path) -> String {
         r.delta_px,
         r.resolutions.join(", ")
     ));
+    if r.arrow_jitter_px > 0.0 {
+        s.push_str(&format!(
+            "(every arrow's start and end moved by Gaussian noise, σ = {} px)\n",
+            r.arrow_jitter_px
+        ));
+    }
     if let Some([a, b]) = &r.swapped_words {
         s.push_str(&format!(
             "(\"{a}\" and \"{b}\" swapped in every instruction)\n"
@@ -303,12 +314,21 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         triage: a.triage,
         snap_start: a.snap_start,
         swap_words: a.swap_words.clone(),
+        arrow_jitter_px: a.arrow_jitter,
     };
+    if !(a.arrow_jitter.is_finite() && (0.0..=MAX_ARROW_JITTER_PX).contains(&a.arrow_jitter)) {
+        anyhow::bail!(
+            "--arrow-jitter must be in [0, {MAX_ARROW_JITTER_PX}] px, got {}",
+            a.arrow_jitter
+        );
+    }
     if a.triage.is_some() && a.prompt != PromptMode::Mllm {
         anyhow::bail!("--triage applies to the MLLM's arrows (--prompt mllm)");
     }
-    if a.triage_sweep && (a.grey_images || a.triage.is_some() || a.swap_words.is_some()) {
-        anyhow::bail!("--triage-sweep measures its own grid on the episodes as they are: leave out --grey-images, --swap-words and --triage");
+    if a.triage_sweep
+        && (a.grey_images || a.triage.is_some() || a.swap_words.is_some() || a.arrow_jitter > 0.0)
+    {
+        anyhow::bail!("--triage-sweep measures its own grid on the episodes as they are: leave out --grey-images, --swap-words, --arrow-jitter and --triage");
     }
     if a.snap_start && a.prompt != PromptMode::Mllm && !a.triage_sweep {
         anyhow::bail!("--snap-start applies to the MLLM's arrows (--prompt mllm)");

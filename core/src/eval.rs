@@ -7,6 +7,11 @@
 //! scene: one that follows the object has to lose accuracy without it, one that only reads the arrow
 //! and the instruction does not.
 //!
+//! The imprecise-arrow ablation ([`EvalConfig::arrow_jitter_px`]) moves the given arrow's start and
+//! end by Gaussian noise, the same for an episode in every run: a person's corrected arrow is right
+//! but not pixel-exact, and the error-free arrow of the benchmark is exact, so this is how much of a
+//! model's accuracy with trusted arrows survives a hand-drawn one.
+//!
 //! The word-swap ablation ([`EvalConfig::swap_words`]) does the same for the instruction: it swaps two
 //! words in every instruction (e.g. `left` and `right`, [`swap_words`]) before the predictor sees it.
 //! Where those words decide the motion (the pushes), a model that reads the instruction has to lose
@@ -20,11 +25,12 @@ use serde::{Deserialize, Serialize};
 use crate::flow::{FlowError, FlowPredictor, FlowQuery, Tracks};
 use crate::format::{Dataset, EpisodeError, LoadedEpisode, Split};
 use crate::metrics::{FlowMetrics, MetricsError, TaggedMetrics, DEFAULT_DELTA_PX};
+use crate::rng::{fnv1a, Rng};
 use crate::triage::{
     snap_query_start, triage_candidates, triaged_flow, TriageCandidates, TriageConfig,
     TriageContext, TriageDecision,
 };
-use crate::visual_prompt::{oracle_arrow, Arrow};
+use crate::visual_prompt::{jitter_arrow, oracle_arrow, Arrow};
 
 /// Which arrow the predictor is given.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -82,7 +88,14 @@ pub struct EvalConfig {
     /// Swap these two words in every instruction before prediction (the language-reliance
     /// ablation, [`swap_words`]); the image, arrow and query points are unchanged.
     pub swap_words: Option<[String; 2]>,
+    /// Add Gaussian noise of this standard deviation (px) to the given arrow's start and end
+    /// ([`jitter_arrow`]), the same noise for an episode in every run (seeded by its id): the
+    /// imprecise-arrow ablation. 0: the arrow as it is.
+    pub arrow_jitter_px: f64,
 }
+
+/// The seed of [`EvalConfig::arrow_jitter_px`]'s noise (with the episode id's hash as the stream).
+pub const ARROW_JITTER_SEED: u64 = 0x0A77_0317;
 
 /// The tag name that slices by the episode's recorded prompt-error category (`visual_prompt_error`)
 /// instead of one of its `tags`.
@@ -107,6 +120,7 @@ impl Default for EvalConfig {
             triage: None,
             snap_start: false,
             swap_words: None,
+            arrow_jitter_px: 0.0,
         }
     }
 }
@@ -161,6 +175,9 @@ pub struct EvalReport {
     /// The two words swapped in every instruction ([`EvalConfig::swap_words`]), if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub swapped_words: Option<[String; 2]>,
+    /// The standard deviation of the noise added to the arrows ([`EvalConfig::arrow_jitter_px`]).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub arrow_jitter_px: f64,
     /// With triage: how many episodes each decision got (`dropped`, `trusted`, `as_given`).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub triage_decisions: BTreeMap<TriageDecision, usize>,
@@ -179,6 +196,10 @@ pub struct EvalReport {
     pub per_tag: BTreeMap<String, FlowMetrics>,
     /// Raw sums, so reports of disjoint parts can be merged.
     pub sums: TaggedMetrics,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 fn default_tag() -> String {
@@ -365,6 +386,12 @@ pub fn evaluate_episode(
     let Some(mut query) = query_for(loaded, cfg.prompt, cfg.snap_start) else {
         return Ok((0, None));
     };
+    if cfg.arrow_jitter_px > 0.0 {
+        let mut rng = Rng::derived(ARROW_JITTER_SEED, fnv1a(loaded.episode.id.as_bytes()));
+        query.arrow = query
+            .arrow
+            .map(|a| jitter_arrow(&a, cfg.arrow_jitter_px, &mut rng));
+    }
     let grey;
     if cfg.grey_images {
         grey = grey_image(loaded.scene.rgb.width(), loaded.scene.rgb.height());
@@ -497,6 +524,7 @@ pub fn evaluate(
         triage: cfg.triage.filter(|_| cfg.prompt == PromptMode::Mllm),
         snap_start: cfg.snap_start && cfg.prompt == PromptMode::Mllm,
         swapped_words: cfg.swap_words.clone(),
+        arrow_jitter_px: cfg.arrow_jitter_px,
         triage_decisions: decisions,
         resolutions: resolutions.into_iter().collect(),
         episodes,

@@ -1,6 +1,16 @@
 //! A small seeded random number generator (SplitMix64), so results are reproducible on every
 //! platform (wasm included) without an external crate.
 
+/// FNV-1a, stable across platforms: a key's hash, e.g. to derive a stream from an episode id.
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
 /// SplitMix64: fast, seedable, good enough for data generation, shuffling and RANSAC.
 #[derive(Clone, Debug)]
 pub struct Rng {

@@ -96,6 +96,26 @@ pub fn oracle_arrow(tracks: &[Vec<[f64; 2]>]) -> Option<Arrow> {
     Some(Arrow::new(mean_point(first)?, mean_point(last)?))
 }
 
+/// The largest arrow jitter the CLI accepts (px): beyond it the arrow no longer says where to go.
+pub const MAX_ARROW_JITTER_PX: f64 = 32.0;
+
+/// `arrow` with independent Gaussian noise of standard deviation `sigma_px` added to each coordinate
+/// of its start and its end: a person's arrow, drawn by hand on a screen, is right but not
+/// pixel-exact. Training with it (`lilac train --trusted-arrow-jitter`) makes a trusted arrow a strong
+/// hint rather than the answer, so the model has to find the exact motion in the image; evaluating with
+/// it (`lilac eval --arrow-jitter`) measures how much a model suffers from an imprecise arrow. A
+/// non-positive or non-finite `sigma_px` returns the arrow unchanged.
+pub fn jitter_arrow(arrow: &Arrow, sigma_px: f64, rng: &mut crate::rng::Rng) -> Arrow {
+    if !(sigma_px.is_finite() && sigma_px > 0.0) {
+        return *arrow;
+    }
+    let mut shift = |v: f64| v + sigma_px * rng.normal();
+    Arrow::new(
+        [shift(arrow.start[0]), shift(arrow.start[1])],
+        [shift(arrow.end[0]), shift(arrow.end[1])],
+    )
+}
+
 /// The mean of 2-D points; `None` for none.
 pub fn mean_point(points: &[[f64; 2]]) -> Option<[f64; 2]> {
     if points.is_empty() {
@@ -246,5 +266,46 @@ mod render_tests {
         );
         let _ = render_arrow(&img, &Arrow::new([-500.0, -500.0], [-400.0, -450.0]));
         let _ = render_arrow(&img, &Arrow::new([5.0, 5.0], [5.0, 5.0]));
+    }
+}
+
+#[cfg(test)]
+mod jitter_tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    #[test]
+    fn jitter_moves_both_ends_by_the_given_spread_and_zero_keeps_the_arrow() {
+        let arrow = Arrow::new([40.0, 50.0], [80.0, 30.0]);
+        let mut rng = Rng::new(3);
+        assert_eq!(jitter_arrow(&arrow, 0.0, &mut rng), arrow);
+        assert_eq!(jitter_arrow(&arrow, f64::NAN, &mut rng), arrow);
+        let n = 4000;
+        let (mut sum_sq, mut sum) = ([0.0f64; 4], [0.0f64; 4]);
+        for _ in 0..n {
+            let j = jitter_arrow(&arrow, 3.0, &mut rng);
+            let d = [
+                j.start[0] - arrow.start[0],
+                j.start[1] - arrow.start[1],
+                j.end[0] - arrow.end[0],
+                j.end[1] - arrow.end[1],
+            ];
+            for k in 0..4 {
+                sum[k] += d[k];
+                sum_sq[k] += d[k] * d[k];
+            }
+        }
+        for k in 0..4 {
+            let mean = sum[k] / n as f64;
+            let std = (sum_sq[k] / n as f64 - mean * mean).sqrt();
+            assert!(mean.abs() < 0.2, "coordinate {k}: mean shift {mean}");
+            assert!((std - 3.0).abs() < 0.2, "coordinate {k}: spread {std}");
+        }
+        // The same generator state gives the same arrow.
+        let (mut a, mut b) = (Rng::new(9), Rng::new(9));
+        assert_eq!(
+            jitter_arrow(&arrow, 2.0, &mut a),
+            jitter_arrow(&arrow, 2.0, &mut b)
+        );
     }
 }

@@ -955,8 +955,12 @@ fn a_training_state_written_before_photometric_augmentation_loads_without_it() {
     let cfg = TrainConfig::new(LilacConfig::tiny());
     let mut old = serde_json::to_value(&cfg).unwrap();
     old.as_object_mut().unwrap().remove("photometric");
+    old.as_object_mut()
+        .unwrap()
+        .remove("trusted_arrow_jitter_px");
     let back: TrainConfig = serde_json::from_value(old).unwrap();
     assert_eq!(back.photometric, None);
+    assert_eq!(back.trusted_arrow_jitter_px, 0.0);
     assert_eq!(back, cfg);
 }
 
@@ -976,8 +980,10 @@ fn affine_head_training_reduces_its_pixel_loss() {
     cfg.lr = 1e-2;
     cfg.point_noise_px = 0.0;
     cfg.warmup_steps = 2;
-    // The augmented path of the training loop: the images change, the targets do not.
+    // The augmented path of the training loop: the images change, the targets do not; the trusted
+    // arrows are jittered.
     cfg.photometric = Some(crate::model::augment::PhotometricAugment::default());
+    cfg.trusted_arrow_jitter_px = 1.0;
     let mut losses = Vec::new();
     let rep = train::train(&data, &out, &cfg, &mut fake_teacher, &mut |e| {
         if let TrainEvent::Step { losses: l, .. } = e {

@@ -10,6 +10,7 @@ use candle_nn::{embedding, layer_norm, linear, Embedding, LayerNorm, Linear, Mod
 use serde::{Deserialize, Serialize};
 
 use crate::nn::encoder_layer::{self, EncoderLayer};
+use crate::rng::fnv1a;
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Config {
@@ -40,16 +41,6 @@ pub struct TokenizedText {
     pub trigram_weights: Vec<f32>,
     /// (L,) 1 for real tokens, 0 for padding; never all zero.
     pub mask: Vec<f32>,
-}
-
-/// FNV-1a, stable across platforms.
-fn fnv1a(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in bytes {
-        h ^= *b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
 }
 
 /// The lower-cased alphanumeric words of `text`.

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::format::{Dataset, Split};
 use crate::metrics::MetricsAccumulator;
 use crate::rng::Rng;
-use crate::visual_prompt::oracle_arrow;
+use crate::visual_prompt::{jitter_arrow, oracle_arrow};
 
 use super::augment::PhotometricAugment;
 use super::batch::{make_batch, ArrowChoice, Example};
@@ -50,6 +50,12 @@ pub struct TrainConfig {
     /// MLLM's own "no visual prompt" rate.
     #[serde(default)]
     pub no_arrow_prob: f64,
+    /// Gaussian noise (px, at the episode's resolution) added to a trusted (error-free) arrow's start
+    /// and end in training ([`crate::visual_prompt::jitter_arrow`]): a person's arrow is right but not
+    /// pixel-exact, and an exact one lets the model read the motion off the arrow without the image.
+    /// 0: the error-free arrow as it is.
+    #[serde(default)]
+    pub trusted_arrow_jitter_px: f64,
     /// Gaussian noise (input px) added to teacher-forcing inputs of steps ≥ 1.
     pub point_noise_px: f32,
     /// Validation uses at most this many episodes of the val split.
@@ -83,6 +89,7 @@ impl TrainConfig {
             distill_weight: 1.0,
             oracle_arrow_prob: 0.5,
             no_arrow_prob: 0.0,
+            trusted_arrow_jitter_px: 0.0,
             point_noise_px: 0.5,
             val_max_episodes: 300,
             max_train_episodes: None,
@@ -656,7 +663,7 @@ pub fn train(
                     .collect(),
                 None => Vec::new(),
             };
-            let exs: Vec<&Example> = if cfg.photometric.is_some() {
+            let mut exs: Vec<&Example> = if cfg.photometric.is_some() {
                 augmented.iter().collect()
             } else {
                 idx.iter().map(|&i| &train_set[i].example).collect()
@@ -673,6 +680,27 @@ pub fn train(
                     }
                 })
                 .collect();
+            // Trusted arrows moved by a hand's imprecision (drawn after the choices, so a run
+            // without jitter draws the same stream as before).
+            let jittered: Vec<Example> = if cfg.trusted_arrow_jitter_px > 0.0 {
+                exs.iter()
+                    .zip(&arrows)
+                    .map(|(ex, choice)| {
+                        let mut ex = (*ex).clone();
+                        if *choice == ArrowChoice::Oracle {
+                            ex.oracle_arrow = ex
+                                .oracle_arrow
+                                .map(|a| jitter_arrow(&a, cfg.trusted_arrow_jitter_px, &mut rng));
+                        }
+                        ex
+                    })
+                    .collect()
+            } else {
+                Vec::new()
+            };
+            if cfg.trusted_arrow_jitter_px > 0.0 {
+                exs = jittered.iter().collect();
+            }
             let batch = make_batch(
                 &cfg.model,
                 &exs,
