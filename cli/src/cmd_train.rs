@@ -23,7 +23,8 @@ pub struct TrainArgs {
     /// `<stem>.train/` beside it; running the same command again continues from the last epoch.
     #[arg(long)]
     out: PathBuf,
-    /// Model preset: small (default) or tiny.
+    /// Model preset: small (the default and the bundled model's), medium or base (wider and slower;
+    /// `lilac bench infer --config`), tiny (tests).
     #[arg(long, default_value = "small")]
     config: String,
     /// Epochs in total (a resumed run trains up to this many).
@@ -121,8 +122,7 @@ pub struct TrainArgs {
 }
 
 pub fn run(a: TrainArgs) -> anyhow::Result<()> {
-    let mut model_cfg = LilacConfig::by_name(&a.config)
-        .with_context(|| format!("unknown --config {:?} (expected small or tiny)", a.config))?;
+    let mut model_cfg = preset(&a.config)?;
     model_cfg.use_vp = !a.no_vp;
     model_cfg.arrow_residual = a.arrow_residual;
     model_cfg.arrow_profile = a.arrow_profile;
@@ -295,9 +295,13 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
 /// Arguments of `lilac bench infer`.
 #[derive(clap::Args)]
 pub struct BenchInferArgs {
-    /// Checkpoint to time (default: a freshly initialised `small` model, same cost).
+    /// Checkpoint to time (default: a freshly initialised model of `--config`, same cost).
     #[arg(long)]
     checkpoint: Option<PathBuf>,
+    /// Model preset to time without a checkpoint: tiny, small, medium or base (the weights do not
+    /// change the cost).
+    #[arg(long, default_value = "small", conflicts_with = "checkpoint")]
+    config: String,
     /// Timed queries.
     #[arg(long, default_value_t = 100)]
     iters: usize,
@@ -312,12 +316,22 @@ pub struct BenchInferArgs {
     json: bool,
 }
 
+/// The model preset called `name`, or an error that lists the presets.
+fn preset(name: &str) -> anyhow::Result<LilacConfig> {
+    LilacConfig::by_name(name).with_context(|| {
+        format!(
+            "unknown --config {name:?} (expected one of {})",
+            LilacConfig::PRESET_NAMES.join(", ")
+        )
+    })
+}
+
 /// `lilac bench infer`: p50/p95 of one full query (resize, arrow, encode, 7 autoregressive decode
 /// steps; H = 8 with step 0 the query points).
 pub fn bench_infer(a: BenchInferArgs) -> anyhow::Result<()> {
     let model = match &a.checkpoint {
         Some(p) => LilacModel::load(p)?,
-        None => LilacModel::fresh(LilacConfig::small())?,
+        None => LilacModel::fresh(preset(&a.config)?)?,
     };
     let s = a.size.max(8);
     let pixels: Vec<u8> = (0..s * s)

@@ -189,6 +189,21 @@ impl LilacConfig {
         Self::preset("small", 128, 16, 128, 4, 3, 3, 1)
     }
 
+    /// A wider model: as `small` with d = 192 (6 heads of 32), about 2.2 × its compute per layer.
+    /// Not the default: see `docs/results.md` (*Model size*) for what it costs in latency.
+    pub fn medium() -> Self {
+        Self::preset("medium", 128, 16, 192, 6, 3, 3, 1)
+    }
+
+    /// A wider and deeper model: d = 256 (8 heads of 32), 4 encoder + 4 decoder layers, about 5 ×
+    /// the compute of `small`. Not the default, as `medium`.
+    pub fn base() -> Self {
+        Self::preset("base", 128, 16, 256, 8, 4, 4, 1)
+    }
+
+    /// The presets' names, smallest first (`tiny` is for tests).
+    pub const PRESET_NAMES: [&'static str; 4] = ["tiny", "small", "medium", "base"];
+
     /// A tiny model for tests: 32 px input, patch 8, d = 16.
     pub fn tiny() -> Self {
         let mut c = Self::preset("tiny", 32, 8, 16, 2, 1, 1, 1);
@@ -203,6 +218,8 @@ impl LilacConfig {
         match name {
             "small" => Some(Self::small()),
             "tiny" => Some(Self::tiny()),
+            "medium" => Some(Self::medium()),
+            "base" => Some(Self::base()),
             _ => None,
         }
     }
@@ -380,7 +397,12 @@ mod tests {
     #[test]
     fn presets_are_valid_and_each_invalid_field_has_its_error() {
         assert_eq!(LilacConfig::small().validate(), Ok(()));
-        assert_eq!(LilacConfig::tiny().validate(), Ok(()));
+        for name in LilacConfig::PRESET_NAMES {
+            let c = LilacConfig::by_name(name).unwrap();
+            assert_eq!(c.name, name);
+            assert_eq!(c.validate(), Ok(()), "{name}");
+        }
+        assert_eq!(LilacConfig::by_name("huge"), None);
         let mut c = LilacConfig::tiny();
         c.adapter.d_model = 8;
         let e = c.validate().unwrap_err();
