@@ -5,7 +5,7 @@
 # the val rule (scripts/choose-trusted-decode.sh) and prints one Markdown row per checkpoint: val ADE
 # with error-free arrows, with arrows jittered at evaluation (`lilac eval --arrow-jitter`), with grey
 # images, with MLLM arrows, with MLLM arrows and the arrow triage, and the worst task tag against the
-# arrow baseline. The bundled checkpoint is the first row (training jitter 0).
+# arrow baseline (scripts/val-table.sh). The bundled checkpoint is the first row (training jitter 0).
 #
 #   scripts/jitter-study.sh [TRAIN_JITTER_PX ...]          (default: 2 4)
 #
@@ -21,14 +21,12 @@ DATA=${LILAC_DATA:-data}
 RUNS=${LILAC_RUNS:-runs}
 EPOCHS=${JITTER_EPOCHS:-2}
 SEED=${JITTER_SEED:-0}
-read -r -a EVAL_JITTERS <<< "${EVAL_JITTER_PX:-2 4}"
 if [ -n "${LILAC_BIN:-}" ]; then BIN=$LILAC_BIN; else
   cargo build -q -p lilac-cli
   BIN="${CARGO_TARGET_DIR:-target}/debug/lilac"
 fi
 # The recipe's flags, read from scripts/results.sh so the two cannot drift apart (the epochs are ours).
-mapfile -t FLOW_ARGS < <(sed -n '/^FLOW_ARGS=(/,/)/p' scripts/results.sh | tr -d '()' | sed 's/^FLOW_ARGS=//' |
-  tr ' ' '\n' | grep -v '^$' | grep -v '^[0-9]*$' | grep -v '^--epochs$')
+mapfile -t FLOW_ARGS < <(scripts/recipe-args.sh)
 FLOW_SET="$DATA/flow-train-16161"
 VAL_SET="$DATA/flow-train-4242"
 [ -f "$FLOW_SET/dataset.json" ] || "$BIN" synth --out "$FLOW_SET" --episodes 16000 --seed 16161 --val-frac 0.05 --test-frac 0 >/dev/null
@@ -45,41 +43,6 @@ for j in "${JITTERS[@]}"; do
   CKPTS+=("$ckpt"); LABELS+=("training jitter $j px, $EPOCHS epochs, seed $SEED")
 done
 
-export RAYON_NUM_THREADS=${RAYON_NUM_THREADS:-1}
-OUT=$(mktemp -d)
-trap 'rm -rf "$OUT"' EXIT
-ade() { python3 -c 'import json,sys; print("%.2f" % json.load(open(sys.argv[1]))["overall"]["ade_px"])' "$1"; }
-ev() { "$BIN" eval --data "$VAL_SET" --split val "$@" --json; }
-ev --model baseline:arrow --prompt oracle > "$OUT/arrow.json"
-ev --model baseline:arrow --prompt mllm > "$OUT/arrow-mllm.json"
-head="| checkpoint | oracle"
-sep="|---|---"
-for e in "${EVAL_JITTERS[@]}"; do head+=" | oracle, σ $e px"; sep+="|---"; done
-head+=" | oracle, grey images | MLLM | MLLM + triage | worst tag vs arrow, oracle |"; sep+="|---|---|---|---|"
-echo "$head"; echo "$sep"
-row="| arrow baseline | $(ade "$OUT/arrow.json")"
-for e in "${EVAL_JITTERS[@]}"; do
-  ev --model baseline:arrow --prompt oracle --arrow-jitter "$e" > "$OUT/arrow-j$e.json"
-  row+=" | $(ade "$OUT/arrow-j$e.json")"
-done
-echo "$row | | $(ade "$OUT/arrow-mllm.json") | | |"
-for i in "${!CKPTS[@]}"; do
-  c=${CKPTS[$i]}
-  ev --model "$c" --prompt oracle > "$OUT/m.json"
-  row="| ${LABELS[$i]} | $(ade "$OUT/m.json")"
-  for e in "${EVAL_JITTERS[@]}"; do
-    ev --model "$c" --prompt oracle --arrow-jitter "$e" > "$OUT/mj.json"
-    row+=" | $(ade "$OUT/mj.json")"
-  done
-  ev --model "$c" --prompt oracle --grey-images > "$OUT/mg.json"
-  ev --model "$c" --prompt mllm > "$OUT/mm.json"
-  ev --model "$c" --prompt mllm --triage chosen > "$OUT/mt.json"
-  worst=$(python3 - "$OUT/m.json" "$OUT/arrow.json" <<'PY'
-import json, sys
-m, a = (json.load(open(p))["per_tag"] for p in sys.argv[1:3])
-t = max(m, key=lambda k: m[k]["ade_px"] - a[k]["ade_px"])
-print("%s %+.2f" % (t, m[t]["ade_px"] - a[t]["ade_px"]))
-PY
-)
-  echo "$row | $(ade "$OUT/mg.json") | $(ade "$OUT/mm.json") | $(ade "$OUT/mt.json") | $worst |"
-done
+ROWS=()
+for i in "${!CKPTS[@]}"; do ROWS+=("${LABELS[$i]}=${CKPTS[$i]}"); done
+LILAC_BIN=$BIN VAL_SET=$VAL_SET EVAL_JITTER_PX="${EVAL_JITTER_PX:-2 4}" scripts/val-table.sh "${ROWS[@]}"

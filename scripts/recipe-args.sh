@@ -1,0 +1,8 @@
+#!/usr/bin/env bash
+# Prints the flow recipe's `lilac train` flags (FLOW_ARGS of scripts/results.sh), one per line and
+# without --epochs, so that the studies train exactly the recipe of the tables:
+#   mapfile -t FLOW_ARGS < <(scripts/recipe-args.sh)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+sed -n '/^FLOW_ARGS=(/,/)/p' scripts/results.sh | tr -d '()' | sed 's/^FLOW_ARGS=//' |
+  tr ' ' '\n' | grep -v '^$' | grep -v '^[0-9]*$' | grep -v '^--epochs$'
