@@ -39,7 +39,7 @@ pub struct EvalArgs {
     /// Move the given arrow's start and end by Gaussian noise of this standard deviation in pixels,
     /// the same for an episode in every run (the imprecise-arrow ablation: a person's arrow is right
     /// but not pixel-exact; 0: the arrow as it is).
-    #[arg(long, value_name = "PX", default_value_t = 0.0)]
+    #[arg(long, value_name = "PX", default_value_t = 0.0, value_parser = parse_arrow_jitter)]
     arrow_jitter: f64,
     /// Decoding of a checkpoint's classes, overriding the one stored in it (chosen by validation):
     /// argmax, expected or local_expected.
@@ -126,6 +126,17 @@ pub(crate) fn parse_triage(s: &str) -> Result<lilac_core::triage::TriageConfig, 
     lilac_core::triage::TriageConfig::parse(s).ok_or_else(|| {
         format!("expected DROP,TRUST (two numbers, e.g. 0.95,0.05) or chosen, got {s:?}")
     })
+}
+
+/// An arrow jitter in px (`--arrow-jitter`, `lilac train --trusted-arrow-jitter`): a finite number
+/// in [0, MAX_ARROW_JITTER_PX].
+pub(crate) fn parse_arrow_jitter(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(px) if px.is_finite() && (0.0..=MAX_ARROW_JITTER_PX).contains(&px) => Ok(px),
+        _ => Err(format!(
+            "expected a jitter in [0, {MAX_ARROW_JITTER_PX}] px, got {s:?}"
+        )),
+    }
 }
 
 fn parse_word_pair(s: &str) -> Result<[String; 2], String> {
@@ -316,12 +327,6 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         swap_words: a.swap_words.clone(),
         arrow_jitter_px: a.arrow_jitter,
     };
-    if !(a.arrow_jitter.is_finite() && (0.0..=MAX_ARROW_JITTER_PX).contains(&a.arrow_jitter)) {
-        anyhow::bail!(
-            "--arrow-jitter must be in [0, {MAX_ARROW_JITTER_PX}] px, got {}",
-            a.arrow_jitter
-        );
-    }
     if a.triage.is_some() && a.prompt != PromptMode::Mllm {
         anyhow::bail!("--triage applies to the MLLM's arrows (--prompt mllm)");
     }

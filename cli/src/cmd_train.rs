@@ -12,7 +12,7 @@ use lilac_core::model::{LilacConfig, LilacModel};
 use lilac_core::scene::RgbImage;
 use lilac_core::stats;
 use lilac_core::teacher::{default_teacher_dir, EmbeddingCache, MiniLmTeacher};
-use lilac_core::visual_prompt::{Arrow, MAX_ARROW_JITTER_PX};
+use lilac_core::visual_prompt::Arrow;
 
 #[derive(Args)]
 pub struct TrainArgs {
@@ -103,7 +103,7 @@ pub struct TrainArgs {
     no_arrow_prob: f64,
     /// Move a trusted (error-free) arrow's start and end by Gaussian noise of this standard deviation
     /// in pixels during training, as a person's hand-drawn arrow would be (0: exact arrows).
-    #[arg(long, value_name = "PX", default_value_t = 0.0)]
+    #[arg(long, value_name = "PX", default_value_t = 0.0, value_parser = crate::cmd_eval::parse_arrow_jitter)]
     trusted_arrow_jitter: f64,
     /// Validate on at most this many val episodes per epoch.
     #[arg(long, default_value_t = 300)]
@@ -159,14 +159,6 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         anyhow::bail!("--no-arrow-prob must be in [0, 1), got {}", a.no_arrow_prob);
     }
     cfg.no_arrow_prob = a.no_arrow_prob;
-    if !(a.trusted_arrow_jitter.is_finite()
-        && (0.0..=MAX_ARROW_JITTER_PX).contains(&a.trusted_arrow_jitter))
-    {
-        anyhow::bail!(
-            "--trusted-arrow-jitter must be in [0, {MAX_ARROW_JITTER_PX}] px, got {}",
-            a.trusted_arrow_jitter
-        );
-    }
     cfg.trusted_arrow_jitter_px = a.trusted_arrow_jitter;
     cfg.val_max_episodes = a.val_max;
     if let Some(parent) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {

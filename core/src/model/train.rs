@@ -682,11 +682,13 @@ pub fn train(
                 .collect();
             // Trusted arrows moved by a hand's imprecision (drawn after the choices, so a run
             // without jitter draws the same stream as before).
-            let jittered: Vec<Example> = if cfg.trusted_arrow_jitter_px > 0.0 {
-                exs.iter()
+            let jittered: Vec<Example>;
+            if cfg.trusted_arrow_jitter_px > 0.0 {
+                jittered = exs
+                    .iter()
                     .zip(&arrows)
-                    .map(|(ex, choice)| {
-                        let mut ex = (*ex).clone();
+                    .map(|(&ex, choice)| {
+                        let mut ex = ex.clone();
                         if *choice == ArrowChoice::Oracle {
                             ex.oracle_arrow = ex
                                 .oracle_arrow
@@ -694,11 +696,7 @@ pub fn train(
                         }
                         ex
                     })
-                    .collect()
-            } else {
-                Vec::new()
-            };
-            if cfg.trusted_arrow_jitter_px > 0.0 {
+                    .collect();
                 exs = jittered.iter().collect();
             }
             let batch = make_batch(
