@@ -71,14 +71,16 @@ TRAJ_SEED=73331
 TRAJ_SET="$DATA/traj-fresh-$TRAJ_SEED"
 want trajectory && { [ -f "$TRAJ_SET/dataset.json" ] || "$BIN" synth --out "$TRAJ_SET" --episodes 2000 --seed $TRAJ_SEED >/dev/null; }
 
-# The default model's recipe. The bundled checkpoint is its training seed 0 (written with --f16);
+# The default model's recipe. The bundled checkpoint is its training seed 0 (written with --f16, made
+# by scripts/bundle-flow-model.sh);
 # seeds 1 and 2 are trained into $RUNS for the spread over training seeds.
-FLOW_ARGS=(--epochs 2 --arrow-residual --local-features --arrow-profile smoothstep --trust-input --arrow-anchor --trusted-head
+FLOW_EPOCHS=2
+FLOW_ARGS=(--epochs "$FLOW_EPOCHS" --arrow-residual --local-features --arrow-profile smoothstep --trust-input --arrow-anchor --trusted-head
   --photometric-augment)
 SEEDS=(1 2)
-seed_ckpt() { echo "$RUNS/flow2-s$1/lilac-small.safetensors"; }
-NOVP="$RUNS/flow2-novp/lilac-small.safetensors"
-NOSEM="$RUNS/flow2-nosem/lilac-small.safetensors"
+seed_ckpt() { echo "$RUNS/flow$FLOW_EPOCHS-s$1/lilac-small.safetensors"; }
+NOVP="$RUNS/flow$FLOW_EPOCHS-novp/lilac-small.safetensors"
+NOSEM="$RUNS/flow$FLOW_EPOCHS-nosem/lilac-small.safetensors"
 # The refinement decoders trained on the bundled model's predicted flow, for the pipeline's default first
 # stage (planar fits for pushes, drawers and turns; lilac_core::detok::planar). The shipped one
 # (assets/models/detok.safetensors, the app's and `lilac trajectory`'s default for predicted flow) was
@@ -89,24 +91,30 @@ NOSEM="$RUNS/flow2-nosem/lilac-small.safetensors"
 # oracle arrows on the val split of $DETOK_SET (refined median 22.64 mm against 22.80 mm for the
 # shipped one). The decoder trained on ground-truth tracks is assets/models/detok-ground-truth.safetensors.
 DETOK_GT=assets/models/detok-ground-truth.safetensors
-DETOK_PRED_TRUSTED="$RUNS/detok4-predicted-oracle/detok.safetensors"
+DETOK_PRED_TRUSTED="$RUNS/flow$FLOW_EPOCHS-detok-oracle/detok.safetensors"
 # The same two for the first stage of `lilac trajectory --free-motion` (every motion fitted with six
 # degrees of freedom), the comparison rows. For that pipeline the trusted-arrow decoder was chosen on
 # the val split of $DETOK_SET, oracle arrows, refined median: 37.30 mm, against 38.87 mm for the same
 # trained on $DETOK_SET and 40.39 mm for the mixed decoder (the mixed decoder trained the same way on
 # the larger set was worse there, 44.10 mm, and is not used).
-DETOK_PRED_FREE="$RUNS/detok2-predicted/detok.safetensors"
-DETOK_PRED_TRUSTED_FREE="$RUNS/detok3-predicted-oracle/detok.safetensors"
+DETOK_PRED_FREE="$RUNS/flow$FLOW_EPOCHS-detok-free/detok.safetensors"
+DETOK_PRED_TRUSTED_FREE="$RUNS/flow$FLOW_EPOCHS-detok-oracle-free/detok.safetensors"
 DETOK_TRUSTED_SEED=5152
 DETOK_TRUSTED_SET="$DATA/detok-train-$DETOK_TRUSTED_SEED"
 [ "$TRAIN" = 1 ] && { [ -f "$DETOK_TRUSTED_SET/dataset.json" ] || "$BIN" synth --out "$DETOK_TRUSTED_SET" \
   --episodes 8000 --seed $DETOK_TRUSTED_SEED >/dev/null; }
 if [ "$TRAIN" = 1 ]; then
-  for s in "${SEEDS[@]}"; do
-    RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$(seed_ckpt "$s")" --seed "$s" "${FLOW_ARGS[@]}"
-  done
-  RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$NOVP" --seed 0 "${FLOW_ARGS[@]}" --no-vp
-  RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$NOSEM" --seed 0 "${FLOW_ARGS[@]}" --no-sem
+  # Each checkpoint's decoding for trusted arrows is then picked on the val split (once; the choice is
+  # stored in the checkpoint, and the marker beside it says it was made).
+  train_flow() { # out seed [flags...]
+    local out=$1 seed=$2; shift 2
+    RAYON_NUM_THREADS=1 "$BIN" train --data "$FLOW_SET" --out "$out" --seed "$seed" "${FLOW_ARGS[@]}" "$@"
+    [ -f "$out.decode-chosen" ] || { LILAC_BIN=$BIN scripts/choose-trusted-decode.sh "$out" "$DATA/flow-train-4242" &&
+      touch "$out.decode-chosen"; }
+  }
+  for s in "${SEEDS[@]}"; do train_flow "$(seed_ckpt "$s")" "$s"; done
+  train_flow "$NOVP" 0 --no-vp
+  train_flow "$NOSEM" 0 --no-sem
   [ -f "$DETOK_PRED_FREE" ] || RAYON_NUM_THREADS=1 "$BIN" train-detok --data "$DETOK_SET" \
     --out "$DETOK_PRED_FREE" --flow-model "$FULL" --flow-prompt mllm --flow-prompt oracle --free-motion
   for fm in "" --free-motion; do

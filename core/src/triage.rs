@@ -56,8 +56,9 @@ impl TriageConfig {
     }
 
     /// The thresholds `scripts/choose-triage.sh` chose for the bundled flow checkpoint on the val
-    /// split of `lilac synth --seed 4242` (800 episodes: untriaged ADE 11.49 px, triaged 9.58 px).
-    /// Another checkpoint should have its own chosen the same way.
+    /// split of `lilac synth --seed 4242` (800 episodes; `scripts/bundle-flow-model.sh` writes them
+    /// here, docs/results.md quotes what it printed). Another checkpoint should have its own chosen
+    /// the same way.
     pub const CHOSEN: TriageConfig = TriageConfig {
         drop_above: 0.98,
         trust_below: 0.3,
