@@ -132,8 +132,20 @@ done
 PRIMARY=$FULL
 
 # Every evaluation is kept as JSON under $OUT/eval (NAME.PROMPT.I.json, I = training seed index); the
-# tables are built from those files.
+# tables are built from those files. The evaluations are independent single-threaded processes, so up to
+# $LILAC_JOBS (default: the number of cores) run at once; the timed blocks (latency, benchmarks) run
+# after all of them, alone.
 mkdir -p "$OUT/eval"
+JOBS=${LILAC_JOBS:-$(nproc 2>/dev/null || echo 1)}
+eval_to() { # out-file, then `lilac eval` arguments; runs in the background, at most $JOBS at a time
+  local out=$1; shift
+  while [ "$(jobs -rp | wc -l)" -ge "$JOBS" ]; do wait -n || true; done
+  { "$BIN" eval "$@" --json > "$out.part" && mv "$out.part" "$out"; } || touch "$OUT/failed" &
+}
+sync_evals() { # waits for the background evaluations; stops the script if one failed
+  wait
+  [ ! -e "$OUT/failed" ] || { echo "results.sh: an evaluation failed (its error is above)" >&2; exit 1; }
+}
 # The arrow triage (lilac_core::triage) with the thresholds chosen on val for the bundled checkpoint
 # (scripts/choose-triage.sh CKPT data/flow-train-4242, stored as TriageConfig::CHOSEN).
 TRIAGE=chosen
@@ -152,8 +164,8 @@ ev() { # name prompt mode(plain/grey/triage/bycat/bycat-triage) model...
     triage-swap) extra=(--triage "$TRIAGE" --swap-words left,right) ;;
   esac
   for model in "$@"; do
-    "$BIN" eval --data "$TEST_SET" --split test --model "$model" --prompt "$prompt" ${extra[@]+"${extra[@]}"} \
-      --json > "$OUT/eval/$name.$prompt.$i.json"
+    eval_to "$OUT/eval/$name.$prompt.$i.json" --data "$TEST_SET" --split test --model "$model" \
+      --prompt "$prompt" ${extra[@]+"${extra[@]}"}
     i=$((i + 1))
   done
 }
@@ -186,6 +198,8 @@ want language && {
   ev triagedswap mllm triage-swap "${FULL_CKPTS[@]}"
   want_flow || { ev full mllm plain "${FULL_CKPTS[@]}"; ev triaged mllm triage "${FULL_CKPTS[@]}"; }
 }
+
+sync_evals
 
 # --- flow table ---------------------------------------------------------------------------------
 want flow && python3 - "$OUT/eval" "${#FULL_CKPTS[@]}" > "$OUT/flow" <<'PY'
@@ -377,20 +391,21 @@ PY
 MJ_SET="$DATA/mujoco-v1"
 if want other-renderer; then
 [ -f "$MJ_SET/dataset.json" ] || scripts/mujoco-set.sh "$MJ_SET" >/dev/null
-"$BIN" eval --data "$MJ_SET" --split test --model baseline:zero --prompt oracle --json > "$OUT/mj-zero.json"
-"$BIN" eval --data "$MJ_SET" --split test --model baseline:arrow --prompt oracle --json > "$OUT/mj-arrow.json"
-"$BIN" eval --data "$MJ_SET" --split test --model baseline:arrow-eased --prompt oracle --json > "$OUT/mj-eased.json"
-"$BIN" eval --data "$MJ_SET" --split test --model "$PRIMARY" --prompt oracle --json > "$OUT/mj-model.json"
+eval_to "$OUT/mj-zero.json" --data "$MJ_SET" --split test --model baseline:zero --prompt oracle
+eval_to "$OUT/mj-arrow.json" --data "$MJ_SET" --split test --model baseline:arrow --prompt oracle
+eval_to "$OUT/mj-eased.json" --data "$MJ_SET" --split test --model baseline:arrow-eased --prompt oracle
+eval_to "$OUT/mj-model.json" --data "$MJ_SET" --split test --model "$PRIMARY" --prompt oracle
 # Every training seed of the full model (the bundled one is seed 0), for the mean ± std row.
 i=0
 for model in "${FULL_CKPTS[@]}"; do
-  "$BIN" eval --data "$MJ_SET" --split test --model "$model" --prompt oracle --json > "$OUT/mj-seed.$i.json"
+  eval_to "$OUT/mj-seed.$i.json" --data "$MJ_SET" --split test --model "$model" --prompt oracle
   i=$((i + 1))
 done
+sync_evals
 python3 - "$OUT" > "$OUT/other-renderer" <<'PY'
 import json, statistics, sys, pathlib
 out = pathlib.Path(sys.argv[1])
-rows = [("zero (points stay put)", "zero"), ("arrow baseline", "arrow"), ("arrow baseline + arrow triage", "arrowtriaged"),
+rows = [("zero (points stay put)", "zero"), ("arrow baseline", "arrow"),
         ("arrow baseline, rest-to-rest timing", "eased"), ("LILAC (full, bundled)", "model")]
 reps = {key: json.loads((out / ("mj-%s.json" % key)).read_text()) for _, key in rows}
 arrow = reps["arrow"]
