@@ -3,9 +3,10 @@
 //! the de-tokenizer's checkpoint stands alone and stays small.
 
 use candle_core::{Device, Result, Tensor};
-use candle_nn::{embedding, layer_norm, linear, Embedding, LayerNorm, Linear, Module, VarBuilder};
+use candle_nn::{embedding, linear, Embedding, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
+use crate::nn::layer_norm::{layer_norm, LayerNorm};
 use crate::scene::RgbImage;
 
 /// Text encoder settings.

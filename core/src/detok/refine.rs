@@ -14,7 +14,7 @@
 use std::collections::HashMap;
 
 use candle_core::{DType, Device, Module, Result, Tensor};
-use candle_nn::{embedding, layer_norm, linear, Embedding, Init, LayerNorm, Linear, VarBuilder};
+use candle_nn::{embedding, linear, Embedding, Init, Linear, VarBuilder};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -22,6 +22,7 @@ use crate::camera::PinholeCamera;
 use crate::format::EePose;
 use crate::hsr::{isometry_from_pose, pose_from_isometry};
 use crate::nn::decoder_layer::{self, DecoderLayer};
+use crate::nn::layer_norm::{layer_norm, LayerNorm};
 use crate::nn::{LAYER_NORM_EPS, MASKED};
 use crate::scene::RgbImage;
 

@@ -8,11 +8,12 @@
 //! the `w/o VP` ablation removes both (the token's features are then all zero).
 
 use candle_core::{Result, Tensor};
-use candle_nn::{layer_norm, linear, LayerNorm, Linear, Module, VarBuilder};
+use candle_nn::{linear, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
 use crate::nn::activation::gelu;
 use crate::nn::encoder_layer::{self, EncoderLayer};
+use crate::nn::layer_norm::{layer_norm, LayerNorm};
 
 /// Values in a prompt token's features.
 pub const PROMPT_FEATURES: usize = 15;

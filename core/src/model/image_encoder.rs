@@ -7,9 +7,10 @@
 //! so the model sees "no arrow" exactly as an image with nothing drawn on it.
 
 use candle_core::{Result, Tensor};
-use candle_nn::{layer_norm, linear, LayerNorm, Linear, Module, VarBuilder};
+use candle_nn::{linear, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
+use crate::nn::layer_norm::{layer_norm, LayerNorm};
 use crate::scene::RgbImage;
 
 /// Channels of the fused input: RGB of `x_img` then RGB of `x_vp`.

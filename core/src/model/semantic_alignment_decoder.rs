@@ -37,11 +37,12 @@
 //!   arrow.
 
 use candle_core::{Result, Tensor, D};
-use candle_nn::{layer_norm, linear, LayerNorm, Linear, Module, VarBuilder};
+use candle_nn::{linear, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
 use crate::nn::activation::gelu;
 use crate::nn::decoder_layer::{self, DecoderLayer, LayerCache};
+use crate::nn::layer_norm::{layer_norm, LayerNorm};
 
 /// Per-point input features: position, displacement from step 0, offset from the step's centroid.
 pub const POINT_FEATURES: usize = 6;

@@ -1228,3 +1228,71 @@ fn text_features_give_the_decoder_the_pooled_instruction() {
         .text_pooled
         .is_none());
 }
+
+#[test]
+fn every_layer_of_the_flow_model_gets_a_gradient_from_the_training_loss() {
+    // The layers that only a trusted or only an untrusted arrow uses get gradients from a batch
+    // with both. A variable without a gradient is never trained: fused CPU kernels without a
+    // backward pass (layer norm, softmax) once cut off everything before the last layer norm.
+    let varmap = VarMap::new();
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &Device::Cpu);
+    let mut cfg = LilacConfig::tiny();
+    cfg.decoder.local_features = true;
+    cfg.decoder.trusted_head = true;
+    cfg.set_trust_input(true);
+    cfg.arrow_residual = true;
+    cfg.arrow_anchor = true;
+    let model = LilacModel::new(cfg.clone(), vb).unwrap();
+    let exs = tiny_examples(&cfg, 4);
+    let refs: Vec<&Example> = exs.iter().collect();
+    let choices = [
+        ArrowChoice::Oracle,
+        ArrowChoice::Mllm,
+        ArrowChoice::Oracle,
+        ArrowChoice::Mllm,
+    ];
+    let mut rng = Rng::new(3);
+    let batch = make_batch(&cfg, &refs, &choices, true, 0.5, &mut rng, &Device::Cpu).unwrap();
+    let out = model.forward_train(&batch).unwrap();
+    let (tx, ty, w) = batch.targets.as_ref().unwrap();
+    let flow = super::loss::flow_loss(
+        out.logits_x.as_ref().unwrap(),
+        out.logits_y.as_ref().unwrap(),
+        tx,
+        ty,
+        w,
+    )
+    .unwrap();
+    let sentences: Vec<String> = exs.iter().map(|_| "push it".to_string()).collect();
+    let teacher: Vec<f32> = fake_teacher(&sentences).unwrap().concat();
+    let teacher = Tensor::from_vec(teacher, (exs.len(), 384), &Device::Cpu).unwrap();
+    let sem = super::loss::semantic_loss(&out.cls_sentence, &teacher).unwrap();
+    let distill = super::loss::distillation_loss(&out.text_sentence, &teacher).unwrap();
+    let total = ((flow + sem).unwrap() + distill).unwrap();
+    let grads = total.backward().unwrap();
+    let vars = varmap.data().lock().unwrap();
+    let mut missing: Vec<&str> = vars
+        .iter()
+        .filter(|(_, v)| {
+            grads
+                .get(v.as_tensor())
+                .map(|g| {
+                    g.abs()
+                        .unwrap()
+                        .sum_all()
+                        .unwrap()
+                        .to_scalar::<f32>()
+                        .unwrap()
+                })
+                .is_none_or(|s| s == 0.0)
+        })
+        .map(|(name, _)| name.as_str())
+        .collect();
+    missing.sort_unstable();
+    assert!(
+        missing.is_empty(),
+        "{} of {} variables get no gradient: {missing:?}",
+        missing.len(),
+        vars.len()
+    );
+}

@@ -6,10 +6,11 @@
 //! distillation loss pulls the pooled vector towards MiniLM's, so paraphrases land close.
 
 use candle_core::{Result, Tensor};
-use candle_nn::{embedding, layer_norm, linear, Embedding, LayerNorm, Linear, Module, VarBuilder};
+use candle_nn::{embedding, linear, Embedding, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
 use crate::nn::encoder_layer::{self, EncoderLayer};
+use crate::nn::layer_norm::{layer_norm, LayerNorm};
 use crate::rng::fnv1a;
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -79,7 +79,7 @@ impl MultiHeadAttention {
         if let Some(m) = mask {
             scores = scores.broadcast_add(m)?;
         }
-        let weights = candle_nn::ops::softmax_last_dim(&scores)?; // (b, h, nq, nk)
+        let weights = super::layer_norm::softmax_last_dim(&scores)?; // (b, h, nq, nk)
         let ctx = weights.matmul(values)?; // (b, h, nq, hd)
         let ctx = ctx.transpose(1, 2)?.reshape((b, nq, d))?; // (b, nq, d)
         self.out.forward(&ctx)

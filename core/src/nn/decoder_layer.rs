@@ -12,11 +12,12 @@
 //! giving the same output as [`DecoderLayer::forward`] under a causal mask.
 
 use candle_core::{Result, Tensor};
-use candle_nn::{layer_norm, LayerNorm, Module, VarBuilder};
+use candle_nn::{Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
 use super::attention::{self, MultiHeadAttention};
 use super::feed_forward::{self, FeedForward};
+use super::layer_norm::{layer_norm, LayerNorm};
 
 /// Width, heads and feed-forward width of a decoder layer.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

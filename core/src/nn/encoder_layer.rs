@@ -5,11 +5,12 @@
 //! ([`super::feed_forward`]); [`EncoderLayer::stack`] names the layers of a stack `layer0`, `layer1`, ….
 
 use candle_core::{Result, Tensor};
-use candle_nn::{layer_norm, LayerNorm, Module, VarBuilder};
+use candle_nn::{Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
 use super::attention::{self, MultiHeadAttention};
 use super::feed_forward::{self, FeedForward};
+use super::layer_norm::{layer_norm, LayerNorm};
 
 /// Width, heads and feed-forward width of an encoder layer.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -5,6 +5,8 @@
 //! - [`activation`]: GELU (tanh form) as a fast CPU custom op,
 //! - [`attention`]: multi-head scaled dot-product attention (self and cross),
 //! - [`feed_forward`]: the position-wise `W2 gelu(W1 x)` block,
+//! - [`layer_norm`]: layer norm (and softmax) that pass gradients, which candle-nn's fused CPU
+//!   kernels do not,
 //! - [`encoder_layer`]: pre-LayerNorm self-attention + feed-forward,
 //! - [`decoder_layer`]: pre-LayerNorm masked self-attention + cross-attention + feed-forward, with
 //!   incremental (key/value-cached) decoding.
@@ -21,6 +23,7 @@ pub mod attention;
 pub mod decoder_layer;
 pub mod encoder_layer;
 pub mod feed_forward;
+pub mod layer_norm;
 
 /// Additive attention mask value for "may not attend".
 pub const MASKED: f32 = -1e9;
