@@ -327,8 +327,21 @@ fn checkpoint_round_trip_gives_identical_predictions_at_any_image_size() {
         };
         let a = model.predict(&q).unwrap();
         let b = loaded.predict(&q).unwrap();
-        assert_eq!(a, b);
+        // The model built on variables takes the differentiable layer norm and softmax
+        // (`nn::layer_norm`), the loaded one the fused kernels: the same arithmetic summed in
+        // another order, so equal to float rounding.
+        let worst = a
+            .iter()
+            .flatten()
+            .zip(b.iter().flatten())
+            .map(|(p, q)| (p[0] - q[0]).abs().max((p[1] - q[1]).abs()))
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 1e-3,
+            "predictions differ by {worst} px after the round trip"
+        );
         assert_eq!(a.len(), 5);
+        assert_eq!(b.len(), 5);
         assert!(a.iter().all(|s| s.len() == 3));
     }
     let mut m2 = loaded.clone();
