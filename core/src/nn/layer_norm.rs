@@ -20,23 +20,13 @@ use candle_nn::VarBuilder;
 #[derive(Clone, Debug)]
 pub struct LayerNorm {
     inner: candle_nn::LayerNorm,
-    weight: Tensor,
-    bias: Tensor,
     eps: f64,
 }
 
 /// The layer norm of width `size` with its variables under `vb`.
 pub fn layer_norm(size: usize, eps: f64, vb: VarBuilder) -> Result<LayerNorm> {
-    let inner = candle_nn::layer_norm(size, eps, vb)?;
-    let weight = inner.weight().clone();
-    let bias = match inner.bias() {
-        Some(b) => b.clone(),
-        None => candle_core::bail!("layer norm without a bias"),
-    };
     Ok(LayerNorm {
-        inner,
-        weight,
-        bias,
+        inner: candle_nn::layer_norm(size, eps, vb)?,
         eps,
     })
 }
@@ -44,10 +34,12 @@ pub fn layer_norm(size: usize, eps: f64, vb: VarBuilder) -> Result<LayerNorm> {
 impl Module for LayerNorm {
     /// (..., d) → (..., d)
     fn forward(&self, xs: &Tensor) -> Result<Tensor> {
-        if xs.track_op() || self.weight.track_op() || self.bias.track_op() {
-            candle_nn::ops::layer_norm_slow(xs, &self.weight, &self.bias, self.eps as f32)
-        } else {
-            self.inner.forward(xs)
+        let weight = self.inner.weight();
+        match self.inner.bias() {
+            Some(bias) if xs.track_op() || weight.track_op() || bias.track_op() => {
+                candle_nn::ops::layer_norm_slow(xs, weight, bias, self.eps as f32)
+            }
+            _ => self.inner.forward(xs),
         }
     }
 }
@@ -78,8 +70,8 @@ mod tests {
         let y = ln.forward(x.as_tensor())?; // the differentiable form
         let fused = candle_nn::ops::layer_norm(
             &x.as_tensor().detach(),
-            &ln.weight.detach(),
-            &ln.bias.detach(),
+            &ln.inner.weight().detach(),
+            &ln.inner.bias().unwrap().detach(),
             1e-5,
         )?;
         let diff = (&y - &fused)?.abs()?.max_all()?.to_scalar::<f32>()?;
@@ -92,8 +84,8 @@ mod tests {
         let grads = (y * w)?.sum_all()?.backward()?;
         for (name, t) in [
             ("input", x.as_tensor()),
-            ("weight", &ln.weight),
-            ("bias", &ln.bias),
+            ("weight", ln.inner.weight()),
+            ("bias", ln.inner.bias().unwrap()),
         ] {
             let g = grads.get(t).map(|g| g.abs()?.sum_all()?.to_scalar::<f32>());
             let g = g.transpose()?;
