@@ -338,26 +338,32 @@ want trajectory && {
       --free-motion --flow-model "$PRIMARY" --prompt oracle --checkpoint "$DETOK_PRED_TRUSTED_FREE"
     TRAJ_KEY=mllm-free traj_row "every motion fitted in 6-DoF (--free-motion): bundled flow model, MLLM arrows + starts snapped + arrow triage, refinement trained on predicted flow" \
       --free-motion --flow-model "$PRIMARY" --prompt mllm --snap-start --triage "$TRIAGE" --checkpoint "$DETOK_PRED_FREE"
-    echo
-    echo "Over the flow model's training seeds (${#FULL_CKPTS[@]}; the decoders are the same, trained on the bundled model's flow), refined median [mm], mean ± std (per seed):"
-    echo
-    echo "| tracks | refined, mean ± std | per seed |"
-    echo "|---|---|---|"
-    seed_row() { # label, then extra args
-      local label=$1; shift
-      local vals=()
-      for ck in "${FULL_CKPTS[@]}"; do
-        vals+=("$("$BIN" trajectory --data "$TRAJ_SET" --split test --summary --json --flow-model "$ck" "$@" \
-          | python3 -c 'import json, sys; print("%.2f" % json.load(sys.stdin)["refined"]["median_translation_mm"])')")
-      done
-      python3 -c 'import statistics as st, sys
+  fi
+  echo
+  echo "Over the flow model's training seeds (${#FULL_CKPTS[@]}; the decoders are the same, trained on the bundled model's flow), refined median [mm], mean ± std (per seed):"
+  echo
+  echo "| tracks | refined, mean ± std | per seed |"
+  echo "|---|---|---|"
+  seed_row() { # label, then extra args
+    local label=$1; shift
+    local vals=()
+    for ck in "${FULL_CKPTS[@]}"; do
+      vals+=("$("$BIN" trajectory --data "$TRAJ_SET" --split test --summary --json --flow-model "$ck" "$@" \
+        | python3 -c 'import json, sys; print("%.2f" % json.load(sys.stdin)["refined"]["median_translation_mm"])')")
+    done
+    python3 -c 'import statistics as st, sys
 v = [float(x) for x in sys.argv[2:]]
 sd = st.stdev(v) if len(v) > 1 else 0.0
 print("| %s | %.2f ± %.2f | %s |" % (sys.argv[1], st.mean(v), sd, ", ".join("%.2f" % x for x in v)))' "$label" "${vals[@]}"
-    }
+  }
+  if [ -f "$DETOK_PRED_TRUSTED" ]; then
     seed_row "oracle arrows, refinement trained on predicted flow from trusted arrows" --prompt oracle --checkpoint "$DETOK_PRED_TRUSTED"
-    seed_row "MLLM arrows + arrow triage" --prompt mllm --triage "$TRIAGE"
-    seed_row "MLLM arrows + starts snapped + arrow triage" --prompt mllm --snap-start --triage "$TRIAGE"
+  else
+    seed_row "oracle arrows, shipped refinement (trained on predicted flow from MLLM and trusted arrows)" --prompt oracle
+  fi
+  seed_row "MLLM arrows + arrow triage" --prompt mllm --triage "$TRIAGE"
+  seed_row "MLLM arrows + starts snapped + arrow triage" --prompt mllm --snap-start --triage "$TRIAGE"
+  if [ -f "$DETOK_PRED_TRUSTED" ] && [ -f "$DETOK_PRED_FREE" ] && [ -f "$DETOK_PRED_TRUSTED_FREE" ]; then
     echo
     echo "Per task, refined median [mm] (coarse where the pipeline does not refine), the four rows with and without the planar fits:"
     echo

@@ -14,6 +14,9 @@ use lilac_core::stats;
 use lilac_core::teacher::{default_teacher_dir, EmbeddingCache, MiniLmTeacher};
 use lilac_core::visual_prompt::Arrow;
 
+/// With the progress bar hidden (output not a terminal), a progress line every this many steps.
+const LOG_EVERY_STEPS: usize = 50;
+
 #[derive(Args)]
 pub struct TrainArgs {
     /// Robot Flow set with tracks (train split for training, val split for validation).
@@ -225,9 +228,17 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             bar.set_length((steps_per_epoch * epochs.saturating_sub(start_epoch)) as u64);
             bar.set_position(0);
         }
-        TrainEvent::Step { epoch, losses, samples_per_s, .. } => {
+        TrainEvent::Step { epoch, step, steps_per_epoch, losses, samples_per_s } => {
             bar.inc(1);
             bar.set_message(format!("ep {epoch} loss {:.3} flow {:.3} {samples_per_s:.0}/s", losses.total, losses.flow));
+            // Without a terminal the bar is hidden: a plain line now and then shows that a long run
+            // (tens of minutes per epoch on one core) is moving, and how fast.
+            if bar.is_hidden() && (step + 1) % LOG_EVERY_STEPS == 0 {
+                eprintln!(
+                    "epoch {epoch} step {}/{steps_per_epoch}: loss {:.3} (flow {:.3}) | {samples_per_s:.1} samples/s | {:.0} s",
+                    step + 1, losses.total, losses.flow, started.elapsed().as_secs_f64()
+                );
+            }
         }
         TrainEvent::Epoch(r) => say(&bar, format!(
             "epoch {:>2}: loss {:.4} (flow {:.4}, sem {:.4}, distill {:.4}) | val ADE argmax {:.3} px, expected {:.3} px, local {:.3} px | {:.1} samples/s | {:.0} s",

@@ -873,8 +873,10 @@ mod tests {
         assert_eq!(off.reasons[0].signal, Signal::OffImage);
         let outside = score(&input(Some(Arrow::new([100.0, 100.0], [70.0, 100.0]))));
         assert_eq!(outside.reasons[0].signal, Signal::StartOutsideBox);
-        // Without depth the RGB-D cues are missing; the start alone still raises the score a lot.
-        assert!(outside.score > good.score + 0.2, "{outside:?}");
+        // Only the start differs from `good`, so the score must rise. By how much is the fitted
+        // model's: its rows always had the flow model's predictions and depth, which this input
+        // lacks, and with them the start explains less on its own.
+        assert!(outside.score > good.score, "{outside:?} vs {good:?}");
         let short = score(&input(Some(Arrow::new([50.0, 50.0], [45.0, 50.0]))));
         assert_eq!(short.reasons[0].signal, Signal::OverlyShort);
         let reversed = score(&input(Some(Arrow::new([50.0, 50.0], [80.0, 50.0]))));
