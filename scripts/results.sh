@@ -232,7 +232,7 @@ for label, name in rows:
         print("| " + " | ".join(cells) + " |")
 for label, name in rows[4:6]:
     if not runs(name, "mllm"):
-        print("(%s row: run with --train-ablations)" % label)
+        print("(%s row: run with --train-ablations)" % label, file=sys.stderr)
 PY
 
 # --- per task tag ---------------------------------------------------------------------------------
@@ -327,7 +327,7 @@ want trajectory && {
     TRAJ_KEY=oracle traj_row "bundled flow model, oracle arrows, refinement trained on predicted flow from trusted arrows" \
       --flow-model "$PRIMARY" --prompt oracle --checkpoint "$DETOK_PRED_TRUSTED"
   else
-    echo "(the row with the refinement trained on the flow from trusted arrows: run with --train-ablations)"
+    echo "(the row with the refinement trained on the flow from trusted arrows: run with --train-ablations)" >&2
   fi
   traj_row "bundled flow model, MLLM arrows, refinement trained on ground-truth tracks" \
     --flow-model "$PRIMARY" --prompt mllm --checkpoint "$DETOK_GT"
