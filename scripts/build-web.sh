@@ -6,7 +6,7 @@
 #
 #   PROFILE=debug    a debug build (no wasm-opt); PROFILE=release: Cargo's native release profile
 #   SIMD=0           without wasm SIMD (simd128 is on in .cargo/config.toml), in its own target dir
-#   WASM_OPT=-O2     wasm-opt's optimisation flag (-O2 default; WASM_OPT=0 skips wasm-opt)
+#   WASM_OPT=-Oz     wasm-opt's optimisation flag (-Oz default, for the booth's 8 MB download; WASM_OPT=0 skips wasm-opt)
 #   WASM_OPT_BIN=... the wasm-opt to use (default: wasm-opt on PATH)
 #   BROTLI_Q=11      brotli quality (11 default; 9 is several times faster, the wasm about 8 % larger)
 #   MODELS=fetch     the flow checkpoint as a separate file, models/lilac-small.HASH.planes, that the
@@ -58,7 +58,7 @@ mkdir -p web/dist
 wasm-bindgen --target web --no-typescript --out-dir web/dist \
   "$target/wasm32-unknown-unknown/$out/lilac-studio.wasm"
 wasm=web/dist/lilac-studio_bg.wasm
-opt=${WASM_OPT:--O2}
+opt=${WASM_OPT:--Oz}
 if [ "$profile" != debug ] && [ "$opt" != 0 ]; then
   wasm_opt=${WASM_OPT_BIN:-wasm-opt}
   wasm_opt_version=$("$wasm_opt" --version 2>/dev/null | sed -n 's/.*version \([0-9]*\).*/\1/p' || true)
